@@ -1,0 +1,146 @@
+"""Predictor checkpoints: one ``.npz`` holding the name, config, layout, package versions and
+fitted state. Written atomically; a corrupted file or one from another layout gives a clear error.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+CHECKPOINT_FORMAT = "reach-envs/predictor"
+CHECKPOINT_VERSION = 1
+
+
+class CheckpointError(ValueError):
+    """A predictor checkpoint is missing, corrupted or does not fit."""
+
+
+def package_versions() -> dict[str, str]:
+    """Versions of this package and its core dependencies (for provenance)."""
+    out = {}
+    for dist in ("reach-envs", "numpy", "scipy", "torch", "scikit-learn", "gymnasium", "pybullet"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out
+
+
+def _split_state(state: dict[str, Any]) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """JSON part and array part of a state dict (arrays keyed by their dotted path)."""
+    arrays: dict[str, np.ndarray] = {}
+
+    def walk(v: Any, key: str) -> Any:
+        if isinstance(v, np.ndarray):
+            arrays[key] = v
+            return {"__array__": key}
+        if isinstance(v, dict):
+            return {str(k): walk(x, f"{key}.{k}") for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [walk(x, f"{key}.{i}") for i, x in enumerate(v)]
+        if isinstance(v, np.generic):
+            return v.item()
+        return v
+
+    return walk(state, "state"), arrays
+
+
+def _join_state(obj: Any, arrays: dict[str, np.ndarray]) -> Any:
+    if isinstance(obj, dict):
+        if set(obj) == {"__array__"}:
+            return arrays[obj["__array__"]]
+        return {k: _join_state(v, arrays) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_join_state(v, arrays) for v in obj]
+    return obj
+
+
+def save_predictor(predictor: Any, path: Path) -> Path:
+    """Write `predictor` (name, config, fitted layout, state) to `path` atomically."""
+    if path.suffix != ".npz":
+        path = path.with_name(path.name + ".npz")
+    state_json, arrays = _split_state(predictor.get_state())
+    layout = predictor.fitted_layout
+    header = {
+        "format": CHECKPOINT_FORMAT,
+        "version": CHECKPOINT_VERSION,
+        "name": predictor.name,
+        "config": predictor.config.to_dict(),
+        "layout": None if layout is None else layout.to_dict(),
+        "versions": package_versions(),
+        "state": state_json,
+    }
+    blob = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, __header__=blob, **arrays)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+def read_header(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
+    """Header and arrays of a checkpoint; `CheckpointError` if unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except FileNotFoundError:
+        raise CheckpointError(f"{path}: no such checkpoint") from None
+    except Exception as exc:
+        raise CheckpointError(
+            f"{path}: not a readable predictor checkpoint ({exc}); re-create it with "
+            "predictor.save(path) or `reach-envs train-predictor`"
+        ) from exc
+    if "__header__" not in arrays:
+        raise CheckpointError(f"{path}: no header; is this a file written by Predictor.save?")
+    try:
+        header = json.loads(arrays.pop("__header__").tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise CheckpointError(f"{path}: corrupted header ({exc})") from exc
+    if header.get("format") != CHECKPOINT_FORMAT or header.get("version") != CHECKPOINT_VERSION:
+        raise CheckpointError(
+            f"{path}: format {header.get('format')!r} v{header.get('version')!r}, expected "
+            f"{CHECKPOINT_FORMAT!r} v{CHECKPOINT_VERSION}"
+        )
+    return header, arrays
+
+
+def load_predictor(path: Path, *, layout: Any = None) -> Any:
+    """Rebuild the predictor saved at `path`.
+
+    Args:
+        layout: when given, the checkpoint must have been fitted on this layout
+            (else `CheckpointError` naming both).
+    """
+    from baselines.base import make
+    from human_models import Layout
+
+    header, arrays = read_header(path)
+    try:
+        pred = make(header["name"], **header["config"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise CheckpointError(f"{path}: cannot rebuild the predictor ({exc})") from exc
+    if header["layout"] is not None:
+        fitted = Layout.from_dict(header["layout"])
+        if layout is not None and not fitted.equals(layout):
+            raise CheckpointError(
+                f"{path}: fitted on layout {fitted.name!r}, but layout {layout.name!r} was asked "
+                "for; train a predictor on this layout"
+            )
+        pred.fitted_layout = fitted
+    try:
+        pred.set_state(_join_state(header["state"], arrays))
+    except (KeyError, ValueError, TypeError, RuntimeError) as exc:
+        raise CheckpointError(f"{path}: state does not fit {header['name']!r} ({exc})") from exc
+    pred.checkpoint_versions = header.get("versions", {})
+    return pred
