@@ -347,7 +347,9 @@ class ReachDataset(Sequence[ReachTrajectory]):
         """
         path = Path(path)
         if path.suffix != ".npz":
-            path = path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+            path = (
+                path.with_suffix(path.suffix + ".npz") if path.suffix else path.with_suffix(".npz")
+            )
         lengths = np.array([len(tr) for tr in self._trajs], dtype=np.int64)
         has_joints = np.array([tr.joints is not None for tr in self._trajs], dtype=bool)
         has_angles = np.array([tr.arm_angles is not None for tr in self._trajs], dtype=bool)
@@ -405,8 +407,10 @@ class ReachDataset(Sequence[ReachTrajectory]):
                 need = {"header", "lengths", "has_joints", "has_angles", "t", "hand"}
                 if not need <= files:
                     raise RecordedDataError(
-                        path, "arrays", f"missing {sorted(need - files)}; is this a reach-envs "
-                        "dataset written by ReachDataset.save?"
+                        path,
+                        "arrays",
+                        f"missing {sorted(need - files)}; is this a reach-envs "
+                        "dataset written by ReachDataset.save?",
                     )
                 arrays = {k: z[k] for k in files}
         except RecordedDataError:
@@ -423,7 +427,8 @@ class ReachDataset(Sequence[ReachTrajectory]):
             )
         if header.get("version") != DATASET_VERSION:
             raise RecordedDataError(
-                path, "header.version",
+                path,
+                "header.version",
                 f"expected {DATASET_VERSION}, got {header.get('version')!r}",
             )
         try:

@@ -1,0 +1,416 @@
+"""Synthesized human reaches: minimum-jerk hand paths through a via point, Fitts'-law durations,
+per-subject habits, jittered starts and ends, lift arcs and whole task sequences.
+
+The hand path of one reach is the minimum-jerk trajectory through one via point (Flash & Hogan,
+"The coordination of arm movements", J. Neurosci. 1985): two quintic pieces, continuous up to the
+fourth derivative at the via point, at rest at both ends. The via point bends the path sideways
+(a per-subject habit) and lifts it over the table where the task carries an object. Durations
+follow Fitts' law, MT = a + b·log2(2D/W) (Fitts 1954), scaled by a per-subject speed factor.
+The body follows by inverse kinematics (`human_models.body`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from human_models.body import BodyModel, skeleton_from_hand
+from human_models.data import ReachDataset, ReachTrajectory
+from human_models.layouts import Layout, get_layout
+from human_models.prior import procedure_sample
+
+# Fitts' law constants for reaching-to-grasp on a table. A = 0.40 s intercept and B = 0.20 s/bit
+# put 30–90 cm reaches at ~1.0–1.4 s, as in PFT's recordings (first third of a reach < 500 ms,
+# Pérez-D'Arpino & Shah 2015, Sec. V).
+FITTS_A_S = 0.40
+FITTS_B_S_PER_BIT = 0.20
+
+
+@dataclass(frozen=True)
+class SubjectProfile:
+    """One synthetic person's habits.
+
+    Attributes:
+        subject_id: identifier stored in `ReachTrajectory.subject`.
+        height_m: standing height (segment lengths scale with it).
+        speed_factor: multiplies Fitts' movement time (> 1 is slower).
+        lateral_habit: sideways bow of the path, as a fraction of the reach distance (+ = left).
+        arc_habit_m: extra height of the via point above the straight line.
+        via_time: normalized time of the via point (0.5 = mid-reach).
+        elbow_habit_rad: offset of the elbow swivel angle.
+        hand_side: reaching hand.
+    """
+
+    subject_id: str
+    height_m: float = 1.75
+    speed_factor: float = 1.0
+    lateral_habit: float = 0.0
+    arc_habit_m: float = 0.03
+    via_time: float = 0.5
+    elbow_habit_rad: float = 0.0
+    hand_side: str = "right"
+
+
+@dataclass(frozen=True)
+class Variability:
+    """Trial-to-trial variability of one subject (standard deviations unless said otherwise).
+
+    Defaults were set so that PFT's early accuracy on `sort_bins` with `vicon120` lands near the
+    paper's Table I (see README, "Realism check"): people do not repeat their start posture,
+    speed or path exactly (PFT Sec. V-A: "the initial position of the hand and posture of the arm
+    were not necessarily repeated across demonstrations").
+    """
+
+    duration_frac: float = 0.10  # movement-time jitter, fraction of MT
+    lateral_frac: float = 0.06  # sideways bow jitter, fraction of distance
+    arc_m: float = 0.02  # via-point height jitter
+    via_time: float = 0.05  # via-point timing jitter
+    base_m: float = 0.02  # where the person stands/sits
+    end_frac: float = 1.0  # end-point spread inside the target area (1 = whole radius)
+
+
+def make_subjects(
+    n: int, rng: np.random.Generator, *, hand_side: str = "right"
+) -> list[SubjectProfile]:
+    """`n` synthetic subjects with habits drawn from `rng`.
+
+    Heights ~ N(1.72, 0.08) m (adult population), speed factor log-normal (σ = 0.15), sideways
+    bow N(0, 0.05) of the distance, arc height 2–6 cm, via time N(0.5, 0.04), elbow habit
+    N(0, 0.15) rad.
+    """
+    if n < 1:
+        raise ValueError(f"need at least one subject, got {n}")
+    out = []
+    for i in range(n):
+        out.append(
+            SubjectProfile(
+                subject_id=f"s{i:02d}",
+                height_m=float(np.clip(rng.normal(1.72, 0.08), 1.5, 1.95)),
+                speed_factor=float(np.exp(rng.normal(0.0, 0.15))),
+                lateral_habit=float(rng.normal(0.0, 0.05)),
+                arc_habit_m=float(rng.uniform(0.02, 0.06)),
+                via_time=float(np.clip(rng.normal(0.5, 0.04), 0.4, 0.6)),
+                elbow_habit_rad=float(rng.normal(0.0, 0.15)),
+                hand_side=hand_side,
+            )
+        )
+    return out
+
+
+def fitts_duration_s(distance_m: float, width_m: float, speed_factor: float = 1.0) -> float:
+    """Fitts' law movement time MT = a + b·log2(2D/W) (seconds), times the speed factor."""
+    index_bits = math.log2(max(2.0 * distance_m / max(width_m, 1e-3), 1.0))
+    return speed_factor * (FITTS_A_S + FITTS_B_S_PER_BIT * index_bits)
+
+
+def minimum_jerk(p0: np.ndarray, p1: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Minimum-jerk point-to-point path at normalized times `s` in [0, 1] (Flash & Hogan 1985):
+    p0 + (p1 - p0)(10s³ - 15s⁴ + 6s⁵). Returns (len(s), D)."""
+    s = np.clip(np.asarray(s, dtype=np.float64), 0.0, 1.0)[:, None]
+    shape = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+    return np.asarray(p0)[None, :] + (np.asarray(p1) - np.asarray(p0))[None, :] * shape
+
+
+def _via_coefficients(
+    p0: np.ndarray, pv: np.ndarray, p1: np.ndarray, duration_s: float, via_time_s: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Coefficients (6, D) of the two quintics of the via-point minimum-jerk path.
+
+    Piece 1 on [0, t1] and piece 2 on [t1, T], each in local time; conditions: rest at both ends
+    (position, velocity, acceleration), both pieces through the via point, and velocity,
+    acceleration, jerk and snap continuous at t1 (Flash & Hogan 1985, Appendix).
+    """
+    t1, t2 = via_time_s, duration_s - via_time_s
+
+    def rows(tau: float) -> np.ndarray:
+        # derivatives 0..4 of [1, t, t², t³, t⁴, t⁵] at t = tau
+        pw = np.array([tau**k for k in range(6)])
+        out = np.zeros((5, 6))
+        for d in range(5):
+            for k in range(d, 6):
+                out[d, k] = math.factorial(k) / math.factorial(k - d) * pw[k - d]
+        return out
+
+    a = np.zeros((12, 12))
+    r0, r1, r2 = rows(0.0), rows(t1), rows(t2)
+    a[0:3, 0:6] = r0[0:3]  # piece 1 at rest at p0
+    a[3, 0:6] = r1[0]  # piece 1 reaches the via point
+    a[4, 6:12] = r0[0]  # piece 2 starts at the via point
+    a[5:9, 0:6] = r1[1:5]  # continuity of derivatives 1..4
+    a[5:9, 6:12] = -r0[1:5]
+    a[9:12, 6:12] = r2[0:3]  # piece 2 at rest at p1
+    b = np.zeros((12, p0.size))
+    b[0], b[3], b[4], b[9] = p0, pv, pv, p1
+    coef = np.linalg.solve(a, b)
+    return coef[0:6], coef[6:12]
+
+
+def via_point_path(
+    p0: np.ndarray,
+    pv: np.ndarray,
+    p1: np.ndarray,
+    duration_s: float,
+    via_time_s: float,
+    t: np.ndarray,
+) -> np.ndarray:
+    """Minimum-jerk path from rest at p0 through pv (at `via_time_s`) to rest at p1.
+
+    Args:
+        t: (T,) times in seconds in [0, duration_s].
+    Returns:
+        (T, 3) positions in metres.
+    """
+    c1, c2 = _via_coefficients(
+        np.asarray(p0, float), np.asarray(pv, float), np.asarray(p1, float), duration_s, via_time_s
+    )
+    t = np.asarray(t, dtype=np.float64)
+    first = t <= via_time_s
+    tau = np.where(first, t, t - via_time_s)
+    powers = tau[:, None] ** np.arange(6)[None, :]
+    return np.where(first[:, None], powers @ c1, powers @ c2)
+
+
+def minimum_jerk_retarget(
+    p0: np.ndarray,
+    v0: np.ndarray,
+    a0: np.ndarray,
+    p1: np.ndarray,
+    duration_s: float,
+    t: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Minimum-jerk path from an arbitrary state (p0, v0, a0) to rest at p1 in `duration_s`.
+
+    The quintic that minimizes jerk with these six boundary conditions (Flash & Hogan 1985); used
+    when a person re-targets mid-reach (e.g. to meet the robot's gripper at a handover point).
+
+    Args:
+        t: (n,) times in seconds since the switch, clipped to [0, duration_s].
+    Returns:
+        positions (n, 3) in metres and velocities (n, 3) in m/s.
+    """
+    if duration_s <= 0:
+        raise ValueError(f"duration_s must be > 0, got {duration_s}")
+    p0, v0, a0, p1 = (np.asarray(x, dtype=np.float64) for x in (p0, v0, a0, p1))
+    T = duration_s
+    d = p1 - p0 - v0 * T - 0.5 * a0 * T**2
+    # c3..c5 from the end conditions p(T) = p1, v(T) = 0, a(T) = 0
+    m = np.array(
+        [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
+    )
+    rhs = np.stack([d, -v0 - a0 * T, -a0])
+    c345 = np.linalg.solve(m, rhs)
+    tt = np.clip(np.asarray(t, dtype=np.float64), 0.0, T)[:, None]
+    pos = p0 + v0 * tt + 0.5 * a0 * tt**2 + c345[0] * tt**3 + c345[1] * tt**4 + c345[2] * tt**5
+    vel = v0 + a0 * tt + 3 * c345[0] * tt**2 + 4 * c345[1] * tt**3 + 5 * c345[2] * tt**4
+    return pos, vel
+
+
+def _disc(rng: np.random.Generator, radius: float) -> np.ndarray:
+    """A uniform point in a horizontal disc of `radius` (x, y, 0)."""
+    r = radius * math.sqrt(rng.uniform())
+    a = rng.uniform(0, 2 * math.pi)
+    return np.array([r * math.cos(a), r * math.sin(a), 0.0])
+
+
+def sample_reach(
+    layout: Layout | str,
+    rng: np.random.Generator,
+    *,
+    target: int,
+    start: int | None = None,
+    subject: SubjectProfile | None = None,
+    rate_hz: float | None = None,
+    start_pos: np.ndarray | None = None,
+    variability: Variability | None = None,
+    dwell_s: float = 0.0,
+) -> ReachTrajectory:
+    """One clean (noise-free) reach to `target`, with skeleton and arm angles.
+
+    Args:
+        target: target index.
+        start: start index (default: drawn; free-start layouts label it -1).
+        subject: the person (default: a 1.75 m subject without habits).
+        rate_hz: sampling rate (default `layout.rate_hz`).
+        start_pos: (3,) hand start in metres (overrides the layout's start, e.g. the previous
+            reach's end in a sequence).
+        dwell_s: time the hand stays at the target after arriving ("act"), with small motions.
+    """
+    layout = get_layout(layout)
+    var = variability or Variability()
+    subject = subject or SubjectProfile("s00")
+    if not 0 <= target < layout.n_targets:
+        raise ValueError(f"target {target} out of range for {layout.name!r} (K={layout.n_targets})")
+    rate = float(rate_hz or layout.rate_hz)
+    if start is None:
+        start = int(rng.integers(layout.n_starts))
+    if not 0 <= start < layout.n_starts:
+        raise ValueError(f"start {start} out of range for {layout.name!r} (S={layout.n_starts})")
+    if start_pos is None:
+        p0 = layout.starts[start] + _disc(rng, layout.start_radius_m)
+        p0[2] += rng.normal(0.0, 0.005)
+    else:
+        p0 = np.asarray(start_pos, dtype=np.float64).copy()
+    p1 = layout.targets[target] + var.end_frac * _disc(rng, 0.8 * layout.target_radius_m[target])
+    dist = float(np.linalg.norm(p1 - p0))
+    width = 2.0 * float(layout.target_radius_m[target])
+    duration = fitts_duration_s(dist, width, subject.speed_factor)
+    duration *= float(np.clip(1.0 + rng.normal(0.0, var.duration_frac), 0.7, 1.4))
+    duration = max(duration, 0.35)
+    # via point: mid-way, bowed sideways (habit + trial jitter) and lifted (arc habit + lift)
+    via_s = float(np.clip(subject.via_time + rng.normal(0.0, var.via_time), 0.35, 0.65))
+    mid = p0 + via_s * (p1 - p0)
+    horiz = (p1 - p0) * np.array([1.0, 1.0, 0.0])
+    n = np.linalg.norm(horiz)
+    side = np.array([-horiz[1], horiz[0], 0.0]) / n if n > 1e-6 else np.zeros(3)
+    bow = (subject.lateral_habit + rng.normal(0.0, var.lateral_frac)) * dist
+    lift = layout.lift_height_m + subject.arc_habit_m + rng.normal(0.0, var.arc_m)
+    pv = mid + bow * side + np.array([0.0, 0.0, max(lift, 0.0)])
+    n_frames = max(int(round(duration * rate)) + 1, 4)
+    t = np.arange(n_frames) / rate
+    duration = float(t[-1])
+    hand = via_point_path(p0, pv, p1, duration, via_s * duration, t)
+    if dwell_s > 0:
+        n_dwell = int(round(dwell_s * rate))
+        td = (np.arange(1, n_dwell + 1)) / rate
+        # the "act": small manipulation motions around the target (1 cm, ~2 Hz)
+        wob = 0.01 * np.sin(2 * np.pi * 2.0 * td)[:, None] * np.array([0.3, 1.0, 0.5])
+        wob *= np.sin(np.pi * td / td[-1])[:, None]
+        hand = np.vstack([hand, p1 + wob])
+        t = np.concatenate([t, duration + td])
+    base = layout.human_bases[start] + _disc(rng, var.base_m)
+    body = BodyModel.from_height(subject.height_m, hand_side=subject.hand_side)
+    motion = skeleton_from_hand(
+        hand, body, base, posture=layout.posture, elbow_habit_rad=subject.elbow_habit_rad
+    )
+    meta = {
+        "source": "synth",
+        "rate_hz": rate,
+        "sensor": "none",
+        "clean": True,
+        "reach_duration_s": duration,
+        "dwell_s": float(t[-1] - duration),
+        "height_m": subject.height_m,
+        "elbow_habit_rad": subject.elbow_habit_rad,
+        "posture": layout.posture,
+        "hand_side": subject.hand_side,
+        "base": [float(v) for v in base],
+        "via": [float(v) for v in pv],
+        "via_time_s": via_s * duration,
+    }
+    return ReachTrajectory(
+        t=t,
+        hand=hand,
+        joints=motion.joints,
+        arm_angles=motion.arm_angles,
+        target=target,
+        start=-1 if layout.free_start else start,
+        subject=subject.subject_id,
+        layout=layout.name,
+        meta=meta,
+    )
+
+
+def synthesize(
+    layout: Layout | str,
+    n_per_class: int = 20,
+    subjects: int | Sequence[SubjectProfile] = 4,
+    sensor: str | None = None,
+    seed: int = 0,
+    *,
+    rate_hz: float | None = None,
+    variability: Variability | None = None,
+    n_sequences: int | None = None,
+    p_follow: float = 0.8,
+) -> ReachDataset:
+    """Synthesize a dataset of reaches in `layout`.
+
+    Args:
+        n_per_class: reaches per motion class (start × target; per target for free starts).
+        subjects: number of synthetic subjects (drawn from `seed`) or explicit profiles; reaches
+            are spread over subjects in turn.
+        sensor: a sensor preset applied to the observations (`human_models.sensors`), or None
+            for clean truth at `rate_hz`.
+        seed: everything is deterministic for a seed.
+        rate_hz: clean sampling rate (default: the sensor's rate, else the layout's).
+        n_sequences: for sequence layouts, how many task sequences (default: enough for about
+            `n_per_class` reaches per target).
+        p_follow: for sequence layouts, probability that the next target follows the procedure
+            (`TaskPrior.from_procedure`).
+    """
+    from human_models.sensors import apply_sensor, get_sensor
+
+    layout = get_layout(layout)
+    if n_per_class < 1:
+        raise ValueError(f"n_per_class must be >= 1, got {n_per_class}")
+    sensor_preset = None if sensor is None else get_sensor(sensor)
+    rate = float(rate_hz or (sensor_preset.rate_hz if sensor_preset else layout.rate_hz))
+    root = np.random.SeedSequence(seed)
+    subj_seq, reach_seq = root.spawn(2)
+    if isinstance(subjects, int):
+        profiles = make_subjects(
+            subjects, np.random.default_rng(subj_seq), hand_side=layout.hand_side
+        )
+    else:
+        profiles = list(subjects)
+        if not profiles:
+            raise ValueError("subjects must not be empty")
+
+    plan: list[dict] = []  # one entry per reach: target, start, subject, sequence info
+    if layout.sequences:
+        steps = len(layout.procedure)
+        n_seq = n_sequences or max(1, math.ceil(n_per_class * layout.n_targets / steps))
+        plan_rng = np.random.default_rng(reach_seq.spawn(1)[0])
+        for s in range(n_seq):
+            for step, k in enumerate(procedure_sample(layout, plan_rng, p_follow)):
+                plan.append({"target": k, "start": 0, "sequence": s, "step": step})
+    else:
+        for start in range(1 if layout.free_start else layout.n_starts):
+            for k in range(layout.n_targets):
+                for r in range(n_per_class):
+                    plan.append({"target": k, "start": start, "rep": r})
+    children = reach_seq.spawn(len(plan) + 1)[1:]
+    trajs: list[ReachTrajectory] = []
+    prev_end: np.ndarray | None = None
+    for i, (item, child) in enumerate(zip(plan, children, strict=True)):
+        rng = np.random.default_rng(child)
+        if layout.sequences:
+            subject = profiles[item["sequence"] % len(profiles)]
+        else:
+            subject = profiles[i % len(profiles)]
+        start_pos = None
+        dwell = 0.0
+        if layout.kind == "assembly" and layout.sequences:
+            # continuous assembly: each reach starts where the last one ended, then acts
+            start_pos = prev_end if item["step"] > 0 else None
+            dwell = float(rng.uniform(0.4, 0.9))
+        tr = sample_reach(
+            layout,
+            rng,
+            target=item["target"],
+            start=item["start"],
+            subject=subject,
+            rate_hz=rate,
+            start_pos=start_pos,
+            variability=variability,
+            dwell_s=dwell,
+        )
+        prev_end = tr.hand[-1]
+        if layout.sequences:
+            tr = tr.replace(meta={**tr.meta, "sequence": item["sequence"], "step": item["step"]})
+        if sensor_preset is not None:
+            tr = apply_sensor(tr, sensor_preset, rng)
+        trajs.append(tr)
+    meta = {
+        "source": "synth",
+        "seed": int(seed),
+        "sensor": sensor_preset.name if sensor_preset else "none",
+        "rate_hz": rate,
+        "n_per_class": int(n_per_class),
+        "subjects": [p.subject_id for p in profiles],
+    }
+    if layout.sequences:
+        meta["p_follow"] = float(p_follow)
+    return ReachDataset(trajs, layout, meta)

@@ -1,0 +1,75 @@
+"""The `reach-envs` command. Lives in `leaderboard` because it is the one package allowed to
+import all the others (DESIGN.md: dependencies point one way)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+
+def _cmd_synth_figure(args: argparse.Namespace) -> int:
+    from leaderboard.scenes_figure import plot_layouts, synthesize_all
+
+    results = synthesize_all(n_per_class=args.n_per_class, seed=args.seed)
+    for name, (ds, seconds) in results.items():
+        print(f"{name:10s} {len(ds):5d} reaches  {seconds * 1000:8.1f} ms")
+    path = plot_layouts({k: v[0] for k, v in results.items()}, args.out)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_synth(args: argparse.Namespace) -> int:
+    from human_models.synthesis import synthesize
+
+    ds = synthesize(
+        args.layout,
+        n_per_class=args.n_per_class,
+        subjects=args.subjects,
+        sensor=args.sensor,
+        seed=args.seed,
+    )
+    path = ds.save(args.out)
+    print(f"wrote {len(ds)} reaches of {args.layout!r} to {path}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="reach-envs", description=__doc__)
+    sub = p.add_subparsers(dest="command", required=True)
+
+    m = sub.add_parser("main", help="the main job (see README)")
+    m.add_argument("--out", type=Path, default=Path("out/layouts.png"))
+    m.add_argument("--n-per-class", type=int, default=5)
+    m.add_argument("--seed", type=int, default=0)
+    m.set_defaults(func=_cmd_synth_figure)
+
+    f = sub.add_parser("synth-figure", help="synthesize every layout and draw the hand paths")
+    f.add_argument("--out", type=Path, default=Path("out/layouts.png"))
+    f.add_argument("--n-per-class", type=int, default=5)
+    f.add_argument("--seed", type=int, default=0)
+    f.set_defaults(func=_cmd_synth_figure)
+
+    s = sub.add_parser("synth", help="synthesize one layout's reaches to a .npz dataset")
+    s.add_argument("--layout", required=True)
+    s.add_argument("--out", type=Path, required=True)
+    s.add_argument("--n-per-class", type=int, default=20)
+    s.add_argument("--subjects", type=int, default=4)
+    s.add_argument("--sensor", default=None)
+    s.add_argument("--seed", type=int, default=0)
+    s.set_defaults(func=_cmd_synth)
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args))
+    except ValueError as exc:
+        print(f"reach-envs {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
