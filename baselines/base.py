@@ -196,7 +196,7 @@ class Predictor(ABC):
         """Fitted state as a dict of numpy arrays / JSON values (for `save`)."""
         return {}
 
-    def set_state(self, state: dict[str, Any]) -> None:
+    def set_state(self, state: dict[str, Any]) -> None:  # noqa: B027 - optional hook, no-op
         """Inverse of `get_state`."""
 
 

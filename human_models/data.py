@@ -1,4 +1,4 @@
-"""The data model: one reach (`ReachTrajectory`) and a set of reaches with their layout (`ReachDataset`).
+"""The data model: one reach (`ReachTrajectory`) and reaches with their layout (`ReachDataset`).
 
 Units everywhere: metres, seconds, radians; world frame z-up (see `human_models.layouts`).
 """
@@ -72,8 +72,8 @@ class ReachTrajectory:
         start: index of the start position in the layout, or -1 for a free start.
         subject: subject identifier.
         layout: name of the layout the reach belongs to.
-        meta: provenance and extras (``source``, ``rate_hz``, ``sensor``, ``sequence``, ``step``...).
-            JSON-serializable values only.
+        meta: provenance and extras (``source``, ``rate_hz``, ``sensor``, ``sequence``,
+            ``step``...); JSON-serializable values only.
     """
 
     t: np.ndarray

@@ -6,16 +6,12 @@ Eq. 12, after Liu et al.), with α = 0.569.
   (continuous, interpolated between the published multiplier table's rows) instead of an
   observer's judgement:
 
-  ====================  =====================================================  ===========================
-  SI variable           rating from                                            multipliers (ratings 1..5)
-  ====================  =====================================================  ===========================
-  intensity (IEM)       peak reach ratio (hand distance / arm length) and lean 1, 3, 6, 9, 13
-  duration (DEM)        time with the arm extended (reach ratio > 0.6), s      0.5, 1.0, 1.5, 2.0, 3.0
-  efforts/min (EMM)     60 / (reach duration + 2 s cycle overhead)             0.5, 1.0, 1.5, 2.0, 3.0
-  posture (HWM)         peak shoulder elevation (upper arm above hanging)      1.0, 1.0, 1.5, 2.0, 3.0
-  speed of work (SWM)   peak hand speed                                        1.0, 1.0, 1.0, 1.5, 2.0
-  duration/day (DDM)    not observable: fixed at the 1–2 h/day row             0.5
-  ====================  =====================================================  ===========================
+  - intensity (IEM 1, 3, 6, 9, 13): peak reach ratio (hand distance / arm length) and lean;
+  - duration of exertion (DEM 0.5, 1, 1.5, 2, 3): time with the arm extended (ratio > 0.6);
+  - efforts per minute (EMM 0.5, 1, 1.5, 2, 3): 60 / (reach duration + 2 s cycle overhead);
+  - posture (HWM 1, 1, 1.5, 2, 3): peak shoulder elevation (upper arm above hanging);
+  - speed of work (SWM 1, 1, 1, 1.5, 2): peak hand speed;
+  - duration per day (DDM): not observable, fixed at the 1–2 h/day row (0.5).
 
   A longer reach (higher reach ratio, more lean, longer extension) raises every term.
 

@@ -7,6 +7,7 @@ study's task-level predictor of a given hit rate (Sec. V-C).
 
 from __future__ import annotations
 
+import itertools
 from collections import defaultdict
 from collections.abc import Sequence
 
@@ -81,7 +82,7 @@ class TaskPrior:
             if len(seq) == 0:
                 continue
             first[seq[0]] += 1
-            for a, b in zip(seq[:-1], seq[1:], strict=True):
+            for a, b in itertools.pairwise(seq):
                 counts[a, b] += 1
         counts[counts.sum(axis=1) == 0] = 1.0  # unseen rows: uniform
         if first.sum() == 0:

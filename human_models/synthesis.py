@@ -268,12 +268,12 @@ def sample_reach(
     bow = (subject.lateral_habit + rng.normal(0.0, var.lateral_frac)) * dist
     lift = layout.lift_height_m + subject.arc_habit_m + rng.normal(0.0, var.arc_m)
     pv = mid + bow * side + np.array([0.0, 0.0, max(lift, 0.0)])
-    n_frames = max(int(round(duration * rate)) + 1, 4)
+    n_frames = max(round(duration * rate) + 1, 4)
     t = np.arange(n_frames) / rate
     duration = float(t[-1])
     hand = via_point_path(p0, pv, p1, duration, via_s * duration, t)
     if dwell_s > 0:
-        n_dwell = int(round(dwell_s * rate))
+        n_dwell = round(dwell_s * rate)
         td = (np.arange(1, n_dwell + 1)) / rate
         # the "act": small manipulation motions around the target (1 cm, ~2 Hz)
         wob = 0.01 * np.sin(2 * np.pi * 2.0 * td)[:, None] * np.array([0.3, 1.0, 0.5])
