@@ -1,0 +1,264 @@
+"""Dynamic time warping: full DTW (library building) and incremental open-end DTW (online).
+
+PFT (Pérez-D'Arpino & Shah 2015, Sec. III–IV) aligns the training demonstrations with *full* DTW,
+O(n·m), and the partial test reach to each library with *online* DTW, which in its incremental form
+costs O(1) per new frame in the length of the observed prefix: only the newest column of the
+accumulated-cost matrix is computed from the previous one. Here the column has one entry per
+library step, and all motion classes are processed together as rows of one (C, L) array (libraries
+padded to a common length with +inf cost), so one update is a few numpy operations whatever the
+number of classes.
+
+Two step patterns are provided (names as in Giorgino's dtw package):
+
+- ``symmetric``: steps (1, 0), (0, 1), (1, 1), every step adding the local cost of the cell it
+  enters — the classic DTW of `dtw_accumulated`, equal to `dtaidistance`'s with squared local
+  costs.
+- ``asymmetric``: every query frame advances by exactly one and the library by 0, 1, …, `max_step`
+  steps, so a path over K query frames sums exactly K local costs. PFT's Eq. 7 is a time average
+  over the K observed frames of a log-likelihood evaluated at the library step matched to each
+  frame; with the asymmetric pattern the open-end DTW cost divided by K *is* that average
+  (negative costs are no problem: all paths have K terms).
+
+Index convention: the query (observed reach) is the first axis ``i``, the reference (library) the
+second ``j``; ``D[i, j]`` is the cost of the best path from (0, 0) to (i, j).
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+
+StepPattern = Literal["symmetric", "asymmetric"]
+STEP_PATTERNS: tuple[str, ...] = ("symmetric", "asymmetric")
+
+
+def _check_pattern(step: str, max_step: int) -> None:
+    if step not in STEP_PATTERNS:
+        raise ValueError(f"unknown step pattern {step!r}; expected one of {STEP_PATTERNS}")
+    if int(max_step) < 1:
+        raise ValueError(f"max_step must be >= 1, got {max_step}")
+
+
+def sqeuclidean_cost(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """(n, m) squared Euclidean distances between the rows of x (n, d) and y (m, d)."""
+    x = np.asarray(x, dtype=np.float64)
+    y = np.asarray(y, dtype=np.float64)
+    if x.ndim == 1:
+        x = x[:, None]
+    if y.ndim == 1:
+        y = y[:, None]
+    diff = x[:, None, :] - y[None, :, :]
+    return np.einsum("ijk,ijk->ij", diff, diff)
+
+
+def _symmetric_row(prev: np.ndarray | None, c: np.ndarray) -> np.ndarray:
+    """Next row of the symmetric recursion, vectorized along the last axis.
+
+    ``D[j] = c[j] + min(prev[j], prev[j-1], D[j-1])`` is a min-plus scan; with prefix sums
+    ``S[j] = c[0] + … + c[j]`` it is ``D[j] = S[j] + cummin_k≤j(a[k] - S[k])`` where
+    ``a[k] = c[k] + min(prev[k], prev[k-1])``. Entries with +inf cost must only be trailing.
+    """
+    finite = np.isfinite(c)
+    c0 = np.where(finite, c, 0.0)
+    s = np.cumsum(c0, axis=-1)
+    if prev is None:
+        out = s
+    else:
+        best = prev.copy()
+        np.minimum(best[..., 1:], prev[..., :-1], out=best[..., 1:])
+        a = c0 + best
+        out = s + np.minimum.accumulate(a - s, axis=-1)
+    return np.where(finite, out, np.inf)
+
+
+def dtw_accumulated(cost: np.ndarray) -> np.ndarray:
+    """Accumulated cost matrix of full symmetric DTW for a local cost matrix.
+
+    Args:
+        cost: (..., n, m) local costs (leading axes are a batch); +inf marks padded cells, which
+            must be trailing along the last axis.
+
+    Returns:
+        (..., n, m) array ``D``; the DTW distance of the full series is ``D[..., -1, -1]``.
+    """
+    cost = np.asarray(cost, dtype=np.float64)
+    out = np.empty_like(cost)
+    prev = None
+    for i in range(cost.shape[-2]):
+        prev = _symmetric_row(prev, cost[..., i, :])
+        out[..., i, :] = prev
+    return out
+
+
+def dtw_distance(x: np.ndarray, y: np.ndarray) -> float:
+    """Full DTW distance: the minimum over warping paths of the summed squared Euclidean
+    distances (``dtaidistance.dtw.distance(x, y) ** 2``, which reports the square root)."""
+    return float(dtw_accumulated(sqeuclidean_cost(x, y))[-1, -1])
+
+
+def dtw_path(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
+    """Full DTW distance (as `dtw_distance`) and the optimal path as a (P, 2) array of index
+    pairs (i into x, j into y), from (0, 0) to (n-1, m-1)."""
+    d = dtw_accumulated(sqeuclidean_cost(x, y))
+    return float(d[-1, -1]), backtrack(d)
+
+
+def backtrack(d: np.ndarray) -> np.ndarray:
+    """Optimal symmetric warping path (P, 2) through an accumulated cost matrix (n, m).
+
+    Ties prefer the diagonal, then the query-only, then the reference-only step."""
+    i, j = d.shape[0] - 1, d.shape[1] - 1
+    path = [(i, j)]
+    while i > 0 or j > 0:
+        if i == 0:
+            j -= 1
+        elif j == 0:
+            i -= 1
+        else:
+            k = int(np.argmin((d[i - 1, j - 1], d[i - 1, j], d[i, j - 1])))
+            i, j = ((i - 1, j - 1), (i - 1, j), (i, j - 1))[k]
+        path.append((i, j))
+    return np.array(path[::-1], dtype=np.int64)
+
+
+def open_end_accumulated(
+    cost: np.ndarray, step: StepPattern = "symmetric", max_step: int = 2
+) -> np.ndarray:
+    """The whole accumulated matrix (n, m) computed from scratch (reference for `OnlineDTW`).
+
+    Open-end DTW of the query prefix ``0..i`` is ``min_j D[i, j]``: the prefix may end anywhere
+    in the reference. Both patterns start at (0, 0).
+    """
+    _check_pattern(step, max_step)
+    cost = np.asarray(cost, dtype=np.float64)
+    n, m = cost.shape
+    d = np.full((n, m), np.inf)
+    d[0, 0] = cost[0, 0]
+    if step == "symmetric":
+        for j in range(1, m):
+            d[0, j] = d[0, j - 1] + cost[0, j]
+    for i in range(1, n):
+        for j in range(m):
+            if step == "symmetric":
+                best = d[i - 1, j]
+                if j > 0:
+                    best = min(best, d[i - 1, j - 1], d[i, j - 1])
+            else:
+                best = min(d[i - 1, j - s] for s in range(max_step + 1) if j - s >= 0)
+            d[i, j] = cost[i, j] + best
+    return d
+
+
+class OnlineDTW:
+    """Incremental open-end DTW of one growing query against C references at once.
+
+    The state is the newest column of the accumulated-cost matrix of every reference, a (C, L)
+    array (L the longest reference; steps past a reference's length hold +inf). `step` takes
+    the local costs of the new query frame against every reference step and updates the column
+    in O(C·L) numpy work, independent of how many frames came before.
+
+    Args:
+        lengths: (C,) number of steps of each reference.
+        step: ``asymmetric`` (default, PFT's Eq. 7: one local cost per query frame) or
+            ``symmetric``.
+        max_step: largest advance along a reference per query frame (``asymmetric`` only); a
+            reference may then be followed up to `max_step` times faster than it was recorded.
+    """
+
+    def __init__(
+        self, lengths: np.ndarray, step: StepPattern = "asymmetric", max_step: int = 2
+    ) -> None:
+        _check_pattern(step, max_step)
+        lengths = np.asarray(lengths, dtype=np.int64)
+        if lengths.ndim != 1 or lengths.size == 0 or np.any(lengths < 1):
+            raise ValueError("lengths must be a non-empty 1-D array of positive step counts")
+        self.lengths = lengths
+        self.step_pattern = step
+        self.max_step = int(max_step)
+        self.n_refs = int(lengths.size)
+        self.max_len = int(lengths.max())
+        self.valid = np.arange(self.max_len)[None, :] < lengths[:, None]
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the query (start a new one)."""
+        self.column: np.ndarray | None = None
+        self.n_steps = 0
+
+    def step(self, cost: np.ndarray) -> np.ndarray:
+        """Add one query frame.
+
+        Args:
+            cost: (C, L) local cost of the new frame against every step of every reference
+                (entries past a reference's length are ignored).
+
+        Returns:
+            (C,) open-end DTW cost of the query so far: the minimum over reference steps of the
+            accumulated cost (+inf for a reference that cannot be reached).
+        """
+        cost = np.where(self.valid, cost, np.inf)
+        prev = self.column
+        if self.step_pattern == "symmetric":
+            new = _symmetric_row(prev, cost)
+        elif prev is None:
+            new = np.full_like(cost, np.inf)
+            new[:, 0] = cost[:, 0]
+        else:
+            best = prev.copy()
+            for s in range(1, self.max_step + 1):
+                np.minimum(best[:, s:], prev[:, :-s], out=best[:, s:])
+            new = best + cost
+        self.column = new
+        self.n_steps += 1
+        return new.min(axis=1)
+
+    def best_steps(self) -> np.ndarray:
+        """(C,) reference step at which the best open-end path of each reference ends."""
+        if self.column is None:
+            return np.zeros(self.n_refs, dtype=np.int64)
+        return np.argmin(self.column, axis=1)
+
+
+def medoid_index(series: list[np.ndarray]) -> int:
+    """Index of the series with the smallest summed full DTW distance to the others."""
+    n = len(series)
+    if n <= 2:
+        # any of one or two series is a medoid; prefer the longer (covers the whole motion)
+        return int(np.argmax([len(s) for s in series]))
+    pairs = [(a, b) for a in range(n) for b in range(a + 1, n)]
+    na = max(len(s) for s in series)
+    cost = np.zeros((len(pairs), na, na))
+    for p, (a, b) in enumerate(pairs):
+        c = sqeuclidean_cost(series[a], series[b])
+        cost[p, : c.shape[0], : c.shape[1]] = c
+        cost[p, :, c.shape[1] :] = np.inf  # padded columns trail; padded rows never read
+    acc = dtw_accumulated(cost)
+    dist = np.zeros((n, n))
+    for p, (a, b) in enumerate(pairs):
+        dist[a, b] = dist[b, a] = acc[p, len(series[a]) - 1, len(series[b]) - 1]
+    return int(np.argmin(dist.sum(axis=1)))
+
+
+def align_to_reference(series: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Warp `series` (T, d) onto the time axis of `reference` (L, d) with full DTW.
+
+    Returns:
+        warped: (L, d), at each reference step the mean of the series frames matched to it.
+        phase_of_frame: (T,) for every series frame, the mean reference step matched to it,
+            divided by L - 1 (the frame's phase in [0, 1]).
+    """
+    _, path = dtw_path(series, reference)
+    ll, t = len(reference), len(series)
+    d = series.shape[1]
+    sums = np.zeros((ll, d))
+    counts = np.zeros(ll)
+    np.add.at(sums, path[:, 1], series[path[:, 0]])
+    np.add.at(counts, path[:, 1], 1.0)
+    warped = sums / counts[:, None]
+    jsum = np.zeros(t)
+    jcount = np.zeros(t)
+    np.add.at(jsum, path[:, 0], path[:, 1].astype(np.float64))
+    np.add.at(jcount, path[:, 0], 1.0)
+    phase = jsum / jcount / max(ll - 1, 1)
+    return warped, phase

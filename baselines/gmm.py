@@ -1,0 +1,227 @@
+"""GMM: one Gaussian mixture per motion class over (phase, features) (Mainprice & Berenson, IROS
+2013), with the improvements the PFT paper lists (Pérez-D'Arpino & Shah 2015, Sec. V-D): EM seeded
+by k-means, a covariance regularizer, BIC to choose the number of components, DTW for temporal
+alignment, and the precomputation of everything known in advance (inverse covariances, log
+determinants).
+
+Training: each class's reaches are aligned to the class medoid with full DTW; every frame gets the
+phase τ ∈ [0, 1] of the medoid step it matches, and a `sklearn.mixture.GaussianMixture` is fitted
+to the points (τ·time_scale, f) for 1..max_components components, keeping the lowest BIC.
+
+Online: the mixture's negative log density is evaluated at the new frame f for the phase τ_j of
+every medoid step j (a cost (C, L)), and the same incremental open-end DTW as PFT aligns the
+partial reach with each class — the likelihood of the partial reach is the time average of the
+log density along the best alignment (as in Eq. 7 of the PFT paper). Cost per frame grows with the
+number of components; `max_components` trades accuracy against runtime (PFT Fig. 8 compares the
+two "for similar runtime").
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import numpy as np
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, register
+from baselines.dtw import OnlineDTW, align_to_reference, medoid_index
+from baselines.features import FeatureKind, check_feature_kind, frame_features, targets_origin
+from baselines.pft import ClassSet, check_class_counts, class_series, quad_features
+from human_models import Layout, ReachDataset
+
+
+@dataclass(frozen=True)
+class GMMConfig(PredictorConfig):
+    """Options of `GMM`.
+
+    Attributes:
+        features: ``hand`` (targets' frame) or ``arm`` (six arm DOFs), as for PFT.
+        max_components: BIC chooses 1..max_components components per class (PFT Sec. V-D);
+            small values keep the runtime comparable to PFT's.
+        reg_covar: added to the covariance diagonals by scikit-learn (the "regularizer to avoid
+            singularities", PFT Sec. V-D), feature units squared.
+        time_scale: the phase coordinate is τ·time_scale (τ ∈ [0, 1]); 0.3 gives the phase a
+            spread comparable to the hand's workspace in metres.
+        max_step: library steps per frame of the online alignment (as PFT).
+        max_fit_points: frames per class given to EM (evenly subsampled).
+        seed: seed of k-means/EM.
+    """
+
+    features: FeatureKind = "hand"
+    max_components: int = 5
+    reg_covar: float = 1e-4
+    time_scale: float = 0.3
+    max_step: int = 2
+    max_fit_points: int = 800
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        check_feature_kind(self.features)
+        if self.max_components < 1 or self.max_step < 1 or self.max_fit_points < 10:
+            raise ValueError("max_components, max_step >= 1 and max_fit_points >= 10 required")
+        if not self.reg_covar > 0 or not self.time_scale > 0:
+            raise ValueError("reg_covar and time_scale must be > 0")
+
+
+@register
+class GMM(Predictor):
+    """Gaussian mixture models over (phase, features) with DTW alignment (module docstring)."""
+
+    name: ClassVar[str] = "gmm"
+    config_cls: ClassVar[type[PredictorConfig]] = GMMConfig
+    config: GMMConfig
+
+    @classmethod
+    def tiny_config(cls) -> dict[str, Any]:
+        """Options for fast contract tests."""
+        return {"max_components": 2, "max_fit_points": 200}
+
+    def __init__(self, config: GMMConfig | None = None, **kwargs: Any) -> None:
+        super().__init__(config, **kwargs)
+        self._means: np.ndarray | None = None
+
+    def fit(self, dataset: ReachDataset) -> GMM:
+        cfg = self.config
+        n_classes, series = class_series(dataset, cfg.features)
+        counts = np.array([len(s) for s in series])
+        check_class_counts(counts, dataset.layout, 2, "raise", "GMM")
+        d = series[int(np.argmax(counts))][0].shape[1] + 1
+        m = cfg.max_components
+        lengths = np.array([0] * n_classes, dtype=np.int64)
+        fitted: list[GaussianMixture] = []
+        for c in range(n_classes):
+            ref = series[c][medoid_index(series[c])]
+            lengths[c] = len(ref)
+            pts = np.concatenate(
+                [
+                    np.column_stack([align_to_reference(s, ref)[1] * cfg.time_scale, s])
+                    for s in series[c]
+                ]
+            )
+            if len(pts) > cfg.max_fit_points:
+                pts = pts[np.linspace(0, len(pts) - 1, cfg.max_fit_points).astype(int)]
+            best, best_bic = None, np.inf
+            for k in range(1, min(m, len(pts) // (2 * d)) + 1):
+                gm = GaussianMixture(
+                    n_components=k,
+                    covariance_type="full",
+                    reg_covar=cfg.reg_covar,
+                    init_params="kmeans",
+                    random_state=cfg.seed,
+                )
+                with warnings.catch_warnings():
+                    warnings.simplefilter("ignore", ConvergenceWarning)
+                    gm.fit(pts)
+                bic = gm.bic(pts)
+                if bic < best_bic:
+                    best, best_bic = gm, bic
+            assert best is not None
+            fitted.append(best)
+        means = np.zeros((n_classes, m, d))
+        precs = np.tile(np.eye(d), (n_classes, m, 1, 1))
+        logw = np.full((n_classes, m), -np.inf)
+        for c, gm in enumerate(fitted):
+            k = gm.n_components
+            means[c, :k] = gm.means_
+            precs[c, :k] = gm.precisions_
+            logw[c, :k] = np.log(gm.weights_)
+        self.fitted_layout = dataset.layout
+        self._set_model(means, precs, logw, lengths)
+        return self
+
+    def _set_model(
+        self, means: np.ndarray, precs: np.ndarray, logw: np.ndarray, lengths: np.ndarray
+    ) -> None:
+        self._means, self._precs, self._logw, self._lengths = means, precs, logw, lengths
+        c, m, d = means.shape
+        f = d - 1
+        ts = self.config.time_scale
+        # −log N(z; μ, Λ⁻¹) = ½ zᵀΛz − (Λμ)·z + ½ μᵀΛμ + ½ (d log 2π − log|Λ|), z = (τ', f),
+        # τ' = τ·time_scale. Split into a τ'² term, a τ'·(·) term and a τ'-free term, each linear
+        # in [vec(ffᵀ), f, 1] so one frame costs two matrix–vector products.
+        lm = np.einsum("cmij,cmj->cmi", precs, means)
+        _, logdet = np.linalg.slogdet(precs)
+        const = 0.5 * np.einsum("cmi,cmi->cm", means, lm) + 0.5 * (d * np.log(2 * np.pi) - logdet)
+        const = const - np.where(np.isfinite(logw), logw, 0.0)
+        q = f * f + f + 1
+        e = np.zeros((c, m, q))  # τ'-free part
+        e[..., : f * f] = 0.5 * precs[..., 1:, 1:].reshape(c, m, f * f)
+        e[..., f * f : f * f + f] = -lm[..., 1:]
+        e[..., -1] = const
+        b = np.zeros((c, m, q))  # coefficient of τ'
+        b[..., f * f : f * f + f] = precs[..., 0, 1:]
+        b[..., -1] = -lm[..., 0]
+        self._e = e.reshape(c * m, q)
+        self._b = b.reshape(c * m, q)
+        self._a = 0.5 * precs[..., 0, 0]  # coefficient of τ'², (C, M)
+        self._active = np.isfinite(logw)
+        ll = int(lengths.max())
+        tau = np.arange(ll)[None, :] / np.maximum(lengths[:, None] - 1, 1) * ts  # (C, L)
+        self._tau = tau[:, None, :]  # (C, 1, L)
+        self._tau2 = (tau**2)[:, None, :]
+        self._n_classes, self._n_comp = c, m
+        self._dtw = OnlineDTW(lengths, "asymmetric", self.config.max_step)
+        assert self.fitted_layout is not None
+        self._classes = ClassSet(self.fitted_layout, lengths > 0)
+        self._origin = targets_origin(self.fitted_layout)
+
+    def frame_costs(self, f: np.ndarray) -> np.ndarray:
+        """(C, L) −log p(τ_j, f | class) at the phase of every medoid step."""
+        phi = quad_features(f)
+        c, m = self._n_classes, self._n_comp
+        e = (self._e @ phi).reshape(c, m, 1)
+        b = (self._b @ phi).reshape(c, m, 1)
+        nll = self._a[..., None] * self._tau2 + b * self._tau + e  # (C, M, L)
+        nll = np.where(self._active[..., None], nll, np.inf)
+        lo = nll.min(axis=1, keepdims=True)
+        return lo[:, 0] - np.log(np.exp(lo - nll).sum(axis=1))
+
+    def reset(
+        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
+    ) -> None:
+        if self._means is None:
+            raise RuntimeError("GMM: call fit(dataset) (or load a checkpoint) before use")
+        super().reset(layout, start=start, prior=prior)
+        self._log_prior = self._classes.log_prior(start, self._prior)
+        self._dtw.reset()
+        self._belief = Belief(self._classes.target_probs(self._log_prior))
+
+    def update(self, frame: Frame) -> Belief:
+        if self.layout is None:
+            raise RuntimeError("GMM: call reset(layout) before update()")
+        f = frame_features(frame, self._origin, self.config.features)
+        if f is None:
+            return self._belief
+        cost = self._dtw.step(self.frame_costs(f))
+        self._belief = Belief(
+            self._classes.target_probs(self._log_prior - cost / self._dtw.n_steps)
+        )
+        return self._belief
+
+    @property
+    def n_components(self) -> np.ndarray:
+        """(C,) number of mixture components BIC chose for each class."""
+        return self._active.sum(axis=1)
+
+    def get_state(self) -> dict[str, Any]:
+        if self._means is None:
+            raise RuntimeError("GMM: nothing to save before fit()")
+        return {
+            "means": self._means,
+            "precisions": self._precs,
+            "log_weights": self._logw,
+            "lengths": self._lengths,
+        }
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        if self.fitted_layout is None:
+            raise ValueError("GMM state needs the fitted layout")
+        self._set_model(
+            np.asarray(state["means"], dtype=np.float64),
+            np.asarray(state["precisions"], dtype=np.float64),
+            np.asarray(state["log_weights"], dtype=np.float64),
+            np.asarray(state["lengths"], dtype=np.int64),
+        )

@@ -1,0 +1,329 @@
+"""PFT: a library of motions with online DTW (Pérez-D'Arpino & Shah, ICRA 2015).
+
+Library (Sec. III, Eqs. 3–4): for every motion class t (start × target, `ReachDataset.
+motion_classes`; one class per target with free starts) the training reaches are aligned with
+full DTW to the class medoid, and each library step k stores the mean μ_t[k] and the covariance
+Σ_t[k] of the aligned features (Eq. 4, plus a ridge ``reg_covar``·I so that Σ is invertible with
+few demonstrations). The quantities of Eq. 7 known in advance are precomputed: g = log((2π)^{N_f/2}
+|Σ|^{1/2}) and h = Σ⁻¹ (Sec. IV). For speed the Gaussian negative log-likelihood of a frame f at
+every library step of every class is one matrix–vector product: ½ δᵀΣ⁻¹δ + g with δ = f − μ
+expands to ½ Σ⁻¹:ffᵀ − (Σ⁻¹μ)·f + (½ μᵀΣ⁻¹μ + g).
+
+Online (Sec. IV, Eqs. 5–7): an incremental open-end DTW (`baselines.dtw.OnlineDTW`, asymmetric
+step pattern: every observed frame matched to one library step, the library advancing 0..
+``max_step`` steps per frame) aligns the partial reach to every class at once; its cost divided by
+the number K of observed frames is minus the time-averaged log-likelihood of Eq. 7 along the
+best alignment δ[k]. The log posterior is ``log P(t | T(a)) - cost_t / K`` (Eq. 7 with the
+task-level prior of Eq. 5), and the class posterior is marginalized over starts to give one
+probability per target. ``reset(start=s)`` restricts the classes to start s.
+
+Dropout frames (NaN) are skipped: the alignment and the belief stay as they were.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, ClassVar, Literal
+
+import numpy as np
+
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
+from baselines.dtw import OnlineDTW, align_to_reference, medoid_index
+from baselines.features import (
+    FEATURE_DIMS,
+    FeatureKind,
+    check_feature_kind,
+    fill_gaps,
+    frame_features,
+    targets_origin,
+    trajectory_features,
+)
+from human_models import Layout, ReachDataset
+
+SmallClasses = Literal["raise", "pool"]
+SMALL_CLASSES: tuple[str, ...] = ("raise", "pool")
+
+
+@dataclass(frozen=True)
+class PFTConfig(PredictorConfig):
+    """Options of `PFT`.
+
+    Attributes:
+        features: ``hand`` — hand position in the targets' frame (PFT Sec. III; the features of
+            Fig. 5) — or ``arm`` — the six arm DOFs (PFT Sec. V-B, Fig. 6b right).
+        reg_covar: ridge added to every per-step covariance, in feature units squared (1e-4 =
+            (1 cm)² for hand positions, (0.01 rad)² for angles). Not in Eq. 4: Σ estimated from
+            4–14 demonstrations (PFT Sec. V-A) is otherwise near-singular.
+        max_step: largest number of library steps the online alignment advances per frame (the
+            test reach may be up to this many times faster than the library).
+        align_iterations: 1 aligns every demonstration to the class medoid (PFT Sec. III: "full
+            DTW ... to determine an optimal alignment among the demonstrations"); each extra
+            iteration re-aligns them to the current mean (DTW barycentre averaging).
+        min_reaches_per_class: fewer training reaches than this in a motion class is an error
+            (Eq. 4 needs at least 2), unless ``small_classes='pool'``.
+        small_classes: ``raise`` (default) or ``pool``: classes with 1 reach use the pooled
+            average covariance of the others, classes with no reach are left out (probability
+            0 unless every allowed class is missing, then uniform).
+    """
+
+    features: FeatureKind = "hand"
+    reg_covar: float = 1e-4
+    max_step: int = 2
+    align_iterations: int = 1
+    min_reaches_per_class: int = 2
+    small_classes: SmallClasses = "raise"
+
+    def __post_init__(self) -> None:
+        check_feature_kind(self.features)
+        if self.small_classes not in SMALL_CLASSES:
+            raise ValueError(
+                f"unknown small_classes {self.small_classes!r}; expected one of {SMALL_CLASSES}"
+            )
+        if not self.reg_covar > 0:
+            raise ValueError(f"reg_covar must be > 0, got {self.reg_covar}")
+        if self.max_step < 1 or self.align_iterations < 1 or self.min_reaches_per_class < 2:
+            raise ValueError(
+                "max_step and align_iterations must be >= 1, min_reaches_per_class >= 2"
+            )
+
+
+def class_series(dataset: ReachDataset, kind: FeatureKind) -> tuple[int, list[list[np.ndarray]]]:
+    """Number of motion classes of the dataset's layout and the gap-filled (T, d) feature series
+    of the reaches of each class."""
+    layout = dataset.layout
+    n_classes = layout.n_motion_classes
+    classes = dataset.motion_classes()
+    if np.any(classes >= n_classes):
+        bad = sorted(set(dataset.starts[classes >= n_classes].tolist()))
+        raise ValueError(f"reaches with start index {bad} outside layout {layout.name!r}")
+    out: list[list[np.ndarray]] = [[] for _ in range(n_classes)]
+    for tr, c in zip(dataset, classes, strict=True):
+        out[int(c)].append(fill_gaps(trajectory_features(tr, layout, kind)))
+    return n_classes, out
+
+
+def align_class(series: list[np.ndarray], iterations: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """Align one class's demonstrations with full DTW.
+
+    Returns:
+        reference: (L, d) the series they were last aligned to (medoid, or mean after extra
+            iterations).
+        aligned: (N, L, d) each demonstration warped onto the reference's time axis.
+    """
+    reference = series[medoid_index(series)]
+    aligned = np.stack([align_to_reference(s, reference)[0] for s in series])
+    for _ in range(iterations - 1):
+        reference = aligned.mean(axis=0)
+        aligned = np.stack([align_to_reference(s, reference)[0] for s in series])
+    return reference, aligned
+
+
+def check_class_counts(
+    counts: np.ndarray, layout: Layout, minimum: int, small: str, what: str
+) -> None:
+    """Raise `ValueError` naming the motion classes with fewer than `minimum` reaches."""
+    if small == "pool":
+        if counts.sum() == 0:
+            raise ValueError(f"{what}: the training set has no reaches")
+        return
+    few = np.flatnonzero(counts < minimum)
+    if few.size:
+        k = layout.n_targets
+        desc = ", ".join(
+            f"class {c} (start {c // k}, target {c % k}): {counts[c]}" for c in few[:6]
+        )
+        raise ValueError(
+            f"{what} needs >= {minimum} training reaches per motion class; {few.size} class(es) "
+            f"have fewer: {desc}{' …' if few.size > 6 else ''}. Synthesize/record more reaches or "
+            "pass small_classes='pool'"
+        )
+
+
+class ClassSet:
+    """Bookkeeping shared by class-based predictors: class → (start, target), class priors and
+    the marginalization of a class posterior to targets."""
+
+    def __init__(self, layout: Layout, present: np.ndarray) -> None:
+        k = layout.n_targets
+        n = layout.n_motion_classes
+        self.n_targets = k
+        self.n_starts = 1 if layout.free_start else layout.n_starts
+        self.class_target = np.arange(n) % k
+        self.class_start = np.arange(n) // k
+        self.present = np.asarray(present, dtype=bool)
+        self.onehot = np.zeros((n, k))
+        self.onehot[np.arange(n), self.class_target] = 1.0
+
+    def log_prior(self, start: int | None, prior: np.ndarray | None) -> np.ndarray:
+        """(C,) log prior of every class (−inf for excluded classes).
+
+        The target prior is split evenly over the present classes of each target, so that the
+        marginal target prior is `prior` (uniform when None)."""
+        allowed = self.present.copy()
+        if start is not None and start >= 0 and self.n_starts > 1:
+            if start >= self.n_starts:
+                raise ValueError(f"start {start} outside 0..{self.n_starts - 1}")
+            allowed &= self.class_start == start
+        tprior = np.full(self.n_targets, 1.0 / self.n_targets) if prior is None else prior
+        per_target = np.bincount(self.class_target[allowed], minlength=self.n_targets)
+        with np.errstate(divide="ignore"):
+            share = tprior[self.class_target] / np.maximum(per_target[self.class_target], 1)
+            out = np.where(allowed, np.log(share), -np.inf)
+        return out
+
+    def target_probs(self, log_post: np.ndarray) -> np.ndarray:
+        """(K,) target probabilities from a (C,) class log posterior."""
+        return normalize_log(log_post) @ self.onehot
+
+
+def gaussian_cost_coefficients(mu: np.ndarray, cov: np.ndarray, valid: np.ndarray) -> np.ndarray:
+    """Coefficients A (C·L, d² + d + 1) with ``A @ [vec(ffᵀ), f, 1]`` the Gaussian negative
+    log-likelihood −log N(f; μ, Σ) at every step (+inf at padded steps).
+
+    −log N = ½ Σ⁻¹:ffᵀ − (Σ⁻¹μ)·f + ½ μᵀΣ⁻¹μ + g, with g = ½ (d log 2π + log|Σ|) (Eq. 7's first
+    term) and h = Σ⁻¹ (its second) precomputed here.
+    """
+    c, ll, d = mu.shape
+    eye = np.eye(d)
+    cov = np.where(valid[..., None, None], cov, eye)
+    chol = np.linalg.cholesky(cov)
+    logdet = 2.0 * np.log(np.diagonal(chol, axis1=-2, axis2=-1)).sum(-1)
+    prec = np.linalg.inv(cov)
+    prec = 0.5 * (prec + np.swapaxes(prec, -1, -2))
+    g = 0.5 * (d * np.log(2.0 * np.pi) + logdet)
+    pm = np.einsum("clij,clj->cli", prec, mu)
+    const = 0.5 * np.einsum("cli,cli->cl", mu, pm) + g
+    const = np.where(valid, const, np.inf)
+    a = np.concatenate([0.5 * prec.reshape(c, ll, d * d), -pm, const[..., None]], axis=-1).reshape(
+        c * ll, d * d + d + 1
+    )
+    a[~valid.reshape(-1), :-1] = 0.0
+    return np.ascontiguousarray(a)
+
+
+def quad_features(f: np.ndarray) -> np.ndarray:
+    """[vec(ffᵀ), f, 1] for `gaussian_cost_coefficients`."""
+    return np.concatenate([np.outer(f, f).ravel(), f, [1.0]])
+
+
+@register
+class PFT(Predictor):
+    """Probabilistic flow tubes with online DTW (see the module docstring)."""
+
+    name: ClassVar[str] = "pft"
+    config_cls: ClassVar[type[PredictorConfig]] = PFTConfig
+    config: PFTConfig
+
+    @classmethod
+    def tiny_config(cls) -> dict[str, Any]:
+        """Options for fast contract tests."""
+        return {}
+
+    def __init__(self, config: PFTConfig | None = None, **kwargs: Any) -> None:
+        super().__init__(config, **kwargs)
+        self._mu: np.ndarray | None = None
+
+    # -- library ------------------------------------------------------------------------------
+    def fit(self, dataset: ReachDataset) -> PFT:
+        """Build the library of motions (Eqs. 3–4) from the training reaches."""
+        cfg = self.config
+        n_classes, series = class_series(dataset, cfg.features)
+        counts = np.array([len(s) for s in series])
+        check_class_counts(
+            counts, dataset.layout, cfg.min_reaches_per_class, cfg.small_classes, "PFT"
+        )
+        d = FEATURE_DIMS[cfg.features]
+        refs: list[np.ndarray | None] = [None] * n_classes
+        covs: list[np.ndarray | None] = [None] * n_classes
+        for c in range(n_classes):
+            if counts[c] == 0:
+                continue
+            if counts[c] == 1:
+                refs[c] = series[c][0]
+                continue
+            _, aligned = align_class(series[c], cfg.align_iterations)
+            refs[c] = aligned.mean(axis=0)  # Eq. 4, mean
+            dev = aligned - refs[c][None]
+            covs[c] = np.einsum("nli,nlj->lij", dev, dev) / (counts[c] - 1)  # Eq. 4, Σ
+        full = [cv for cv in covs if cv is not None]
+        pooled = np.mean([cv.mean(axis=0) for cv in full], axis=0) if full else np.zeros((d, d))
+        lengths = np.array([0 if r is None else len(r) for r in refs], dtype=np.int64)
+        ll = int(lengths.max())
+        mu = np.zeros((n_classes, ll, d))
+        cov = np.tile(np.eye(d), (n_classes, ll, 1, 1))
+        for c in range(n_classes):
+            if refs[c] is None:
+                continue
+            n = lengths[c]
+            mu[c, :n] = refs[c]
+            cv = covs[c] if covs[c] is not None else np.broadcast_to(pooled, (n, d, d))
+            cov[c, :n] = cv + cfg.reg_covar * np.eye(d)
+        self.fitted_layout = dataset.layout
+        self._set_library(mu, cov, lengths)
+        return self
+
+    def _set_library(self, mu: np.ndarray, cov: np.ndarray, lengths: np.ndarray) -> None:
+        self._mu, self._cov, self._lengths = mu, cov, lengths
+        present = lengths > 0
+        self._n_classes, ll, self._dim = mu.shape
+        valid = np.arange(ll)[None, :] < lengths[:, None]
+        self._coef = gaussian_cost_coefficients(mu, cov, valid)
+        self._dtw = OnlineDTW(np.maximum(lengths, 1), "asymmetric", self.config.max_step)
+        assert self.fitted_layout is not None
+        self._classes = ClassSet(self.fitted_layout, present)
+        self._origin = targets_origin(self.fitted_layout)
+
+    @property
+    def library(self) -> dict[str, np.ndarray]:
+        """The library: ``mu`` (C, L, d), ``cov`` (C, L, d, d) (ridge included), ``lengths``
+        (C,) (0 for a class without reaches; steps past a class's length are padding)."""
+        self._check_fitted()
+        assert self._mu is not None
+        return {"mu": self._mu, "cov": self._cov, "lengths": self._lengths}
+
+    def _check_fitted(self) -> None:
+        if self._mu is None:
+            raise RuntimeError("PFT: call fit(dataset) (or load a checkpoint) before use")
+
+    # -- online -------------------------------------------------------------------------------
+    def reset(
+        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
+    ) -> None:
+        self._check_fitted()
+        super().reset(layout, start=start, prior=prior)
+        self._log_prior = self._classes.log_prior(start, self._prior)
+        self._dtw.reset()
+        self._belief = Belief(self._classes.target_probs(self._log_prior))
+
+    def frame_costs(self, f: np.ndarray) -> np.ndarray:
+        """(C, L) −log N(f; μ_t[k], Σ_t[k]) of a feature vector at every library step."""
+        return (self._coef @ quad_features(f)).reshape(self._n_classes, -1)
+
+    def update(self, frame: Frame) -> Belief:
+        if self.layout is None:
+            raise RuntimeError("PFT: call reset(layout) before update()")
+        f = frame_features(frame, self._origin, self.config.features)
+        if f is None:  # dropout: skip, alignment untouched
+            return self._belief
+        cost = self._dtw.step(self.frame_costs(f))
+        self._log_post = self._log_prior - cost / self._dtw.n_steps  # Eq. 7
+        self._belief = Belief(self._classes.target_probs(self._log_post))
+        return self._belief
+
+    def class_log_posterior(self) -> np.ndarray:
+        """(C,) the current log posterior of every motion class (Eq. 7, unnormalized)."""
+        return getattr(self, "_log_post", self._log_prior)
+
+    # -- state ----------------------------------------------------------------------------------
+    def get_state(self) -> dict[str, Any]:
+        self._check_fitted()
+        return {"mu": self._mu, "cov": self._cov, "lengths": self._lengths}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        if self.fitted_layout is None:
+            raise ValueError("PFT state needs the fitted layout")
+        self._set_library(
+            np.asarray(state["mu"], dtype=np.float64),
+            np.asarray(state["cov"], dtype=np.float64),
+            np.asarray(state["lengths"], dtype=np.int64),
+        )
