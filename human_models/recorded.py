@@ -89,6 +89,7 @@ CSV_OPTIONAL: tuple[str, ...] = ("start", "subject")
 _TABLE_BELOW_TARGETS_M = 0.02
 _WORKSPACE_MARGIN_M = 0.05
 _ROBOT_BEYOND_M = 0.40
+_BASE_BEHIND_M, _BASE_SIDE_M = 0.23, 0.17  # shoulder midpoint vs hand start, as in sort_bins
 _GOAL_LIFT_M = 0.25  # same lift as the built-in bins layouts
 _SHOULDER_L, _SHOULDER_R = JOINT_NAMES.index("shoulder_l"), JOINT_NAMES.index("shoulder_r")
 
@@ -725,7 +726,8 @@ def fit_layout(
     - starts: mean first finite hand point per start label; without start labels (all -1) one
       start at the mean first point, ``free_start=True``, radius the RMS spread (>= 3 cm).
     - table top 2 cm below the lowest target; the person stands (table >= 0.8 m) or sits behind
-      the starts, away from the targets (or under the shoulder midpoint when joints are given);
+      the starts, away from the targets and towards the body's middle (or under the shoulder
+      midpoint at the first frame when joints are given);
       the robot base 40 cm beyond the farthest target, facing the person; robot goals the
       farthest-target work place 25 cm up (as `human_models.layouts` does for bins); workspace the
       data's bounding box plus 5 cm; rate the median of the reaches' rates.
@@ -830,7 +832,12 @@ def fit_layout(
                 ok = np.flatnonzero(np.all(np.isfinite(mid), axis=1))
                 if ok.size:
                     shoulders.append(mid[ok[0], :2])
-        bases[s, :2] = np.mean(shoulders, axis=0) if shoulders else starts[s, :2] - 0.25 * u
+        if shoulders:
+            bases[s, :2] = np.mean(shoulders, axis=0)
+        else:  # as in sort_bins: 23 cm behind the hand start, 17 cm towards the body's middle
+            side = 1.0 if hand_side == "right" else -1.0
+            left = np.array([-u[1], u[0]])
+            bases[s, :2] = starts[s, :2] - _BASE_BEHIND_M * u + side * _BASE_SIDE_M * left
 
     rates = [tr.rate_hz for tr in trajs if tr.rate_hz > 0]
     rate = float(np.median(rates)) if rates else (base.rate_hz if base is not None else 30.0)

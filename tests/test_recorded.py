@@ -321,6 +321,11 @@ def test_fit_layout_targets_are_mean_end_points():
         firsts = [tr.hand[0] for tr in ds if tr.start == s]
         np.testing.assert_allclose(lay.starts[s], np.mean(firsts, axis=0), atol=1e-12)
     assert not lay.free_start
+    sl, sr = JOINT_NAMES.index("shoulder_l"), JOINT_NAMES.index("shoulder_r")
+    for s in range(3):
+        mids = [0.5 * (tr.joints[0, sl] + tr.joints[0, sr]) for tr in ds if tr.start == s]
+        np.testing.assert_allclose(lay.human_bases[s, :2], np.mean(mids, axis=0)[:2], atol=1e-12)
+    assert np.all(lay.human_bases[:, 2] == 0.0)
     assert lay.table_height_m < lay.targets[:, 2].min()
     # robot across the table from the person, beyond the farthest target
     assert lay.robot_base[0] > lay.targets[:, 0].max()
@@ -344,6 +349,12 @@ def test_fit_layout_free_start_and_errors():
     lay = fit_layout([a, b])
     assert lay.free_start and lay.n_starts == 1
     np.testing.assert_allclose(lay.starts[0], [0.1, 0.05, 0.9])
+    # without joints the person stands behind the start, the body to the left of a right hand
+    a2, b2 = a.replace(joints=None), b.replace(joints=None)
+    right, left = fit_layout([a2, b2]), fit_layout([a2, b2], hand_side="left")
+    assert right.human_bases[0, 0] < right.starts[0, 0]
+    assert right.human_bases[0, 1] > right.starts[0, 1] > left.human_bases[0, 1]
+    assert left.hand_side == "left"
     with pytest.raises(ValueError, match="at least 2 targets"):
         fit_layout([a])
     c = reach(np.zeros(3), np.ones(3), target=2)
