@@ -153,9 +153,9 @@ class Layout:
         return self.n_targets * (1 if self.free_start else self.n_starts)
 
     @property
-    def env_id(self) -> str:
-        """The Gymnasium id of this layout's scene."""
-        return next(s.env_id for s in SCENES if s.layout == self.name)
+    def env_id(self) -> str | None:
+        """The Gymnasium id of this layout's scene (None for a layout fitted to recorded data)."""
+        return next((s.env_id for s in SCENES if s.layout == self.name), None)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-serializable form; `from_dict` inverts it exactly."""
