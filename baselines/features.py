@@ -4,6 +4,10 @@ PFT (Pérez-D'Arpino & Shah 2015, Sec. III) uses either the position of the righ
 coordinate frames of the targets" or all the arm DOFs (shoulder roll/pitch/yaw, elbow, hand
 roll/pitch). Here the targets' frame is the world frame translated to the centroid of the layout's
 targets (axes parallel to the world axes), so a library does not depend on where the table is.
+
+``hand_start`` (an option, not the paper's default) uses the "dynamic" reference system PFT
+Sec. III allows: the hand position relative to its first valid position in the reach, which
+cancels the variability of the start posture.
 """
 
 from __future__ import annotations
@@ -15,10 +19,10 @@ import numpy as np
 from baselines.base import Frame
 from human_models import Layout, ReachTrajectory
 
-FeatureKind = Literal["hand", "arm"]
-FEATURE_KINDS: tuple[str, ...] = ("hand", "arm")
+FeatureKind = Literal["hand", "hand_start", "arm"]
+FEATURE_KINDS: tuple[str, ...] = ("hand", "hand_start", "arm")
 #: number of features of each kind
-FEATURE_DIMS: dict[str, int] = {"hand": 3, "arm": 6}
+FEATURE_DIMS: dict[str, int] = {"hand": 3, "hand_start": 3, "arm": 6}
 
 
 def check_feature_kind(kind: str) -> None:
@@ -41,6 +45,12 @@ def trajectory_features(traj: ReachTrajectory, layout: Layout, kind: FeatureKind
     check_feature_kind(kind)
     if kind == "hand":
         return np.asarray(traj.hand, dtype=np.float64) - targets_origin(layout)
+    if kind == "hand_start":
+        hand = np.asarray(traj.hand, dtype=np.float64)
+        ok = np.flatnonzero(np.all(np.isfinite(hand), axis=1))
+        if ok.size == 0:
+            raise ValueError("a reach has no valid (non-NaN) hand frame")
+        return hand - hand[ok[0]]
     if traj.arm_angles is None:
         raise ValueError(
             "features='arm' needs ReachTrajectory.arm_angles, but a reach has none; use "
@@ -67,6 +77,31 @@ def frame_features(frame: Frame, origin: np.ndarray, kind: FeatureKind) -> np.nd
     if not np.all(np.isfinite(f)):
         return None
     return f
+
+
+class FeatureStream:
+    """Features of streamed frames (the online counterpart of `trajectory_features`)."""
+
+    def __init__(self, layout: Layout, kind: FeatureKind) -> None:
+        check_feature_kind(kind)
+        self.kind = kind
+        self.origin = targets_origin(layout)
+        self.reset()
+
+    def reset(self) -> None:
+        """Start a new reach."""
+        self._first: np.ndarray | None = None
+
+    def __call__(self, frame: Frame) -> np.ndarray | None:
+        """(d,) features of the frame, or None for a dropout frame."""
+        if self.kind == "hand_start":
+            if frame.is_dropout:
+                return None
+            hand = np.asarray(frame.hand, dtype=np.float64)
+            if self._first is None:
+                self._first = hand
+            return hand - self._first
+        return frame_features(frame, self.origin, self.kind)
 
 
 def fill_gaps(x: np.ndarray) -> np.ndarray:

@@ -28,7 +28,7 @@ from sklearn.mixture import GaussianMixture
 
 from baselines.base import Belief, Frame, Predictor, PredictorConfig, register
 from baselines.dtw import OnlineDTW, align_to_reference, medoid_index
-from baselines.features import FeatureKind, check_feature_kind, frame_features, targets_origin
+from baselines.features import FeatureKind, FeatureStream, check_feature_kind
 from baselines.pft import ClassSet, check_class_counts, class_series, quad_features
 from human_models import Layout, ReachDataset
 
@@ -166,7 +166,7 @@ class GMM(Predictor):
         self._dtw = OnlineDTW(lengths, "asymmetric", self.config.max_step)
         assert self.fitted_layout is not None
         self._classes = ClassSet(self.fitted_layout, lengths > 0)
-        self._origin = targets_origin(self.fitted_layout)
+        self._stream = FeatureStream(self.fitted_layout, self.config.features)
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) −log p(τ_j, f | class) at the phase of every medoid step."""
@@ -187,12 +187,13 @@ class GMM(Predictor):
         super().reset(layout, start=start, prior=prior)
         self._log_prior = self._classes.log_prior(start, self._prior)
         self._dtw.reset()
+        self._stream.reset()
         self._belief = Belief(self._classes.target_probs(self._log_prior))
 
     def update(self, frame: Frame) -> Belief:
         if self.layout is None:
             raise RuntimeError("GMM: call reset(layout) before update()")
-        f = frame_features(frame, self._origin, self.config.features)
+        f = self._stream(frame)
         if f is None:
             return self._belief
         cost = self._dtw.step(self.frame_costs(f))

@@ -32,10 +32,9 @@ from baselines.dtw import OnlineDTW, align_to_reference, medoid_index
 from baselines.features import (
     FEATURE_DIMS,
     FeatureKind,
+    FeatureStream,
     check_feature_kind,
     fill_gaps,
-    frame_features,
-    targets_origin,
     trajectory_features,
 )
 from human_models import Layout, ReachDataset
@@ -50,7 +49,9 @@ class PFTConfig(PredictorConfig):
 
     Attributes:
         features: ``hand`` — hand position in the targets' frame (PFT Sec. III; the features of
-            Fig. 5) — or ``arm`` — the six arm DOFs (PFT Sec. V-B, Fig. 6b right).
+            Fig. 5) —, ``hand_start`` — hand position relative to its first valid position in
+            the reach (the "dynamic" reference system Sec. III allows) — or ``arm`` — the six
+            arm DOFs (PFT Sec. V-B, Fig. 6b right).
         reg_covar: ridge added to every per-step covariance, in feature units squared (1e-4 =
             (1 cm)² for hand positions, (0.01 rad)² for angles). Not in Eq. 4: Σ estimated from
             4–14 demonstrations (PFT Sec. V-A) is otherwise near-singular.
@@ -271,7 +272,7 @@ class PFT(Predictor):
         self._dtw = OnlineDTW(np.maximum(lengths, 1), "asymmetric", self.config.max_step)
         assert self.fitted_layout is not None
         self._classes = ClassSet(self.fitted_layout, present)
-        self._origin = targets_origin(self.fitted_layout)
+        self._stream = FeatureStream(self.fitted_layout, self.config.features)
 
     @property
     def library(self) -> dict[str, np.ndarray]:
@@ -293,6 +294,7 @@ class PFT(Predictor):
         super().reset(layout, start=start, prior=prior)
         self._log_prior = self._classes.log_prior(start, self._prior)
         self._dtw.reset()
+        self._stream.reset()
         self._belief = Belief(self._classes.target_probs(self._log_prior))
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
@@ -302,7 +304,7 @@ class PFT(Predictor):
     def update(self, frame: Frame) -> Belief:
         if self.layout is None:
             raise RuntimeError("PFT: call reset(layout) before update()")
-        f = frame_features(frame, self._origin, self.config.features)
+        f = self._stream(frame)
         if f is None:  # dropout: skip, alignment untouched
             return self._belief
         cost = self._dtw.step(self.frame_costs(f))

@@ -1,0 +1,404 @@
+"""Offline evaluation of a predictor on recorded/synthesized reaches (the papers' protocol).
+
+`evaluate_offline` streams every test reach frame by frame (`baselines.base.frames_of`), never
+passing the label (the `oracle` bound excepted, through its documented `set_label` hook), and
+returns an `OfflineResult` with per-reach arrays (so the leaderboard can bootstrap) and the
+papers' metrics (PFT, Pérez-D'Arpino & Shah 2015, Sec. V-D):
+
+- M1: % of reaches correctly classified at the last frame;
+- M2: % of the frames at which the classification is correct, averaged over reaches;
+- M3: milliseconds per `update` (mean, median, p99);
+- M4: % of reaches correct at 20/40/60/80 % of the reach (by time);
+- the accuracy curve over the fraction of the reach by time (PFT, HINT) and by distance
+  travelled (MEDIRL Sec. V: "the ratio of the distance traversed by the hand to the total
+  distance between the start and the target"; here the straight-line displacement from the first
+  valid hand position, running maximum, over the distance from it to the last valid one — robust to
+  sensor jitter, which inflates a path length);
+- calibration: mean negative log-likelihood of the true target and Brier score, over frames.
+
+"Correct" is tie-aware: a frame whose top probability is shared by n targets including the true
+one counts 1/n (the expected accuracy of breaking ties at random), so the uniform belief scores
+exactly 1/K.
+
+`performance_surface` is PFT's repeated random sub-sampling validation (RRSV, Sec. V-A): for each
+training-set size, `n_libraries` random libraries, each tested on `n_test_per_class` random
+held-out reaches per motion class.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable, Iterable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from baselines.base import Belief, Predictor, frames_of
+from human_models import ReachDataset, ReachTrajectory
+
+#: fractions of the reach of M4 (PFT Table I uses 20/43/60/80; Sec. V-D defines M4 generally)
+M4_FRACTIONS: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8)
+#: the grid of the accuracy curves (fraction of the reach, 0..1)
+CURVE_GRID: np.ndarray = np.linspace(0.0, 1.0, 101)
+
+PriorSource = (
+    Sequence[np.ndarray | None] | Callable[[int, ReachTrajectory], np.ndarray | None] | None
+)
+
+
+class PredictorError(RuntimeError):
+    """A predictor broke the contract during evaluation (the message names it and the problem)."""
+
+
+@dataclass
+class OfflineResult:
+    """Per-reach results of `evaluate_offline` (N reaches, G = len(grid)).
+
+    Attributes:
+        predictor: registry name (or class name) of the predictor.
+        layout: layout name.
+        targets: (N,) true targets.
+        classes: (N,) motion classes.
+        duration_s: (N,) reach durations.
+        final_correct: (N,) correctness at the last frame (0..1, tie-aware).
+        time_correct: (N,) fraction of frames correct.
+        curve_time: (N, G) correctness at each fraction of the reach by time: the belief after
+            the last frame whose time fraction is <= the grid value.
+        curve_distance: (N, G) correctness by distance travelled: the belief at the first frame
+            whose progress reaches the grid value (the last frame if never reached).
+        nll: (N,) mean over frames of −log p(true target) (probabilities floored at 1e-12).
+        brier: (N,) mean over frames of Σ_k (p_k − 1[k = target])².
+        update_ms: (U,) every `update` latency in milliseconds.
+        grid: (G,) the curve grid.
+        meta: free-form provenance (config, pass_start, priors...).
+    """
+
+    predictor: str
+    layout: str
+    targets: np.ndarray
+    classes: np.ndarray
+    duration_s: np.ndarray
+    final_correct: np.ndarray
+    time_correct: np.ndarray
+    curve_time: np.ndarray
+    curve_distance: np.ndarray
+    nll: np.ndarray
+    brier: np.ndarray
+    update_ms: np.ndarray
+    grid: np.ndarray = field(default_factory=lambda: CURVE_GRID.copy())
+    meta: dict[str, Any] = field(default_factory=dict)
+
+    @property
+    def n_reaches(self) -> int:
+        return int(self.targets.size)
+
+    @property
+    def m1(self) -> float:
+        """% of reaches correct at the end."""
+        return 100.0 * float(self.final_correct.mean())
+
+    @property
+    def m2(self) -> float:
+        """% of the time correct, averaged over reaches."""
+        return 100.0 * float(self.time_correct.mean())
+
+    @property
+    def m3(self) -> dict[str, float]:
+        """ms per update: mean, median, p99."""
+        u = self.update_ms
+        return {
+            "mean": float(u.mean()),
+            "median": float(np.median(u)),
+            "p99": float(np.percentile(u, 99)),
+        }
+
+    def accuracy_at(self, fractions: Iterable[float], by: str = "time") -> np.ndarray:
+        """% of reaches correct at each fraction of the reach (`by` = ``time`` or
+        ``distance``), read off the curve grid (linear interpolation)."""
+        curve = self.curve(by)
+        return np.array([100.0 * float(np.interp(f, self.grid, curve)) for f in fractions])
+
+    def curve(self, by: str = "time") -> np.ndarray:
+        """(G,) mean correctness over reaches at each grid fraction."""
+        if by not in ("time", "distance"):
+            raise ValueError(f"by must be 'time' or 'distance', got {by!r}")
+        arr = self.curve_time if by == "time" else self.curve_distance
+        return arr.mean(axis=0)
+
+    @property
+    def m4(self) -> dict[float, float]:
+        """% correct at 20/40/60/80 % of the reach (by time)."""
+        return dict(zip(M4_FRACTIONS, self.accuracy_at(M4_FRACTIONS), strict=True))
+
+    def summary(self) -> dict[str, Any]:
+        """The headline numbers as plain floats."""
+        return {
+            "predictor": self.predictor,
+            "layout": self.layout,
+            "n_reaches": self.n_reaches,
+            "M1": self.m1,
+            "M2": self.m2,
+            "M3_ms": self.m3,
+            "M4": {f"{int(100 * f)}%": v for f, v in self.m4.items()},
+            "nll": float(self.nll.mean()),
+            "brier": float(self.brier.mean()),
+        }
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        """Per-reach arrays by name (for storage and bootstrapping)."""
+        return {
+            name: getattr(self, name)
+            for name in (
+                "targets", "classes", "duration_s", "final_correct", "time_correct",
+                "curve_time", "curve_distance", "nll", "brier", "update_ms", "grid",
+            )
+        }  # fmt: skip
+
+    @staticmethod
+    def concatenate(results: Sequence[OfflineResult]) -> OfflineResult:
+        """One result holding the reaches of several (e.g. the random libraries of RRSV)."""
+        if not results:
+            raise ValueError("nothing to concatenate")
+        first = results[0]
+        cat = {k: np.concatenate([r.arrays()[k] for r in results]) for k in first.arrays()}
+        cat["grid"] = first.grid
+        return OfflineResult(
+            predictor=first.predictor, layout=first.layout, meta=dict(first.meta), **cat
+        )
+
+
+def _correct(p: np.ndarray, target: int) -> float:
+    """Tie-aware correctness of one belief (see the module docstring)."""
+    top = p.max()
+    ties = p >= top - 1e-12 * max(1.0, top)
+    return float(ties[target]) / float(ties.sum())
+
+
+def _progress(hand: np.ndarray) -> np.ndarray:
+    """(T,) fraction of the start→end distance covered (module docstring), NaN frames carry the
+    previous value."""
+    ok = np.all(np.isfinite(hand), axis=1)
+    out = np.zeros(len(hand))
+    if ok.sum() < 2:
+        return out
+    valid = hand[ok]
+    total = np.linalg.norm(valid[-1] - valid[0])
+    if total <= 0:
+        return out
+    d = np.full(len(hand), np.nan)
+    d[ok] = np.linalg.norm(valid - valid[0], axis=1) / total
+    d = np.where(np.isnan(d), -np.inf, d)
+    return np.clip(np.maximum.accumulate(d), 0.0, 1.0)
+
+
+def _prior_for(priors: PriorSource, i: int, traj: ReachTrajectory) -> np.ndarray | None:
+    if priors is None:
+        return None
+    if callable(priors):
+        return priors(i, traj)
+    return priors[i]
+
+
+def _pname(predictor: Predictor) -> str:
+    return predictor.name or type(predictor).__name__
+
+
+def evaluate_offline(
+    predictor: Predictor,
+    test_dataset: ReachDataset,
+    *,
+    priors: PriorSource = None,
+    pass_start: bool = True,
+    progress: bool = False,
+    grid: np.ndarray | None = None,
+) -> OfflineResult:
+    """Stream every reach of `test_dataset` through a fitted `predictor`.
+
+    Args:
+        predictor: fitted predictor (its `fit` is not called here).
+        test_dataset: the test reaches; their labels are used for scoring only.
+        priors: task-level prior per reach — a sequence (one (K,) array or None per reach) or a
+            callable ``(index, trajectory) -> (K,) | None`` — passed to ``reset(prior=...)``.
+        pass_start: pass each reach's start index to ``reset`` (PFT's motion classes are
+            start × target); free starts (-1) are passed as None.
+        progress: show a tqdm progress bar.
+        grid: fractions of the reach for the curves (default `CURVE_GRID`).
+
+    Raises:
+        PredictorError: the predictor raised, or returned a belief that breaks the contract
+            (wrong length, NaN, negative or unnormalized probabilities); the message names the
+            predictor, the reach and the frame.
+    """
+    grid = CURVE_GRID.copy() if grid is None else np.asarray(grid, dtype=np.float64)
+    layout = test_dataset.layout
+    k = layout.n_targets
+    name = _pname(predictor)
+    uses_label = bool(getattr(predictor, "uses_label", False))
+    if priors is not None and not callable(priors) and len(priors) != len(test_dataset):
+        raise ValueError(f"{len(priors)} priors for {len(test_dataset)} test reaches")
+    n, g = len(test_dataset), grid.size
+    out = {
+        "final_correct": np.zeros(n),
+        "time_correct": np.zeros(n),
+        "curve_time": np.zeros((n, g)),
+        "curve_distance": np.zeros((n, g)),
+        "nll": np.zeros(n),
+        "brier": np.zeros(n),
+        "duration_s": np.zeros(n),
+    }
+    latencies: list[np.ndarray] = []
+    iterator: Iterable[tuple[int, ReachTrajectory]] = enumerate(test_dataset)
+    if progress:
+        from tqdm import tqdm
+
+        iterator = tqdm(iterator, total=n, desc=f"evaluate {name}")
+    for i, traj in iterator:
+        start = traj.start if (pass_start and traj.start >= 0) else None
+        try:
+            predictor.reset(layout, start=start, prior=_prior_for(priors, i, traj))
+            if uses_label:
+                predictor.set_label(traj.target)  # type: ignore[attr-defined]
+        except Exception as exc:
+            raise PredictorError(
+                f"predictor {name!r} failed in reset() for reach {i}: {exc!r}"
+            ) from exc
+        frames = frames_of(traj)
+        probs = np.empty((len(frames), k))
+        lat = np.empty(len(frames))
+        for j, fr in enumerate(frames):
+            t0 = time.perf_counter()
+            try:
+                belief = predictor.update(fr)
+            except Exception as exc:
+                raise PredictorError(
+                    f"predictor {name!r} raised in update() on reach {i}, frame {j}: {exc!r}"
+                ) from exc
+            lat[j] = (time.perf_counter() - t0) * 1e3
+            if not isinstance(belief, Belief):
+                raise PredictorError(
+                    f"predictor {name!r} returned {type(belief).__name__} from update() on reach "
+                    f"{i}, frame {j}; it must return a baselines.Belief"
+                )
+            try:
+                belief.validate(k)
+            except ValueError as exc:
+                raise PredictorError(f"predictor {name!r}, reach {i}, frame {j}: {exc}") from None
+            probs[j] = belief.probs
+        latencies.append(lat)
+        tgt = traj.target
+        correct = np.array([_correct(p, tgt) for p in probs])
+        t = traj.t - traj.t[0]
+        tfrac = t / t[-1] if t[-1] > 0 else np.ones_like(t)
+        idx_t = np.clip(np.searchsorted(tfrac, grid, side="right") - 1, 0, len(t) - 1)
+        prog = _progress(traj.hand)
+        idx_d = np.minimum(np.searchsorted(prog, grid - 1e-12, side="left"), len(t) - 1)
+        onehot = np.zeros(k)
+        onehot[tgt] = 1.0
+        out["final_correct"][i] = correct[-1]
+        out["time_correct"][i] = correct.mean()
+        out["curve_time"][i] = correct[idx_t]
+        out["curve_distance"][i] = correct[idx_d]
+        out["nll"][i] = float(-np.log(np.maximum(probs[:, tgt], 1e-12)).mean())
+        out["brier"][i] = float(((probs - onehot) ** 2).sum(axis=1).mean())
+        out["duration_s"][i] = traj.duration_s
+    return OfflineResult(
+        predictor=name,
+        layout=layout.name,
+        targets=test_dataset.targets,
+        classes=test_dataset.motion_classes(),
+        update_ms=np.concatenate(latencies) if latencies else np.zeros(0),
+        grid=grid,
+        meta={
+            "config": getattr(predictor, "config", None) and predictor.config.to_dict(),
+            "pass_start": pass_start,
+            "priors": priors is not None,
+        },
+        **out,
+    )
+
+
+@dataclass
+class PerformanceSurface:
+    """PFT's performance surface (Fig. 5a): accuracy over (training-set size, fraction of the
+    reach).
+
+    Attributes:
+        train_sizes: (S,) training reaches per motion class.
+        grid: (G,) fractions of the reach (by time).
+        accuracy: (S, G) mean correctness over all libraries and test reaches.
+        per_library: (S, n_libraries, G) mean correctness of each random library.
+        results: per size, the concatenated `OfflineResult` of all its libraries.
+    """
+
+    train_sizes: np.ndarray
+    grid: np.ndarray
+    accuracy: np.ndarray
+    per_library: np.ndarray
+    results: list[OfflineResult]
+
+    def sem(self) -> np.ndarray:
+        """(S, G) standard error of the mean over libraries."""
+        n = self.per_library.shape[1]
+        return (
+            self.per_library.std(axis=1, ddof=1) / np.sqrt(n)
+            if n > 1
+            else np.zeros_like(self.accuracy)
+        )
+
+    def at(self, fraction: float) -> np.ndarray:
+        """(S,) % accuracy at a fraction of the reach (Fig. 5b's slice at one third)."""
+        return np.array([100 * np.interp(fraction, self.grid, row) for row in self.accuracy])
+
+
+def performance_surface(
+    make_predictor: Callable[[], Predictor],
+    dataset: ReachDataset,
+    train_sizes: Iterable[int] = range(4, 15),
+    n_libraries: int = 25,
+    n_test_per_class: int = 5,
+    seed: int = 0,
+    *,
+    pass_start: bool = True,
+    progress: bool = False,
+) -> PerformanceSurface:
+    """Repeated random sub-sampling validation (PFT Sec. V-A: 25 random libraries per size 4–14,
+    five random test reaches per class, 125 tests per class).
+
+    Library ``l`` of size ``n`` uses ``dataset.split("random", n_train_per_class=n,
+    seed=seed + 1000 * n + l)``; its test reaches are `n_test_per_class` per motion class drawn
+    from the held-out ones with the same seed.
+    """
+    sizes = np.array(list(train_sizes), dtype=np.int64)
+    per_lib = []
+    results = []
+    for n in sizes:
+        rows, res_n = [], []
+        for lib in range(n_libraries):
+            s = int(seed + 1000 * int(n) + lib)
+            train, test = dataset.split("random", n_train_per_class=int(n), seed=s)
+            rng = np.random.default_rng(s)
+            classes = test.motion_classes()
+            pick = []
+            for c in np.unique(classes):
+                idx = np.flatnonzero(classes == c)
+                pick.extend(rng.permutation(idx)[:n_test_per_class].tolist())
+            test = test.subset(sorted(pick))
+            pred = make_predictor().fit(train)
+            res = evaluate_offline(pred, test, pass_start=pass_start)
+            rows.append(res.curve_time.mean(axis=0))
+            res_n.append(res)
+            if progress:
+                print(
+                    f"  size {n} library {lib}: acc@1/3 {100 * np.interp(1 / 3, res.grid, rows[-1]):.1f} %"
+                )
+        per_lib.append(rows)
+        results.append(OfflineResult.concatenate(res_n))
+    per_library = np.array(per_lib)
+    return PerformanceSurface(
+        train_sizes=sizes,
+        grid=results[0].grid,
+        accuracy=per_library.mean(axis=1),
+        per_library=per_library,
+        results=results,
+    )
