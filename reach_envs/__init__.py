@@ -1,0 +1,25 @@
+"""PyBullet scenes of human reaching beside a Franka Panda: Gymnasium ids and a PettingZoo env.
+
+Importing the package registers every id in `ENV_IDS` (no physics client is created).
+"""
+
+from reach_envs.registration import ENV_IDS, ENV_LAYOUTS, register_envs
+
+register_envs()
+
+
+def parallel_env(scene: str = "handover", **kwargs):
+    """The human + robot PettingZoo parallel env (`reach_envs.multiagent.ReachParallelEnv`)."""
+    from reach_envs.multiagent import ReachParallelEnv
+
+    return ReachParallelEnv(scene=scene, **kwargs)
+
+
+def env(scene: str = "handover", **kwargs):
+    """The AEC version of `parallel_env` (PettingZoo's `parallel_to_aec`)."""
+    from reach_envs.multiagent import aec_env
+
+    return aec_env(scene=scene, **kwargs)
+
+
+__all__ = ["ENV_IDS", "ENV_LAYOUTS", "env", "parallel_env", "register_envs"]
