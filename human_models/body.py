@@ -18,6 +18,7 @@ are anatomical: the same values for mirror-image motions of either arm.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Literal
 
@@ -59,23 +60,37 @@ _SITTING_SHOULDER = 0.34
 _SEATED_HIP_ABOVE_SEAT = 0.05
 
 # --- natural posture (our modelling choices, documented in the report) ---------------------------
-#: Weight of "down" in the hand-segment direction (blended with shoulder -> hand), at zero reach;
-#: it fades as (1 - ratio²) so that a stretched arm ends straight (and the wrist stays reachable).
-HAND_DOWN_BLEND = 0.4
-#: Fingers curl toward the palm: finger direction = hand direction - this x palm-back normal.
-FINGER_CURL = 0.3
+#: Natural hand segment (wrist -> palm centre): pointing from the shoulder toward the hand in the
+#: horizontal plane, pitched this much below horizontal, toward the table (rad). Kept nearly flat so
+#: that the fingertips of a hand just above a table stay about at the table top.
+HAND_PITCH_DOWN_RAD = 0.15
+#: Fingers curl toward the palm: finger direction = hand direction - this x back-of-hand normal.
+FINGER_CURL = 0.1
+#: The hand turns away from its natural direction only as far as keeps the wrist within this
+#: fraction of upper arm + forearm from the shoulder (smooth saturation): the elbow never locks.
+WRIST_REACH_FRACTION = 0.995
+#: Largest wrist flexion/extension from the forearm (rad; a smooth cap from 60 % of it): beyond it
+#: the hand turns with the forearm instead of keeping its natural direction (e.g. hand at the face).
+WRIST_FLEX_MAX_RAD = 1.0
 #: Swivel of the elbow about the shoulder-wrist line, outward from "below" (rad), before the
 #: per-subject ``elbow_habit_rad``.
 ELBOW_SWIVEL_OUT_RAD = 0.35
-#: "Below" for the elbow swivel: down and a little backward in the trunk frame, so that a hanging
-#: arm bends its elbow backward; its singular directions (down-back, up-front) are never reached.
-_SWIVEL_REF_TRUNK = np.array([-0.5, 0.0, -1.0]) / np.sqrt(1.25)
+#: "Below" for the elbow swivel: gravity tilted backward (against the trunk's horizontal heading) by
+#: this much, so that a hanging arm bends its elbow backward. The reference's singular directions
+#: (arm pointing down-back, or up-front at this angle from vertical) are never reached in reaching.
+SWIVEL_REF_BACK_RAD = 0.46
 #: The trunk starts to lean once the upright reach ratio exceeds ``max_reach_ratio - width``.
 LEAN_ONSET_WIDTH = 0.10
 #: Largest trunk lean (rad); beyond it the trunk translates toward the hand (a step / a slide).
 MAX_LEAN_RAD = np.pi / 3
+#: Softness (m) of the lean's approach to its limit (`_lean`).
+LEAN_SOFT_M = 0.02
 #: The trunk leans toward the hand, biased forward by this much (m) so the direction is defined.
 LEAN_FORWARD_BIAS_M = 0.25
+#: Axial trunk rotation toward the hand for far reaches: a fraction of the rotation that would
+#: point the reaching shoulder at the hand, at most `MAX_TWIST_RAD`, fading in with the lean.
+TWIST_GAIN = 0.5
+MAX_TWIST_RAD = 0.4
 # Resting arm in the trunk frame: (upper-arm flexion, abduction, elbow flexion) in rad per posture.
 _REST = {"standing": (0.10, 0.08, 0.30), "seated": (0.25, 0.10, 1.35)}
 
@@ -197,6 +212,8 @@ class BodyMotion:
         reach_ratio: (T,) |shoulder -> hand joint| / arm length, after the lean (≤ max ratio).
         shoulder_elevation_rad: (T,) angle between the reaching upper arm and straight down
             (gravity), in [0, π].
+        trunk_twist_rad: (T,) axial trunk rotation about the vertical toward the hand (positive =
+            the reaching shoulder forward), applied before the lean.
     """
 
     joints: np.ndarray
@@ -204,6 +221,7 @@ class BodyMotion:
     trunk_lean_rad: np.ndarray
     reach_ratio: np.ndarray
     shoulder_elevation_rad: np.ndarray
+    trunk_twist_rad: np.ndarray | None = None
 
     def __repr__(self) -> str:
         return (
@@ -223,6 +241,14 @@ def _unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
     n = np.linalg.norm(v, axis=-1, keepdims=True)
     fb = np.broadcast_to(fallback, v.shape)
     return np.where(n > 1e-9, v / np.maximum(n, _EPS), fb)
+
+
+def _cross(a: np.ndarray | list[float], b: np.ndarray | list[float]) -> np.ndarray:
+    """Cross product over the last axis (broadcasting), cheaper than `np.cross` for (T, 3)."""
+    a, b = np.asarray(a, dtype=np.float64), np.asarray(b, dtype=np.float64)
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0], axis=-1)
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -268,6 +294,7 @@ def _trunk_offsets(body: BodyModel, shoulder_h: float) -> np.ndarray:
     return off
 
 
+@functools.lru_cache(maxsize=256)
 def _rest_arm(body: BodyModel, posture: str) -> np.ndarray:
     """(4, 3) resting left arm (elbow, wrist, hand, fingertip) relative to its shoulder, trunk
     frame: hanging down and a little forward/outward, elbow slightly bent (forearm on the lap or
@@ -276,7 +303,7 @@ def _rest_arm(body: BodyModel, posture: str) -> np.ndarray:
     # upper arm: down, rotated forward by `flex` and outward (to +y for the left arm) by `abd`
     upper = np.array([np.sin(flex) * np.cos(abd), np.sin(abd), -np.cos(flex) * np.cos(abd)])
     # forearm: the upper arm rotated forward by `elbow` about the flexion axis (left, mostly)
-    axis = _unit(np.cross(upper, [1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
+    axis = _unit(_cross(upper, [1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0]))
     axis = axis if axis[1] > 0 else -axis
     fore = _rodrigues(axis[None], np.array([-elbow]))[0] @ upper
     # inward a little (toward the body midline, -y for the left arm)
@@ -286,54 +313,135 @@ def _rest_arm(body: BodyModel, posture: str) -> np.ndarray:
     wrist_p = elbow_p + body.forearm_m * fore
     hand_p = wrist_p + body.hand_m * hand_dir
     tip_p = hand_p + body.fingertip_m * _unit(hand_dir + np.array([0.0, 0.0, -0.3]), hand_dir)
-    return np.stack([elbow_p, wrist_p, hand_p, tip_p])
+    out = np.stack([elbow_p, wrist_p, hand_p, tip_p])
+    out.setflags(write=False)
+    return out
+
+
+def _smooth_cap(x: np.ndarray, onset: np.ndarray | float, cap: np.ndarray | float) -> np.ndarray:
+    """Identity below `onset`, then ``onset + w·tanh((x - onset)/w)`` with ``w = cap - onset``:
+    C¹, increasing, and below `cap`."""
+    w = np.maximum(np.asarray(cap) - onset, _EPS)
+    return np.where(x > onset, onset + w * np.tanh((x - onset) / w), x)
 
 
 def _lean(
     p: np.ndarray, shoulder0: np.ndarray, hip: np.ndarray, arm_len: float, max_ratio: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Trunk lean per frame: rotations (T, 3, 3) about the hip, translations (T, 3), angles (T,).
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Trunk motion per frame: rotations (T, 3, 3) about the hip, translations (T, 3), lean and
+    twist angles (T,), all in the person frame for a right-handed reach.
 
-    The desired reach ratio is a smooth (C¹) saturation of the upright one: equal below the onset
-    ``max_ratio - LEAN_ONSET_WIDTH``, then ``onset + w·tanh((ρ0 - onset)/w)`` < ``max_ratio``.
-    The lean angle solves |hand - shoulder(θ)| = ratio · arm length exactly (the squared distance
-    is a sinusoid in θ, A + B cos θ + C sin θ): the smallest positive root, else the closest
-    approach, at most `MAX_LEAN_RAD`; any remaining excess is taken by translating the trunk.
+    The desired reach ratio is a C¹ saturation of the upright one (`_smooth_cap`: equal below
+    ``max_ratio - LEAN_ONSET_WIDTH``, always below ``max_ratio``). The trunk first twists about
+    the vertical toward the hand (`TWIST_GAIN`), then leans about a horizontal axis through the
+    hip, toward the hand: the lean angle θ solves |hand - shoulder(θ)| = ratio · arm length exactly
+    (the squared distance is a sinusoid A + B cos θ + C sin θ): the smallest positive root, or the
+    closest approach when there is none, at most `MAX_LEAN_RAD`. Any remaining excess is taken by
+    translating the trunk toward the hand (a step, or a slide on the chair).
     """
     t = p.shape[0]
     up = np.array([0.0, 0.0, 1.0])
     rho0 = np.linalg.norm(p - shoulder0, axis=1) / arm_len
     width = min(LEAN_ONSET_WIDTH, 0.5 * max_ratio)
     onset = max_ratio - width
-    rho = np.where(rho0 > onset, onset + width * np.tanh((rho0 - onset) / width), rho0)
+    rho = _smooth_cap(rho0, onset, max_ratio)
     need = rho0 > onset
-    theta = np.zeros(t)
+    theta, psi = np.zeros(t), np.zeros(t)
     rot = np.broadcast_to(np.eye(3), (t, 3, 3)).copy()
     shift = np.zeros((t, 3))
     if not np.any(need):
-        return rot, shift, theta
-    # lean direction: horizontal, toward the hand, biased forward
+        return rot, shift, theta, psi
     q = p - hip
+    # twist: rotate the shoulder's azimuth (about the hip) toward the hand's, fading in (C¹)
+    az_hand = np.arctan2(q[:, 1], q[:, 0] + LEAN_FORWARD_BIAS_M)
+    az_sh = np.arctan2(shoulder0[1] - hip[1], shoulder0[0] - hip[0])
+    psi_full = np.angle(np.exp(1j * (az_hand - az_sh)))
+    fade = np.tanh((np.maximum(rho0 - onset, 0.0) / width) ** 2)
+    psi = MAX_TWIST_RAD * np.tanh(TWIST_GAIN * psi_full / MAX_TWIST_RAD) * fade
+    twist = _rodrigues(np.broadcast_to(up, (t, 3)), psi)
+    v = np.einsum("tij,j->ti", twist, shoulder0 - hip)
+    # lean direction: horizontal, toward the hand, biased forward
     dirn = _unit(q * [1.0, 1.0, 0.0] + [LEAN_FORWARD_BIAS_M, 0.0, 0.0], np.array([1.0, 0, 0]))
-    k = np.cross(up, dirn)  # unit: dirn is horizontal
-    v = shoulder0 - hip
+    k = _cross(up, dirn)  # unit: dirn is horizontal
     kv, kq = _dot(k, v), _dot(k, q)
     a = _dot(q, q) + _dot(v, v) - 2.0 * kv * kq
     b = -2.0 * (_dot(q, v) - kv * kq)
-    c = -2.0 * _dot(q, np.cross(k, v))
-    r2 = (rho * arm_len) ** 2
-    amp = np.hypot(b, c)
+    c = -2.0 * _dot(q, _cross(k, v))
+    amp = np.maximum(np.hypot(b, c), _EPS)
     phi = np.arctan2(c, b)
-    cos_arg = np.clip((r2 - a) / np.maximum(amp, _EPS), -1.0, 1.0)
-    sol = phi + np.arccos(cos_arg)  # = closest approach (phi + π) when unreachable
-    theta = np.where(need, np.clip(sol, 0.0, MAX_LEAN_RAD), 0.0)
-    rot = _rodrigues(k, theta)
-    shoulder = hip + np.einsum("tij,j->ti", rot, v)
+    # The lean helps only when C < 0 (the hand is ahead along the lean direction); the closest
+    # approach is then at φ + π in (0, π). The best the lean can do within `MAX_LEAN_RAD` is d_lo;
+    # the lean aims at a distance softly kept above it (softplus, LEAN_SOFT_M) so that the root
+    # stays clear of the tangency, where it would move infinitely fast; the rest is translation.
+    theta_lo = np.clip(phi + np.pi, 0.0, MAX_LEAN_RAD)
+    d_lo = np.sqrt(np.maximum(a + b * np.cos(theta_lo) + c * np.sin(theta_lo), 0.0))
+    r = rho * arm_len
+    r_lean = d_lo + LEAN_SOFT_M * np.logaddexp(0.0, (r - d_lo) / LEAN_SOFT_M)
+    cos_arg = np.clip((r_lean**2 - a) / amp, -1.0, 1.0)
+    # the smallest positive root φ + arccos(·)
+    sol = np.clip(phi + np.arccos(cos_arg), 0.0, theta_lo)
+    theta = np.where(need & (c < 0.0), sol, 0.0)
+    rot = _rodrigues(k, theta) @ twist
+    shoulder = hip + np.einsum("tij,j->ti", rot, shoulder0 - hip)
     gap = p - shoulder
     dist = np.linalg.norm(gap, axis=1)
     excess = np.maximum(dist - rho * arm_len, 0.0)
     shift = excess[:, None] * gap / np.maximum(dist, _EPS)[:, None]
-    return rot, shift, theta
+    return rot, shift, theta, psi
+
+
+def _turn(a: np.ndarray, b: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Unit vectors at `angle` (T,) from unit `a` (T, 3), turned toward unit `b` (T, 3)."""
+    perp = b - _dot(a, b)[:, None] * a
+    perp = _unit(perp, _unit(_cross(a, [0.0, 1.0, 0.0]), np.array([1.0, 0.0, 0.0])))
+    return np.cos(angle)[:, None] * a + np.sin(angle)[:, None] * perp
+
+
+def _hand_direction(
+    d_nat: np.ndarray, e_sp: np.ndarray, dist: np.ndarray, upper: float, fore: float, h: float
+) -> np.ndarray:
+    """The hand segment's direction d: `d_nat`, turned toward the shoulder -> hand line `e_sp` as
+    far as the wrist W = P - h·d needs to stay reachable: |W - S| <= c·(U + F) iff
+    cos∠(d, e_sp) >= κ (c = `WRIST_REACH_FRACTION`, smooth cap), and |W - S| >= 1.02·|U - F|
+    (hard floor, reached only with the hand at the shoulder) so the triangle never degenerates."""
+    dd = np.maximum(dist, _EPS)
+    kappa = (dist**2 + h**2 - (WRIST_REACH_FRACTION * (upper + fore)) ** 2) / (2.0 * dd * h)
+    alpha_max = np.arccos(np.clip(kappa, -1.0, 1.0))
+    kappa_in = (dist**2 + h**2 - (1.02 * abs(upper - fore)) ** 2) / (2.0 * dd * h)
+    alpha_min = np.arccos(np.clip(kappa_in, -1.0, 1.0))
+    alpha_nat = np.arccos(np.clip(_dot(d_nat, e_sp), -1.0, 1.0))
+    alpha = np.maximum(_smooth_cap(alpha_nat, 0.75 * alpha_max, alpha_max), alpha_min)
+    return _turn(e_sp, d_nat, alpha)
+
+
+def _two_link(
+    s: np.ndarray,
+    wrist: np.ndarray,
+    upper: float,
+    fore: float,
+    ref: np.ndarray,
+    swivel: float,
+    fallback: np.ndarray,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Elbow of the shoulder-elbow-wrist triangle: on the circle about the shoulder-wrist line,
+    at `swivel` outward from `ref` ("below"). Returns elbow, the unit shoulder-wrist line, the
+    unit forearm direction and the unit swivel direction, each (T, 3)."""
+    down = np.array([0.0, 0.0, -1.0])
+    sw = wrist - s
+    d_sw = np.linalg.norm(sw, axis=1)
+    n_sw = _unit(sw, fallback)
+    cos_sh = (upper**2 + d_sw**2 - fore**2) / (2.0 * upper * np.maximum(d_sw, _EPS))
+    cos_sh = np.clip(cos_sh, -1.0, 1.0)
+    sin_sh = np.sqrt(1.0 - cos_sh**2)
+    # swivel basis: e1 "below" (fallback only where the arm points along `ref`, down-back, or
+    # opposite it, never while reaching), e2 outward (-y for the right arm reaching forward)
+    e1 = _unit(ref - _dot(ref, n_sw)[:, None] * n_sw, _unit(_cross(n_sw, [0.0, 1.0, 0.0]), down))
+    e2 = _cross(e1, n_sw)
+    s_dir = np.cos(swivel) * e1 + np.sin(swivel) * e2
+    elbow = s + upper * (cos_sh[:, None] * n_sw + sin_sh[:, None] * s_dir)
+    # (the triangle is never degenerate, see `_hand_direction`: |wrist - elbow| = forearm)
+    x_f = _unit(wrist - elbow, n_sw)
+    return elbow, n_sw, x_f, s_dir
 
 
 def _euler_unwrapped(mats: np.ndarray, seq: str) -> np.ndarray:
@@ -403,7 +511,7 @@ def skeleton_from_hand(
     upper, fore, hand_len = body.upper_arm_m, body.forearm_m, body.hand_m
     arm_len = body.arm_length_m
 
-    rot, shift, lean = _lean(p, shoulder0, hip, arm_len, float(max_reach_ratio))
+    rot, shift, lean, twist = _lean(p, shoulder0, hip, arm_len, float(max_reach_ratio))
     # trunk joints: rigid with the trunk (rotation about the hip, then the fallback translation)
     trunk = hip + np.einsum("tij,nj->tni", rot, trunk0 - hip) + shift[:, None, :]
     s = trunk[:, _IDX["shoulder_r"]]
@@ -413,46 +521,40 @@ def skeleton_from_hand(
     sp = p - s
     dist = np.linalg.norm(sp, axis=1)
     e_sp = _unit(sp, down)
-    ratio = dist / arm_len
-    w = HAND_DOWN_BLEND * np.clip(1.0 - ratio**2, 0.0, 1.0)
-    d_hand = _unit((1.0 - w)[:, None] * e_sp + w[:, None] * down, e_sp)
-    wrist = p - hand_len * d_hand
-    sw = wrist - s
-    d_sw = np.linalg.norm(sw, axis=1)
-    n_sw = _unit(sw, e_sp)
-    cos_sh = np.clip((upper**2 + d_sw**2 - fore**2) / (2.0 * upper * np.maximum(d_sw, _EPS)), -1, 1)
-    sin_sh = np.sqrt(1.0 - cos_sh**2)
-    # swivel basis about the shoulder-wrist line: e1 "below" (trunk-frame reference), e2 outward
-    ref = np.einsum("tij,j->ti", rot, _SWIVEL_REF_TRUNK)
-    # (fallback only where the arm points along the reference, down-back: never while reaching)
-    e1 = _unit(ref - _dot(ref, n_sw)[:, None] * n_sw, _unit(np.cross(n_sw, [0.0, 1.0, 0.0]), down))
-    e2 = np.cross(e1, n_sw)  # outward (-y) for the right arm reaching forward
+    # natural hand direction: horizontal from the shoulder toward the hand, pitched down a little
+    fwd = _unit(rot[:, :, 0] * [1.0, 1.0, 0.0], np.array([1.0, 0.0, 0.0]))
+    horiz = _unit(sp * [1.0, 1.0, 0.0] + 0.15 * fwd, fwd)
+    d_nat = np.cos(HAND_PITCH_DOWN_RAD) * horiz + np.sin(HAND_PITCH_DOWN_RAD) * down
     swivel = ELBOW_SWIVEL_OUT_RAD + float(elbow_habit_rad)
-    s_dir = np.cos(swivel) * e1 + np.sin(swivel) * e2
-    elbow = s + upper * (cos_sh[:, None] * n_sw + sin_sh[:, None] * s_dir)
-    # the wrist is re-derived from the elbow so |elbow - wrist| = forearm exactly even when the
-    # two-link triangle is degenerate (clipped); it then equals `wrist` up to rounding otherwise.
+    ref = np.sin(SWIVEL_REF_BACK_RAD) * -fwd + np.cos(SWIVEL_REF_BACK_RAD) * down
+    # pass 1: the natural hand direction gives a forearm; pass 2: the hand turns toward that
+    # forearm where the wrist would flex more than WRIST_FLEX_MAX_RAD (a smooth cap)
+    d_hand = _hand_direction(d_nat, e_sp, dist, upper, fore, hand_len)
+    _, _, x_f1, _ = _two_link(s, p - hand_len * d_hand, upper, fore, ref, swivel, e_sp)
+    flex1 = np.arccos(np.clip(_dot(d_nat, x_f1), -1.0, 1.0))
+    keep = _smooth_cap(flex1, 0.6 * WRIST_FLEX_MAX_RAD, WRIST_FLEX_MAX_RAD)
+    d_nat2 = _turn(x_f1, d_nat, keep)  # at `keep` from the forearm, toward the natural direction
+    d_hand = _hand_direction(d_nat2, e_sp, dist, upper, fore, hand_len)
+    wrist = p - hand_len * d_hand
+    elbow, n_sw, x_f, s_dir = _two_link(s, wrist, upper, fore, ref, swivel, e_sp)
     x_u = (elbow - s) / upper
-    x_f = _unit(wrist - elbow, n_sw)
     # hand segment, palm and fingertip
-    k_e = np.cross(n_sw, s_dir)  # elbow flexion axis (left for a forward reach): unit
-    z_f = np.cross(x_f, k_e)
+    k_e = _cross(n_sw, s_dir)  # elbow flexion axis (left for a forward reach): unit
+    z_f = _cross(x_f, k_e)
     trunk_up = rot[:, :, 2]
-    back = (
-        trunk_up + 0.5 * z_f
-    )  # back of the hand: up (with the forearm's dorsal side as tie-break)
+    back = trunk_up + 0.5 * z_f  # back of the hand: up; the forearm's dorsal side breaks ties
     z_h = _unit(back - _dot(back, d_hand)[:, None] * d_hand, z_f)
     tip = p + body.fingertip_m * _unit(d_hand - FINGER_CURL * z_h, d_hand)
 
     # --- angles ---
     rt = rot  # trunk frame columns in the person frame
     y_u = -k_e  # ⊥ x_u (the elbow plane contains n_sw and s_dir); right: flexions positive
-    r_upper = np.stack([x_u, y_u, np.cross(x_u, y_u)], axis=-1)
+    r_upper = np.stack([x_u, y_u, _cross(x_u, y_u)], axis=-1)
     q_sh = _ARM_REST_FRAME.T @ np.swapaxes(rt, 1, 2) @ r_upper
     pitch_sh, roll_sh, yaw_sh = _euler_unwrapped(q_sh, "YZX").T
     y_f = k_e  # forearm frame: z_f = x_f × k_e is the dorsal side (up for a palm-down reach)
-    r_fore = np.stack([x_f, y_f, np.cross(x_f, y_f)], axis=-1)
-    r_hand = np.stack([d_hand, np.cross(z_h, d_hand), z_h], axis=-1)
+    r_fore = np.stack([x_f, y_f, _cross(x_f, y_f)], axis=-1)
+    r_hand = np.stack([d_hand, _cross(z_h, d_hand), z_h], axis=-1)
     q_hand = np.swapaxes(r_fore, 1, 2) @ r_hand
     roll_h, pitch_h, _dev = _euler_unwrapped(q_hand, "XYZ").T
     elbow_flex = np.arccos(np.clip(_dot(x_u, x_f), -1.0, 1.0))
@@ -483,5 +585,6 @@ def skeleton_from_hand(
         trunk_lean_rad=lean,
         reach_ratio=reach,
         shoulder_elevation_rad=elevation,
+        trunk_twist_rad=twist,
     )
     return out
