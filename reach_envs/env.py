@@ -109,7 +109,11 @@ class ReachEnv(gym.Env):
       - ``ergo`` (0.2): -w·TI/100 at the end, TI = 0.569·PWL + MWL (MEDIRL Eq. 12;
         `human_models.ergonomics`), PWL from the executed reach, MWL from wrong commits,
         re-commits, waiting and near misses.
-    Each term is in ``info["reward_terms"]`` and as ``info["r_<term>"]``.
+    Each term is in ``info["reward_terms"]`` and as ``info["r_<term>"]``. ``info`` also has
+    ``true_target``, ``commitment`` (-1 = none), ``decision_time_s`` and ``decision_fraction``
+    (-1.0 before any commit), ``correct``, ``conflict``, ``min_separation_m`` (so far, capped at
+    the distance-query range), ``pwl``, ``mwl``, ``ti`` (-1.0 until the episode's last step),
+    ``hand_path_m`` (the true hand's path so far).
 
     ## Starting State
     The robot rests at a ready pose above the scene's robot goals; the person is at the first

@@ -167,21 +167,27 @@ class ReachTask:
         return float(sum(self.state.terms.values()))
 
     def info(self, separation_cap_m: float) -> dict:
+        """The step's info; ``-1.0`` stands for "not yet" (no commit: decision time and fraction;
+        before the episode's end: pwl, mwl, ti), so infos compare equal across equal rollouts."""
         st = self.state
         terms = dict(st.terms)
+
+        def val(x: float) -> float:
+            return -1.0 if math.isnan(x) else float(x)
+
         out = {
             "true_target": st.true_target,
             "commitment": st.commitment,
-            "decision_time_s": st.decision_time_s,
-            "decision_fraction": self.decision_fraction,
+            "decision_time_s": val(st.decision_time_s),
+            "decision_fraction": val(self.decision_fraction),
             "correct": self.correct,
             "conflict": st.conflict,
             "min_separation_m": min(st.min_separation_m, separation_cap_m),
             "recommits": st.recommits,
             "near_misses": st.near_misses,
-            "pwl": st.pwl,
-            "mwl": st.mwl,
-            "ti": st.ti,
+            "pwl": val(st.pwl),
+            "mwl": val(st.mwl),
+            "ti": val(st.ti),
             "reward_terms": terms,
         }
         for k, v in terms.items():
