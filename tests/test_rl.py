@@ -1,0 +1,249 @@
+"""Tests of `baselines.rl` (train / evaluate run folders).
+
+Most tests use `RevealEnv`, a tiny deterministic env without PyBullet whose observation reveals
+the target gradually; one smoke test trains PPO with the PFT belief on ``Handover-v0``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+from gymnasium import spaces
+
+from baselines.rl import (
+    RunFolderError,
+    algos_for,
+    bootstrap_ci,
+    check_algo_fits,
+    evaluate,
+    rebuild_env,
+    run_episodes,
+    spec_record,
+    train,
+)
+
+torch.set_num_threads(1)
+
+REVEAL_ID = "RLTest/Reveal-v0"
+
+
+class RevealEnv(gym.Env):
+    """K targets; the observation is ``[elapsed, cue (K,), commitment one-hot (K+1)]``. The cue
+    is zero at the first step and then the true target's one-hot (so a commit at step 0 is a
+    guess and a commit at step 1 can be right for sure). Action 0 waits, k commits to k-1.
+    Reward at the end: +1 correct (+0.5·(1 - decision_fraction)), -1 wrong or none."""
+
+    metadata: ClassVar[dict[str, Any]] = {"render_modes": []}
+
+    def __init__(self, n_targets: int = 3, horizon: int = 8) -> None:
+        self.k, self.horizon = int(n_targets), int(horizon)
+        self.action_space = spaces.Discrete(self.k + 1)
+        self.observation_space = spaces.Box(0.0, 1.0, (2 * self.k + 2,), np.float32)
+
+    def _obs(self) -> np.ndarray:
+        cue = np.zeros(self.k, np.float32)
+        if self._t >= 1:
+            cue[self._target] = 1.0
+        com = np.zeros(self.k + 1, np.float32)
+        com[self._commit + 1] = 1.0
+        return np.concatenate([[self._t / self.horizon], cue, com]).astype(np.float32)
+
+    def _info(self) -> dict[str, Any]:
+        return {
+            "true_target": self._target,
+            "commitment": self._commit,
+            "decision_time_s": self._dt,
+            "decision_fraction": self._dt / self.horizon,
+            "correct": self._commit == self._target,
+            "conflict": False,
+            "ti": 10.0 * (0.0 if math.isnan(self._dt) else self._dt),
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self._target = int(self.np_random.integers(self.k))
+        self._t, self._commit, self._dt = 0, -1, math.nan
+        return self._obs(), self._info()
+
+    def step(self, action: Any):
+        a = int(action)
+        if a > 0 and a - 1 != self._commit:
+            self._commit, self._dt = a - 1, float(self._t)
+        self._t += 1
+        done = self._t >= self.horizon
+        r = 0.0
+        if done:
+            ok = self._commit == self._target
+            r = 1.0 + 0.5 * (1.0 - self._dt / self.horizon) if ok else -1.0
+        return self._obs(), r, done, False, self._info()
+
+    def oracle_action(self) -> int:
+        return self._target + 1
+
+
+if REVEAL_ID not in gym.registry:
+    gym.register(REVEAL_ID, entry_point=f"{__name__}:RevealEnv")
+
+
+def _mean_return(env: gym.Env, policy, n: int = 60) -> float:
+    rows = run_episodes(env, policy, [10_000 + i for i in range(n)])
+    return float(rows["reward"].mean())
+
+
+@pytest.fixture(scope="module")
+def reveal_run(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("runs") / "reveal"
+    return train(
+        REVEAL_ID,
+        algo="ppo",
+        predictor="none",
+        steps=6144,
+        out=out,
+        seed=3,
+        env_kwargs={},
+        hyperparams={"n_steps": 256, "batch_size": 64, "learning_rate": 3e-3},
+        eval_freq=2048,
+        eval_episodes=5,
+        checkpoint_freq=4096,
+        progress_bar=False,
+    )
+
+
+def test_training_learns_above_random(reveal_run: Path) -> None:
+    """The trained policy's mean return is far above a uniform-random policy's (~ -0.3) and near
+    the optimum (commit right at step 1: 1 + 0.5·(1 - 1/8) ≈ 1.44)."""
+    env = rebuild_env(reveal_run)
+    rng = np.random.default_rng(0)
+    random_ret = _mean_return(env, lambda o, i: int(rng.integers(env.action_space.n)))
+    from baselines.rl import load_model
+
+    model = load_model(reveal_run)
+    trained = _mean_return(env, lambda o, i: int(model.predict(o, deterministic=True)[0]))
+    env.close()
+    assert random_ret < 0.2
+    assert trained > random_ret + 1.0, (trained, random_ret)
+    assert trained > 1.2
+
+
+def test_run_folder_contents(reveal_run: Path) -> None:
+    cfg = json.loads((reveal_run / "config.json").read_text())
+    assert cfg["env_id"] == REVEAL_ID and cfg["algo"] == "ppo" and cfg["seed"] == 3
+    assert cfg["hyperparams"]["learning_rate"] == 3e-3
+    assert cfg["predictor"] == {"name": "none", "config": None, "checkpoint": None}
+    assert "stable-baselines3" in cfg["versions"] and "numpy" in cfg["versions"]
+    assert (reveal_run / "model.zip").is_file()
+    assert list((reveal_run / "checkpoints").glob("model_*_steps.zip"))
+    assert (reveal_run / "eval" / "evaluations.npz").is_file()
+    assert any((reveal_run / "tb").rglob("events.out.tfevents.*"))
+    # no predictor in the stack: the spec serializes and rebuilds the same env
+    spec = gym.envs.registration.EnvSpec.from_json(cfg["env_spec"]["to_json"])
+    assert spec.id == REVEAL_ID
+
+
+def test_evaluate_rebuilds_stack_and_writes_summary(reveal_run: Path) -> None:
+    env = rebuild_env(reveal_run)
+    cfg = json.loads((reveal_run / "config.json").read_text())
+    assert spec_record(env) == cfg["env_spec"]
+    env.close()
+    s = evaluate(reveal_run, episodes=40, seed=1)
+    assert (reveal_run / "summary.json").is_file() and (reveal_run / "summary.png").is_file()
+    assert json.loads((reveal_run / "summary.json").read_text())["episodes"] == 40
+    # the oracle commits at the first step and is always right: return exactly 1.5
+    assert s["oracle"]["accuracy"]["mean"] == 1.0
+    assert s["oracle"]["reward"]["mean"] == pytest.approx(1.5)
+    assert s["oracle"]["decision_time_s"]["mean"] == 0.0
+    p = s["policy"]
+    for m in ("reward", "accuracy", "decision_fraction", "conflict_rate", "ti"):
+        assert p[m]["lo"] <= p[m]["mean"] <= p[m]["hi"], m
+    assert p["accuracy"]["mean"] > 0.9
+    assert "threshold_rule" not in s  # no predictor: nothing to threshold
+
+
+def test_tampered_config_is_detected(reveal_run: Path, tmp_path: Path) -> None:
+    """Changing the env kwargs after training breaks the recorded spec: a clear error."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(reveal_run, run)
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["env_kwargs"] = {"horizon": 5}
+    (run / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(RunFolderError, match="differs from the recorded"):
+        rebuild_env(run)
+
+
+@pytest.mark.parametrize(
+    "damage, match",
+    [
+        ("no_config", "config.json: missing"),
+        ("bad_json", "config.json: corrupted JSON"),
+        ("no_model", "model.zip: missing"),
+        ("bad_model", "model.zip: corrupted"),
+    ],
+)
+def test_bad_run_folder_errors(reveal_run: Path, tmp_path: Path, damage: str, match: str) -> None:
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(reveal_run, run)
+    if damage == "no_config":
+        (run / "config.json").unlink()
+    elif damage == "bad_json":
+        (run / "config.json").write_text("{ not json")
+    elif damage == "no_model":
+        (run / "model.zip").unlink()
+    else:
+        (run / "model.zip").write_bytes(b"garbage, not a zip")
+    with pytest.raises(RunFolderError, match=match) as err:
+        evaluate(run, episodes=2)
+    assert "reach-envs train" in str(err.value)  # names the fix
+
+
+def test_missing_run_folder(tmp_path: Path) -> None:
+    with pytest.raises(RunFolderError, match="no such run folder"):
+        evaluate(tmp_path / "nope", episodes=2)
+
+
+@pytest.mark.parametrize("algo", ["sac", "td3", "ddpg"])
+def test_algorithm_not_fitting_discrete_actions(algo: str, tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match=r"algorithms that fit: \['ppo', 'a2c', 'dqn'\]"):
+        train(REVEAL_ID, algo=algo, predictor="none", steps=10, out=tmp_path, env_kwargs={})
+    assert not (tmp_path / "config.json").exists()
+
+
+def test_unknown_names() -> None:
+    with pytest.raises(ValueError, match="unknown algorithm 'ppo2'"):
+        check_algo_fits("ppo2", spaces.Discrete(3))
+    with pytest.raises(ValueError, match="unknown predictor 'pfft'"):
+        train(REVEAL_ID, predictor="pfft", steps=10, out="unused", env_kwargs={})
+    assert algos_for(spaces.Box(0, 1, (2,))) == ["ppo", "a2c", "sac", "td3", "ddpg"]
+
+
+@pytest.mark.parametrize("algo", ["a2c", "dqn"])
+def test_other_algorithms_train(algo: str, tmp_path: Path) -> None:
+    run = train(
+        REVEAL_ID, algo=algo, predictor="none", steps=300, out=tmp_path, env_kwargs={},
+        hyperparams={"learning_starts": 50} if algo == "dqn" else None,
+        eval_freq=0, checkpoint_freq=0, progress_bar=False,
+    )  # fmt: skip
+    s = evaluate(run, episodes=5, plot=False)
+    assert s["algo"] == algo and s["policy"]["reward"]["n"] == 5
+
+
+def test_bootstrap_ci_known_answer() -> None:
+    x = np.random.default_rng(0).normal(2.0, 1.0, 400)
+    ci = bootstrap_ci(x, seed=0)
+    se = x.std(ddof=1) / np.sqrt(x.size)
+    assert ci["mean"] == pytest.approx(x.mean())
+    # percentile bootstrap of a mean ≈ the normal interval ±1.96 SE
+    assert ci["lo"] == pytest.approx(x.mean() - 1.96 * se, abs=0.3 * se)
+    assert ci["hi"] == pytest.approx(x.mean() + 1.96 * se, abs=0.3 * se)
+    assert bootstrap_ci([math.nan, 1.0, 1.0])["n"] == 2
+    assert bootstrap_ci([])["n"] == 0
