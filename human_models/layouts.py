@@ -200,15 +200,16 @@ def _farthest_goals(targets: np.ndarray, places: np.ndarray, lift_m: float) -> n
 
 def _sort_bins() -> Layout:
     # PFT (Pérez-D'Arpino & Shah 2015, Sec. V-A): four targets on a line, 25–30 cm apart; the
-    # subject stands 30 cm from the bin axis; three start positions 35 cm apart along a parallel
-    # axis (the subject stands at three places) -> 12 motion classes.
-    table_z = 0.90
-    bins_y = np.array([-0.40, -0.13, 0.14, 0.42])  # gaps 27, 27, 28 cm
-    targets = np.column_stack([np.full(4, 0.45), bins_y, np.full(4, table_z + 0.02)])
-    start_y = np.array([-0.55, -0.20, 0.15])  # 35 cm apart
-    starts = np.column_stack([np.full(3, 0.18), start_y, np.full(3, table_z + 0.03)])
-    bases = np.column_stack([np.full(3, -0.05), start_y + 0.17, np.zeros(3)])
-    robot_base = np.array([1.05, 0.0, table_z])
+    # subject stands 30 cm from the bin axis; three initial hand positions on a parallel axis
+    # 35 cm from the objects (our reading of "separated from the objects by 35 cm along a parallel
+    # axis") -> 3 × 4 = 12 motion classes. Standing work height 0.95 m.
+    table_z = 0.95
+    bins_y = np.array([-0.39, -0.13, 0.13, 0.39])  # 26 cm apart
+    targets = np.column_stack([np.full(4, 0.42), bins_y, np.full(4, table_z + 0.04)])
+    start_y = np.array([-0.32, -0.04, 0.24])
+    starts = np.column_stack([np.full(3, 0.42 - 0.35), start_y, np.full(3, table_z + 0.04)])
+    bases = np.tile([-0.12, 0.02, 0.0], (3, 1))  # the chest 30 cm from the bin axis
+    robot_base = np.array([1.02, 0.0, table_z])
     return Layout(
         name="sort_bins",
         kind="bins",
@@ -220,13 +221,13 @@ def _sort_bins() -> Layout:
         human_bases=bases,
         posture="standing",
         table_height_m=table_z,
-        table_center=[0.55, 0.0, table_z],
-        table_size_m=(0.90, 1.60),
+        table_center=[0.50, 0.0, table_z],
+        table_size_m=(0.90, 1.40),
         robot_base=robot_base,
         robot_yaw_rad=np.pi,
         robot_goals=_farthest_goals(targets, targets, 0.25),
-        workspace_low=[0.05, -0.75, table_z],
-        workspace_high=[0.70, 0.65, table_z + 0.45],
+        workspace_low=[0.0, -0.60, table_z],
+        workspace_high=[0.65, 0.60, table_z + 0.45],
         rate_hz=120.0,  # Vicon at 120 Hz (PFT, Sec. V)
         default_sensor="vicon120",
         lift_height_m=0.0,
@@ -235,10 +236,10 @@ def _sort_bins() -> Layout:
 
 def _grid_2x2() -> Layout:
     # PFT Sec. V-B: four targets on a 30 × 40 cm grid; the subject 30 cm from the first row.
-    table_z = 0.90
+    table_z = 0.95
     xs, ys = np.array([0.42, 0.72]), np.array([-0.20, 0.20])
-    targets = np.array([[x, y, table_z + 0.02] for x in xs for y in ys])
-    starts = np.array([[0.18, -0.18, table_z + 0.03]])
+    targets = np.array([[x, y, table_z + 0.04] for x in xs for y in ys])
+    starts = np.array([[0.12, -0.18, table_z + 0.04]])
     return Layout(
         name="grid_2x2",
         kind="bins",
@@ -266,9 +267,9 @@ def _grid_3x3() -> Layout:
     # PFT Sec. V-C: "a two-axes case with nine possible motion classes that frequently overlapped";
     # targets 15 cm apart so neighbouring reaches overlap. Reaches come in task sequences
     # (reach, act, return home); the next target follows the task procedure (TaskPrior).
-    table_z = 0.90
+    table_z = 0.95
     xs, ys = np.array([0.38, 0.53, 0.68]), np.array([-0.15, 0.0, 0.15])
-    targets = np.array([[x, y, table_z + 0.02] for x in xs for y in ys])
+    targets = np.array([[x, y, table_z + 0.04] for x in xs for y in ys])
     names = tuple(f"cell_{r}{c}" for r in range(3) for c in range(3))
     return Layout(
         name="grid_3x3",
@@ -276,7 +277,7 @@ def _grid_3x3() -> Layout:
         targets=targets,
         target_names=names,
         target_radius_m=np.full(9, 0.03),
-        starts=[[0.18, -0.18, table_z + 0.03]],
+        starts=[[0.12, -0.18, table_z + 0.04]],
         start_radius_m=0.03,
         human_bases=[[-0.05, 0.0, 0.0]],
         posture="standing",
@@ -298,12 +299,13 @@ def _grid_3x3() -> Layout:
 
 def _hint_grid() -> Layout:
     # HINT (Sec. 3): a 16 × 11 grid of 5 × 5 cm cells fixed on the table = 176 targets; the subject
-    # starts wherever comfortable (free starts); depth camera + LED at the hand.
-    table_z = 0.75
+    # starts wherever comfortable and moves freely (free starts), standing at the table; depth
+    # camera + LED at the hand.
+    table_z = 0.95
     cols, rows = 16, 11
     ys = (np.arange(cols) - (cols - 1) / 2) * 0.05  # 80 cm wide
-    xs = 0.30 + np.arange(rows) * 0.05  # 55 cm deep, first row 30 cm ahead
-    targets = np.array([[x, y, table_z + 0.005] for x in xs for y in ys])
+    xs = 0.25 + np.arange(rows) * 0.05  # 55 cm deep, first row 25 cm ahead
+    targets = np.array([[x, y, table_z + 0.03] for x in xs for y in ys])
     names = tuple(f"cell_r{r:02d}_c{c:02d}" for r in range(rows) for c in range(cols))
     side = np.array([[0.55, 0.32, table_z], [0.55, -0.32, table_z]])
     # robot works on the half of the table away from the target
@@ -316,10 +318,10 @@ def _hint_grid() -> Layout:
         targets=targets,
         target_names=names,
         target_radius_m=np.full(rows * cols, 0.02),
-        starts=[[0.16, -0.16, table_z + 0.04]],
+        starts=[[0.10, -0.16, table_z + 0.04]],
         start_radius_m=0.10,
         human_bases=[[-0.05, 0.0, 0.0]],
-        posture="seated",
+        posture="standing",
         table_height_m=table_z,
         table_center=[0.55, 0.0, table_z],
         table_size_m=(0.90, 1.10),
@@ -346,10 +348,10 @@ def _handover() -> Layout:
     far_x = back_x + np.sqrt(1.15**2 - dy**2)
     targets = np.array(
         [
-            [far_x, dy, table_z + 0.03],  # yellow
-            [near_x, dy, table_z + 0.03],  # black
-            [near_x, -dy, table_z + 0.03],  # red
-            [far_x, -dy, table_z + 0.03],  # green
+            [far_x, dy, table_z + 0.04],  # yellow
+            [near_x, dy, table_z + 0.04],  # black
+            [near_x, -dy, table_z + 0.04],  # red
+            [far_x, -dy, table_z + 0.04],  # green
         ]
     )
     start = np.array([0.28, -0.22, table_z + 0.06])
@@ -386,15 +388,15 @@ def _assembly() -> Layout:
     # FST-Trans (Sec. 4.1): (1) take and install an interface; (2) take the wrench, tighten, put it
     # back; (3) take a bolt and install it; (4) take a nut and install it; (5) take the
     # screwdriver, screw, put it back. Parts and tools at fixed places around a fixture.
-    table_z = 0.90
+    table_z = 0.95
     targets = np.array(
         [
             [0.40, -0.02, table_z + 0.05],  # fixture (the work place)
-            [0.30, -0.38, table_z + 0.03],  # interface
-            [0.52, -0.32, table_z + 0.02],  # wrench
-            [0.62, -0.05, table_z + 0.03],  # bolts
-            [0.58, 0.22, table_z + 0.03],  # nuts
-            [0.32, 0.30, table_z + 0.02],  # screwdriver
+            [0.30, -0.38, table_z + 0.04],  # interface
+            [0.52, -0.32, table_z + 0.04],  # wrench
+            [0.58, -0.05, table_z + 0.04],  # bolts
+            [0.55, 0.22, table_z + 0.04],  # nuts
+            [0.32, 0.30, table_z + 0.04],  # screwdriver
         ]
     )
     f, i, w, b, n, s = range(6)

@@ -22,7 +22,8 @@ def test_layout_geometry_from_the_papers():
     gaps = np.diff(sb.targets[:, 1])
     assert np.all((gaps >= 0.25) & (gaps <= 0.30))  # PFT: 25–30 cm apart, on a line
     assert np.ptp(sb.targets[:, 0]) == 0
-    assert np.allclose(np.diff(sb.starts[:, 1]), 0.35)  # three starts 35 cm apart
+    assert np.allclose(sb.targets[:, 0] - sb.starts[0, 0], 0.35)  # starts 35 cm from the bins
+    assert np.allclose(sb.starts[:, 0], sb.starts[0, 0])  # ... on a parallel axis
     assert sb.n_motion_classes == 12
     hg = hm.get_layout("hint_grid")
     assert hg.n_targets == 176  # 16 × 11 cells of 5 cm
