@@ -134,3 +134,16 @@ def test_subject_and_target_splits(dataset):
     assert set(test.targets) == {2} and 2 not in set(train.targets)
     with pytest.raises(ValueError, match="random"):
         dataset.split("bogus")
+
+
+def test_importing_human_models_imports_no_pybullet_or_torch():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, human_models; "
+        "bad = [m for m in ('torch', 'pybullet', 'gymnasium') if m in sys.modules]; "
+        "print(','.join(bad))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == ""
