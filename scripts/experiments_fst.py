@@ -1,0 +1,158 @@
+"""FST-Trans on the `assembly` scene: MPJPE and FDE against zero-velocity and an LTD-style
+DCT + GCN model, plus the ablations without the velocity–acceleration loss (α = 0) and without
+the DCT (FST-Trans paper, Tables 1, 7, 8).
+
+Protocol: synthesized assembly task sequences (continuous motion of the 13-joint upper body,
+30 Hz); train on the sequences of some subjects, test on the sequences of held-out subjects.
+Test windows: H = 25 observed frames, F future frames, every `--test-stride` frames of each test
+sequence. Writes the table to stdout and docs/figures/fst_trans.png (error over the horizon).
+
+    python scripts/experiments_fst.py              # CPU defaults (a few minutes on 2 cores)
+    python scripts/experiments_fst.py --jobs 2     # train the models in two processes
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _models(args: argparse.Namespace) -> dict[str, tuple[str, dict[str, Any]]]:
+    common = {"history": args.history, "horizon": args.horizon, "epochs": args.epochs,
+              "seed": args.seed, "progress": False}  # fmt: skip
+    return {
+        "zero-velocity": ("zero_velocity", {"history": args.history, "horizon": args.horizon}),
+        "LTD-GCN": ("ltd_gcn", dict(common)),
+        "FST-Trans": ("fst_trans", dict(common)),
+        "FST-Trans α=0 (no vel–acc loss)": ("fst_trans", {**common, "vel_acc_alpha": 0.0}),
+        "FST-Trans w/o DCT": ("fst_trans", {**common, "use_dct": False}),
+    }
+
+
+def _data(args: argparse.Namespace):
+    from human_models.synthesis import synthesize
+
+    ds = synthesize(
+        "assembly",
+        n_per_class=2,
+        subjects=args.subjects,
+        sensor=None if args.sensor == "none" else args.sensor,
+        seed=args.seed,
+        n_sequences=args.sequences,
+    )
+    subjects = ds.subjects
+    test_subjects = list(subjects[-args.test_subjects :])
+    train, test = ds.split("subject", test_subjects=test_subjects)
+    return train, test, test_subjects
+
+
+def _run(job: tuple[str, str, dict[str, Any], argparse.Namespace]) -> dict[str, Any]:
+    """Fit one model and forecast every test window (runs in a worker process)."""
+    import torch
+
+    torch.set_num_threads(1)
+    import baselines.fst_trans  # noqa: F401  (registers fst_trans)
+    from baselines.base import make
+    from baselines.forecast_baselines import motion_windows, sequence_motions
+
+    label, name, cfg, args = job
+    train, test, _ = _data(args)
+    t0, c0 = time.perf_counter(), time.process_time()
+    pred = make(name, **cfg).fit(train)
+    fit_s, fit_cpu = time.perf_counter() - t0, time.process_time() - c0
+    windows = motion_windows(sequence_motions(test), args.history, args.horizon, args.test_stride)
+    H = args.history
+    out = np.empty_like(windows[:, H:])
+    lat = []
+    for i, w in enumerate(windows):
+        t = time.perf_counter()
+        out[i] = pred.forecast(w[:H])
+        lat.append(time.perf_counter() - t)
+    return {"label": label, "pred": out, "truth": windows[:, H:], "fit_s": fit_s,
+            "fit_cpu_s": fit_cpu, "forecast_ms": 1e3 * float(np.median(lat)),
+            "train_loss": list(getattr(pred, "train_loss", []))}  # fmt: skip
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
+    ap.add_argument("--epochs", type=int, default=8)
+    ap.add_argument("--history", type=int, default=25, help="H frames (paper: 25)")
+    ap.add_argument("--horizon", type=int, default=30, help="F frames (paper: 100)")
+    ap.add_argument("--subjects", type=int, default=6)
+    ap.add_argument("--sequences", type=int, default=12, help="task sequences (12 reaches each)")
+    ap.add_argument("--test-subjects", type=int, default=2)
+    ap.add_argument("--test-stride", type=int, default=5)
+    ap.add_argument("--sensor", default="none", help="sensor preset for the joints, or none")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=1, help="worker processes (1 thread each)")
+    ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "fst_trans.png")
+    args = ap.parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+
+    t_start = time.perf_counter()
+    train, test, test_subjects = _data(args)
+    print(
+        f"assembly: {len(train)} training reaches ({len(train.subjects)} subjects), "
+        f"{len(test)} test reaches (held-out subjects {test_subjects}); H={args.history}, "
+        f"F={args.horizon} at 30 Hz, {args.epochs} epochs, seed {args.seed}",
+        flush=True,
+    )
+    jobs = [(label, name, cfg, args) for label, (name, cfg) in _models(args).items()]
+    if args.jobs > 1:
+        with ProcessPoolExecutor(args.jobs) as ex:
+            results = list(ex.map(_run, jobs))
+    else:
+        results = []
+        for job in jobs:
+            results.append(_run(job))
+            print(f"  {job[0]}: trained in {results[-1]['fit_s']:.0f} s", flush=True)
+
+    from baselines.forecast_baselines import HAND_JOINT, fde, mpjpe, mpjpe_per_frame
+
+    hand = HAND_JOINT["right"]
+    n_win = len(results[0]["truth"])
+    print(f"\n{n_win} test windows; errors in metres (mean over windows)\n")
+    head = f"{'model':34s} {'MPJPE':>7s} {'FDE':>7s} {'hand MPJPE':>10s} {'hand FDE':>9s}"
+    print(head + f" {'fit s':>6s} {'ms/forecast':>11s}")
+    print("-" * (len(head) + 19))
+    for r in results:
+        p, t = r["pred"], r["truth"]
+        ph, th = p[:, :, hand : hand + 1], t[:, :, hand : hand + 1]
+        print(
+            f"{r['label']:34s} {mpjpe(p, t):7.4f} {fde(p, t):7.4f} {mpjpe(ph, th):10.4f} "
+            f"{fde(ph, th):9.4f} {r['fit_s']:6.0f} {r['forecast_ms']:11.2f}"
+        )
+
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    t_s = np.arange(1, args.horizon + 1) / 30.0
+    for r in results:
+        ax.plot(t_s, mpjpe_per_frame(r["pred"], r["truth"]), label=r["label"])
+    ax.set_xlabel("forecast horizon (s)")
+    ax.set_ylabel("MPJPE (m), 13 joints")
+    ax.set_title(f"assembly, held-out subjects ({n_win} windows, H={args.history})")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(args.out, dpi=120)
+    print(f"\nwrote {args.out}")
+    print(f"total runtime {time.perf_counter() - t_start:.0f} s (wall), --jobs {args.jobs}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
