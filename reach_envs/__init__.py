@@ -15,11 +15,11 @@ def parallel_env(scene: str = "handover", **kwargs):
     return ReachParallelEnv(scene=scene, **kwargs)
 
 
-def env(scene: str = "handover", **kwargs):
+def aec_env(scene: str = "handover", **kwargs):
     """The AEC version of `parallel_env` (PettingZoo's `parallel_to_aec`)."""
-    from reach_envs.multiagent import aec_env
+    from reach_envs.multiagent import aec_env as make
 
-    return aec_env(scene=scene, **kwargs)
+    return make(scene=scene, **kwargs)
 
 
-__all__ = ["ENV_IDS", "ENV_LAYOUTS", "env", "parallel_env", "register_envs"]
+__all__ = ["ENV_IDS", "ENV_LAYOUTS", "aec_env", "parallel_env", "register_envs"]

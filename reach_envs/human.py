@@ -1,4 +1,4 @@
-"""`CapsuleHuman`: a human upper body of capsules, driven kinematically from the 13-joint skeleton.
+"""`CapsuleHuman`: a capsule upper body driven kinematically from the 13-joint skeleton.
 
 Segments (capsules unless noted): torso (pelvis -> neck), shoulder girdle (shoulder L -> R), head
 (sphere above the neck), and per arm the upper arm (shoulder -> elbow), forearm (elbow -> wrist)
@@ -73,12 +73,13 @@ def pelvis_point(
 
 
 class CapsuleHuman:
-    """The capsule body in a `PyBulletSim`; body names are ``human/<segment>``."""
+    """The capsule body in a `PyBulletSim`; body names are ``human/<set>/<segment>``."""
 
     def __init__(self, sim: PyBulletSim) -> None:
         self.sim = sim
         self._lengths = np.zeros(len(SEGMENTS))
         self._uids: list[int] = []
+        self._sets: dict[tuple[float, ...], list[int]] = {}
         self._poses: list[list[tuple[list[float], list[float]]]] = []
         self._head_pos: list[list[float]] = []
         self.arm_uids: tuple[int, ...] = ()
@@ -91,24 +92,39 @@ class CapsuleHuman:
         self._head_uid = self.sim.body("human/head")
 
     def _build(self, lengths: np.ndarray) -> None:
-        for name, *_ in SEGMENTS:
-            if self.sim.has_body(f"human/{name}"):
-                self.sim.remove_body(f"human/{name}")
-        uids = []
-        for (name, _, _, radius, part), length in zip(SEGMENTS, lengths, strict=True):
-            rgba = _SKIN if part == "arm" else _SHIRT
-            uids.append(
-                self.sim.create_shape(
-                    f"human/{name}",
-                    "capsule",
-                    (radius, max(float(length), 1e-3)),
-                    (0.0, 0.0, -5.0),
-                    rgba=rgba,
+        """Activate the capsule set of these segment lengths (cm-rounded), creating it once.
+
+        Sets of other subjects are parked below the floor; distance queries only ever address the
+        active set. Creating bodies is the slow part of a reset, so each set is built only once.
+        """
+        key = tuple(np.round(np.asarray(lengths, dtype=np.float64), 2).tolist())
+        if key == getattr(self, "_key", None):
+            return
+        if self._uids:  # park the previous set out of the way
+            cid = self.sim.client_id
+            for uid in self._uids:
+                p.resetBasePositionAndOrientation(
+                    uid, (0.0, 0.0, -5.0), (0, 0, 0, 1), physicsClientId=cid
                 )
-            )
-        self._uids = uids
-        self._lengths = np.round(np.asarray(lengths, dtype=np.float64), 2)
-        self.arm_uids = tuple(u for u, s in zip(uids, SEGMENTS, strict=True) if s[4] == "arm")
+        if key not in self._sets:
+            n = len(self._sets)
+            uids = []
+            for (name, _, _, radius, part), length in zip(SEGMENTS, key, strict=True):
+                rgba = _SKIN if part == "arm" else _SHIRT
+                uids.append(
+                    self.sim.create_shape(
+                        f"human/{n}/{name}",
+                        "capsule",
+                        (radius, max(float(length), 1e-3)),
+                        (0.0, 0.0, -5.0),
+                        rgba=rgba,
+                    )
+                )
+            self._sets[key] = uids
+        self._key = key
+        self._uids = self._sets[key]
+        self._lengths = np.array(key)
+        self.arm_uids = tuple(u for u, s in zip(self._uids, SEGMENTS, strict=True) if s[4] == "arm")
 
     def set_motion(
         self, joints: np.ndarray, pelvis: np.ndarray, hand_side: str = "right", start: int = 0

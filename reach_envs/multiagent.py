@@ -1,0 +1,140 @@
+"""PettingZoo version: the human and the robot are both agents (`ReachParallelEnv`, `aec_env`).
+
+The robot agent is the Gymnasium env's decision maker (flat observation, ``Discrete(K + 1)``);
+it does not know the target. The human knows its target and either follows the synthesized or
+recorded reach (``human="scripted"``, its action is ignored) or moves its hand with a velocity
+command (``human="velocity"``: (3,) m/s, world frame, clipped to `HUMAN_MAX_SPEED_M_S`).
+Both get the cooperative team reward (the env's reward); the individual terms are in ``info``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Literal
+
+import numpy as np
+from gymnasium import spaces
+from pettingzoo import ParallelEnv
+from pettingzoo.utils.conversions import parallel_to_aec
+
+from human_models.layouts import LAYOUT_NAMES
+from reach_envs.env import ReachEnv
+
+#: Peak hand speed of fast adult reaching (m/s); minimum-jerk reaches of 0.3–0.9 m in ~1 s peak
+#: near 1.9 × the mean speed, i.e. ~1–1.7 m/s (Flash & Hogan 1985).
+HUMAN_MAX_SPEED_M_S = 2.0
+HUMAN_MODES: tuple[str, ...] = ("scripted", "velocity")
+AGENTS: tuple[str, ...] = ("human", "robot")
+
+
+class ReachParallelEnv(ParallelEnv):
+    """Human + robot parallel env of one scene.
+
+    Args:
+        scene: layout name (`human_models.layouts.LAYOUT_NAMES`).
+        human: ``scripted`` or ``velocity``.
+        **env_kwargs: passed to `ReachEnv` (sensor, reward_weights, ...; ``flatten`` is forced).
+    """
+
+    metadata = {"name": "reach_envs_v0", "render_modes": ["rgb_array"], "is_parallelizable": True}  # noqa: RUF012 - PettingZoo convention
+
+    def __init__(
+        self,
+        scene: str = "handover",
+        human: Literal["scripted", "velocity"] = "scripted",
+        **env_kwargs: Any,
+    ) -> None:
+        if scene not in LAYOUT_NAMES:
+            raise ValueError(f"unknown scene {scene!r}; expected one of {LAYOUT_NAMES}")
+        if human not in HUMAN_MODES:
+            raise ValueError(f"unknown human mode {human!r}; expected one of {HUMAN_MODES}")
+        env_kwargs["flatten"] = True
+        self.env = ReachEnv(scene, **env_kwargs)
+        self.human_mode = human
+        self.render_mode = self.env.render_mode
+        self.possible_agents = list(AGENTS)
+        self.agents: list[str] = []
+        k = self.env.layout.n_targets
+        self._k = k
+        big = np.float32(10.0)
+        self._spaces_obs = {
+            "human": spaces.Box(-big, big, (3 + 3 + k + 7 + 1,), np.float32),
+            "robot": self.env.observation_space,
+        }
+        v = np.float32(HUMAN_MAX_SPEED_M_S)
+        self._spaces_act = {
+            "human": spaces.Box(-v, v, (3,), np.float32),
+            "robot": self.env.action_space,
+        }
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._spaces_obs[agent]
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._spaces_act[agent]
+
+    def _human_obs(self) -> np.ndarray:
+        u = self.env
+        onehot = np.zeros(self._k, np.float32)
+        onehot[u._true_target] = 1.0
+        elapsed = min(1.0, u._k * u.dt_s / u._time_limit_s)
+        return np.concatenate(
+            [
+                np.clip(u.true_hand_m, -10, 10).astype(np.float32),
+                u.layout.targets[u._true_target].astype(np.float32),
+                onehot,
+                np.clip(u.robot.q, -10, 10).astype(np.float32),
+                np.array([elapsed], np.float32),
+            ]
+        )
+
+    def reset(
+        self, seed: int | None = None, options: dict | None = None
+    ) -> tuple[dict[str, Any], dict[str, dict]]:
+        obs, info = self.env.reset(seed=seed, options=options)
+        self.agents = list(AGENTS)
+        for agent in AGENTS:
+            self._spaces_act[agent].seed(None if seed is None else seed + AGENTS.index(agent))
+        return {"human": self._human_obs(), "robot": obs}, {"human": dict(info), "robot": info}
+
+    def _move_hand(self, velocity: np.ndarray) -> None:
+        """Velocity mode: the next true hand frame (and every later one) from the command."""
+        u = self.env
+        k = u._k
+        if k + 1 >= u._n:
+            return
+        v = np.clip(np.asarray(velocity, np.float64), -HUMAN_MAX_SPEED_M_S, HUMAN_MAX_SPEED_M_S)
+        new = u._true_hand[k] + v * u.dt_s
+        u._true_hand[k + 1 :] = new
+        motion = u._skeleton(u._true_hand)
+        u._true_joints = motion.joints
+        u._motion = motion
+        u._obs_hand = u._true_hand + u._res_hand[: u._n]
+        if u._obs_joints is not None and u._res_joints is not None:
+            u._obs_joints = motion.joints + u._res_joints[: u._n]
+        u.human.set_motion(u._true_joints, u._pelvis, u._body.hand_side, start=k + 1)
+
+    def step(self, actions: dict[str, Any]):
+        if not self.agents:
+            raise RuntimeError("call reset() first; the episode is over")
+        if self.human_mode == "velocity" and "human" in actions:
+            self._move_hand(actions["human"])
+        obs, reward, term, trunc, info = self.env.step(int(actions.get("robot", 0)))
+        observations = {"human": self._human_obs(), "robot": obs}
+        rewards = dict.fromkeys(self.agents, float(reward))
+        terminations = dict.fromkeys(self.agents, bool(term))
+        truncations = dict.fromkeys(self.agents, bool(trunc))
+        infos = {"human": dict(info), "robot": info}
+        if term or trunc:
+            self.agents = []
+        return observations, rewards, terminations, truncations, infos
+
+    def render(self) -> np.ndarray | None:
+        return self.env.render()
+
+    def close(self) -> None:
+        self.env.close()
+
+
+def aec_env(scene: str = "handover", **kwargs: Any):
+    """The AEC version of `ReachParallelEnv` via `pettingzoo.utils.conversions.parallel_to_aec`."""
+    return parallel_to_aec(ReachParallelEnv(scene=scene, **kwargs))
