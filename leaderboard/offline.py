@@ -389,9 +389,8 @@ def performance_surface(
             rows.append(res.curve_time.mean(axis=0))
             res_n.append(res)
             if progress:
-                print(
-                    f"  size {n} library {lib}: acc@1/3 {100 * np.interp(1 / 3, res.grid, rows[-1]):.1f} %"
-                )
+                acc3 = 100 * np.interp(1 / 3, res.grid, rows[-1])
+                print(f"  size {n} library {lib}: acc@1/3 {acc3:.1f} %")
         per_lib.append(rows)
         results.append(OfflineResult.concatenate(res_n))
     per_library = np.array(per_lib)

@@ -1,0 +1,161 @@
+"""Per-update latency of every registered predictor, and PFT's speed-up over a per-class loop.
+
+    python benchmarks/predictor_speed.py [--reaches 20]
+
+For ``sort_bins`` (12 motion classes, vicon120, 10 training reaches per class) and ``hint_grid``
+(176 classes, depthcam30, 3 per class) every registered predictor is fitted (its ``tiny_config``
+when it declares one and the default would take long to train — marked in the table) and streamed
+test reaches; the table gives the median and p99 of ``update`` in milliseconds. PFT is then
+compared with `LoopPFT`, a straightforward implementation of the same maths with a Python loop
+over the classes (numpy within a class), measured in the same run on the same frames; the two are
+checked to give the same posterior.
+
+Aim (issue 4): PFT <= 0.1 ms/update for 12 classes and <= 1 ms for 176 on one core (the paper
+needed 4.96 ms multithreaded for 12 classes, Table I).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+import baselines
+import baselines.gmm
+import baselines.pft
+import baselines.reference  # noqa: F401  (registration)
+from baselines.base import available, frames_of, make, registry
+from baselines.pft import PFT
+from human_models import ReachDataset
+from human_models.synthesis import synthesize
+
+#: learned predictors whose default config trains too long for a benchmark: use tiny_config
+SLOW_TO_TRAIN = {"hint", "medirl", "fst_trans"}
+
+
+class LoopPFT:
+    """PFT's online step written plainly: a Python loop over classes (reference for speed)."""
+
+    def __init__(self, pft: PFT) -> None:
+        lib = pft.library
+        self.mu = [lib["mu"][c, :n] for c, n in enumerate(lib["lengths"])]
+        cov = [lib["cov"][c, :n] for c, n in enumerate(lib["lengths"])]
+        self.inv = [np.linalg.inv(s) for s in cov]
+        d = self.mu[0].shape[1]
+        self.g = [0.5 * (d * np.log(2 * np.pi) + np.linalg.slogdet(s)[1]) for s in cov]
+        self.max_step = pft.config.max_step
+        self.stream = pft._stream
+        self.log_prior = getattr(pft, "_log_prior", None)
+
+    def reset(self) -> None:
+        self.cols: list[np.ndarray | None] = [None] * len(self.mu)
+        self.k = 0
+        self.stream.reset()
+        self.last = self.log_prior
+
+    def update(self, frame) -> np.ndarray:
+        f = self.stream(frame)
+        if f is None:  # dropout: belief unchanged
+            return self.last
+        self.k += 1
+        out = np.empty(len(self.mu))
+        for c in range(len(self.mu)):
+            dlt = f - self.mu[c]
+            cost = 0.5 * np.einsum("li,lij,lj->l", dlt, self.inv[c], dlt) + self.g[c]
+            prev = self.cols[c]
+            if prev is None:
+                col = np.full(len(cost), np.inf)
+                col[0] = cost[0]
+            else:
+                best = prev.copy()
+                for s in range(1, self.max_step + 1):
+                    best[s:] = np.minimum(best[s:], prev[:-s])
+                col = best + cost
+            self.cols[c] = col
+            out[c] = self.log_prior[c] - col.min() / self.k
+        self.last = out
+        return out
+
+
+def _latency(pred, test: ReachDataset, reaches: int) -> np.ndarray:
+    uses_label = getattr(pred, "uses_label", False)
+    out = []
+    for traj in list(test)[:reaches]:
+        pred.reset(test.layout, start=traj.start if traj.start >= 0 else None)
+        if uses_label:
+            pred.set_label(traj.target)
+        for f in frames_of(traj):
+            t0 = time.perf_counter()
+            pred.update(f)
+            out.append(time.perf_counter() - t0)
+    return 1e3 * np.array(out)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--reaches", type=int, default=20, help="test reaches per scene")
+    args = ap.parse_args()
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:
+        pass
+    scenes = {
+        "sort_bins": (synthesize("sort_bins", 15, sensor="vicon120", seed=0), 10),
+        "hint_grid": (synthesize("hint_grid", 4, sensor="depthcam30", seed=0), 3),
+    }
+    print("| scene | classes | predictor | median ms/update | p99 ms/update | fit s |")
+    print("|---|---|---|---|---|---|")
+    pft_speedups = []
+    for scene, (data, n_train) in scenes.items():
+        train, test = data.split("random", n_train_per_class=n_train, seed=0)
+        n_classes = data.layout.n_motion_classes
+        for name in available():
+            cls = registry()[name]
+            kwargs = getattr(cls, "tiny_config", dict)() if name in SLOW_TO_TRAIN else {}
+            if name == "gmm" and scene == "hint_grid":
+                kwargs = {"max_components": 2}
+            t0 = time.perf_counter()
+            try:
+                pred = make(name, **kwargs).fit(train)
+            except Exception as exc:  # report, keep benchmarking the others
+                print(f"| {scene} | {n_classes} | {name} | skipped: {exc!r:.60} | | |")
+                continue
+            fit_s = time.perf_counter() - t0
+            lat = _latency(pred, test, args.reaches)
+            tag = " (tiny config)" if kwargs and name in SLOW_TO_TRAIN else ""
+            print(
+                f"| {scene} | {n_classes} | {name}{tag} | {np.median(lat):.4f} | "
+                f"{np.percentile(lat, 99):.4f} | {fit_s:.1f} |"
+            )
+            if name == "pft":
+                loop = LoopPFT(pred)
+                fast_t, loop_t = [], []
+                for traj in list(test)[: args.reaches]:
+                    pred.reset(test.layout, start=None)
+                    loop.log_prior = pred._log_prior
+                    loop.reset()
+                    for f in frames_of(traj):
+                        t0 = time.perf_counter()
+                        pred.update(f)
+                        t1 = time.perf_counter()
+                        ref = loop.update(f)
+                        t2 = time.perf_counter()
+                        fast_t.append(t1 - t0)
+                        loop_t.append(t2 - t1)
+                    got = pred.class_log_posterior()
+                    ok = np.isfinite(ref)
+                    assert np.allclose(got[ok], ref[ok], rtol=1e-7, atol=1e-7), "loop differs"
+                pft_speedups.append(
+                    (scene, n_classes, np.median(fast_t) * 1e3, np.median(loop_t) * 1e3)
+                )
+    print("\n| scene | classes | PFT vectorized median ms | per-class loop median ms | speed-up |")
+    print("|---|---|---|---|---|")
+    for scene, n, fast, loop in pft_speedups:
+        print(f"| {scene} | {n} | {fast:.4f} | {loop:.4f} | {loop / fast:.1f}x |")
+
+
+if __name__ == "__main__":
+    main()
