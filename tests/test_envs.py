@@ -278,7 +278,8 @@ def test_bad_arguments_raise_value_errors_naming_allowed_values():
     data = synthesize("grid_2x2", n_per_class=1, subjects=1)
     with pytest.raises(ValueError, match=r"grid_2x2.*handover"):
         gym.make("ReachEnvs/Handover-v0", human_source=data)
-    with pytest.raises(ValueError, match="rgb_array"):
+    with pytest.raises(ValueError, match="rgb_array"), warnings.catch_warnings():
+        warnings.simplefilter("ignore")  # gymnasium warns about the mode before we reject it
         gym.make("ReachEnvs/Handover-v0", render_mode="video")
     env = gym.make("ReachEnvs/Handover-v0")
     try:
