@@ -82,7 +82,7 @@ def test_symmetric_open_end_is_min_over_reference_prefixes_of_dtaidistance() -> 
 def test_asymmetric_cost_sums_one_term_per_query_frame() -> None:
     # constant cost 1 everywhere: every path over K frames costs exactly K
     online = OnlineDTW(np.array([5, 30]), "asymmetric", max_step=2)
-    for k in range(1, 12):
+    for _ in range(1, 12):
         out = online.step(np.ones((2, 30)))
     assert np.allclose(out, 11.0)
     # a length-5 reference can be reached after 3 frames with max_step 2, never beyond index 4

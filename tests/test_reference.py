@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from _toy import toy_dataset
 
 from baselines.base import Frame, frames_of
 from baselines.reference import ConstantVelocity, NearestDirection, Oracle, RandomPredictor

@@ -1,0 +1,208 @@
+"""Predictors inside the environments: an observation wrapper and a threshold commit policy.
+
+Env contract used (`reach_envs`, issue 3): ``reset()`` and every ``step()`` return
+``info["sensor_frames"]``, a dict with ``t`` (n,) seconds since the reach start, ``hand`` (n, 3)
+observed hand positions in metres, world frame (NaN on dropouts) and optionally ``joints``
+(n, 13, 3); the reset info has ``layout`` (name), ``start`` (index or -1), ``task_prior`` ((K,) or
+None) and ``n_targets``; ``env.unwrapped.layout`` is the `Layout`; actions are ``Discrete(K+1)``:
+0 waits, k commits to target k-1. The observation is a ``Dict`` (with ``elapsed`` (1,) in [0, 1])
+or, with ``flatten=True``, a ``Box``.
+"""
+
+from __future__ import annotations
+
+from typing import Any, SupportsFloat
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import RecordConstructorArgs
+
+from baselines.base import Belief, Frame, Predictor
+from human_models import Layout, get_layout
+
+
+def frames_from_info(info: dict[str, Any]) -> list[Frame]:
+    """The `Frame`s of ``info["sensor_frames"]`` (empty when absent or empty)."""
+    sf = info.get("sensor_frames")
+    if not sf:
+        return []
+    t = np.asarray(sf["t"], dtype=np.float64)
+    hand = np.asarray(sf["hand"], dtype=np.float64).reshape(len(t), 3)
+    joints = sf.get("joints")
+    out = []
+    for i in range(len(t)):
+        out.append(
+            Frame(
+                t=float(t[i]),
+                hand=hand[i],
+                joints=None if joints is None else np.asarray(joints[i], dtype=np.float64),
+            )
+        )
+    return out
+
+
+def _reset_predictor(predictor: Predictor, layout: Layout, info: dict[str, Any]) -> Belief:
+    start = info.get("start", -1)
+    prior = info.get("task_prior")
+    predictor.reset(
+        layout,
+        start=None if start is None or int(start) < 0 else int(start),
+        prior=None if prior is None else np.asarray(prior, dtype=np.float64),
+    )
+    k = layout.n_targets
+    return Belief(np.full(k, 1.0 / k))
+
+
+def _entropy(p: np.ndarray) -> float:
+    q = p[p > 0]
+    return float(-(q * np.log(q)).sum())
+
+
+class PredictorObservation(gym.Wrapper, RecordConstructorArgs):
+    """Adds a predictor's belief to the observation.
+
+    On ``reset`` the predictor is reset with the env's layout, the start index (when not -1)
+    and the task prior; every frame of ``info["sensor_frames"]`` is passed to ``update``. The
+    observation gains ``belief`` (K,) probabilities, ``belief_top`` (1,) the top probability and
+    ``belief_entropy`` (1,) in nats; a ``Box`` observation is extended by the same K + 2 values
+    (in that order). Between frames (no new sensor frame) the last belief is repeated.
+
+    Args:
+        env: a reach-envs environment (see the module docstring).
+        predictor: a fitted predictor for the env's layout.
+    """
+
+    def __init__(self, env: gym.Env, predictor: Predictor) -> None:
+        RecordConstructorArgs.__init__(self, predictor=predictor)
+        gym.Wrapper.__init__(self, env)
+        self.predictor = predictor
+        self.layout: Layout = env.unwrapped.layout  # type: ignore[attr-defined]
+        k = self.layout.n_targets
+        extra = {
+            "belief": spaces.Box(0.0, 1.0, (k,), np.float32),
+            "belief_top": spaces.Box(0.0, 1.0, (1,), np.float32),
+            "belief_entropy": spaces.Box(0.0, float(np.log(k)) + 1e-6, (1,), np.float32),
+        }
+        space = env.observation_space
+        if isinstance(space, spaces.Dict):
+            clash = set(extra) & set(space.spaces)
+            if clash:
+                raise ValueError(f"observation already has keys {sorted(clash)}")
+            self.observation_space = spaces.Dict({**space.spaces, **extra})
+        elif isinstance(space, spaces.Box) and len(space.shape) == 1:
+            low = np.concatenate([space.low, np.zeros(k + 2)]).astype(space.dtype)
+            high = np.concatenate([space.high, np.ones(k + 1), [np.log(k) + 1e-6]])
+            self.observation_space = spaces.Box(low, high.astype(space.dtype), dtype=space.dtype)
+        else:
+            raise ValueError(
+                f"PredictorObservation needs a Dict or 1-D Box observation space, got {space}"
+            )
+        self.belief = Belief(np.full(k, 1.0 / k))
+
+    def _feed(self, info: dict[str, Any]) -> None:
+        for f in frames_from_info(info):
+            self.belief = self.predictor.update(f)
+
+    def _augment(self, obs: Any) -> Any:
+        p = self.belief.probs.astype(np.float32)
+        top = np.array([p.max()], dtype=np.float32)
+        ent = np.array([_entropy(self.belief.probs)], dtype=np.float32)
+        if isinstance(self.observation_space, spaces.Dict):
+            return {**obs, "belief": p, "belief_top": top, "belief_entropy": ent}
+        dtype = self.observation_space.dtype
+        return np.concatenate([np.asarray(obs), p, top, ent]).astype(dtype)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self.belief = _reset_predictor(self.predictor, self.layout, info)
+        self._feed(info)
+        return self._augment(obs), info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(action)
+        self._feed(info)
+        return self._augment(obs), reward, terminated, truncated, info
+
+
+class ThresholdCommit:
+    """Commit policy: wait (action 0) until the top target probability reaches `threshold` and
+    the elapsed fraction reaches `min_fraction`, then commit once to the top target (action
+    ``top + 1``) and wait from then on.
+
+    The elapsed fraction is read from ``obs["elapsed"]`` (a Dict observation; reach-envs gives
+    time since the reach start over the time limit), else from ``info["elapsed"]``; when neither
+    exists and ``min_fraction > 0`` the call raises ``KeyError``.
+
+    Args:
+        predictor: a fitted predictor fed from ``info["sensor_frames"]``, or None to read the
+            belief from ``obs["belief"]`` of a `PredictorObservation` wrapper.
+        threshold: top probability needed to commit, in (0, 1].
+        min_fraction: elapsed fraction needed to commit, in [0, 1].
+        layout: the layout (default: looked up from ``info["layout"]`` at `reset`).
+    """
+
+    def __init__(
+        self,
+        predictor: Predictor | None,
+        threshold: float = 0.8,
+        min_fraction: float = 0.0,
+        layout: Layout | None = None,
+    ) -> None:
+        if not 0.0 < threshold <= 1.0:
+            raise ValueError(f"threshold must be in (0, 1], got {threshold}")
+        if not 0.0 <= min_fraction <= 1.0:
+            raise ValueError(f"min_fraction must be in [0, 1], got {min_fraction}")
+        self.predictor = predictor
+        self.threshold = float(threshold)
+        self.min_fraction = float(min_fraction)
+        self.layout = layout
+        self.committed: int | None = None
+        self.belief: Belief | None = None
+
+    def reset(self, info: dict[str, Any]) -> None:
+        """Start an episode with the info dict returned by ``env.reset``. The frames it holds
+        are consumed by the first call."""
+        self.committed = None
+        self._pending = info
+        if self.predictor is not None:
+            layout = self.layout or get_layout(info["layout"])
+            self.belief = _reset_predictor(self.predictor, layout, info)
+
+    def _elapsed(self, obs: Any, info: dict[str, Any]) -> float:
+        if isinstance(obs, dict) and "elapsed" in obs:
+            return float(np.asarray(obs["elapsed"]).reshape(-1)[0])
+        if "elapsed" in info:
+            return float(info["elapsed"])
+        if self.min_fraction > 0:
+            raise KeyError(
+                "ThresholdCommit(min_fraction>0) reads obs['elapsed'] (Dict observation) or "
+                "info['elapsed']; neither is present"
+            )
+        return 1.0
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> int:
+        """The action for the current step (pass the latest obs and info)."""
+        if self.predictor is not None:
+            infos = [info]
+            pending = getattr(self, "_pending", None)
+            if pending is not None and pending is not info:
+                infos.insert(0, pending)
+            self._pending = None
+            for inf in infos:
+                for f in frames_from_info(inf):
+                    self.belief = self.predictor.update(f)
+        else:
+            if not isinstance(obs, dict) or "belief" not in obs:
+                raise KeyError(
+                    "ThresholdCommit(predictor=None) needs obs['belief']; wrap the "
+                    "env in PredictorObservation"
+                )
+            self.belief = Belief(np.asarray(obs["belief"], dtype=np.float64))
+        if self.committed is not None or self.belief is None:
+            return 0
+        p = self.belief.probs
+        if p.max() >= self.threshold and self._elapsed(obs, info) >= self.min_fraction:
+            self.committed = int(np.argmax(p))
+            return self.committed + 1
+        return 0

@@ -1,0 +1,166 @@
+"""PredictorObservation and ThresholdCommit on a tiny fake env (no PyBullet), plus one real env."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from _toy import toy_dataset
+from gymnasium import spaces
+
+from baselines.pft import PFT
+from baselines.reference import NearestDirection
+from baselines.wrappers import PredictorObservation, ThresholdCommit, frames_from_info
+from human_models import get_layout
+
+
+class FakeReachEnv(gym.Env):
+    """Replays one toy reach, one sensor frame per step, following the reach-envs contract."""
+
+    def __init__(self, layout: str = "grid_2x2", flatten: bool = False, dropout_every: int = 0):
+        self.layout = get_layout(layout)
+        self.data = toy_dataset(layout, n_per_class=2, seed=11)
+        k = self.layout.n_targets
+        self.action_space = spaces.Discrete(k + 1)
+        inner = {
+            "elapsed": spaces.Box(0.0, 1.0, (1,), np.float32),
+            "hand": spaces.Box(-10, 10, (3,), np.float32),
+        }
+        self.flatten = flatten
+        self.observation_space = (
+            spaces.Box(-10, 10, (4,), np.float32) if flatten else spaces.Dict(inner)
+        )
+        self.dropout_every = dropout_every
+        self.actions: list[int] = []
+
+    def _frame(self):
+        tr = self.traj
+        h = tr.hand[self.k].copy()
+        if self.dropout_every and self.k % self.dropout_every == 2:
+            h[:] = np.nan
+        return {"t": tr.t[self.k : self.k + 1] - tr.t[0], "hand": h[None]}
+
+    def _obs(self):
+        el = np.array([self.k / (len(self.traj) - 1)], np.float32)
+        hand = np.nan_to_num(self.traj.hand[self.k]).astype(np.float32)
+        return np.concatenate([el, hand]) if self.flatten else {"elapsed": el, "hand": hand}
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.traj = self.data[int(self.np_random.integers(len(self.data)))]
+        self.k = 0
+        self.actions = []
+        info = {
+            "layout": self.layout.name,
+            "start": self.traj.start,
+            "task_prior": None,
+            "n_targets": self.layout.n_targets,
+            "sensor_frames": self._frame(),
+        }
+        return self._obs(), info
+
+    def step(self, action):
+        self.actions.append(int(action))
+        self.k += 1
+        done = self.k >= len(self.traj) - 1
+        info = {"sensor_frames": self._frame(), "true_target": self.traj.target}
+        return self._obs(), 0.0, done, False, info
+
+
+@pytest.fixture(scope="module")
+def pft():
+    return PFT().fit(toy_dataset("grid_2x2", n_per_class=4, seed=5))
+
+
+@pytest.mark.parametrize("flatten", [False, True])
+def test_observation_wrapper_adds_a_valid_belief(pft, flatten: bool) -> None:
+    env = PredictorObservation(FakeReachEnv(flatten=flatten, dropout_every=5), pft)
+    obs, info = env.reset(seed=0)
+    assert env.observation_space.contains(obs)
+    done = False
+    while not done:
+        obs, _, done, _, info = env.step(0)
+        assert env.observation_space.contains(obs)
+    p = obs["belief"] if not flatten else obs[4:8]
+    assert p.sum() == pytest.approx(1, abs=1e-5)
+    assert int(np.argmax(p)) == info["true_target"]
+    top = obs["belief_top"][0] if not flatten else obs[8]
+    assert top == pytest.approx(p.max())
+
+
+def test_wrapper_matches_offline_stream(pft, tmp_path) -> None:
+    """The wrapped belief equals feeding the reach's frames directly."""
+    env = PredictorObservation(FakeReachEnv(), pft)
+    obs, _ = env.reset(seed=3)
+    traj = env.unwrapped.traj
+    done = False
+    while not done:
+        obs, _, done, _, _ = env.step(0)
+    direct = PFT.load(pft.save(tmp_path / "pft.npz"))
+    direct.reset(get_layout("grid_2x2"), start=traj.start)
+    from baselines.base import frames_of
+
+    for f in frames_of(traj)[: env.unwrapped.k + 1]:
+        b = direct.update(f)
+    assert np.allclose(obs["belief"], b.probs, atol=1e-6)
+
+
+def test_threshold_commit_commits_once_to_the_right_target(pft) -> None:
+    env = FakeReachEnv()
+    policy = ThresholdCommit(pft, threshold=0.6, min_fraction=0.3)
+    for seed in range(4):
+        obs, info = env.reset(seed=seed)
+        policy.reset(info)
+        done = False
+        while not done:
+            a = policy(obs, info)
+            obs, _, done, _, info = env.step(a)
+        commits = [(i, a) for i, a in enumerate(env.actions) if a != 0]
+        assert len(commits) == 1
+        step, a = commits[0]
+        assert a - 1 == env.traj.target
+        assert step / (len(env.traj) - 1) >= 0.3
+
+
+def test_threshold_commit_reads_belief_from_wrapper() -> None:
+    env = PredictorObservation(FakeReachEnv(), NearestDirection())
+    policy = ThresholdCommit(None, threshold=0.9)
+    obs, info = env.reset(seed=1)
+    policy.reset(info)
+    acts = []
+    done = False
+    while not done:
+        acts.append(policy(obs, info))
+        obs, _, done, _, info = env.step(acts[-1])
+    assert sum(a != 0 for a in acts) <= 1
+
+
+def test_bad_arguments(pft) -> None:
+    with pytest.raises(ValueError, match="threshold"):
+        ThresholdCommit(pft, threshold=0.0)
+    with pytest.raises(ValueError, match="min_fraction"):
+        ThresholdCommit(pft, min_fraction=1.5)
+    with pytest.raises(KeyError, match="belief"):
+        ThresholdCommit(None)({"elapsed": np.zeros(1)}, {})
+    assert frames_from_info({}) == []
+
+
+def test_real_env_if_available() -> None:
+    reach_envs = pytest.importorskip("reach_envs")
+    if not getattr(reach_envs, "ENV_IDS", None):
+        pytest.skip("reach_envs has no ENV_IDS yet")
+    env = gym.make("ReachEnvs/Grid2x2-v0")
+    try:
+        layout = env.unwrapped.layout
+        pred = NearestDirection()
+        wrapped = PredictorObservation(env, pred)
+        obs, info = wrapped.reset(seed=0)
+        policy = ThresholdCommit(None, threshold=0.7)
+        policy.reset(info)
+        for _ in range(400):
+            obs, _, term, trunc, info = wrapped.step(policy(obs, info))
+            assert obs["belief"].shape == (layout.n_targets,)
+            if term or trunc:
+                break
+    finally:
+        env.close()
