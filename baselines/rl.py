@@ -84,7 +84,9 @@ TUNE_SEED_BASE = 500_000
 TEST_SEED_BASE = 1_000_000
 #: Threshold-rule grid swept on training episodes (top-probability threshold, earliest fraction).
 THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
-MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.15, 0.3)
+#: min_fraction is `ThresholdCommit`'s elapsed fraction: time since the reach start over the
+#: env's time limit (reach + ``max_hold_s``), so a 1 s reach ends near 0.25.
+MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2)
 #: Metrics reported by `evaluate` (per-episode values; decision metrics over committed episodes).
 METRICS: tuple[str, ...] = (
     "reward",
@@ -95,6 +97,32 @@ METRICS: tuple[str, ...] = (
     "ti",
     "commit_rate",
 )
+
+
+#: Modules whose import registers predictors (`baselines.base.register`); imported on demand.
+PREDICTOR_MODULES: tuple[str, ...] = (
+    "baselines.pft",
+    "baselines.gmm",
+    "baselines.reference",
+    "baselines.hint",
+    "baselines.medirl",
+    "baselines.fst_trans",
+)
+
+
+def register_predictors() -> list[str]:
+    """Import every module of `PREDICTOR_MODULES` that exists; returns `baselines.available()`."""
+    import importlib
+
+    from baselines.base import available
+
+    for mod in PREDICTOR_MODULES:
+        try:
+            importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+    return available()
 
 
 class RunFolderError(ValueError):
@@ -149,6 +177,8 @@ def make_env_stack(
     env = gym.make(env_id, **dict(env_kwargs or {}))
     if predictor_path is not None:
         from baselines.io import load_predictor
+
+        register_predictors()
         from baselines.wrappers import PredictorObservation
 
         env = PredictorObservation(env, load_predictor(Path(predictor_path)))
@@ -235,6 +265,7 @@ def fit_predictor(
             f"cannot fit a predictor for {env_id!r}: not a reach-envs scene "
             f"({sorted(ENV_LAYOUTS)}); use predictor='none'"
         )
+    register_predictors()
     layout = get_layout(ENV_LAYOUTS[env_id])
     data = synthesize(
         layout, n_per_class=n_per_class, sensor=sensor or layout.default_sensor, seed=seed
@@ -263,6 +294,7 @@ def train(
     eval_episodes: int = 20,
     checkpoint_freq: int = 50_000,
     vec_env: str = "auto",
+    max_wall_s: float | None = None,
     progress_bar: bool = True,
     verbose: int = 0,
 ) -> Path:
@@ -287,6 +319,8 @@ def train(
             total env steps over `eval_episodes` episodes (0 disables it).
         checkpoint_freq: a checkpoint every `checkpoint_freq` total steps (0 disables it).
         vec_env: ``"auto"``, ``"dummy"`` or ``"subproc"``.
+        max_wall_s: stop training after this many seconds of wall time (None: no cap); the
+            steps actually done are in ``config.json`` (``trained_steps``).
         progress_bar: SB3's progress bar (needs ``rich`` and ``tqdm``).
     """
     import gymnasium as gym
@@ -296,7 +330,6 @@ def train(
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
     import reach_envs  # noqa: F401 - registers the ids
-    from baselines.base import available
     from baselines.io import package_versions
 
     if steps < 1:
@@ -305,9 +338,10 @@ def train(
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     if vec_env not in ("auto", "dummy", "subproc"):
         raise ValueError(f"unknown vec_env {vec_env!r}; expected 'auto', 'dummy' or 'subproc'")
-    if predictor != PREDICTOR_NONE and predictor not in available():
+    if predictor != PREDICTOR_NONE and predictor not in register_predictors():
         raise ValueError(
-            f"unknown predictor {predictor!r}; expected {PREDICTOR_NONE!r} or one of {available()}"
+            f"unknown predictor {predictor!r}; expected {PREDICTOR_NONE!r} or one of "
+            f"{register_predictors()}"
         )
     if env_id not in gym.registry:
         raise ValueError(f"unknown env id {env_id!r}; registered reach-envs ids: {_reach_ids()}")
@@ -390,6 +424,8 @@ def train(
                 verbose=verbose,
             )
         )
+    if max_wall_s is not None:
+        callbacks.append(_wall_clock_stop(float(max_wall_s)))
     if checkpoint_freq > 0:
         callbacks.append(
             CheckpointCallback(
@@ -422,9 +458,25 @@ def train(
         if eval_venv is not None:
             eval_venv.close()
     cfg["train_wall_s"] = wall_s
+    cfg["trained_steps"] = int(model.num_timesteps)
+    cfg["max_wall_s"] = max_wall_s
     cfg["train_steps_per_s"] = model.num_timesteps / max(wall_s, 1e-9)
     _write_json(run_dir / CONFIG_FILE, cfg)
     return run_dir
+
+
+def _wall_clock_stop(max_wall_s: float) -> Any:
+    """An SB3 callback ending training after `max_wall_s` seconds."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class WallClockStop(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.t0 < max_wall_s
+
+    return WallClockStop()
 
 
 def _reach_ids() -> list[str]:
@@ -613,6 +665,7 @@ def _threshold_rows(
     from baselines.io import load_predictor
     from baselines.wrappers import ThresholdCommit
 
+    register_predictors()
     rule = ThresholdCommit(load_predictor(Path(predictor_path)), threshold=th, min_fraction=mf)
     return run_episodes(env, rule, seeds, reset_policy=rule.reset)
 
@@ -659,6 +712,12 @@ def evaluate(
     import gymnasium as gym
 
     base = gym.make(cfg["env_id"], **cfg["env_kwargs"])
+    # the threshold rule reads obs["elapsed"] (min_fraction): the same env with Dict observations
+    rule_env = (
+        gym.make(cfg["env_id"], **{**cfg["env_kwargs"], "flatten": False})
+        if cfg["predictor"]["checkpoint"] is not None
+        else None
+    )
     out: dict[str, Any] = {
         "run_dir": str(run_dir),
         "env_id": cfg["env_id"],
@@ -672,10 +731,10 @@ def evaluate(
         ckpt = cfg["predictor"]["checkpoint"]
         if ckpt is not None:
             best, grid = tune_threshold_rule(
-                base, run_dir / ckpt, tune_seeds, thresholds, min_fractions
+                rule_env, run_dir / ckpt, tune_seeds, thresholds, min_fractions
             )
             rule_rows = _threshold_rows(
-                base, run_dir / ckpt, test_seeds, best["threshold"], best["min_fraction"]
+                rule_env, run_dir / ckpt, test_seeds, best["threshold"], best["min_fraction"]
             )
             out["threshold_rule"] = {
                 **summarize(rule_rows, seed),
@@ -690,6 +749,8 @@ def evaluate(
         )
     finally:
         base.close()
+        if rule_env is not None:
+            rule_env.close()
     out["eval_wall_s"] = time.perf_counter() - t0
     if "threshold_rule" in out:
         p, r = out["policy"]["reward"], out["threshold_rule"]["reward"]
@@ -755,6 +816,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
     p.add_argument("--checkpoint-freq", type=int, default=50_000)
     p.add_argument("--predictor-n-per-class", type=int, default=10)
+    p.add_argument("--max-wall-s", type=float, default=None, help="stop training after N s")
     p.add_argument(
         "--hp", type=_kv, action="append", default=[], metavar="KEY=VALUE",
         help="algorithm hyperparameter (JSON value), repeatable",
@@ -781,6 +843,7 @@ def run_train(args: argparse.Namespace) -> int:
         predictor_n_per_class=args.predictor_n_per_class,
         eval_freq=args.eval_freq,
         checkpoint_freq=args.checkpoint_freq,
+        max_wall_s=args.max_wall_s,
         progress_bar=not args.no_progress,
     )
     print(f"wrote {run}")

@@ -247,3 +247,35 @@ def test_bootstrap_ci_known_answer() -> None:
     assert ci["hi"] == pytest.approx(x.mean() + 1.96 * se, abs=0.3 * se)
     assert bootstrap_ci([math.nan, 1.0, 1.0])["n"] == 2
     assert bootstrap_ci([])["n"] == 0
+
+
+def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
+    """A few hundred PPO steps on Handover-v0 with the PFT belief, 2 envs in processes; the run
+    folder rebuilds the same wrapper stack and predictor, and `evaluate` scores all three."""
+    from baselines.io import load_predictor
+
+    run = train(
+        "ReachEnvs/Handover-v0", algo="ppo", predictor="pft", steps=256, out=tmp_path / "h",
+        n_envs=2, seed=0, predictor_n_per_class=3,
+        hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
+        eval_freq=0, checkpoint_freq=0, progress_bar=False,
+    )  # fmt: skip
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["trained_steps"] >= 256 and cfg["n_envs"] == 2
+    wrappers = [w["name"] for w in cfg["env_spec"]["additional_wrappers"]]
+    assert wrappers == ["PredictorObservation"]
+    assert cfg["env_spec"]["additional_wrappers"][0]["kwargs"]["predictor"]["predictor"] == "pft"
+    env = rebuild_env(run)
+    assert spec_record(env) == cfg["env_spec"]
+    assert env.observation_space.shape == tuple(cfg["observation_shape"])
+    k = env.unwrapped.layout.n_targets
+    obs, _ = env.reset(seed=0)
+    assert obs[-(k + 2) : -2].sum() == pytest.approx(1.0, abs=1e-5)  # the belief is in it
+    env.close()
+    assert load_predictor(run / "predictor.npz").config.to_dict() == cfg["predictor"]["config"]
+    s = evaluate(
+        run, episodes=6, tune_episodes=4, thresholds=(0.6, 0.9), min_fractions=(0.0,), plot=False
+    )
+    assert s["threshold_rule"]["threshold"] in (0.6, 0.9)
+    assert s["oracle"]["accuracy"]["mean"] == 1.0
+    assert {"policy", "threshold_rule", "oracle"} <= set(s)
