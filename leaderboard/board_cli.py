@@ -1,0 +1,214 @@
+"""The ``reach-leaderboard`` command (also ``python -m leaderboard``).
+
+::
+
+    reach-leaderboard run --suite quick [--predictors pft gmm ...] [--workers N] [--data PATH]
+    reach-leaderboard submit mypkg.mymodule:make_predictor --name "My predictor" --suite standard
+    reach-leaderboard render
+    reach-leaderboard validate mypkg.mymodule:make_predictor
+
+``run`` scores built-in predictors (default: every registered baseline plus the ``random`` and
+``oracle`` reference rows), stores one result per predictor and renders the board; ``submit``
+scores one factory (stopping at its first failure); ``validate`` checks the contract in a
+sandbox on a few reaches without scoring. Exit status: 0 on success, 1 when a submission or a
+predictor failed (the failure record is printed), 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shlex
+import sys
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+
+def _add_store_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--results", type=Path, default=None, help="results folder")
+    p.add_argument("--md", type=Path, default=None, help="LEADERBOARD.md path")
+    p.add_argument("--html", type=Path, default=None, help="index.html path")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    from leaderboard.suites import SUITE_NAMES
+
+    p = argparse.ArgumentParser(prog="reach-leaderboard", description=__doc__.split("::")[0])
+    sub = p.add_subparsers(dest="command", required=True)
+
+    r = sub.add_parser("run", help="score built-in predictors on a suite")
+    r.add_argument("--suite", choices=SUITE_NAMES, default="quick")
+    r.add_argument("--predictors", nargs="+", default=None, help="built-in names (default: all)")
+    r.add_argument("--workers", type=int, default=1, help="tasks evaluated in parallel")
+    r.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
+    r.add_argument("--data-layout", default=None, help="layout of --data (default: fitted)")
+    r.add_argument("--no-online", action="store_true", help="skip the env rollouts")
+    r.add_argument("--no-store", action="store_true", help="do not write results")
+    _add_store_args(r)
+
+    s = sub.add_parser("submit", help="score one predictor factory on a suite")
+    s.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
+    s.add_argument("--name", required=True, help="display name on the board")
+    s.add_argument("--suite", choices=SUITE_NAMES, default="standard")
+    s.add_argument("--workers", type=int, default=1)
+    s.add_argument("--data", type=Path, default=None)
+    s.add_argument("--data-layout", default=None)
+    s.add_argument("--no-online", action="store_true")
+    _add_store_args(s)
+
+    d = sub.add_parser("render", help="write LEADERBOARD.md and index.html from the results")
+    d.add_argument("--no-plots", action="store_true")
+    _add_store_args(d)
+
+    v = sub.add_parser("validate", help="fast contract check of a factory (no scoring)")
+    v.add_argument("factory")
+    v.add_argument("--layout", default="sort_bins")
+    v.add_argument("--timeout", type=float, default=120.0, help="wall-clock limit, seconds")
+    return p
+
+
+def _suite(args: argparse.Namespace) -> Any:
+    from leaderboard.suites import get_suite, recorded_task
+
+    suite = get_suite(args.suite)
+    if getattr(args, "data", None) is not None:
+        if not args.data.is_file():
+            raise ValueError(f"--data {str(args.data)!r}: no such file")
+        task = recorded_task(str(args.data), layout=args.data_layout)
+        suite = suite.with_tasks((*suite.tasks, task), "data")
+    return suite
+
+
+def _print_table(results: list[dict[str, Any]]) -> None:
+    from leaderboard.render import _md_table, _tables, group_results
+
+    for key, recs in group_results(results).items():
+        print(f"\nSuite {key[0]} v{key[1]} (hash {key[2]})")
+        for _title, header, rows in _tables(recs)[:1]:
+            print(_md_table(header, rows))
+
+
+def _report_failures(results: list[dict[str, Any]]) -> int:
+    bad = 0
+    for rec in results:
+        for f in rec.get("failures", []):
+            bad += 1
+            print(
+                f"FAILED {rec['name']} on {f['task']}: [{f['cause']}] {f['detail']}\n"
+                f"  fix: {f['fix']}",
+                file=sys.stderr,
+            )
+    return bad
+
+
+def _store_and_render(results: list[dict], args: argparse.Namespace) -> list[Path]:
+    from leaderboard.render import render
+    from leaderboard.store import save_result
+
+    paths = [save_result(r, args.results) for r in results]
+    md, ht, skipped = render(args.results, args.md, args.html)
+    print(f"wrote {len(paths)} result(s); board: {md}, {ht}")
+    for s in skipped:
+        print(f"warning: {s}", file=sys.stderr)
+    return paths
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from leaderboard.runner import builtin_entries, pft_surface, run_suite
+
+    suite = _suite(args)
+    entries = builtin_entries(args.predictors)
+    cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
+    t0 = time.monotonic()
+    results = run_suite(
+        entries, suite, workers=args.workers, online=not args.no_online, command=cmd
+    )
+    for rec in results:
+        if rec["name"] == "pft" and rec["status"] != "failed":
+            try:
+                rec.setdefault("extras", {})["performance_surface"] = pft_surface(suite)
+            except Exception as exc:  # the surface is an extra; the scores stand without it
+                print(f"warning: PFT performance surface failed: {exc!r}", file=sys.stderr)
+    wall = time.monotonic() - t0
+    for rec in results:
+        rec["suite_wall_s"] = round(wall, 1)
+    bad = _report_failures(results)
+    keep = [r for r in results if r["status"] != "failed"]
+    if not args.no_store and keep:
+        _store_and_render(keep, args)
+    _print_table(results)
+    print(f"\n{suite.name} suite: {len(entries)} predictor(s) × {len(suite.tasks)} task(s) in "
+          f"{wall:.0f} s")  # fmt: skip
+    return 1 if bad else 0
+
+
+def _cmd_submit(args: argparse.Namespace) -> int:
+    from leaderboard.runner import Entry, run_suite
+    from leaderboard.sandbox import FactorySpec
+
+    suite = _suite(args)
+    entry = Entry(args.name, FactorySpec(args.factory), "submission")
+    cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
+    results = run_suite(
+        [entry],
+        suite,
+        workers=args.workers,
+        online=not args.no_online,
+        command=cmd,
+        fail_fast=True,
+    )
+    rec = results[0]
+    if rec["status"] != "ok":
+        _report_failures(results)
+        print(json.dumps({"submission": args.name, "status": rec["status"],
+                          "failures": rec["failures"]}, indent=1))  # fmt: skip
+        print("submission not stored: fix the failure above and submit again", file=sys.stderr)
+        return 1
+    _store_and_render(results, args)
+    _print_table(results)
+    return 0
+
+
+def _cmd_render(args: argparse.Namespace) -> int:
+    from leaderboard.render import render
+
+    md, ht, skipped = render(args.results, args.md, args.html, plots=not args.no_plots)
+    for s in skipped:
+        print(f"warning: {s}", file=sys.stderr)
+    print(f"wrote {md} and {ht}")
+    return 0
+
+
+def _cmd_validate(args: argparse.Namespace) -> int:
+    from leaderboard.sandbox import FactorySpec, SubmissionFailure, validate_factory
+
+    try:
+        report = validate_factory(FactorySpec(args.factory), args.layout, timeout_s=args.timeout)
+    except SubmissionFailure as f:
+        print(f"INVALID {args.factory}: {f.message}", file=sys.stderr)
+        return 1
+    print(json.dumps(report, indent=1))
+    print(f"OK: {args.factory} follows the predictor contract")
+    return 0
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    args.argv = argv
+    if getattr(args, "workers", 1) < 1:
+        parser.error("--workers must be >= 1")
+    funcs = {"run": _cmd_run, "submit": _cmd_submit, "render": _cmd_render,
+             "validate": _cmd_validate}  # fmt: skip
+    try:
+        return int(funcs[args.command](args))
+    except ValueError as exc:
+        print(f"reach-leaderboard {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

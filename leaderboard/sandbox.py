@@ -1,0 +1,592 @@
+"""Run a submitted predictor in a child process with a wall-clock and a memory limit.
+
+The parent (the leaderboard) holds the datasets and the labels; the child only imports the
+submission, builds the predictor from its factory, fits it on the training split it is sent, and
+answers ``reset``/``update`` calls with beliefs. The parent checks every belief against the
+contract (`Belief.validate`), so a broken submission cannot report a valid-looking score.
+
+A `SandboxedPredictor` is a stand-in for the real predictor in the parent: it has the
+`Predictor` methods the evaluation calls (``reset``, ``update``; ``set_label`` only for the
+built-in ``oracle`` reference row), so `leaderboard.offline.evaluate_offline` and the commit
+policies of `baselines.wrappers` run unchanged on it while the predictor itself lives in the child.
+
+Anything that goes wrong — the module does not import, the factory or ``fit``/``update`` raises,
+probabilities are NaN, unnormalized or of the wrong length, the time budget runs out, memory runs
+out, the child dies — raises `SubmissionFailure` with a ``cause`` (one of `FAILURE_CAUSES`) and a
+message that names the cause and the fix. The child is then killed; nothing else is affected.
+
+Factory specs: ``package.module:factory`` (importable module) or ``path/to/file.py:factory``; the
+factory is called with no arguments and returns an unfitted predictor. Built-in predictors are
+``builtin:NAME`` with options (`FactorySpec.builtin`).
+"""
+
+from __future__ import annotations
+
+import importlib
+import importlib.util
+import multiprocessing as mp
+import os
+import sys
+import time
+import traceback
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any, Literal
+
+import numpy as np
+
+from baselines.base import Belief, Frame
+from human_models import Layout, ReachDataset
+
+FailureCause = Literal[
+    "import", "factory", "fit", "reset", "update", "invalid_belief", "timeout", "memory", "crash"
+]
+FAILURE_CAUSES: tuple[str, ...] = (
+    "import",
+    "factory",
+    "fit",
+    "reset",
+    "update",
+    "invalid_belief",
+    "timeout",
+    "memory",
+    "crash",
+)
+
+#: default limits of one (submission, task) run
+DEFAULT_WALL_S = 600.0
+DEFAULT_MEMORY_MB = 3072
+
+_FIXES: dict[str, str] = {
+    "import": "check the module path (package.module:factory or path/to/file.py:factory) and that "
+    "the module and its dependencies import in this environment",
+    "factory": "the factory must take no arguments and return an unfitted predictor with fit(), "
+    "reset() and update() (see baselines.base.Predictor)",
+    "fit": "fit(dataset) must accept a human_models.ReachDataset of the task's training split and "
+    "return self; run `reach-leaderboard validate` to reproduce it",
+    "reset": "reset(layout, *, start=None, prior=None) must accept every layout of the suite",
+    "update": "update(frame) must return a baselines.Belief for every frame, including dropout "
+    "frames whose hand is all-NaN (keep the previous belief then)",
+    "invalid_belief": "return Belief(probs) with one finite, non-negative entry per target that "
+    "sums to 1 (e.g. baselines.base.normalize_log(logp))",
+    "timeout": "make fit/update faster or use a smaller configuration; the budget covers import, "
+    "fit and scoring of one task",
+    "memory": "reduce the memory the predictor allocates (smaller model, fewer stored frames)",
+    "crash": "the child process died without a Python error (segfault or killed); run "
+    "`reach-leaderboard validate` locally to reproduce it",
+}
+
+
+class SubmissionFailure(RuntimeError):
+    """A submission broke the contract or a limit.
+
+    Attributes:
+        cause: one of `FAILURE_CAUSES`.
+        detail: what happened (exception text, the offending value...).
+        fix: what to change.
+    """
+
+    def __init__(self, cause: str, detail: str, fix: str | None = None) -> None:
+        if cause not in FAILURE_CAUSES:
+            raise ValueError(f"unknown failure cause {cause!r}; expected one of {FAILURE_CAUSES}")
+        self.cause = cause
+        self.detail = detail
+        self.fix = fix or _FIXES[cause]
+        super().__init__(self.message)
+
+    @property
+    def message(self) -> str:
+        return f"[{self.cause}] {self.detail}. Fix: {self.fix}"
+
+    def to_dict(self) -> dict[str, str]:
+        return {"cause": self.cause, "detail": self.detail, "fix": self.fix}
+
+
+@dataclass(frozen=True)
+class FactorySpec:
+    """How to build a predictor: an import path, or a built-in registry name with options.
+
+    Attributes:
+        target: ``module:attr``, ``path/to/file.py:attr`` or ``builtin:NAME``.
+        options: keyword options of a built-in predictor (`baselines.make`).
+        tiny: built-ins only: start from the predictor class's ``tiny_config()`` (small CPU
+            configuration), then apply ``options``.
+    """
+
+    target: str
+    options: dict[str, Any] = field(default_factory=dict)
+    tiny: bool = False
+
+    def __post_init__(self) -> None:
+        mod, sep, attr = self.target.rpartition(":")
+        if not sep or not mod or not attr:
+            raise ValueError(
+                f"factory {self.target!r} must look like 'package.module:factory' or "
+                "'path/to/file.py:factory' (a module path, a colon, a callable's name)"
+            )
+        if (self.options or self.tiny) and not self.is_builtin:
+            raise ValueError("options and tiny apply to builtin:NAME factories only")
+
+    @classmethod
+    def builtin(cls, name: str, **options: Any) -> FactorySpec:
+        """The registered predictor `name` (`baselines.make(name, **options)`)."""
+        return cls(f"builtin:{name}", dict(options))
+
+    @property
+    def is_builtin(self) -> bool:
+        return self.target.startswith("builtin:")
+
+    @property
+    def builtin_name(self) -> str | None:
+        return self.target.split(":", 1)[1] if self.is_builtin else None
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"target": self.target, "options": dict(self.options), "tiny": self.tiny}
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Limits of one sandboxed run.
+
+    Attributes:
+        wall_s: wall-clock seconds from the child's start to the last call.
+        memory_mb: address-space limit of the child (RLIMIT_AS), MiB; 0 = none.
+    """
+
+    wall_s: float = DEFAULT_WALL_S
+    memory_mb: int = DEFAULT_MEMORY_MB
+
+    def __post_init__(self) -> None:
+        if not self.wall_s > 0:
+            raise ValueError(f"wall_s must be > 0 seconds, got {self.wall_s}")
+        if self.memory_mb < 0:
+            raise ValueError(f"memory_mb must be >= 0 MiB (0 = no limit), got {self.memory_mb}")
+
+
+# -- the child -------------------------------------------------------------------------------------
+
+
+def _load_factory(target: str) -> Any:
+    mod, _, attr = target.rpartition(":")
+    if mod.endswith(".py") or os.sep in mod or "/" in mod:
+        path = Path(mod)
+        if not path.is_file():
+            raise ModuleNotFoundError(f"no such file {str(path)!r}")
+        name = f"_submission_{path.stem}"
+        spec = importlib.util.spec_from_file_location(name, path)
+        if spec is None or spec.loader is None:
+            raise ImportError(f"cannot import {str(path)!r}")
+        module = importlib.util.module_from_spec(spec)
+        sys.modules[name] = module
+        spec.loader.exec_module(module)
+    else:
+        module = importlib.import_module(mod)
+    try:
+        return getattr(module, attr)
+    except AttributeError:
+        raise ImportError(f"module {mod!r} has no attribute {attr!r}") from None
+
+
+def _build(spec: dict[str, Any]) -> Any:
+    """Import the submission (cause ``import``) and call its factory (cause ``factory``)."""
+    target = spec["target"]
+    if target.startswith("builtin:"):
+        import baselines.base as base
+
+        name = target.split(":", 1)[1]
+        _import_builtins(name)
+        try:
+            cls = base.registry()[name]
+            tiny = spec.get("tiny") and hasattr(cls, "tiny_config")
+            opts = dict(cls.tiny_config()) if tiny else {}
+            opts.update(spec["options"])
+            return "ok", base.make(name, **opts)
+        except Exception as exc:
+            return "factory", f"building built-in {target!r} failed: {exc!r}"
+    try:
+        factory = _load_factory(target)
+    except BaseException as exc:  # ImportError, SyntaxError, errors at import time
+        return "import", f"importing {target!r} failed: {exc!r}"
+    if not callable(factory):
+        return "factory", f"{target!r} is a {type(factory).__name__}, not a callable factory"
+    try:
+        pred = factory()
+    except ImportError as exc:
+        return "import", f"the factory {target!r} failed to import a dependency: {exc!r}"
+    except Exception as exc:
+        return "factory", f"calling the factory {target!r} raised {exc!r}"
+    missing = [m for m in ("fit", "reset", "update") if not callable(getattr(pred, m, None))]
+    if missing:
+        return "factory", f"{target!r} returned a {type(pred).__name__} without {missing}"
+    return "ok", pred
+
+
+#: built-in name -> the module that registers it (the others are not imported: start-up time)
+_BUILTIN_MODULES: dict[str, str] = {
+    "constant_velocity": "baselines.reference",
+    "nearest_direction": "baselines.reference",
+    "random": "baselines.reference",
+    "oracle": "baselines.reference",
+    "pft": "baselines.pft",
+    "gmm": "baselines.gmm",
+    "hint": "baselines.hint",
+    "medirl": "baselines.medirl",
+    "fst_trans": "baselines.fst_trans",
+    "zero_velocity": "baselines.forecast_baselines",
+    "ltd_gcn": "baselines.forecast_baselines",
+}
+
+
+def _import_builtins(name: str | None = None) -> None:
+    """Import the baseline module registering `name` (None: every baseline module)."""
+    import baselines.base as base
+
+    mods = [_BUILTIN_MODULES[name]] if name in _BUILTIN_MODULES else []
+    for mod in mods:
+        importlib.import_module(mod)
+    if name is not None and name in base.registry():
+        return
+    for mod in dict.fromkeys(_BUILTIN_MODULES.values()):
+        try:
+            importlib.import_module(mod)
+        except ImportError:
+            pass
+
+
+def _describe(pred: Any) -> dict[str, Any]:
+    cfg = getattr(pred, "config", None)
+    try:
+        config = cfg.to_dict() if cfg is not None and hasattr(cfg, "to_dict") else None
+    except Exception:
+        config = None
+    return {
+        "name": str(getattr(pred, "name", "") or type(pred).__name__),
+        "class": f"{type(pred).__module__}.{type(pred).__qualname__}",
+        "config": config,
+        "uses_label": bool(getattr(pred, "uses_label", False)),
+    }
+
+
+def _opt(a: Any) -> np.ndarray | None:
+    return None if a is None else np.asarray(a, dtype=np.float64)
+
+
+def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
+    """Entry point of the child: set limits, build, then serve calls until ``close``."""
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+    if memory_mb > 0:
+        import resource
+
+        lim = int(memory_mb) << 20
+        resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
+    pred: Any = None
+    try:
+        status, value = _build(spec)
+    except MemoryError:
+        status, value = "memory", "importing/building the predictor ran out of memory"
+    if "torch" in sys.modules:  # one thread per submission (the machine is shared)
+        try:
+            sys.modules["torch"].set_num_threads(1)
+        except Exception:
+            pass
+    if status != "ok":
+        conn.send(("error", status, value))
+        return
+    pred = value
+    conn.send(("ok", _describe(pred)))
+    while True:
+        try:
+            msg = conn.recv()
+        except EOFError:
+            return
+        op = msg[0]
+        if op == "close":
+            return
+        try:
+            if op == "fit":
+                t0 = time.perf_counter()
+                out = pred.fit(msg[1])
+                if out is not None and out is not pred:
+                    pred = out
+                conn.send(("ok", time.perf_counter() - t0))
+            elif op == "reset":
+                _, layout, start, prior, label = msg
+                pred.reset(layout, start=start, prior=prior)
+                if label is not None:
+                    pred.set_label(label)
+                conn.send(("ok", None))
+            elif op == "update":
+                _, t, hand, joints, angles = msg
+                frame = Frame(t=t, hand=hand, joints=joints, arm_angles=angles)
+                t0 = time.perf_counter()
+                b = pred.update(frame)
+                ms = (time.perf_counter() - t0) * 1e3
+                if not isinstance(b, Belief):
+                    conn.send(
+                        ("error", "invalid_belief", f"update() returned a {type(b).__name__}")
+                    )
+                    continue
+                conn.send(
+                    (
+                        "ok",
+                        (
+                            np.asarray(b.probs),
+                            _opt(b.mean),
+                            _opt(b.precision),
+                            _opt(b.forecast),
+                            ms,
+                        ),
+                    )
+                )
+            else:
+                conn.send(("error", "crash", f"unknown sandbox call {op!r}"))
+        except MemoryError:
+            conn.send(("error", "memory", f"{op}() raised MemoryError"))
+        except Exception as exc:
+            tb = traceback.format_exc(limit=-3)
+            conn.send(("error", op, f"{op}() raised {exc!r}\n{tb}"))
+
+
+# -- the parent ------------------------------------------------------------------------------------
+
+
+class _Config:
+    """A read-only stand-in for the child's config (what `evaluate_offline` records)."""
+
+    def __init__(self, d: dict[str, Any] | None) -> None:
+        self._d = d
+
+    def to_dict(self) -> dict[str, Any] | None:
+        return None if self._d is None else dict(self._d)
+
+
+class SandboxedPredictor:
+    """The parent's handle on a predictor running in a child process.
+
+    Use as a context manager (the child is always terminated on exit). Methods mirror the
+    `Predictor` contract; each call waits at most for what is left of ``limits.wall_s``.
+
+    Attributes:
+        info: ``name``, ``class``, ``config`` and ``uses_label`` reported by the child.
+        update_ms: latencies of every `update` measured in the child (milliseconds), the
+            honest per-update cost without the inter-process round trip.
+        traces: one (T, K) array of returned probabilities per `reset` (what the runner
+            turns into accuracy–decision-time fronts).
+        forecasts: per reset, the list of `Belief.forecast` arrays (None when absent).
+    """
+
+    def __init__(
+        self, spec: FactorySpec, limits: Limits | None = None, *, allow_label: bool = False
+    ) -> None:
+        self.spec = spec
+        self.limits = limits or Limits()
+        self._allow_label = allow_label and spec.builtin_name == "oracle"
+        self._proc: Any = None
+        self._conn: Connection | None = None
+        self._deadline = 0.0
+        self._phase = "start"
+        self.info: dict[str, Any] = {}
+        self.update_ms: list[float] = []
+        self.traces: list[list[np.ndarray]] = []
+        self.forecasts: list[list[np.ndarray | None]] = []
+        self.layout: Layout | None = None
+        self.fit_s = float("nan")
+
+    # -- lifecycle ----------------------------------------------------------------------------
+    def start(self) -> SandboxedPredictor:
+        ctx = mp.get_context("spawn")
+        parent, child = ctx.Pipe(duplex=True)
+        self._deadline = time.monotonic() + self.limits.wall_s
+        self._proc = ctx.Process(
+            target=_child_main,
+            args=(child, self.spec.to_dict(), self.limits.memory_mb),
+            daemon=True,
+            name=f"sandbox:{self.spec.target}",
+        )
+        self._proc.start()
+        child.close()
+        self._conn = parent
+        self._phase = "import"
+        self.info = self._recv("import")
+        return self
+
+    def close(self) -> None:
+        """Stop the child (politely, then by force)."""
+        if self._conn is not None:
+            try:
+                self._conn.send(("close",))
+            except (OSError, ValueError):
+                pass
+        if self._proc is not None:
+            self._proc.join(timeout=2.0)
+            if self._proc.is_alive():
+                self._proc.kill()
+                self._proc.join(timeout=2.0)
+        if self._conn is not None:
+            self._conn.close()
+        self._conn = None
+        self._proc = None
+
+    def __enter__(self) -> SandboxedPredictor:
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def time_left_s(self) -> float:
+        return self._deadline - time.monotonic()
+
+    # -- calls --------------------------------------------------------------------------------
+    def _fail(self, cause: str, detail: str) -> SubmissionFailure:
+        if self._proc is not None and self._proc.is_alive():
+            self._proc.kill()
+            self._proc.join(timeout=2.0)
+        return SubmissionFailure(cause, detail)
+
+    def _recv(self, phase: str) -> Any:
+        assert self._conn is not None, "sandbox not started"
+        left = self.time_left_s
+        if left <= 0 or not self._conn.poll(left):
+            raise self._fail(
+                "timeout",
+                f"{self.spec.target} exceeded the wall-clock limit of {self.limits.wall_s:g} s "
+                f"during {phase}()",
+            )
+        try:
+            msg = self._conn.recv()
+        except (EOFError, OSError):
+            self._proc.join(timeout=2.0)
+            code = self._proc.exitcode
+            if code is not None and code < 0 and -code == 9 and self.limits.memory_mb:
+                raise self._fail(
+                    "memory",
+                    f"the child was killed (signal 9) during {phase}(), most likely for memory "
+                    f"beyond the {self.limits.memory_mb} MiB limit",
+                ) from None
+            raise self._fail(
+                "crash", f"the child process died during {phase}() (exit code {code})"
+            ) from None
+        if msg[0] == "ok":
+            return msg[1]
+        _, cause, detail = msg
+        if cause not in FAILURE_CAUSES:
+            cause = "crash"
+        if cause == "memory":
+            detail = f"{detail} (limit {self.limits.memory_mb} MiB)"
+        raise self._fail(cause, f"{self.spec.target}: {detail}".rstrip())
+
+    def _call(self, phase: str, *msg: Any) -> Any:
+        if self._conn is None:
+            raise SubmissionFailure("crash", f"the sandbox of {self.spec.target} is not running")
+        try:
+            self._conn.send((phase, *msg))
+        except (OSError, ValueError) as exc:
+            raise self._fail("crash", f"cannot reach the child during {phase}() ({exc})") from exc
+        return self._recv(phase)
+
+    # -- the Predictor contract -----------------------------------------------------------------
+    @property
+    def name(self) -> str:
+        return str(self.info.get("name", self.spec.target))
+
+    @property
+    def config(self) -> _Config:
+        return _Config(self.info.get("config"))
+
+    @property
+    def uses_label(self) -> bool:
+        """True only for the built-in oracle reference row, when the runner allows it."""
+        return self._allow_label and bool(self.info.get("uses_label"))
+
+    def fit(self, dataset: ReachDataset) -> SandboxedPredictor:
+        self.fit_s = float(self._call("fit", dataset))
+        return self
+
+    def reset(
+        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
+    ) -> None:
+        self.layout = layout
+        self._label: int | None = None
+        self._pending_reset = (layout, start, None if prior is None else np.asarray(prior))
+        if not self.uses_label:
+            self._flush_reset()
+
+    def set_label(self, target: int) -> None:
+        """Hand the label to the built-in oracle (refused for any other predictor)."""
+        if not self.uses_label:
+            raise PermissionError("only the built-in oracle reference row may receive labels")
+        self._label = int(target)
+        self._flush_reset()
+
+    def _flush_reset(self) -> None:
+        layout, start, prior = self._pending_reset
+        self._call("reset", layout, start, prior, self._label)
+        self.traces.append([])
+        self.forecasts.append([])
+
+    def update(self, frame: Frame) -> Belief:
+        if self.layout is None:
+            raise RuntimeError("call reset(layout) before update()")
+        probs, mean, prec, fc, ms = self._call(
+            "update",
+            float(frame.t),
+            np.asarray(frame.hand, dtype=np.float64),
+            None if frame.joints is None else np.asarray(frame.joints, dtype=np.float64),
+            None if frame.arm_angles is None else np.asarray(frame.arm_angles, dtype=np.float64),
+        )
+        k = self.layout.n_targets
+        probs = np.asarray(probs, dtype=np.float64)
+        belief = Belief(probs, mean=mean, precision=prec, forecast=fc)
+        try:
+            belief.validate(k)
+        except ValueError as exc:
+            raise self._fail(
+                "invalid_belief", f"{self.spec.target}: frame t={frame.t:.3f} s: {exc}"
+            ) from None
+        self.update_ms.append(float(ms))
+        self.traces[-1].append(probs)
+        self.forecasts[-1].append(fc)
+        return belief
+
+
+def validate_factory(
+    spec: FactorySpec, layout: str = "sort_bins", *, timeout_s: float = 120.0
+) -> dict[str, Any]:
+    """Fast contract check without scoring: build the predictor in a sandbox, fit it on a few
+    synthesized reaches of `layout`, stream two test reaches (one with a dropout frame) and check
+    every belief. Returns a report; raises `SubmissionFailure` on the first problem."""
+    from human_models.layouts import get_layout
+    from human_models.synthesis import synthesize
+
+    lay = get_layout(layout)
+    ds = synthesize(lay, n_per_class=3, subjects=2, seed=0)
+    train, test = ds.split("random", n_train_per_class=2, seed=0)
+    picks = [test[0], test[len(test) - 1]]
+    hand = np.array(picks[1].hand)
+    hand[len(hand) // 2] = np.nan  # a dropout frame, as sensors produce
+    picks[1] = picks[1].replace(hand=hand)
+    from baselines.base import frames_of
+
+    with SandboxedPredictor(spec, Limits(timeout_s, DEFAULT_MEMORY_MB)) as sb:
+        sb.fit(train)
+        n = 0
+        for tr in picks:
+            sb.reset(lay, start=tr.start if tr.start >= 0 else None)
+            for fr in frames_of(tr):
+                sb.update(fr)
+                n += 1
+        # a task-level prior must be accepted too (PFT Eq. 5)
+        sb.reset(lay, prior=np.full(lay.n_targets, 1.0 / lay.n_targets))
+        sb.update(frames_of(picks[0])[0])
+        lat = np.asarray(sb.update_ms)
+        return {
+            "factory": spec.target,
+            "predictor": sb.info,
+            "layout": lay.name,
+            "fit_s": round(sb.fit_s, 4),
+            "updates_checked": n + 1,
+            "update_ms_median": round(float(np.median(lat)), 4),
+        }

@@ -1,0 +1,415 @@
+"""Frozen leaderboard suites: the tasks, their data and their protocol, as data.
+
+A `Suite` is a version and a tuple of `Task`s. Every result records the suite's name, version and
+content hash (`Suite.content_hash`, SHA-256 of its canonical JSON), so scores of different suite
+versions are never put in one table. Change anything in a suite → bump its version.
+
+Each `Task` fixes the layout, the synthesis seeds (one dataset and one train/test split per seed),
+reaches per motion class, subjects, the sensor preset, the split, the task-level prior, the
+per-task time budget and memory limit of a submission, the online protocol (thresholds swept with
+`ThresholdCommit`, the operating point) and per-predictor options of the built-in baselines.
+
+Primary score (one per task, `PRIMARY_SCORE`): **early accuracy** — the mean of the tie-aware
+accuracy at 20, 40, 60 and 80 % of the reach by time (PFT's M4 fractions, Pérez-D'Arpino & Shah
+2015, Sec. V-D), in %. Random scores 100/K, the oracle 100. The overall score is the mean of the
+task scores; predictors are ranked by it.
+
+- ``quick`` — all six scenes, small: a few minutes for every built-in baseline on 2 cores; the
+  learned baselines use their ``tiny_config()`` (recorded in the result).
+- ``standard`` — the papers' protocols: PFT's 1-axis and 2-axes tasks with 10 training reaches per
+  class and repeated random sub-sampling, PFT's task-prior sequences, HINT's 176-target grid with
+  held-out targets, MEDIRL's handover with MediaPipe-like tracking, FST-Trans's assembly.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import asdict, dataclass, field
+from typing import Any, Literal
+
+from human_models.layouts import LAYOUT_NAMES
+from human_models.sensors import SENSOR_NAMES
+
+PRIMARY_SCORE = "early_accuracy"
+PRIMARY_DOC = (
+    "early accuracy: mean tie-aware accuracy at 20/40/60/80 % of the reach by time, in % "
+    "(PFT's M4 fractions); chance = 100/K"
+)
+SUITE_NAMES: tuple[str, ...] = ("quick", "standard")
+
+SplitName = Literal["random", "subject", "target", "target+random"]
+SPLITS: tuple[str, ...] = ("random", "subject", "target", "target+random")
+PriorName = Literal["none", "sequence"]
+PRIORS: tuple[str, ...] = ("none", "sequence")
+ConfigName = Literal["tiny", "default"]
+CONFIGS: tuple[str, ...] = ("tiny", "default")
+
+
+@dataclass(frozen=True)
+class SplitSpec:
+    """How a task's dataset is split (`ReachDataset.split_indices`; the split seed is the task
+    seed).
+
+    Attributes:
+        kind: ``random`` (PFT's sub-sampling per motion class), ``subject``, ``target`` (HINT's
+            held-out targets) or ``target+random``: held-out targets (``test_fraction`` of them)
+            plus, of every seen target, all but ``n_train_per_class`` reaches also in the test
+            split (so the test has seen and unseen targets, as in HINT Sec. 4).
+        n_train_per_class: training reaches per motion class (``random``, ``target+random``).
+        test_fraction: fraction of reaches (``random`` without ``n_train_per_class``), subjects
+            or targets held out.
+    """
+
+    kind: SplitName = "random"
+    n_train_per_class: int | None = None
+    test_fraction: float = 0.5
+
+    def __post_init__(self) -> None:
+        if self.kind not in SPLITS:
+            raise ValueError(f"unknown split kind {self.kind!r}; expected one of {SPLITS}")
+        if self.kind == "target+random" and self.n_train_per_class is None:
+            raise ValueError("a 'target+random' split needs n_train_per_class")
+
+
+@dataclass(frozen=True)
+class OnlineSpec:
+    """The online protocol in the envs.
+
+    Attributes:
+        n_episodes: env episodes per threshold and seed (replaying test reaches; 0 = offline
+            only).
+        thresholds: `ThresholdCommit` thresholds swept for the accuracy–decision-time front.
+        operating_threshold: the suite's operating point (must be one of ``thresholds``).
+        min_fraction: `ThresholdCommit`'s earliest commit, as a fraction of the reach.
+    """
+
+    n_episodes: int = 4
+    thresholds: tuple[float, ...] = (0.6, 0.8, 0.95)
+    operating_threshold: float = 0.8
+    min_fraction: float = 0.0
+
+    def __post_init__(self) -> None:
+        if self.n_episodes < 0:
+            raise ValueError(f"n_episodes must be >= 0, got {self.n_episodes}")
+        if self.operating_threshold not in self.thresholds:
+            raise ValueError(
+                f"operating_threshold {self.operating_threshold} must be one of the thresholds "
+                f"{self.thresholds}"
+            )
+        if not all(0.0 < t <= 1.0 for t in self.thresholds):
+            raise ValueError("thresholds must be in (0, 1]")
+
+
+#: thresholds of the offline accuracy–decision-time front (from the streamed beliefs)
+FRONT_THRESHOLDS: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+
+
+@dataclass(frozen=True)
+class Task:
+    """One task of a suite (see the module docstring).
+
+    Attributes:
+        name: task id (unique in the suite).
+        layout: layout name (`human_models.LAYOUT_NAMES`).
+        sensor: sensor preset applied to the synthesized reaches.
+        seeds: synthesis + split seeds; CIs bootstrap over reaches and seeds.
+        n_per_class: reaches per motion class synthesized per seed.
+        subjects: synthetic subjects per seed.
+        split: train/test split.
+        prior: ``sequence``: each test reach gets the task-level prior of its sequence
+            (`TaskPrior` fitted on the training sequences, PFT Eq. 5), else none.
+        time_budget_s: wall-clock limit of one predictor on this task (build, fit, scoring).
+        memory_mb: memory limit of the predictor's process (MiB).
+        config: ``tiny``: built-in baselines use their ``tiny_config()``; ``default``: their
+            defaults.
+        predictor_options: built-in name → extra options for this task (e.g. PFT's
+            ``small_classes='pool'`` where classes have a single reach).
+        online: the online protocol.
+        data: path of a recorded dataset (`load_recorded`) used instead of synthesis.
+        max_test: at most this many test reaches per seed (a seeded subsample), or None.
+        description: one line for the board.
+    """
+
+    name: str
+    layout: str
+    sensor: str
+    seeds: tuple[int, ...]
+    n_per_class: int
+    subjects: int = 4
+    split: SplitSpec = field(default_factory=SplitSpec)
+    prior: PriorName = "none"
+    time_budget_s: float = 300.0
+    memory_mb: int = 3072
+    config: ConfigName = "tiny"
+    predictor_options: dict[str, dict[str, Any]] = field(default_factory=dict)
+    online: OnlineSpec = field(default_factory=OnlineSpec)
+    data: str | None = None
+    max_test: int | None = None
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        if self.data is None and self.layout not in LAYOUT_NAMES:
+            raise ValueError(f"unknown layout {self.layout!r}; expected one of {LAYOUT_NAMES}")
+        if self.sensor not in SENSOR_NAMES:
+            raise ValueError(f"unknown sensor {self.sensor!r}; expected one of {SENSOR_NAMES}")
+        if self.prior not in PRIORS:
+            raise ValueError(f"unknown prior {self.prior!r}; expected one of {PRIORS}")
+        if self.config not in CONFIGS:
+            raise ValueError(f"unknown config {self.config!r}; expected one of {CONFIGS}")
+        if not self.seeds:
+            raise ValueError(f"task {self.name!r} needs at least one seed")
+        if self.n_per_class < 1 or self.subjects < 1:
+            raise ValueError("n_per_class and subjects must be >= 1")
+        if not self.time_budget_s > 0:
+            raise ValueError(f"time_budget_s must be > 0 s, got {self.time_budget_s}")
+
+    def options_for(self, builtin: str) -> dict[str, Any]:
+        """Extra options of built-in predictor `builtin` on this task."""
+        return dict(self.predictor_options.get(builtin, {}))
+
+    def to_dict(self) -> dict[str, Any]:
+        d = asdict(self)
+        d["seeds"] = list(self.seeds)
+        d["online"]["thresholds"] = list(self.online.thresholds)
+        return d
+
+
+@dataclass(frozen=True)
+class Suite:
+    """A frozen, versioned list of tasks."""
+
+    name: str
+    version: str
+    tasks: tuple[Task, ...]
+    description: str = ""
+
+    def __post_init__(self) -> None:
+        names = [t.name for t in self.tasks]
+        if len(set(names)) != len(names):
+            raise ValueError(f"task names must be unique in suite {self.name!r}: {names}")
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name,
+            "version": self.version,
+            "description": self.description,
+            "tasks": [t.to_dict() for t in self.tasks],
+        }
+
+    def content_hash(self) -> str:
+        """SHA-256 (hex, first 16 digits) of the canonical JSON of the suite."""
+        blob = json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        return hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
+
+    def task(self, name: str) -> Task:
+        for t in self.tasks:
+            if t.name == name:
+                return t
+        raise ValueError(f"suite {self.name!r} has no task {name!r}; tasks: {self.task_names}")
+
+    @property
+    def task_names(self) -> tuple[str, ...]:
+        return tuple(t.name for t in self.tasks)
+
+    def with_tasks(self, tasks: tuple[Task, ...], suffix: str) -> Suite:
+        """A derived suite (e.g. plus a user's recorded dataset); the version says so."""
+        return Suite(self.name, f"{self.version}+{suffix}", tasks, self.description)
+
+
+# Options the class-based baselines need where a motion class can have a single training reach.
+_POOL = {"pft": {"small_classes": "pool"}}
+
+QUICK = Suite(
+    name="quick",
+    version="1",
+    description="all six scenes, small sizes, tiny configs of the learned baselines",
+    tasks=(
+        Task(
+            "sort_bins",
+            "sort_bins",
+            "vicon120",
+            seeds=(0,),
+            n_per_class=4,
+            split=SplitSpec("random", n_train_per_class=2),
+            time_budget_s=240.0,
+            description="PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz",
+        ),
+        Task(
+            "grid_2x2",
+            "grid_2x2",
+            "vicon120",
+            seeds=(0,),
+            n_per_class=6,
+            split=SplitSpec("random", n_train_per_class=3),
+            time_budget_s=240.0,
+            description="PFT 2-axes: 2×2 grid, Vicon 120 Hz",
+        ),
+        Task(
+            "grid_3x3_prior",
+            "grid_3x3",
+            "vicon120",
+            seeds=(0,),
+            n_per_class=4,
+            split=SplitSpec("random", test_fraction=0.5),
+            prior="sequence",
+            predictor_options=_POOL,
+            time_budget_s=240.0,
+            description="PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
+        ),
+        Task(
+            "hint_grid",
+            "hint_grid",
+            "depthcam30",
+            seeds=(0,),
+            n_per_class=2,
+            split=SplitSpec("target+random", n_train_per_class=1, test_fraction=0.15),
+            predictor_options=_POOL,
+            max_test=40,
+            time_budget_s=300.0,
+            online=OnlineSpec(n_episodes=4),
+            description="HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
+        ),
+        Task(
+            "handover",
+            "handover",
+            "mediapipe30",
+            seeds=(0,),
+            n_per_class=6,
+            split=SplitSpec("random", n_train_per_class=3),
+            time_budget_s=240.0,
+            description="MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz",
+        ),
+        Task(
+            "assembly",
+            "assembly",
+            "kinect30",
+            seeds=(0,),
+            n_per_class=3,
+            split=SplitSpec("random", test_fraction=0.5),
+            predictor_options=_POOL,
+            time_budget_s=300.0,
+            description="FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
+        ),
+    ),
+)
+
+STANDARD = Suite(
+    name="standard",
+    version="1",
+    description="the papers' protocols (PFT, HINT, MEDIRL, FST-Trans), default configs",
+    tasks=(
+        Task(
+            # PFT Sec. V-A: 10 training reaches per class, repeated random sub-sampling
+            "pft_1axis",
+            "sort_bins",
+            "vicon120",
+            seeds=(0, 1, 2),
+            n_per_class=15,
+            subjects=4,
+            split=SplitSpec("random", n_train_per_class=10),
+            config="default",
+            time_budget_s=1800.0,
+            online=OnlineSpec(n_episodes=12),
+            description="PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
+        ),
+        Task(
+            "pft_2axes",
+            "grid_2x2",
+            "vicon120",
+            seeds=(0, 1, 2),
+            n_per_class=15,
+            split=SplitSpec("random", n_train_per_class=10),
+            config="default",
+            time_budget_s=1800.0,
+            online=OnlineSpec(n_episodes=12),
+            description="PFT 2-axes (Sec. V-B): 2×2 grid, 10 training reaches per class",
+        ),
+        Task(
+            "pft_task_prior",
+            "grid_3x3",
+            "vicon120",
+            seeds=(0, 1, 2),
+            n_per_class=14,
+            split=SplitSpec("random", test_fraction=0.3),
+            prior="sequence",
+            config="default",
+            predictor_options=_POOL,
+            time_budget_s=1800.0,
+            online=OnlineSpec(n_episodes=12),
+            description="PFT task-prior study (Sec. V-C): overlapping 3×3 grid, task sequences",
+        ),
+        Task(
+            # HINT Sec. 4: 0–4 training reaches per target, some targets never seen in training
+            "hint_176",
+            "hint_grid",
+            "depthcam30",
+            seeds=(0, 1),
+            n_per_class=5,
+            split=SplitSpec("target+random", n_train_per_class=4, test_fraction=0.2),
+            config="default",
+            predictor_options=_POOL,
+            time_budget_s=3600.0,
+            online=OnlineSpec(n_episodes=12),
+            description="HINT (Sec. 4): 176 targets, held-out targets, depth camera",
+        ),
+        Task(
+            # MEDIRL Sec. IV-A: four bowls, MediaPipe hand tracking at 30 Hz
+            "medirl_handover",
+            "handover",
+            "mediapipe30",
+            seeds=(0, 1, 2),
+            n_per_class=20,
+            split=SplitSpec("random", test_fraction=0.3),
+            config="default",
+            time_budget_s=3600.0,
+            online=OnlineSpec(n_episodes=12),
+            description="MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz",
+        ),
+        Task(
+            # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS
+            "fst_assembly",
+            "assembly",
+            "kinect30",
+            seeds=(0, 1),
+            n_per_class=12,
+            split=SplitSpec("subject", test_fraction=0.25),
+            subjects=4,
+            config="default",
+            predictor_options=_POOL,
+            time_budget_s=3600.0,
+            online=OnlineSpec(n_episodes=12),
+            description="FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out subject",
+        ),
+    ),
+)
+
+SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD}
+
+
+def get_suite(name: str | Suite) -> Suite:
+    """The suite called `name` (a `Suite` is returned as is); unknown → `ValueError`."""
+    if isinstance(name, Suite):
+        return name
+    try:
+        return SUITES[name]
+    except (KeyError, TypeError):
+        raise ValueError(f"unknown suite {name!r}; expected one of {SUITE_NAMES}") from None
+
+
+def recorded_task(path: str, *, layout: str | None = None, seed: int = 0) -> Task:
+    """A task on a user's recorded dataset (``--data PATH``): random 50/50 split, no online part
+    (the envs replay synthesized humans)."""
+    return Task(
+        name=f"recorded:{path}",
+        layout=layout or "",
+        sensor="none",
+        seeds=(seed,),
+        n_per_class=1,
+        split=SplitSpec("random", test_fraction=0.5),
+        config="tiny",
+        predictor_options=_POOL,
+        online=OnlineSpec(n_episodes=0),
+        data=str(path),
+        description=f"recorded dataset {path}",
+    )
