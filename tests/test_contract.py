@@ -30,8 +30,23 @@ def _make(name: str):
 
 @pytest.fixture(scope="module")
 def data():
-    ds = toy_dataset("grid_2x2", n_per_class=5, seed=7)
+    """Small synthesized data with skeletons (forecasters need joints), 30 Hz to stay fast."""
+    try:
+        from human_models.synthesis import synthesize
+    except ImportError:  # before the synthesis module existed
+        ds = toy_dataset("grid_2x2", n_per_class=5, seed=7)
+    else:
+        ds = synthesize("grid_2x2", n_per_class=5, subjects=2, seed=7, rate_hz=30.0)
     return ds.split("random", n_train_per_class=3, seed=0)
+
+
+def _dropout(f: Frame) -> Frame:
+    """A sensor dropout: every observed quantity NaN."""
+
+    def nan(a):
+        return None if a is None else np.full_like(a, np.nan)
+
+    return Frame(t=f.t, hand=np.full(3, np.nan), joints=nan(f.joints), arm_angles=nan(f.arm_angles))
 
 
 def test_registry_has_the_classical_predictors() -> None:
@@ -53,7 +68,7 @@ def test_contract(name: str, data, tmp_path) -> None:
         p.set_label(traj.target)
     frames = frames_of(traj)
     for i, f in enumerate(frames):
-        b = p.update(Frame(t=f.t, hand=np.full(3, np.nan)) if i == 3 else f)
+        b = p.update(_dropout(f) if i == 3 else f)
         b.validate(test.layout.n_targets)
     # checkpoint round trip gives the same beliefs
     q = type(p).load(p.save(tmp_path / name))
