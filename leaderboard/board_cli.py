@@ -144,31 +144,61 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 1 if bad else 0
 
 
-def _cmd_submit(args: argparse.Namespace) -> int:
+def submit(
+    factory: str,
+    name: str,
+    suite: Any,
+    *,
+    results_dir: Path | None = None,
+    md_path: Path | None = None,
+    html_path: Path | None = None,
+    workers: int = 1,
+    online: bool = True,
+    command: str = "",
+    progress: bool = True,
+) -> int:
+    """Score `factory` on `suite` (a `Suite` or its name); store and render only when every task
+    succeeded. Returns the exit status (0 stored, 1 failed: the failure record is printed and the
+    store is not touched)."""
     from leaderboard.runner import Entry, run_suite
     from leaderboard.sandbox import FactorySpec
+    from leaderboard.suites import get_suite
 
-    suite = _suite(args)
-    entry = Entry(args.name, FactorySpec(args.factory), "submission")
-    cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
+    entry = Entry(name, FactorySpec(factory), "submission")
     results = run_suite(
         [entry],
-        suite,
-        workers=args.workers,
-        online=not args.no_online,
-        command=cmd,
+        get_suite(suite),
+        workers=workers,
+        online=online,
+        command=command or f"reach-leaderboard submit {factory} --name {shlex.quote(name)}",
         fail_fast=True,
+        progress=progress,
     )
     rec = results[0]
     if rec["status"] != "ok":
         _report_failures(results)
-        print(json.dumps({"submission": args.name, "status": rec["status"],
+        print(json.dumps({"submission": name, "status": rec["status"],
                           "failures": rec["failures"]}, indent=1))  # fmt: skip
         print("submission not stored: fix the failure above and submit again", file=sys.stderr)
         return 1
-    _store_and_render(results, args)
+    ns = argparse.Namespace(results=results_dir, md=md_path, html=html_path)
+    _store_and_render(results, ns)
     _print_table(results)
     return 0
+
+
+def _cmd_submit(args: argparse.Namespace) -> int:
+    return submit(
+        args.factory,
+        args.name,
+        _suite(args),
+        results_dir=args.results,
+        md_path=args.md,
+        html_path=args.html,
+        workers=args.workers,
+        online=not args.no_online,
+        command="reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv),
+    )
 
 
 def _cmd_render(args: argparse.Namespace) -> int:

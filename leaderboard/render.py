@@ -70,7 +70,7 @@ def group_results(records: list[dict[str, Any]]) -> dict[tuple[str, str, str], l
 def _task_names(recs: list[dict]) -> list[str]:
     names: list[str] = []
     for r in recs:
-        for t in r.get("tasks", {}):
+        for t in [*r.get("task_order", []), *r.get("tasks", {})]:
             if t not in names:
                 names.append(t)
     return names

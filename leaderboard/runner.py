@@ -807,6 +807,7 @@ def make_result(
             "packages": package_versions(),
         },
         "primary_score": PRIMARY_DOC,
+        "task_order": list(tasks),
         "tasks": tasks,
         "overall": overall,
     }

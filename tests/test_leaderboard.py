@@ -1,0 +1,206 @@
+"""Leaderboard: suites as data, scoring of reference rows, the results store, render, CLI."""
+
+from __future__ import annotations
+
+import copy
+import importlib.util
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from leaderboard.board_cli import main
+from leaderboard.render import render, render_markdown
+from leaderboard.runner import Entry, bootstrap_ci, builtin_entries, prepare_task, run_suite
+from leaderboard.sandbox import FactorySpec
+from leaderboard.store import (
+    StoreWarning,
+    canonical_json,
+    content_hash,
+    load_result,
+    load_results,
+    save_result,
+)
+from leaderboard.suites import QUICK, STANDARD, SUITES, get_suite
+
+FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
+_spec = importlib.util.spec_from_file_location("bad_predictors_lb", FIX)
+bad = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bad)  # type: ignore[union-attr]
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def results() -> list[dict]:
+    """random, oracle and nearest_direction on the tiny suite (offline + one env episode)."""
+    entries = builtin_entries(["random", "oracle", "nearest_direction"])
+    recs = run_suite(entries, bad.tiny_suite(), progress=False)
+    for r in recs:
+        assert r["status"] == "ok", r["failures"]
+    return recs
+
+
+def test_reference_rows_bound_the_board(results: list[dict]) -> None:
+    by = {r["name"]: r["tasks"]["tiny_bins"] for r in results}
+    k = by["random"]["n_targets"]
+    assert by["random"]["primary"]["mean"] == pytest.approx(100.0 / k)
+    assert by["oracle"]["primary"]["mean"] == pytest.approx(100.0)
+    assert by["random"]["primary"]["mean"] < by["nearest_direction"]["primary"]["mean"]
+    # the oracle commits correctly in the env; random never reaches the threshold
+    assert by["oracle"]["online"]["operating_point"]["correct"]["mean"] == pytest.approx(100.0)
+    assert by["random"]["online"]["operating_point"]["committed"]["mean"] == pytest.approx(0.0)
+    # the offline front: the oracle is correct at every threshold, at the first frame
+    assert all(row["accuracy"] == pytest.approx(100.0) for row in by["oracle"]["front_offline"])
+    lo, hi = by["nearest_direction"]["primary"]["ci"]
+    assert lo <= by["nearest_direction"]["primary"]["mean"] <= hi
+
+
+def test_results_carry_suite_identity_and_config(results: list[dict]) -> None:
+    suite = bad.tiny_suite()
+    for r in results:
+        assert r["suite"] == {"name": "tiny", "version": "test-1", "hash": suite.content_hash()}
+        assert r["tasks"]["tiny_bins"]["predictor_info"]["config"] is not None
+    # the tiny config of the built-ins is what the child built (recorded)
+    nd = next(r for r in results if r["name"] == "nearest_direction")
+    assert nd["tasks"]["tiny_bins"]["predictor_info"]["config"]["kappa"] == 20.0
+
+
+def test_result_round_trip_and_no_overwrite(results: list[dict], tmp_path: Path) -> None:
+    paths = [save_result(r, tmp_path) for r in results]
+    assert len(set(paths)) == len(results)
+    for r, p in zip(results, paths, strict=True):
+        back = load_result(p)
+        assert canonical_json(back) == canonical_json(r)
+        assert content_hash(r) in p.name
+    before = paths[0].read_bytes()
+    assert save_result(results[0], tmp_path) == paths[0]  # same content: same file, untouched
+    assert paths[0].read_bytes() == before
+    changed = copy.deepcopy(results[0])
+    changed["name"] = "random again"
+    p2 = save_result(changed, tmp_path)
+    assert p2 != paths[0] and paths[0].read_bytes() == before
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".tmp")]
+
+
+def test_save_refuses_foreign_records(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="schema"):
+        save_result({"schema": "other"}, tmp_path)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_render_empty_full_and_corrupted(results: list[dict], tmp_path: Path) -> None:
+    store = tmp_path / "results"
+    md, ht, skipped = render(store, tmp_path / "L.md", tmp_path / "i.html")
+    assert "No results yet" in md.read_text() and skipped == []
+    for r in results:
+        save_result(r, store)
+    md, ht, skipped = render(store, tmp_path / "L.md", tmp_path / "i.html")
+    text = md.read_text()
+    assert "oracle *(upper bound)*" in text and "random *(chance)*" in text
+    assert "tiny_bins" in text and "test-1" in text
+    assert text.index("oracle") < text.index("nearest_direction") < text.index("random *(")
+    page = ht.read_text()
+    assert page.count("data:image/png;base64,") >= 1
+    # a corrupted file, a foreign JSON and a stray file are skipped with warnings
+    (store / "broken.json").write_text('{"schema": "reach-envs/leader')
+    (store / "foreign.json").write_text(json.dumps({"hello": 1}))
+    (store / "notes.txt").write_text("hi")
+    with pytest.warns(StoreWarning):
+        md, ht, skipped = render(store, tmp_path / "L.md", tmp_path / "i.html")
+    assert len(skipped) == 3
+    assert md.read_text().count("| oracle") >= 1
+    assert "broken.json" in md.read_text()
+
+
+def test_suite_versions_are_never_mixed(results: list[dict]) -> None:
+    other = copy.deepcopy(results[0])
+    other["suite"]["hash"] = "0" * 16
+    other["suite"]["version"] = "test-2"
+    text = render_markdown([*results, other], [])
+    assert text.count("## Suite `tiny`") == 2
+
+
+def _submit_script(name: str, store: Path) -> str:
+    return (
+        "import importlib.util, sys\n"
+        f"s = importlib.util.spec_from_file_location('bp', {str(FIX)!r})\n"
+        "m = importlib.util.module_from_spec(s); s.loader.exec_module(m)\n"
+        "from leaderboard.board_cli import submit\n"
+        f"sys.exit(submit({str(FIX) + ':good'!r}, {name!r}, m.tiny_suite(),"
+        f" results_dir={str(store)!r}, md_path={str(store.parent / (name + '.md'))!r},"
+        f" html_path={str(store.parent / (name + '.html'))!r}, online=False, progress=False))\n"
+    )
+
+
+def test_two_concurrent_submissions_both_land(tmp_path: Path) -> None:
+    store = tmp_path / "results"
+    env = {**os.environ, "OMP_NUM_THREADS": "1"}
+    procs = [
+        subprocess.Popen(
+            [sys.executable, "-c", _submit_script(n, store)],
+            cwd=ROOT,
+            env=env,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+        )
+        for n in ("alpha", "beta")
+    ]
+    outs = [p.communicate(timeout=300) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], [o[1].decode()[-2000:] for o in outs]
+    recs, skipped = load_results(store)
+    assert sorted(r["name"] for r in recs) == ["alpha", "beta"] and skipped == []
+
+
+def test_suites_are_frozen_data() -> None:
+    assert set(SUITES) == {"quick", "standard"}
+    assert {t.layout for t in QUICK.tasks} == {
+        "sort_bins", "grid_2x2", "grid_3x3", "hint_grid", "handover", "assembly",
+    }  # fmt: skip
+    assert QUICK.content_hash() == get_suite("quick").content_hash()
+    assert QUICK.content_hash() != STANDARD.content_hash()
+    with pytest.raises(ValueError, match="quick"):
+        get_suite("quik")
+    # deterministic task data, labels only in the parent
+    a, b = prepare_task(bad.tiny_suite().tasks[0], 0), prepare_task(bad.tiny_suite().tasks[0], 0)
+    assert a.test.equals(b.test) and a.train.equals(b.train)
+    assert len(a.test) == 6
+
+
+def test_hint_split_has_seen_and_unseen_targets() -> None:
+    data = prepare_task(QUICK.task("hint_grid"), 0)
+    assert data.seen.any() and (~data.seen).any()
+    assert not set(data.test.targets[~data.seen]) & set(data.train.targets)
+
+
+def test_bootstrap_ci_is_seeded_and_covers_mean() -> None:
+    rng = np.random.default_rng(0)
+    v = rng.normal(5.0, 1.0, 200)
+    g = np.repeat([0, 1], 100)
+    lo, hi = bootstrap_ci(v, g)
+    assert (lo, hi) == bootstrap_ci(v, g)
+    assert lo < v.mean() < hi and hi - lo < 1.0
+    assert bootstrap_ci(np.ones(10)) == (1.0, 1.0)
+
+
+def test_cli_render_and_validate(tmp_path: Path, capsys) -> None:
+    code = main(
+        ["render", "--results", str(tmp_path / "r"), "--md", str(tmp_path / "L.md"),
+         "--html", str(tmp_path / "i.html"), "--no-plots"]
+    )  # fmt: skip
+    assert code == 0 and (tmp_path / "L.md").exists()
+    assert main(["validate", f"{FIX}:good", "--timeout", "60"]) == 0
+    assert main(["validate", f"{FIX}:unnormalized", "--timeout", "60"]) == 1
+    assert "[invalid_belief]" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        main(["run", "--suite", "nope"])
+
+
+def test_unknown_builtin_is_a_value_error() -> None:
+    with pytest.raises(ValueError, match="available"):
+        builtin_entries(["no_such_predictor"])
+    assert Entry("x", FactorySpec.builtin("pft")).reference is None
+    assert Entry("o", FactorySpec.builtin("oracle")).reference == "upper bound"

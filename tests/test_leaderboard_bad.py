@@ -1,0 +1,108 @@
+"""Bad submissions: each ends with a failure record naming the cause, a non-zero exit status,
+and the existing results byte-identical."""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+from leaderboard.board_cli import submit
+from leaderboard.runner import Entry, run_suite
+from leaderboard.sandbox import FactorySpec, SubmissionFailure, validate_factory
+from leaderboard.store import save_result
+
+FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
+_spec = importlib.util.spec_from_file_location("bad_predictors", FIX)
+bad = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(bad)  # type: ignore[union-attr]
+
+
+def _digest(folder: Path) -> dict[str, str]:
+    return {
+        p.name: hashlib.sha256(p.read_bytes()).hexdigest()
+        for p in sorted(folder.rglob("*"))
+        if p.is_file()
+    }
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A store holding one real result (random on the tiny suite) and a rendered board."""
+    folder = tmp_path_factory.mktemp("store")
+    entry = Entry("random", FactorySpec.builtin("random"), "builtin")
+    (rec,) = run_suite([entry], bad.tiny_suite(), progress=False)
+    assert rec["status"] == "ok", rec["failures"]
+    save_result(rec, folder / "results")
+    (folder / "LEADERBOARD.md").write_text("board\n")
+    return folder
+
+
+CASES = sorted(bad.EXPECTED_CAUSE)
+
+
+@pytest.mark.parametrize("kind", CASES)
+def test_bad_submission_fails_cleanly(kind: str, store: Path, capsys) -> None:
+    before = _digest(store)
+    suite = bad.tiny_suite()
+    if kind == "sleeps":
+        suite = bad.with_budget(suite, 8.0)
+    code = submit(
+        f"{FIX}:{kind}",
+        f"bad {kind}",
+        suite,
+        results_dir=store / "results",
+        md_path=store / "LEADERBOARD.md",
+        html_path=store / "index.html",
+        progress=False,
+    )
+    err = capsys.readouterr().err
+    assert code == 1
+    cause = bad.EXPECTED_CAUSE[kind]
+    assert f"[{cause}]" in err, err
+    assert "fix:" in err
+    assert _digest(store) == before, "a failed submission changed the store"
+
+
+def test_missing_module_path_is_an_import_failure(store: Path, capsys) -> None:
+    before = _digest(store)
+    code = submit(
+        "no_such_package_xyz.module:make",
+        "missing",
+        bad.tiny_suite(),
+        results_dir=store / "results",
+        md_path=store / "LEADERBOARD.md",
+        html_path=store / "index.html",
+        progress=False,
+    )
+    assert code == 1
+    assert "[import]" in capsys.readouterr().err
+    assert _digest(store) == before
+
+
+def test_failure_messages_name_cause_and_fix() -> None:
+    entry = Entry("nan", FactorySpec(f"{FIX}:nan_probs"))
+    (rec,) = run_suite([entry], bad.tiny_suite(), progress=False, fail_fast=True)
+    assert rec["status"] == "failed"
+    (f,) = rec["failures"]
+    assert f["cause"] == "invalid_belief"
+    assert "NaN" in f["detail"]
+    assert "normalize" in f["fix"]
+
+
+def test_validate_accepts_good_and_rejects_bad() -> None:
+    report = validate_factory(FactorySpec(f"{FIX}:good"), timeout_s=60)
+    assert report["updates_checked"] > 10
+    with pytest.raises(SubmissionFailure) as info:
+        validate_factory(FactorySpec(f"{FIX}:wrong_length"), timeout_s=60)
+    assert info.value.cause == "invalid_belief"
+    assert "shape" in info.value.detail
+
+
+def test_factory_spec_validation() -> None:
+    with pytest.raises(ValueError, match="module:factory"):
+        FactorySpec("no_colon_here")
+    with pytest.raises(ValueError, match="builtin"):
+        FactorySpec("pkg.mod:make", {"a": 1})
