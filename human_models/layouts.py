@@ -191,11 +191,34 @@ def _goal(pos: Any) -> list[float]:
     return [*map(float, pos), *DOWN_QUAT]
 
 
-def _farthest_goals(targets: np.ndarray, places: np.ndarray, lift_m: float) -> np.ndarray:
-    """For each target, the work place farthest from it, `lift_m` above (conflict-free)."""
-    d = np.linalg.norm(targets[:, None, :2] - places[None, :, :2], axis=-1)
-    far = places[np.argmax(d, axis=1)]
-    return np.array([_goal(p + np.array([0.0, 0.0, lift_m])) for p in far])
+def _segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Horizontal distance from points p (..., 2) to the segment a–b (2,)."""
+    ab = b - a
+    u = np.clip(((p - a) @ ab) / max(float(ab @ ab), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(p - (a + u[..., None] * ab), axis=-1)
+
+
+def clear_goals(
+    targets: np.ndarray, starts: np.ndarray, places: np.ndarray, lift_m: float
+) -> np.ndarray:
+    """For each target, the work place (x, y, z + `lift_m`, gripper down) that keeps farthest from
+    the person's hand path to that target: the place maximizing the smallest horizontal distance
+    to the segments from every start to the target (ties: farther from the target)."""
+    targets, starts, places = (np.asarray(a, dtype=np.float64) for a in (targets, starts, places))
+    goals = []
+    for t in targets:
+        clear = np.min([_segment_distance(places[:, :2], s[:2], t[:2]) for s in starts], axis=0)
+        far = np.linalg.norm(places[:, :2] - t[:2], axis=1)
+        best = int(np.lexsort((-far, -np.round(clear, 3)))[0])
+        goals.append(_goal(places[best] + np.array([0.0, 0.0, lift_m])))
+    return np.array(goals)
+
+
+def _robot_side_places(targets: np.ndarray, dx: float, ys: tuple[float, ...]) -> np.ndarray:
+    """Work places on the robot's side of the targets, `dx` beyond the farthest row."""
+    x = float(targets[:, 0].max()) + dx
+    z = float(targets[:, 2].min())
+    return np.array([[x, y, z] for y in ys])
 
 
 def _sort_bins() -> Layout:
@@ -225,7 +248,7 @@ def _sort_bins() -> Layout:
         table_size_m=(0.90, 1.40),
         robot_base=robot_base,
         robot_yaw_rad=np.pi,
-        robot_goals=_farthest_goals(targets, targets, 0.25),
+        robot_goals=clear_goals(targets, starts, targets, 0.25),
         workspace_low=[0.0, -0.60, table_z],
         workspace_high=[0.65, 0.60, table_z + 0.45],
         rate_hz=120.0,  # Vicon at 120 Hz (PFT, Sec. V)
@@ -255,7 +278,12 @@ def _grid_2x2() -> Layout:
         table_size_m=(1.00, 1.20),
         robot_base=[1.25, 0.0, table_z],
         robot_yaw_rad=np.pi,
-        robot_goals=_farthest_goals(targets, targets, 0.25),
+        robot_goals=clear_goals(
+            targets,
+            starts,
+            np.vstack([targets, _robot_side_places(targets, 0.2, (-0.3, 0.0, 0.3))]),
+            0.25,
+        ),
         workspace_low=[0.05, -0.45, table_z],
         workspace_high=[0.85, 0.45, table_z + 0.45],
         rate_hz=120.0,
@@ -271,13 +299,14 @@ def _grid_3x3() -> Layout:
     xs, ys = np.array([0.38, 0.53, 0.68]), np.array([-0.15, 0.0, 0.15])
     targets = np.array([[x, y, table_z + 0.04] for x in xs for y in ys])
     names = tuple(f"cell_{r}{c}" for r in range(3) for c in range(3))
+    starts = np.array([[0.12, -0.18, table_z + 0.04]])
     return Layout(
         name="grid_3x3",
         kind="bins",
         targets=targets,
         target_names=names,
         target_radius_m=np.full(9, 0.03),
-        starts=[[0.12, -0.18, table_z + 0.04]],
+        starts=starts,
         start_radius_m=0.03,
         human_bases=[[-0.05, 0.0, 0.0]],
         posture="standing",
@@ -286,7 +315,12 @@ def _grid_3x3() -> Layout:
         table_size_m=(1.00, 1.20),
         robot_base=[1.25, 0.0, table_z],
         robot_yaw_rad=np.pi,
-        robot_goals=_farthest_goals(targets, targets, 0.25),
+        robot_goals=clear_goals(
+            targets,
+            starts,
+            np.vstack([targets, _robot_side_places(targets, 0.2, (-0.3, 0.0, 0.3))]),
+            0.25,
+        ),
         workspace_low=[0.05, -0.40, table_z],
         workspace_high=[0.85, 0.40, table_z + 0.45],
         rate_hz=120.0,
@@ -307,18 +341,22 @@ def _hint_grid() -> Layout:
     xs = 0.25 + np.arange(rows) * 0.05  # 55 cm deep, first row 25 cm ahead
     targets = np.array([[x, y, table_z + 0.03] for x in xs for y in ys])
     names = tuple(f"cell_r{r:02d}_c{c:02d}" for r in range(rows) for c in range(cols))
-    side = np.array([[0.55, 0.32, table_z], [0.55, -0.32, table_z]])
-    # robot works on the half of the table away from the target
-    goals = np.array(
-        [_goal(side[0 if t[1] < 0 else 1] + np.array([0.0, 0.0, 0.25])) for t in targets]
+    starts = np.array([[0.10, -0.16, table_z + 0.04]])
+    # the robot works beside or beyond the grid, clear of the path to the target
+    places = np.vstack(
+        [
+            [[0.55, 0.45, table_z + 0.03], [0.55, -0.45, table_z + 0.03]],
+            _robot_side_places(targets, 0.17, (-0.3, 0.0, 0.3)),
+        ]
     )
+    goals = clear_goals(targets, starts, places, 0.25)
     return Layout(
         name="hint_grid",
         kind="bins",
         targets=targets,
         target_names=names,
         target_radius_m=np.full(rows * cols, 0.02),
-        starts=[[0.10, -0.16, table_z + 0.04]],
+        starts=starts,
         start_radius_m=0.10,
         human_bases=[[-0.05, 0.0, 0.0]],
         posture="standing",
@@ -359,7 +397,10 @@ def _handover() -> Layout:
     # (users were comfortable reaching up to 60 % of the distance, MEDIRL Sec. V), 12 cm up.
     meet = start + 0.55 * (targets - start)
     meet[:, 2] = table_z + 0.12
-    goals = np.array([[*p, 0.0, -np.sqrt(0.5), 0.0, np.sqrt(0.5)] for p in meet])
+    # gripper approaching the person, tilted 45° down (rotation of -135° about y: the tool z axis
+    # points to -x and down), a pose the Panda reaches at that height
+    q = (0.0, -np.sin(3 * np.pi / 8), 0.0, np.cos(3 * np.pi / 8))
+    goals = np.array([[*p, *q] for p in meet])
     return Layout(
         name="handover",
         kind="handover",
@@ -401,9 +442,13 @@ def _assembly() -> Layout:
     )
     f, i, w, b, n, s = range(6)
     procedure = (i, f, w, f, w, b, f, n, f, s, f, s)
-    robot_places = np.array([[0.62, 0.30, table_z], [0.62, -0.32, table_z]])
-    goals = np.array(
-        [_goal(robot_places[0 if t[1] < 0.1 else 1] + np.array([0.0, 0.0, 0.25])) for t in targets]
+    start = np.array([0.20, -0.20, table_z + 0.05])
+    # reaches run between any two places: keep clear of every such path
+    goals = clear_goals(
+        targets,
+        np.vstack([targets, start]),
+        _robot_side_places(targets, 0.22, (-0.35, 0.0, 0.35)),
+        0.25,
     )
     return Layout(
         name="assembly",
@@ -411,7 +456,7 @@ def _assembly() -> Layout:
         targets=targets,
         target_names=("fixture", "interface", "wrench", "bolt", "nut", "screwdriver"),
         target_radius_m=np.full(6, 0.03),
-        starts=[[0.20, -0.20, table_z + 0.05]],
+        starts=[start],
         start_radius_m=0.03,
         human_bases=[[-0.05, 0.0, 0.0]],
         posture="standing",

@@ -71,7 +71,7 @@ import numpy as np
 
 from human_models.data import ARM_ANGLE_NAMES, JOINT_NAMES, N_JOINTS, ReachDataset, ReachTrajectory
 from human_models.errors import RecordedDataError
-from human_models.layouts import Layout, _farthest_goals, get_layout
+from human_models.layouts import Layout, clear_goals, get_layout
 
 Units = Literal["m", "cm", "mm"]
 UNITS: tuple[str, ...] = ("m", "cm", "mm")
@@ -846,7 +846,7 @@ def fit_layout(
     allp = np.concatenate([hands, targets, starts])
     low = allp.min(axis=0) - _WORKSPACE_MARGIN_M
     high = allp.max(axis=0) + _WORKSPACE_MARGIN_M
-    goals = _farthest_goals(targets, targets, _GOAL_LIFT_M)
+    goals = clear_goals(targets, starts, targets, _GOAL_LIFT_M)
     meta = {"source": "fit_layout", "n_reaches": len(trajs)}
 
     if base is not None:

@@ -128,7 +128,7 @@ def test_flatten_matches_gymnasium_flatten(env_id):
 def test_oracle_commit_at_first_step_is_correct_and_conflict_free(env_id):
     env = gym.make(env_id)
     try:
-        for seed in (0, 1):
+        for seed in range(8):
             env._test_seed = seed
             info = _run_episode(env, lambda k, u: u.oracle_action() if k == 0 else 0)
             assert info["correct"], (env_id, seed)
