@@ -15,8 +15,9 @@ The model, equation by equation:
   velocity ``f_v = -(v_des(X_G(s)) - v(s))²`` (Eq. 5) with ``v_des(X) = aX² + bX + c`` (Eq. 4)
   fitted by least squares to hand speed against the distance X to the reach's end point; and the
   squared acceleration ``f_a`` and jerk ``f_j``. For the map used by training and value
-  iteration, v(s), a(s), j(s) are the kernel-smoothed means of the demonstrations of G near s;
-  every feature is min–max normalised to [0, 1] (paper: "(0, 1)").
+  iteration, v(s), a(s), j(s) are kernel-smoothed means of all demonstrations near s (the goal
+  enters through X_G(s) and Eq. 3); every feature is min–max normalised over the maps to [0, 1]
+  (paper: "(0, 1)"), observed values are clipped to that range.
 - **Reward** ``r_G(s) = g(f_G(s), ω)``: a ReLU MLP (paper: 4 hidden layers of 128), output
   ``-softplus`` (our choice: a non-positive reward keeps the sum over paths finite as the horizon
   grows; the paper does not say).
@@ -33,12 +34,15 @@ The model, equation by equation:
   Ziebart et al.'s goal initialisation) and `horizon` Bellman sweeps give the log-sum over all
   paths of at most `horizon` steps into the goal.
 - **Prediction** (Eqs. 9–10, Algorithm 1): per frame the hand's cell is found and only the new
-  step's reward is added to a running sum per goal, so an update is O(1) in the frames seen;
-  ``log p(G | ψ) = log p(G) + Σ r_G(s_i) + V_G(s_m) - V_G(s_1)`` up to a constant. With
-  ``online_features="observed"`` (default) the reward of an *observed* cell uses the hand's own
-  speed, acceleration and jerk at that frame (the paper's expert data carry "velocity,
-  acceleration and jerk data at each time instant"), the future part ``V_G`` the learned map;
-  ``"map"`` uses the map for both (then the likelihood is exactly Π π_G, Eq. 9).
+  step's terms are added to a running sum per goal, so an update is O(1) in the frames seen;
+  ``log p(G | ψ) = log p(G) + Σ r_G(s_i) + V_G(s_m) - V_G(s_1)`` up to a constant, the sum over
+  the cells entered (map rewards; this is exactly Σ log π_G, Eq. 9). With
+  ``online_features="observed"`` (default; our reading, not spelled out in the paper) every frame
+  also adds ``r_G(s_t; observed) - r_G(s_t; map)``, the reward of the cell with the hand's own
+  speed, acceleration and jerk minus its map reward: the paper's expert data carry "velocity,
+  acceleration and jerk data at each time instant", and in a cell-only MDP the velocity feature
+  can reach the prediction only this way. ``"map"`` leaves it out. Frames before the hand enters
+  the grid give no state (the belief stays the prior).
 - **Forecast**: the most likely path under ``π_{G_pred}`` from the current cell to the goal (the
   paper: "future hand trajectory ... obtained from π_{G_pred}"), in `Belief.forecast`, scored by
   `forecast_dtw_cost` against the true remainder (Fig. 3a).
@@ -394,8 +398,8 @@ class MedirlConfig(PredictorConfig):
     grid_low_xy: tuple[float, float] | None = None
     grid_high_xy: tuple[float, float] | None = None
     hidden: tuple[int, ...] = (128, 128, 128, 128)  # paper Sec. III-A
-    irl_iterations: int = 150  # CPU-sized; the paper does not state its count
-    lr: float = 1e-3
+    irl_iterations: int = 60  # CPU-sized; the paper does not state its count
+    lr: float = 1e-2
     weight_decay: float = 1e-4
     horizon: int | None = None
     goal_radius_m: float | None = None
@@ -408,7 +412,7 @@ class MedirlConfig(PredictorConfig):
     lstm_hidden: int = 64  # paper Sec. III-C: 500
     lstm_layers: int = 1  # paper Sec. III-C: 3
     lstm_encoder: int = 32
-    lstm_epochs: int = 150
+    lstm_epochs: int = 40
     lstm_lr: float = 3e-3
     lstm_noise_m: float = 0.005
     blend: float = 0.5

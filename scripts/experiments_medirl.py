@@ -1,0 +1,147 @@
+"""MEDIRL on the handover scene, the paper's protocol (Mitra et al., Sec. V).
+
+200 synthesized reaches (50 per bowl, 10 subjects), 10-fold cross-validation (180 train / 20
+test per fold; ``--folds 1`` = one 180/20 split, ``--max-folds`` runs only the first folds).
+For each sensor (``kinect30``, ``mediapipe30``) one model is trained per fold (the reward is
+learned from re-tracked motion in all cases, paper Sec. V) and evaluated with re-tracking on and
+off. Reported: accuracy by the fraction of the straight start→end distance covered (on the
+clean truth), the DTW forecast cost by the same fraction, and the issue's targets.
+
+    python scripts/experiments_medirl.py --max-folds 2
+
+Writes docs/figures/medirl_accuracy.png.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from baselines.base import frames_of
+from baselines.medirl import MedirlPredictor, distance_fraction, forecast_dtw_cost
+from human_models.data import ReachDataset
+from human_models.sensors import apply_sensor
+from human_models.synthesis import synthesize
+
+FRACTIONS = np.round(np.arange(0.1, 1.01, 0.1), 2)
+
+
+def evaluate(
+    pred: MedirlPredictor, clean: ReachDataset, noisy: ReachDataset, idx: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(N, F) correct top prediction and (N, F) forecast DTW cost (m) at each distance fraction."""
+    hits = np.zeros((len(idx), len(FRACTIONS)))
+    dtw = np.full((len(idx), len(FRACTIONS)), np.nan)
+    for n, i in enumerate(idx):
+        truth = clean[int(i)].hand
+        frac = distance_fraction(truth)
+        at = [int(np.argmax(frac >= f - 1e-9)) for f in FRACTIONS]
+        pred.reset(clean.layout)
+        beliefs = [pred.update(f) for f in frames_of(noisy[int(i)])]
+        for q, k in enumerate(at):
+            b = beliefs[k]
+            hits[n, q] = b.top == clean[int(i)].target
+            if b.forecast is not None and k + 1 < len(truth):
+                dtw[n, q] = forecast_dtw_cost(b.forecast, truth[k + 1 :])
+    return hits, dtw
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--folds", type=int, default=10, help="k of k-fold CV (1: one 180/20 split)")
+    ap.add_argument("--max-folds", type=int, default=None, help="run only the first folds")
+    ap.add_argument("--sensors", nargs="+", default=["kinect30", "mediapipe30"])
+    ap.add_argument("--irl-iterations", type=int, default=None)
+    ap.add_argument("--lstm-epochs", type=int, default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="docs/figures/medirl_accuracy.png")
+    args = ap.parse_args()
+    torch.set_num_threads(1)
+    cfg: dict = {"progress": False, "seed": args.seed}
+    if args.irl_iterations is not None:
+        cfg["irl_iterations"] = args.irl_iterations
+    if args.lstm_epochs is not None:
+        cfg["lstm_epochs"] = args.lstm_epochs
+    # paper Sec. V: 200 trajectories, 10 users, 5 per target each (here 50 per bowl, 10 subjects)
+    clean = synthesize("handover", n_per_class=50, subjects=10, sensor=None, seed=args.seed)
+    n = len(clean)
+    order = np.random.default_rng(args.seed).permutation(n)
+    folds = [order[: n // 10]] if args.folds == 1 else np.array_split(order, args.folds)
+    folds = folds[: args.max_folds] if args.max_folds else folds
+    results: dict[tuple[str, bool], dict[str, list[np.ndarray]]] = {}
+    for sensor in args.sensors:
+        rng = np.random.default_rng(args.seed + 1)
+        noisy = ReachDataset([apply_sensor(t, sensor, rng) for t in clean], clean.layout)
+        for fi, test_idx in enumerate(folds):
+            train_idx = np.setdiff1d(np.arange(n), test_idx)
+            t0 = time.perf_counter()
+            model = MedirlPredictor(**cfg).fit(noisy.subset(train_idx))
+            fit_s = time.perf_counter() - t0
+            state = model.get_state()
+            for rt in (True, False):
+                pred = MedirlPredictor(**{**cfg, "retracking": rt})
+                pred.set_state(state)
+                hits, dtw = evaluate(pred, clean, noisy, test_idx)
+                r = results.setdefault((sensor, rt), {"hits": [], "dtw": []})
+                r["hits"].append(hits)
+                r["dtw"].append(dtw)
+            print(f"{sensor} fold {fi + 1}/{len(folds)}: fit {fit_s:.1f} s", flush=True)
+    header = "sensor       retrack " + " ".join(f"{f:>5.0%}" for f in FRACTIONS)
+    print("\naccuracy by fraction of the distance to the target")
+    print(header)
+    summary = {}
+    for (sensor, rt), r in results.items():
+        acc = np.vstack(r["hits"]).mean(axis=0)
+        summary[(sensor, rt)] = acc
+        print(f"{sensor:12s} {rt!s:7s} " + " ".join(f"{a:5.2f}" for a in acc))
+    print("\nforecast DTW cost (mean Euclidean distance along the alignment, mm)")
+    print(header)
+    for (sensor, rt), r in results.items():
+        d = np.nanmean(np.vstack(r["dtw"]), axis=0) * 1000
+        print(f"{sensor:12s} {rt!s:7s} " + " ".join(f"{x:5.0f}" for x in d))
+    n_test = sum(len(f) for f in folds)
+    print(f"\n{len(folds)} fold(s), {n_test} test reaches per row")
+    half = int(np.flatnonzero(FRACTIONS == 0.5)[0])
+    for sensor in args.sensors:
+        on, off = summary[(sensor, True)][half], summary[(sensor, False)][half]
+        print(
+            f"target: >= 85 % at 50 % with re-tracking ({sensor}): {on:.0%} "
+            f"{'MET' if on >= 0.85 else f'MISSED by {0.85 - on:.0%}'}"
+        )
+    if "mediapipe30" in args.sensors:
+        on, off = summary[("mediapipe30", True)][half], summary[("mediapipe30", False)][half]
+        print(
+            f"target: mediapipe30 re-tracking > none at 50 %: {on:.0%} vs {off:.0%} "
+            f"{'MET' if on > off else 'MISSED'}"
+        )
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    for (sensor, rt), acc in summary.items():
+        style = "-" if rt else "--"
+        axes[0].plot(
+            FRACTIONS * 100, acc * 100, style, marker="o", label=f"{sensor}, re-track {rt}"
+        )
+        d = np.nanmean(np.vstack(results[(sensor, rt)]["dtw"]), axis=0) * 1000
+        axes[1].plot(FRACTIONS * 100, d, style, marker="o", label=f"{sensor}, re-track {rt}")
+    axes[0].axhline(85, color="grey", lw=0.8)
+    axes[0].set(xlabel="distance to target covered (%)", ylabel="accuracy (%)", ylim=(0, 102))
+    axes[1].set(xlabel="distance to target covered (%)", ylabel="forecast DTW cost (mm)")
+    axes[0].legend(fontsize=8)
+    fig.suptitle(f"MEDIRL, handover, {len(folds)} fold(s) × 20 test reaches")
+    fig.tight_layout()
+    out = Path(args.out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=120)
+    print(f"wrote {out}")
+
+
+if __name__ == "__main__":
+    main()
