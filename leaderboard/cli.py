@@ -35,6 +35,22 @@ def _cmd_synth(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_render(args: argparse.Namespace) -> int:
+    from reach_envs.render import render_episode
+
+    path = render_episode(args.env_id, args.out, seed=args.seed, policy=args.policy, fps=args.fps)
+    print(f"wrote {path}")
+    return 0
+
+
+def _cmd_scene_frames(args: argparse.Namespace) -> int:
+    from reach_envs.render import write_scene_frames
+
+    for path in write_scene_frames(args.out_dir):
+        print(f"wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="reach-envs", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -59,6 +75,18 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--sensor", default=None)
     s.add_argument("--seed", type=int, default=0)
     s.set_defaults(func=_cmd_synth)
+
+    r = sub.add_parser("render", help="write an animation (GIF) of one episode")
+    r.add_argument("env_id", help="e.g. ReachEnvs/Handover-v0")
+    r.add_argument("--out", type=Path, default=Path("episode.gif"))
+    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--policy", default="oracle", help="oracle, wait or random")
+    r.add_argument("--fps", type=float, default=None)
+    r.set_defaults(func=_cmd_render)
+
+    sf = sub.add_parser("scene-frames", help="write one PNG frame of every scene")
+    sf.add_argument("--out-dir", type=Path, default=Path("docs/scenes"))
+    sf.set_defaults(func=_cmd_scene_frames)
     return p
 
 
