@@ -51,6 +51,65 @@ def _cmd_scene_frames(args: argparse.Namespace) -> int:
     return 0
 
 
+def _parse_value(text: str):
+    """A command-line option value: JSON when it parses (numbers, booleans, lists), else text."""
+    import json
+
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError:
+        return text
+
+
+def _cmd_train_predictor(args: argparse.Namespace) -> int:
+    import dataclasses
+    import json
+    import time
+
+    import baselines
+    from human_models import get_layout
+    from human_models.synthesis import synthesize
+
+    layout = get_layout(args.layout)
+    if args.name not in baselines.available():
+        raise ValueError(f"unknown predictor {args.name!r}; available: {baselines.available()}")
+    fields = {f.name for f in dataclasses.fields(baselines.registry()[args.name].config_cls)}
+    config = {}
+    for item in args.set or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set takes KEY=VALUE, got {item!r}")
+        config[key] = _parse_value(value)
+    if args.epochs is not None:
+        key = next((k for k in ("epochs", "irl_iterations") if k in fields), None)
+        if key is None:
+            raise ValueError(f"{args.name!r} has no epochs option (it is not trained by epochs)")
+        config[key] = args.epochs
+    if "seed" in fields:
+        config.setdefault("seed", args.seed)
+    predictor = baselines.make(args.name, **config)
+    sensor = args.sensor or layout.default_sensor
+    data = synthesize(
+        layout, n_per_class=args.n_per_class, subjects=args.subjects, sensor=sensor, seed=args.seed
+    )
+    print(f"training {args.name!r} on {len(data)} synthesized {layout.name!r} reaches ({sensor})")
+    t0 = time.perf_counter()
+    predictor.fit(data)
+    seconds = time.perf_counter() - t0
+    args.out.mkdir(parents=True, exist_ok=True)
+    path = predictor.save(args.out / "predictor.npz")
+    record = {
+        "predictor": args.name,
+        "config": predictor.config.to_dict(),
+        "layout": layout.name,
+        "data": data.meta,
+        "fit_seconds": seconds,
+    }
+    (args.out / "train.json").write_text(json.dumps(record, indent=2))
+    print(f"fitted in {seconds:.1f} s; wrote {path}")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="reach-envs", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
@@ -87,6 +146,27 @@ def build_parser() -> argparse.ArgumentParser:
     sf = sub.add_parser("scene-frames", help="write one PNG frame of every scene")
     sf.add_argument("--out-dir", type=Path, default=Path("docs/scenes"))
     sf.set_defaults(func=_cmd_scene_frames)
+
+    tp = sub.add_parser("train-predictor", help="train a predictor on a layout's reaches")
+    tp.add_argument("name", help="a registered predictor (baselines.available())")
+    tp.add_argument("--layout", required=True)
+    tp.add_argument("--out", type=Path, required=True, help="folder for the checkpoint")
+    tp.add_argument("--epochs", type=int, default=None)
+    tp.add_argument("--n-per-class", type=int, default=20)
+    tp.add_argument("--subjects", type=int, default=4)
+    tp.add_argument("--sensor", default=None, help="default: the layout's sensor")
+    tp.add_argument("--seed", type=int, default=0)
+    tp.add_argument("--set", action="append", metavar="KEY=VALUE", help="a config option")
+    tp.set_defaults(func=_cmd_train_predictor)
+
+    from baselines import rl
+
+    t = sub.add_parser("train", help="train an SB3 robot policy (run folder: model, config, logs)")
+    rl.add_train_arguments(t)
+    t.set_defaults(func=rl.run_train)
+    e = sub.add_parser("evaluate", help="score a run folder against threshold rules and the oracle")
+    rl.add_evaluate_arguments(e)
+    e.set_defaults(func=rl.run_evaluate)
     return p
 
 
