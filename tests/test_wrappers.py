@@ -154,6 +154,10 @@ def test_real_env_if_available() -> None:
         layout = env.unwrapped.layout
         pred = NearestDirection()
         wrapped = PredictorObservation(env, pred)
+        spec = wrapped.spec
+        assert spec is not None
+        assert spec.additional_wrappers[-1].name == "PredictorObservation"
+        assert isinstance(spec.additional_wrappers[-1].kwargs["predictor"], NearestDirection)
         obs, info = wrapped.reset(seed=0)
         policy = ThresholdCommit(None, threshold=0.7)
         policy.reset(info)
