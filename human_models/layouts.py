@@ -381,17 +381,21 @@ def _handover() -> Layout:
     # Our reading: distances from the back of the chair (x = -0.25 m), which puts every bowl inside
     # the 60 × 60 cm workspace; the far pair needs a trunk lean, hence the handover.
     table_z = 0.70
-    back_x, dy = -0.25, 0.12
-    near_x = back_x + np.sqrt(0.95**2 - dy**2)
-    far_x = back_x + np.sqrt(1.15**2 - dy**2)
+    # near pair wide, far pair close to the midline, so that no bowl hides behind another
+    # as seen from the start (each direction at least ~10° from the others)
+    back_x, dy_near, dy_far = -0.25, 0.22, 0.08
+    near_x = back_x + np.sqrt(0.95**2 - dy_near**2)
+    far_x = back_x + np.sqrt(1.15**2 - dy_far**2)
     targets = np.array(
         [
-            [far_x, dy, table_z + 0.04],  # yellow
-            [near_x, dy, table_z + 0.04],  # black
-            [near_x, -dy, table_z + 0.04],  # red
-            [far_x, -dy, table_z + 0.04],  # green
+            [far_x, dy_far, table_z + 0.04],  # yellow
+            [near_x, dy_near, table_z + 0.04],  # black
+            [near_x, -dy_near, table_z + 0.04],  # red
+            [far_x, -dy_far, table_z + 0.04],  # green
         ]
     )
+    # the hand starts beside the body, where the blocks are picked up (MEDIRL: a bowl 50 cm from
+    # the dominant hand), and enters the workspace as it reaches forward
     start = np.array([0.28, -0.22, table_z + 0.06])
     # handover point: where the robot meets the hand, 55 % of the way from the start to the bowl
     # (users were comfortable reaching up to 60 % of the distance, MEDIRL Sec. V), 12 cm up.
@@ -414,7 +418,7 @@ def _handover() -> Layout:
         table_height_m=table_z,
         table_center=[0.75, 0.0, table_z],
         table_size_m=(0.90, 0.90),
-        robot_base=[1.15, 0.0, table_z],
+        robot_base=[1.32, 0.0, table_z],
         robot_yaw_rad=np.pi,
         robot_goals=goals,
         workspace_low=[0.40, -0.30, table_z],  # the 60 × 60 cm workspace

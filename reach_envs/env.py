@@ -69,11 +69,12 @@ class ReachEnv(gym.Env):
     send the robot where the hand goes: conflicts are measured with PyBullet distance queries
     between the robot's links and the human's arms and hands.
 
-    In ``handover`` the loop is closed: once the robot waits at the *correct* handover point
-    before the hand has passed it, the hand re-targets (minimum jerk from its current state) to
-    the gripper, so an early correct commit shortens the reach and lowers the physical workload;
-    a wrong or late handover point leaves the person reaching all the way. While the hand meets
-    the waiting gripper the separation is not counted as a conflict (intended contact).
+    In ``handover`` the loop is closed: once the robot heads for (or waits at) the *correct*
+    handover point before the hand has passed it, the hand re-targets (minimum jerk from its
+    current state) to that point, arriving no earlier than the gripper, so an early correct
+    commit shortens the reach and lowers the physical workload; a wrong or late handover point
+    leaves the person reaching all the way. While the hand meets the gripper the reaching arm's
+    separation is not counted as a conflict (intended contact).
 
     One env step is one sensor frame (``1 / rate`` of the `sensor` preset). Physics uses the true
     pose; noise, rate and dropouts apply to the observation only.
@@ -300,12 +301,12 @@ class ReachEnv(gym.Env):
         goals = np.array(lay.robot_goals, dtype=np.float64)
         if lay.name in WORK_HEIGHT_M:
             goals[:, 2] = lay.table_height_m + WORK_HEIGHT_M[lay.name]
-        # ready pose: above the goals' centroid, toward the robot base (handover: close behind the
-        # handover points, with their orientation, so a commit is a short move)
+        # ready pose: above the goals' centroid, toward the robot base (handover: behind and above
+        # the handover points, with their orientation, clear of the lifted hand paths)
         centroid = lay.robot_goals[:, :3].mean(axis=0)
         toward = lay.robot_base[:2] - centroid[:2]
         toward /= max(float(np.linalg.norm(toward)), 1e-9)
-        back, up = (0.12, 0.04) if lay.kind == "handover" else (0.25, 0.10)
+        back, up = (0.22, 0.20) if lay.kind == "handover" else (0.25, 0.10)
         orn = lay.robot_goals[0, 3:] if lay.kind == "handover" else np.array(DOWN_QUAT)
         ready_pos = [
             centroid[0] + back * toward[0],
@@ -475,13 +476,15 @@ class ReachEnv(gym.Env):
         if (
             self.layout.kind != "handover"
             or self._handover
-            or self.robot.moving
             or self.task.state.commitment != self._true_target
             or self._k >= self._n - 2
         ):
             return
         k, dt = self._k, self.dt_s
-        meet, _ = self.robot.ee_pose()
+        # the person sees the robot heading for (or waiting at) the right handover point and ends
+        # the reach there, arriving no earlier than the gripper
+        meet = np.asarray(self.layout.robot_goals[self._true_target, :3], dtype=np.float64)
+        robot_wait_s = self.robot.time_to_go_s
         bowl = self.layout.targets[self._true_target]
         h = self._true_hand
         if np.linalg.norm(h[k] - bowl) <= np.linalg.norm(meet - bowl):
@@ -496,6 +499,7 @@ class ReachEnv(gym.Env):
             dur = float(np.clip(5.0 / 3.0 * dist / v_along, 0.2, 1.5))
         else:
             dur = fitts_duration_s(dist, 2.0 * float(self.layout.target_radius_m[0]))
+        dur = max(dur, robot_wait_s + dt)
         m = max(2, math.ceil(dur / dt))
         pos, _ = minimum_jerk_retarget(h[k], v0, a0, meet, m * dt, np.arange(1, m + 1) * dt)
         hand = np.vstack([h[: k + 1], pos])
@@ -504,10 +508,12 @@ class ReachEnv(gym.Env):
         res_h = np.zeros((n, 3))
         r = min(n, self._res_hand.shape[0])
         res_h[:r] = self._res_hand[:r]
+        self._res_hand = res_h  # sensor error per frame, padded to the new length
         self._obs_hand = hand + res_h
         if self._res_joints is not None:
             res_j = np.zeros((n, N_JOINTS, 3))
             res_j[:r] = self._res_joints[:r]
+            self._res_joints = res_j
             self._obs_joints = motion.joints + res_j
         self._true_hand, self._true_joints, self._motion = hand, motion.joints, motion
         self._t = np.arange(n) * dt
