@@ -15,7 +15,9 @@ HINT against about 30 % for PFT.
 
 Run (2 cores, one thread):
 
-    python scripts/experiments_hint.py --epochs 150 --seed 0
+    python scripts/experiments_hint.py --seed 0
+
+(seed 0, defaults: HINT 48 % at the end of the reach, 48.7 % on unseen targets; PFT 10 % / 0 %)
 
 writes ``docs/figures/hint_vs_pft.png`` and prints the curves and the per-update latency.
 """
