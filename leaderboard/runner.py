@@ -379,6 +379,73 @@ class _FallbackCommit:
         return 0
 
 
+class _ReplayOrLive:
+    """The predictor the online commit policy talks to.
+
+    The bins and assembly scenes are open loop (the person's motion does not depend on the
+    robot), so an episode replaying test reach i streams exactly the frames that the offline pass
+    streamed: their recorded beliefs are served without calling the predictor again. The moment a
+    frame differs (a handover re-targets the hand to the waiting gripper) the live sandboxed
+    predictor is reset, fed the frames seen so far, and answers from then on.
+    """
+
+    def __init__(self, sb: SandboxedPredictor, traces: list[np.ndarray], test: ReachDataset):
+        from baselines.base import frames_of
+
+        self.sb = sb
+        self.traces = traces
+        self.frames = [frames_of(tr) for tr in test]
+        self.replayed = 0
+        self.live_updates = 0
+        self._i = 0
+        self._label: int | None = None
+
+    @property
+    def uses_label(self) -> bool:
+        return self.sb.uses_label
+
+    def expect(self, i: int, label: int | None) -> None:
+        self._i, self._label = int(i), label
+
+    def reset(
+        self, layout: Any, *, start: int | None = None, prior: np.ndarray | None = None
+    ) -> None:
+        self.layout = layout
+        self._args = (layout, start, prior)
+        self._hist: list[Any] = []
+        self._live = False
+
+    def _go_live(self) -> None:
+        layout, start, prior = self._args
+        self.sb.prefetch(None)
+        self.sb.reset(layout, start=start, prior=prior)
+        if self.sb.uses_label and self._label is not None:
+            self.sb.set_label(self._label)
+        for f in self._hist:
+            self.sb.update(f)
+        self._live = True
+
+    def update(self, frame: Any) -> Any:
+        from baselines.base import Belief
+
+        j = len(self._hist)
+        ref = self.frames[self._i]
+        if (
+            not self._live
+            and j < len(ref)
+            and abs(ref[j].t - float(frame.t)) < 1e-9
+            and np.array_equal(ref[j].hand, np.asarray(frame.hand, float), equal_nan=True)
+        ):
+            self._hist.append(frame)
+            self.replayed += 1
+            return Belief(self.traces[self._i][j])
+        if not self._live:
+            self._go_live()
+        self._hist.append(frame)
+        self.live_updates += 1
+        return self.sb.update(frame)
+
+
 def _policy_cls() -> tuple[Callable[..., Any], str]:
     try:
         from baselines.wrappers import ThresholdCommit
@@ -389,7 +456,7 @@ def _policy_cls() -> tuple[Callable[..., Any], str]:
 
 
 def _online(
-    sb: SandboxedPredictor, task: Task, data: TaskData, seed: int
+    sb: SandboxedPredictor, task: Task, data: TaskData, seed: int, traces: list[np.ndarray]
 ) -> tuple[list[dict], str]:
     """Per-threshold online episodes (list of per-episode dicts) and the policy used."""
     import gymnasium as gym
@@ -403,10 +470,11 @@ def _online(
     n = len(data.test)
     picks = np.linspace(0, n - 1, min(on.n_episodes, n)).round().astype(int)
     episodes: list[dict] = []
+    pred = _ReplayOrLive(sb, traces, data.test)
     env = gym.make(env_id, sensor=task.sensor)
     try:
         for thr in on.thresholds:
-            policy = policy_cls(sb, threshold=thr, min_fraction=on.min_fraction)
+            policy = policy_cls(pred, threshold=thr, min_fraction=on.min_fraction)
             for e, i in enumerate(picks):
                 obs, info = env.reset(
                     seed=seed * 100_003 + e,
@@ -414,9 +482,8 @@ def _online(
                 )
                 info = dict(info)
                 info["task_prior"] = None if data.priors is None else data.priors[i]
+                pred.expect(i, int(data.test[i].target) if sb.uses_label else None)
                 policy.reset(info)
-                if sb.uses_label:
-                    sb.set_label(int(data.test[i].target))
                 total, done = 0.0, False
                 while not done:
                     action = int(policy(obs, info))
@@ -487,10 +554,20 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
     forecast = []
     policy_name = None
     online_note = None
+    from baselines.base import frames_of
     from leaderboard.offline import PredictorError, evaluate_offline
 
+    phases = {"prepare": 0.0, "start": 0.0, "fit": 0.0, "offline": 0.0, "online": 0.0}
+
+    def lap(name: str, t0: float) -> float:
+        now = time.monotonic()
+        phases[name] += now - t0
+        return now
+
     for seed in task.seeds:
+        t0 = time.monotonic()
         data = prepare_task(task, seed)
+        t0 = lap("prepare", t0)
         left = task.time_budget_s - (time.monotonic() - t_start)
         if left <= 0:
             f = SubmissionFailure(
@@ -502,9 +579,13 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
         sb = SandboxedPredictor(spec, Limits(left, task.memory_mb), allow_label=True)
         try:
             sb.start()
+            if entry.kind == "builtin":  # trusted code: one message per reach (see prefetch)
+                sb.prefetch([frames_of(tr) for tr in data.test])
             info = dict(sb.info)
+            t0 = lap("start", t0)
             sb.fit(data.train)
             fit_s.append(sb.fit_s)
+            t0 = lap("fit", t0)
             try:
                 off = evaluate_offline(sb, data.test, priors=data.priors, pass_start=True)
             except PredictorError as exc:
@@ -538,9 +619,10 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
             if fc is not None:
                 forecast.append(fc)
             sb.forecasts.clear()
+            t0 = lap("offline", t0)
             if online and task.online.n_episodes > 0 and task.data is None:
                 try:
-                    eps, policy_name = _online(sb, task, data, seed)
+                    eps, policy_name = _online(sb, task, data, seed, traces)
                     episodes += eps
                 except SubmissionFailure:
                     raise
@@ -550,6 +632,7 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
                     if isinstance(exc.__cause__, SubmissionFailure):
                         raise exc.__cause__ from None
                     online_note = f"online part failed: {exc!r}"
+                t0 = lap("online", t0)
         except SubmissionFailure as f:
             return _failed(entry, task, seed, f, t_start, info)
         except Exception as exc:  # a harness problem, recorded rather than hiding other rows
@@ -576,6 +659,7 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
         "predictor_info": info,
         "fit_s": fit_s,
         "wall_s": time.monotonic() - t_start,
+        "phases_s": phases,
         "primary": {"name": PRIMARY_SCORE, "doc": PRIMARY_DOC, **_ci_block(prim, seeds)},
         "m1": _ci_block(np.array(per_reach["m1"]), seeds),
         "m2": _ci_block(np.array(per_reach["m2"]), seeds),

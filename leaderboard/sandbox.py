@@ -272,6 +272,16 @@ def _opt(a: Any) -> np.ndarray | None:
     return None if a is None else np.asarray(a, dtype=np.float64)
 
 
+def _one_update(pred: Any, frame: Frame) -> tuple[Any, ...] | str:
+    """(probs, mean, precision, forecast, ms) of one update, or an error text."""
+    t0 = time.perf_counter()
+    b = pred.update(frame)
+    ms = (time.perf_counter() - t0) * 1e3
+    if not isinstance(b, Belief):
+        return f"update() returned a {type(b).__name__}, not a baselines.Belief"
+    return (np.asarray(b.probs), _opt(b.mean), _opt(b.precision), _opt(b.forecast), ms)
+
+
 def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
     """Entry point of the child: set limits, build, then serve calls until ``close``."""
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -319,27 +329,40 @@ def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
                 conn.send(("ok", None))
             elif op == "update":
                 _, t, hand, joints, angles = msg
-                frame = Frame(t=t, hand=hand, joints=joints, arm_angles=angles)
-                t0 = time.perf_counter()
-                b = pred.update(frame)
-                ms = (time.perf_counter() - t0) * 1e3
-                if not isinstance(b, Belief):
-                    conn.send(
-                        ("error", "invalid_belief", f"update() returned a {type(b).__name__}")
-                    )
+                out = _one_update(pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles))
+                if isinstance(out, str):
+                    conn.send(("error", "invalid_belief", out))
                     continue
-                conn.send(
-                    (
-                        "ok",
-                        (
-                            np.asarray(b.probs),
-                            _opt(b.mean),
-                            _opt(b.precision),
-                            _opt(b.forecast),
-                            ms,
-                        ),
-                    )
-                )
+                conn.send(("ok", out))
+            elif op == "stream":
+                # trusted built-ins only: reset, then every frame of one reach, one at a time
+                _, layout, start, prior, label, frames = msg
+                try:
+                    pred.reset(layout, start=start, prior=prior)
+                    if label is not None:
+                        pred.set_label(label)
+                except MemoryError:
+                    raise
+                except Exception as exc:
+                    conn.send(("error", "reset", f"reset() raised {exc!r}"))
+                    continue
+                outs: list[Any] = []
+                err = None
+                for j, (t, hand, joints, angles) in enumerate(frames):
+                    try:
+                        out = _one_update(
+                            pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles)
+                        )
+                    except MemoryError:
+                        raise
+                    except Exception as exc:
+                        err = ("error", "update", f"update() raised {exc!r} on frame {j}")
+                        break
+                    if isinstance(out, str):
+                        err = ("error", "invalid_belief", f"{out} on frame {j}")
+                        break
+                    outs.append(out)
+                conn.send(err or ("ok", outs))
             else:
                 conn.send(("error", "crash", f"unknown sandbox call {op!r}"))
         except MemoryError:
@@ -393,6 +416,9 @@ class SandboxedPredictor:
         self.forecasts: list[list[np.ndarray | None]] = []
         self.layout: Layout | None = None
         self.fit_s = float("nan")
+        self._prefetch: list[list[Frame]] | None = None
+        self._cache: list[Any] = []
+        self._reach = -1
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> SandboxedPredictor:
@@ -521,22 +547,54 @@ class SandboxedPredictor:
         self._label = int(target)
         self._flush_reset()
 
+    def prefetch(self, reaches: list[list[Frame]] | None) -> None:
+        """Trusted built-ins only: the frames of the reaches that the following resets will
+        stream, in order. Each reset then sends one reach's frames in one message and the child
+        calls ``update`` on them one by one (no per-frame round trip); `update` serves the
+        answers and checks each frame is the expected one. None switches back to per-frame
+        calls. Never used for submissions (a predictor could peek at the rest of the reach)."""
+        if reaches is not None and not self.spec.is_builtin:
+            raise PermissionError("prefetch is for built-in predictors only")
+        self._prefetch = reaches
+        self._reach = -1
+
     def _flush_reset(self) -> None:
         layout, start, prior = self._pending_reset
-        self._call("reset", layout, start, prior, self._label)
         self.traces.append([])
         self.forecasts.append([])
+        if self._prefetch is not None:
+            self._reach += 1
+            frames = self._prefetch[self._reach]
+            payload = [(float(f.t), f.hand, f.joints, f.arm_angles) for f in frames]
+            self._cache = list(self._call("stream", layout, start, prior, self._label, payload))
+            self._cache_frames = frames
+            self._pos = 0
+            return
+        self._call("reset", layout, start, prior, self._label)
 
     def update(self, frame: Frame) -> Belief:
         if self.layout is None:
             raise RuntimeError("call reset(layout) before update()")
-        probs, mean, prec, fc, ms = self._call(
-            "update",
-            float(frame.t),
-            np.asarray(frame.hand, dtype=np.float64),
-            None if frame.joints is None else np.asarray(frame.joints, dtype=np.float64),
-            None if frame.arm_angles is None else np.asarray(frame.arm_angles, dtype=np.float64),
-        )
+        if self._prefetch is not None:
+            exp = self._cache_frames[self._pos] if self._pos < len(self._cache_frames) else None
+            if (
+                exp is None
+                or exp.t != frame.t
+                or not np.array_equal(exp.hand, frame.hand, equal_nan=True)
+            ):
+                raise RuntimeError("prefetched frames do not match the streamed ones")
+            probs, mean, prec, fc, ms = self._cache[self._pos]
+            self._pos += 1
+        else:
+            probs, mean, prec, fc, ms = self._call(
+                "update",
+                float(frame.t),
+                np.asarray(frame.hand, dtype=np.float64),
+                None if frame.joints is None else np.asarray(frame.joints, dtype=np.float64),
+                None
+                if frame.arm_angles is None
+                else np.asarray(frame.arm_angles, dtype=np.float64),
+            )
         k = self.layout.n_targets
         probs = np.asarray(probs, dtype=np.float64)
         belief = Belief(probs, mean=mean, precision=prec, forecast=fc)
