@@ -3,8 +3,8 @@
     python benchmarks/predictor_speed.py [--reaches 20]
 
 For ``sort_bins`` (12 motion classes, vicon120, 10 training reaches per class) and ``hint_grid``
-(176 classes, depthcam30, 3 per class) every registered predictor is fitted (its ``tiny_config``
-when it declares one and the default would take long to train — marked in the table) and streamed
+(176 classes, depthcam30, 3 per class) every registered predictor is fitted (learned models other
+than PFT/GMM with their ``tiny_config`` — marked in the table) and streamed
 test reaches; the table gives the median and p99 of ``update`` in milliseconds. PFT is then
 compared with `LoopPFT`, a straightforward implementation of the same maths with a Python loop
 over the classes (numpy within a class), measured in the same run on the same frames; the two are
@@ -30,8 +30,9 @@ from baselines.pft import PFT
 from human_models import ReachDataset
 from human_models.synthesis import synthesize
 
-#: learned predictors whose default config trains too long for a benchmark: use tiny_config
-SLOW_TO_TRAIN = {"hint", "medirl", "fst_trans"}
+#: predictors benchmarked with their default config; every other one (learned models that
+#: train too long for a benchmark) uses its ``tiny_config`` when it declares one
+FULL_CONFIG = {"pft", "gmm", "constant_velocity", "nearest_direction", "random", "oracle"}
 
 
 class LoopPFT:
@@ -114,7 +115,7 @@ def main() -> None:
         n_classes = data.layout.n_motion_classes
         for name in available():
             cls = registry()[name]
-            kwargs = getattr(cls, "tiny_config", dict)() if name in SLOW_TO_TRAIN else {}
+            kwargs = {} if name in FULL_CONFIG else getattr(cls, "tiny_config", dict)()
             if name == "gmm" and scene == "hint_grid":
                 kwargs = {"max_components": 2}
             t0 = time.perf_counter()
@@ -125,7 +126,7 @@ def main() -> None:
                 continue
             fit_s = time.perf_counter() - t0
             lat = _latency(pred, test, args.reaches)
-            tag = " (tiny config)" if kwargs and name in SLOW_TO_TRAIN else ""
+            tag = "" if name in FULL_CONFIG else " (tiny config)"
             print(
                 f"| {scene} | {n_classes} | {name}{tag} | {np.median(lat):.4f} | "
                 f"{np.percentile(lat, 99):.4f} | {fit_s:.1f} |"
