@@ -238,6 +238,8 @@ def train_forecaster(
     truth_all = torch.as_tensor(windows, dtype=torch.float32)
     hist = truth_all[:, :history]
     inp_all = torch.cat([hist, hist[:, -1:].expand(-1, windows.shape[1] - history, -1, -1)], 1)
+    if hasattr(net, "set_standardization"):  # data statistics, before the first step
+        net.set_standardization(inp_all, truth_all)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     milestones = list(range(lr_decay_every, max(epochs, 1), lr_decay_every))
     sched = torch.optim.lr_scheduler.MultiStepLR(opt, milestones=milestones, gamma=lr_gamma)
@@ -310,7 +312,7 @@ class ForecastConfig(PredictorConfig):
     sigma_m: float = 0.1
     intent: IntentRule = "end"
     forecast_every: int = 1
-    window_stride: int = 2
+    window_stride: int = 4
 
     def __post_init__(self) -> None:
         if self.history < 1 or self.horizon < 1:
@@ -587,7 +589,7 @@ class LtdGcnConfig(ForecastConfig):
     hidden: int = 64  # LTD: 256
     n_blocks: int = 2  # LTD: 12
     dropout: float = 0.2  # LTD: 0.5
-    epochs: int = 6
+    epochs: int = 8
     batch_size: int = 64
     lr: float = 1e-3  # LTD: 5e-4
     lr_gamma: float = 0.9

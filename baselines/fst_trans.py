@@ -158,6 +158,12 @@ class FstTrans(nn.Module):
             LTD (Mao et al. 2019), whose DCT set-up the paper follows, does this, and it lets a
             small CPU-trained model start from the zero-velocity forecast. False = Eq. 4 as
             written.
+        standardize: scale each coefficient (l, j, c) by statistics of the training windows
+            (`set_standardization`) before the embedding, and the head's output by the spread of
+            the coefficients it must predict. Not in the paper, which only converts Kinect
+            millimetres to metres (Sec. 4.3): the DC coefficients are ~100× the high-frequency
+            ones that carry the velocity, and without this the per-token layer norms drown the
+            small ones (a CPU-sized model then learns little beyond zero velocity).
 
     Encoder and decoder (Fig. 2, not in the converted text): the first N // 2 blocks form the
     encoder, the rest the decoder; "skip-layer connections" are read as symmetric long skips:
@@ -176,6 +182,7 @@ class FstTrans(nn.Module):
         dropout: float = 0.2,
         use_dct: bool = True,
         input_residual: bool = True,
+        standardize: bool = True,
     ) -> None:
         super().__init__()
         if use_dct:
@@ -187,6 +194,12 @@ class FstTrans(nn.Module):
         n_tok = basis.shape[0]
         self.register_buffer("basis", torch.as_tensor(basis, dtype=torch.float32), False)
         self.input_residual = input_residual
+        self.standardize = standardize
+        # standardization statistics (L, J, 3): identity until `set_standardization`
+        self.register_buffer("coef_mean", torch.zeros(n_tok, N_JOINTS, 3))
+        self.register_buffer("coef_std", torch.ones(n_tok, N_JOINTS, 3))
+        self.register_buffer("out_mean", torch.zeros(n_tok, N_JOINTS, 3))
+        self.register_buffer("out_std", torch.ones(n_tok, N_JOINTS, 3))
         self.embed = nn.Linear(3, d_model)  # Eq. 3: Linear(Y)
         self.pos_joint = nn.Parameter(torch.zeros(N_JOINTS, d_model))  # E_S
         self.pos_time = nn.Parameter(torch.zeros(n_tok, d_model))  # E_T
@@ -196,10 +209,31 @@ class FstTrans(nn.Module):
             FstBlock(d_model, n_heads, d_ff, dropout) for _ in range(n_layers)
         )
         self.head = nn.Linear(d_model, 3)  # Eq. 4
+        if input_residual:
+            # start from the (low-passed) zero-velocity forecast: the head predicts a correction
+            nn.init.zeros_(self.head.weight)
+            nn.init.zeros_(self.head.bias)
+
+    @torch.no_grad()
+    def set_standardization(self, inputs: torch.Tensor, truth: torch.Tensor) -> None:
+        """Set the coefficient statistics from padded inputs and true sequences (B, H+F, J, 3)
+        (no-op unless ``standardize``). The head's output is scaled to the mean and spread of the
+        true coefficients (or, with ``input_residual``, of their difference from the input's)."""
+        if not self.standardize:
+            return
+        y = torch.einsum("lt,btjc->bljc", self.basis, inputs)
+        target = torch.einsum("lt,btjc->bljc", self.basis, truth)
+        if self.input_residual:
+            target = target - y
+        self.coef_mean.copy_(y.mean(0))
+        self.coef_std.copy_(y.std(0).clamp_min(1e-4))  # floor: 0.1 mm
+        self.out_mean.copy_(target.mean(0))
+        self.out_std.copy_(target.std(0).clamp_min(1e-4))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         y = torch.einsum("lt,btjc->bljc", self.basis, x)  # Eq. 1, D_L X̃: (B, L, J, 3)
-        h = self.embed(y) + self.pos_joint[None, None] + self.pos_time[None, :, None]  # Eq. 3
+        yn = (y - self.coef_mean) / self.coef_std if self.standardize else y
+        h = self.embed(yn) + self.pos_joint[None, None] + self.pos_time[None, :, None]  # Eq. 3
         n_enc = len(self.blocks) // 2
         skips = []
         for i, blk in enumerate(self.blocks):
@@ -209,6 +243,8 @@ class FstTrans(nn.Module):
             if i < n_enc:
                 skips.append(h)
         y_hat = self.head(h)  # Eq. 4
+        if self.standardize:
+            y_hat = y_hat * self.out_std + self.out_mean
         if self.input_residual:
             y_hat = y_hat + y
         return torch.einsum("lt,bljc->btjc", self.basis, y_hat)  # Eq. 2, iDCT: D_Lᵀ Ŷ
@@ -271,19 +307,20 @@ class FstTransConfig(ForecastConfig):
     """
 
     n_coeffs: int = 20  # L = 20 (Sec. 4.3, Table 6)
-    d_model: int = 64  # paper: 256 (Table 4)
+    d_model: int = 32  # paper: 256 (Table 4)
     n_layers: int = 2  # paper: 4 (Table 5)
     n_heads: int = 4  # paper: 8
     # paper text: 1024 (Sec. 3.3, W_1 ∈ R^{d×1024}); but its parameter counts (Tables 2–5, e.g.
     # 1.852 M for d = 256, N = 4) are matched exactly by an FFN of width d (7 d² per block)
-    d_ff: int = 256
+    d_ff: int = 128
     dropout: float = 0.2  # Sec. 4.3: attention coefficients and feed-forward network
     use_dct: bool = True  # False = the "w/o DCT" ablation (Table 7)
     input_residual: bool = True  # not in the paper (see `FstTrans`)
+    standardize: bool = True  # not in the paper (see `FstTrans`)
     vel_acc_alpha: float = 0.1  # α of Eq. 19 (Sec. 4.3); 0 = the ablation of Table 8
-    epochs: int = 6  # paper: 300
+    epochs: int = 8  # paper: 300
     batch_size: int = 64  # Sec. 4.3
-    lr: float = 1e-3  # paper: 3e-4 (a few CPU epochs need a larger step)
+    lr: float = 3e-3  # paper: 3e-4 (a few CPU epochs need a larger step)
     lr_gamma: float = 0.9  # Sec. 4.3: multistep decay rate γ = 0.9
     lr_decay_every: int = 1  # the paper gives no milestones; ours: every epoch
     seed: int = 0
@@ -344,13 +381,13 @@ class FstTransPredictor(ForecastPredictor):
         return {"history": 25, "horizon": 100, "n_coeffs": 20, "d_model": 256, "n_layers": 4,
                 "n_heads": 8, "d_ff": 1024, "dropout": 0.2, "epochs": 300, "batch_size": 64,
                 "lr": 3e-4, "lr_gamma": 0.9, "lr_decay_every": 10, "vel_acc_alpha": 0.1,
-                "input_residual": False}  # fmt: skip
+                "input_residual": False, "standardize": False}  # fmt: skip
 
     def _new_net(self) -> FstTrans:
         c = self.config
         return FstTrans(
             c.history + c.horizon, c.n_coeffs, c.d_model, c.n_layers, c.n_heads, c.d_ff,
-            c.dropout, c.use_dct, c.input_residual,
+            c.dropout, c.use_dct, c.input_residual, c.standardize,
         )  # fmt: skip
 
     def _build(self) -> FstTrans:

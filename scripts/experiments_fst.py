@@ -17,7 +17,7 @@ import argparse
 import os
 import sys
 import time
-from concurrent.futures import ProcessPoolExecutor
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from pathlib import Path
 from typing import Any
 
@@ -107,14 +107,18 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     jobs = [(label, name, cfg, args) for label, (name, cfg) in _models(args).items()]
-    if args.jobs > 1:
-        with ProcessPoolExecutor(args.jobs) as ex:
-            results = list(ex.map(_run, jobs))
-    else:
-        results = []
-        for job in jobs:
-            results.append(_run(job))
-            print(f"  {job[0]}: trained in {results[-1]['fit_s']:.0f} s", flush=True)
+    # the most expensive job (w/o DCT: L = H + F temporal tokens) first, for load balance
+    order = sorted(range(len(jobs)), key=lambda i: not jobs[i][0].endswith("w/o DCT"))
+    done: dict[int, dict[str, Any]] = {}
+    with ProcessPoolExecutor(max(1, args.jobs)) as ex:
+        futures = {ex.submit(_run, jobs[i]): i for i in order}
+        for fut in as_completed(futures):
+            r = done[futures[fut]] = fut.result()
+            print(
+                f"  {r['label']}: trained in {r['fit_s']:.0f} s wall, {r['fit_cpu_s']:.0f} s CPU",
+                flush=True,
+            )
+    results = [done[i] for i in range(len(jobs))]
 
     from baselines.forecast_baselines import HAND_JOINT, fde, mpjpe, mpjpe_per_frame
 
@@ -150,7 +154,11 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120)
     print(f"\nwrote {args.out}")
-    print(f"total runtime {time.perf_counter() - t_start:.0f} s (wall), --jobs {args.jobs}")
+    cpu = sum(r["fit_cpu_s"] for r in results)
+    print(
+        f"total runtime {time.perf_counter() - t_start:.0f} s wall (--jobs {args.jobs}); "
+        f"training CPU time {cpu:.0f} s"
+    )
     return 0
 
 
