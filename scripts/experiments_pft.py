@@ -5,7 +5,8 @@
 1. Realism check (Table I): PFT on ``sort_bins``, ``vicon120`` sensor, 10 training reaches per
    class, random libraries with 5 test reaches per class; M1, M2, M3, M4 side by side with the
    paper's row "PFT 1-axis ML"; accuracy curve -> ``pft_sort_bins_curve.png``.
-2. PFT against GMM at comparable runtime (Fig. 8) -> ``pft_vs_gmm.png``, ``pft_minus_gmm.png``.
+2. PFT against GMM at comparable runtime (Fig. 8) -> ``pft_vs_gmm.png``, ``pft_minus_gmm.png``
+   (paper's hand features) and ``pft_vs_gmm_hand_start.png``, ``pft_minus_gmm_hand_start.png``.
 3. Task-prior hit-rate sweep 10–90 % on ``grid_3x3`` (Fig. 7b) -> ``prior_sweep_grid_3x3.png``.
 4. Performance surface over 4–14 training reaches (Fig. 5a) -> ``pft_surface.png`` (skipped
    with --quick).
@@ -156,6 +157,24 @@ def main() -> None:
         g,
         args.out / "pft_minus_gmm.png",
         title=f"PFT − GMM (≤{comparable} components, similar runtime)",
+    )
+
+    # the same comparison with start-relative hand features (cancels the start jitter)
+    hs = {"PFT": rrsv(lambda: PFT(features="hand_start"), sort, 10, args.gmm_libraries)}
+    for m in (1, 2):
+        hs[f"GMM ≤{m} comp."] = rrsv(
+            lambda m=m: GMM(features="hand_start", max_components=m), sort, 10, args.gmm_libraries
+        )
+    print("\nwith features='hand_start' (hand relative to the reach start):\n")
+    print(header + "\n" + sep)
+    for name, r in hs.items():
+        print(table_row(f"ours: {name}, hand_start", r) + f" median {r.m3['median']:.3f} ms")
+    plot_curves(hs, args.out / "pft_vs_gmm_hand_start.png", title="PFT vs GMM, hand_start")
+    plot_difference(
+        hs["PFT"],
+        hs["GMM ≤1 comp."],
+        args.out / "pft_minus_gmm_hand_start.png",
+        title="PFT − GMM (≤1 component), hand_start features",
     )
 
     # 3. task-prior hit-rate sweep on grid_3x3 ----------------------------------------------
