@@ -25,7 +25,7 @@ from human_models.synthesis import (
 )
 from reach_envs.human import CapsuleHuman, pelvis_point
 from reach_envs.robot import PANDA_MAX_VELOCITY, PANDA_READY_Q, PandaRobot
-from reach_envs.sim import PyBulletSim
+from reach_envs.sim import PyBulletSim, sphere_thresholds, spheres_near
 from reach_envs.task import DEFAULT_SAFETY_MARGIN_M, ReachTask
 
 RenderMode = Literal["human", "rgb_array"]
@@ -39,6 +39,9 @@ SPLITS: tuple[str | None, ...] = (None, "train", "test")
 WORK_HEIGHT_M: dict[str, float] = {"sort_bins": 0.10}
 #: Probability that a synthesized sequence follows the procedure (as `synthesize`'s default).
 P_FOLLOW = 0.8
+#: Extra slack (m) on the separation prefilter's sphere test, for collision margins and round-off,
+#: so that it never skips a query that could return a distance below the query range.
+_SLACK_M = 0.01
 
 
 def _fill_nan(t: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -216,6 +219,8 @@ class ReachEnv(gym.Env):
         self._ready_q, self._goal_q, self.ik_error_m = self._solve_goals()
         self.robot.set_joints(self._ready_q)
         self._query_m = max(0.3, 2.0 * self.task.safety_margin_m)
+        self._near_radii: np.ndarray | None = None  # separation prefilter cache
+        self._near_thr = np.zeros((0, 0))
 
         # --- observation space ---
         big = np.float32(10.0)
@@ -528,18 +533,38 @@ class ReachEnv(gym.Env):
         (the handover itself), so only the other arm's segments count; otherwise every arm and
         hand segment counts against every robot link.
         """
+        d = self._measure_separation()
+        self.task.observe_separation(d)
+        self._last_separation_m = d
+        return True
+
+    def _measure_separation(self, prefilter: bool = True) -> float:
+        """The separation (m, capped at the query range) between the robot and the counted arm
+        segments. With `prefilter`, a segment is queried (`getClosestPoints`) only if a bounding
+        sphere of a robot link comes within the query range of one of the segment's two
+        bounding spheres (`spheres_near`): a skipped query could only have returned the cap, so
+        the result is identical to the unfiltered one."""
         d = self._query_m
         sim, ruid = self.sim, self.robot.uid
         intended = (
             self.layout.kind == "handover" and self.task.state.commitment == self._true_target
         )
         reaching = self.human.reaching_uids
-        for uid in self.human.arm_uids:
-            if not (intended and uid in reaching):
-                d = min(d, sim.min_distance(ruid, uid, d))
-        self.task.observe_separation(d)
-        self._last_separation_m = d
-        return True
+        near = None
+        if prefilter:
+            centers, radii = self.robot.bounding_spheres()
+            h_centers, h_radii = self.human.arm_spheres()
+            if self._near_radii is not h_radii:  # a new capsule set: new thresholds
+                self._near_thr = sphere_thresholds(radii, h_radii, d + _SLACK_M)
+                self._near_radii = h_radii
+            near = spheres_near(centers, h_centers, self._near_thr)
+        for i, uid in enumerate(self.human.arm_uids):
+            if intended and uid in reaching:
+                continue
+            if near is not None and not (near[2 * i] or near[2 * i + 1]):
+                continue
+            d = min(d, sim.min_distance(ruid, uid, d))
+        return d
 
     def _finish(self) -> None:
         n = self._n

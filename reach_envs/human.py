@@ -82,6 +82,11 @@ class CapsuleHuman:
         self._sets: dict[tuple[float, ...], list[int]] = {}
         self._poses: list[list[tuple[list[float], list[float]]]] = []
         self._head_pos: list[list[float]] = []
+        self._shown = -1  # frame last written by `show` (-1: none / stale)
+        self._arm_idx = np.array([i for i, s in enumerate(SEGMENTS) if s[4] == "arm"])
+        #: (n_arm,) radii (m) of the arm capsules, in the order of `arm_uids`
+        self.arm_radii = np.array([SEGMENTS[i][3] for i in self._arm_idx])
+        self._arm_ends = np.zeros((0, len(self._arm_idx), 2, 3))
         self.arm_uids: tuple[int, ...] = ()
         #: the reaching arm (hand, forearm, upper arm) of the current episode (`set_motion`)
         self.reaching_uids: tuple[int, ...] = ()
@@ -122,8 +127,12 @@ class CapsuleHuman:
                 )
             self._sets[key] = uids
         self._key = key
+        self._shown = -1
         self._uids = self._sets[key]
         self._lengths = np.array(key)
+        half = 0.5 * np.maximum(self._lengths[self._arm_idx], 1e-3)
+        #: (2 n_arm,) radii (m) of the spheres of `arm_spheres` (a new array per capsule set)
+        self.arm_sphere_radii = np.repeat(0.5 * half + self.arm_radii, 2)
         self.arm_uids = tuple(u for u, s in zip(self._uids, SEGMENTS, strict=True) if s[4] == "arm")
 
     def set_motion(
@@ -148,18 +157,23 @@ class CapsuleHuman:
         unit = d / np.maximum(length, 1e-9)[..., None]
         center = 0.5 * (a + b)
         quat = _quat_z_to(unit)
-        poses = [
-            [(center[t, s].tolist(), quat[t, s].tolist()) for s in range(len(SEGMENTS))]
-            for t in range(t_n)
-        ]
+        centers, quats = center.tolist(), quat.tolist()
+        poses = [list(zip(c, q, strict=True)) for c, q in zip(centers, quats, strict=True)]
         up = joints[:, _J["neck"]] - pelvis
         up /= np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-9)
         head = (joints[:, _J["neck"]] + HEAD_ABOVE_NECK_M * up).tolist()
+        ends = self._capsule_ends(center[:, self._arm_idx], quat[:, self._arm_idx])
+        # two spheres per capsule, around the halves of its axis segment
+        spheres = (0.75 * ends + 0.25 * ends[:, :, ::-1]).reshape(t_n, -1, 3)
         if start == 0:
-            self._poses, self._head_pos = poses, head
+            self._poses, self._head_pos, self._arm_ends = poses, head, ends
+            self._arm_spheres = spheres
         else:
             self._poses = self._poses[:start] + poses[start:]
             self._head_pos = self._head_pos[:start] + head[start:]
+            self._arm_ends = np.concatenate([self._arm_ends[:start], ends[start:]])
+            self._arm_spheres = np.concatenate([self._arm_spheres[:start], spheres[start:]])
+        self._shown = -1
         side = "r" if hand_side == "right" else "l"
         self.reaching_uids = tuple(
             u
@@ -171,11 +185,44 @@ class CapsuleHuman:
     def n_frames(self) -> int:
         return len(self._poses)
 
+    def _capsule_ends(self, center: np.ndarray, quat: np.ndarray) -> np.ndarray:
+        """(T, n_arm, 2, 3) end points (m) of the arm capsules' axis segments as PyBullet places
+        them: the body's centre ± half the built length along its local z axis (from the
+        quaternion, so a degenerate zero-length segment is handled as PyBullet sees it)."""
+        x, y, z, w = (quat[..., i] for i in range(4))
+        axis = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
+        half = 0.5 * np.maximum(self._lengths[self._arm_idx], 1e-3)[:, None] * axis
+        return np.stack([center - half, center + half], axis=-2)
+
+    @property
+    def shown_frame(self) -> int:
+        """Frame index last written by `show`, or -1 if the bodies may differ from every frame
+        (nothing shown yet, or the motion / capsule set changed since)."""
+        return self._shown
+
+    def arm_spheres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Two spheres per arm capsule of the shown frame that together contain it:
+        ((2 n_arm, 3) centres m, (2 n_arm,) radii m); spheres ``2i, 2i + 1`` bound capsule ``i``
+        of `arm_uids`. Call after `show`."""
+        return self._arm_spheres[max(self._shown, 0)], self.arm_sphere_radii
+
+    def arm_capsules(self) -> tuple[np.ndarray, np.ndarray]:
+        """The shown frame's arm capsules: ((n_arm, 2, 3) axis end points m, (n_arm,) radii m),
+        in the order of `arm_uids`. Call after `show`."""
+        return self._arm_ends[max(self._shown, 0)], self.arm_radii
+
     def show(self, frame: int) -> None:
-        """Put the body at precomputed frame `frame` (clamped to the last one)."""
+        """Put the body at precomputed frame `frame` (clamped to the last one).
+
+        Nothing is written when that frame is already shown (e.g. while the person holds the
+        final pose after the reach): the poses would be identical.
+        """
         frame = min(frame, len(self._poses) - 1)
+        if frame == self._shown:
+            return
         cid = self.sim.client_id
         reset = p.resetBasePositionAndOrientation
         for uid, (pos, orn) in zip(self._uids, self._poses[frame], strict=True):
             reset(uid, pos, orn, physicsClientId=cid)
         reset(self._head_uid, self._head_pos[frame], (0.0, 0.0, 0.0, 1.0), physicsClientId=cid)
+        self._shown = frame

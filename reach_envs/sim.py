@@ -308,3 +308,20 @@ class PyBulletSim:
         )
         img = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         return np.ascontiguousarray(img[:, :, :3])
+
+
+def sphere_thresholds(radii_a: np.ndarray, radii_b: np.ndarray, gap_m: float) -> np.ndarray:
+    """(n_a, n_b) squared centre distances (m²) below which sphere a_i and sphere b_j may be
+    closer than `gap_m`: ``(r_a + r_b + gap)²``. Input for `spheres_near`."""
+    return (radii_a[:, None] + radii_b[None, :] + float(gap_m)) ** 2
+
+
+def spheres_near(centers_a: np.ndarray, centers_b: np.ndarray, thresholds: np.ndarray) -> list:
+    """Per sphere b_j (list of bools): does any sphere a_i come within the gap of
+    `sphere_thresholds`? False means every point in b_j is at least that gap from every a_i.
+
+    Args:
+        centers_a: (n_a, 3) m. centers_b: (n_b, 3) m. thresholds: (n_a, n_b) m².
+    """
+    diff = centers_a[:, None, :] - centers_b[None, :, :]
+    return (np.einsum("abk,abk->ab", diff, diff) < thresholds).any(axis=0).tolist()
