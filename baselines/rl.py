@@ -35,6 +35,7 @@ import json
 import math
 import os
 import time
+import warnings
 import zipfile
 from collections.abc import Callable, Mapping, Sequence
 from functools import partial
@@ -83,10 +84,10 @@ RUN_VERSION = 1
 TUNE_SEED_BASE = 500_000
 TEST_SEED_BASE = 1_000_000
 #: Threshold-rule grid swept on training episodes (top-probability threshold, earliest fraction).
-THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
 #: min_fraction is `ThresholdCommit`'s elapsed fraction: time since the reach start over the
 #: env's time limit (reach + ``max_hold_s``), so a 1 s reach ends near 0.25.
-MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.05, 0.1, 0.2)
+MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.1, 0.2, 0.25, 0.3, 0.4)
 #: Metrics reported by `evaluate` (per-episode values; decision metrics over committed episodes).
 METRICS: tuple[str, ...] = (
     "reward",
@@ -445,12 +446,15 @@ def train(
             **hp,
         )
         t0 = time.perf_counter()
-        model.learn(
-            total_timesteps=int(steps),
-            callback=CallbackList(callbacks),
-            progress_bar=progress_bar,
-            tb_log_name=key,
-        )
+        with warnings.catch_warnings():
+            # SubprocVecEnv for training, one in-process env for evaluation: intended
+            warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
+            model.learn(
+                total_timesteps=int(steps),
+                callback=CallbackList(callbacks),
+                progress_bar=progress_bar,
+                tb_log_name=key,
+            )
         wall_s = time.perf_counter() - t0
         model.save(run_dir / MODEL_FILE)
     finally:
