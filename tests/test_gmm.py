@@ -31,10 +31,12 @@ def test_frame_cost_is_mixture_nll(fitted: GMM) -> None:
         n = st["lengths"][c]
         for j in (0, n // 2, n - 1):
             z = np.r_[j / (n - 1) * fitted.config.time_scale, f]
+            comps = range(int(fitted.n_components[c]))
+            cov = [np.linalg.inv(st["precisions"][c, m]) for m in comps]
             dens = sum(
                 np.exp(st["log_weights"][c, m])
-                * multivariate_normal(st["means"][c, m], np.linalg.inv(st["precisions"][c, m])).pdf(z)
-                for m in range(int(fitted.n_components[c]))
+                * multivariate_normal(st["means"][c, m], cov[m]).pdf(z)
+                for m in comps
             )
             assert cost[c, j] == pytest.approx(-np.log(dens), rel=1e-8)
 

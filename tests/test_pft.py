@@ -82,7 +82,7 @@ def test_log_posterior_matches_direct_eq7(fitted: PFT, data) -> None:
         for t in range(1, k):
             new = np.full(n, np.inf)
             for j in range(n):
-                new[j] = nll[t, j] + min(d[max(j - s, 0)] if j - s >= 0 else np.inf for s in range(3))
+                new[j] = nll[t, j] + min(d[j - s] for s in range(3) if j - s >= 0)
             d = new
         want = np.log(1 / 4) - d.min() / k  # uniform prior over the 4 classes of this start
         assert got[c] == pytest.approx(want, rel=1e-9, abs=1e-9)

@@ -14,8 +14,9 @@ def _straight(layout, target: int, n: int = 30) -> ReachTrajectory:
     s = layout.starts[0]
     g = layout.targets[target]
     tau = np.linspace(0, 1, n)[:, None]
-    return ReachTrajectory(t=np.linspace(0, 1, n), hand=s + tau * (g - s), target=target, start=0,
-                           layout=layout.name)
+    return ReachTrajectory(
+        t=np.linspace(0, 1, n), hand=s + tau * (g - s), target=target, start=0, layout=layout.name
+    )
 
 
 @pytest.mark.parametrize("cls", [ConstantVelocity, NearestDirection])
