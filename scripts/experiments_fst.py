@@ -94,6 +94,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--sensor", default="none", help="sensor preset for the joints, or none")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=1, help="worker processes (1 thread each)")
+    ap.add_argument(
+        "--only", default="", help="comma-separated model labels to run, exactly (default: all)"
+    )
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "fst_trans.png")
     args = ap.parse_args(argv)
     os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -107,6 +110,11 @@ def main(argv: list[str] | None = None) -> int:
         flush=True,
     )
     jobs = [(label, name, cfg, args) for label, (name, cfg) in _models(args).items()]
+    if args.only:
+        keys = [k.strip() for k in args.only.split(",") if k.strip()]
+        jobs = [j for j in jobs if j[0] in keys]
+        if not jobs:
+            raise SystemExit(f"--only {args.only!r} matches none of {list(_models(args))}")
     # the most expensive job (w/o DCT: L = H + F temporal tokens) first, for load balance
     order = sorted(range(len(jobs)), key=lambda i: not jobs[i][0].endswith("w/o DCT"))
     done: dict[int, dict[str, Any]] = {}
