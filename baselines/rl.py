@@ -42,7 +42,9 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+import gymnasium as gym
 import numpy as np
+from gymnasium.utils import RecordConstructorArgs
 
 #: SB3 algorithms by CLI name, with the action spaces they support (SB3 docs, "RL Algorithms").
 ALGOS: dict[str, str] = {
@@ -163,19 +165,49 @@ def check_algo_fits(algo: str, action_space: Any) -> None:
 # ---------------------------------------------------------------------------------------------
 # the env stack
 # ---------------------------------------------------------------------------------------------
+class ActionRepeat(gym.Wrapper, RecordConstructorArgs):
+    """Each action is applied for `repeat` env steps (one decision every `repeat` sensor
+    frames); rewards are summed and the last info is returned, with the ``sensor_frames`` of
+    every sub-step concatenated (so a `PredictorObservation` outside still sees every frame)."""
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        if int(repeat) < 1:
+            raise ValueError(f"action repeat must be >= 1 step, got {repeat}")
+        RecordConstructorArgs.__init__(self, repeat=int(repeat))
+        gym.Wrapper.__init__(self, env)
+        self.repeat = int(repeat)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        total, frames = 0.0, []
+        for _ in range(self.repeat):
+            obs, r, term, trunc, info = self.env.step(action)
+            total += float(r)
+            if info.get("sensor_frames"):
+                frames.append(info["sensor_frames"])
+            if term or trunc:
+                break
+        if len(frames) > 1:
+            info = dict(info)
+            info["sensor_frames"] = {k: np.concatenate([f[k] for f in frames]) for k in frames[-1]}
+        return obs, total, term, trunc, info
+
+
 def make_env_stack(
     env_id: str,
     env_kwargs: Mapping[str, Any] | None = None,
     predictor_path: str | os.PathLike[str] | None = None,
+    action_repeat: int = 1,
 ) -> Any:
-    """``gym.make(env_id, **env_kwargs)``, then `PredictorObservation` with the predictor saved at
-    `predictor_path` (None: raw observations), then ``FlattenObservation`` if the observation is
-    still a ``Dict``. Top-level and picklable through `functools.partial` (SubprocVecEnv)."""
-    import gymnasium as gym
+    """``gym.make(env_id, **env_kwargs)``, then ``ActionRepeat`` (when `action_repeat` > 1: one
+    decision every `action_repeat` frames), then `PredictorObservation` with the predictor saved
+    at `predictor_path` (None: raw observations), then ``FlattenObservation`` if the observation
+    is still a ``Dict``. Top-level and picklable through `functools.partial` (SubprocVecEnv)."""
 
     import reach_envs  # noqa: F401 - registers the ids
 
     env = gym.make(env_id, **dict(env_kwargs or {}))
+    if action_repeat > 1:
+        env = ActionRepeat(env, action_repeat)
     if predictor_path is not None:
         from baselines.io import load_predictor
 
@@ -239,6 +271,7 @@ def _stack_factory(cfg: Mapping[str, Any], run_dir: Path) -> Callable[[], Any]:
         cfg["env_id"],
         cfg["env_kwargs"],
         None if ckpt is None else str(run_dir / ckpt),
+        int(cfg.get("action_repeat", 1)),
     )
 
 
@@ -296,6 +329,7 @@ def train(
     checkpoint_freq: int = 50_000,
     vec_env: str = "auto",
     max_wall_s: float | None = None,
+    action_repeat: int = 1,
     progress_bar: bool = True,
     verbose: int = 0,
 ) -> Path:
@@ -322,9 +356,10 @@ def train(
         vec_env: ``"auto"``, ``"dummy"`` or ``"subproc"``.
         max_wall_s: stop training after this many seconds of wall time (None: no cap); the
             steps actually done are in ``config.json`` (``trained_steps``).
+        action_repeat: one decision every `action_repeat` env steps (sensor frames); shortens
+            the credit-assignment horizon of high-rate scenes (SortBins: 120 Hz).
         progress_bar: SB3's progress bar (needs ``rich`` and ``tqdm``).
     """
-    import gymnasium as gym
     import torch
     from stable_baselines3.common.callbacks import CallbackList, CheckpointCallback, EvalCallback
     from stable_baselines3.common.env_util import make_vec_env
@@ -337,6 +372,8 @@ def train(
         raise ValueError(f"steps must be >= 1, got {steps}")
     if n_envs < 1:
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+    if action_repeat < 1:
+        raise ValueError(f"action_repeat must be >= 1 step, got {action_repeat}")
     if vec_env not in ("auto", "dummy", "subproc"):
         raise ValueError(f"unknown vec_env {vec_env!r}; expected 'auto', 'dummy' or 'subproc'")
     if predictor != PREDICTOR_NONE and predictor not in register_predictors():
@@ -390,6 +427,7 @@ def train(
         "steps": int(steps),
         "n_envs": int(n_envs),
         "seed": int(seed),
+        "action_repeat": int(action_repeat),
         "versions": {**package_versions(), **_rl_versions()},
     }
     factory = _stack_factory(cfg, run_dir)
@@ -713,7 +751,6 @@ def evaluate(
         policy_rows = run_episodes(env, act, test_seeds)
     finally:
         env.close()
-    import gymnasium as gym
 
     base = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     # the threshold rule reads obs["elapsed"] (min_fraction): the same env with Dict observations
@@ -821,6 +858,7 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--checkpoint-freq", type=int, default=50_000)
     p.add_argument("--predictor-n-per-class", type=int, default=10)
     p.add_argument("--max-wall-s", type=float, default=None, help="stop training after N s")
+    p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument(
         "--hp", type=_kv, action="append", default=[], metavar="KEY=VALUE",
         help="algorithm hyperparameter (JSON value), repeatable",
@@ -848,6 +886,7 @@ def run_train(args: argparse.Namespace) -> int:
         eval_freq=args.eval_freq,
         checkpoint_freq=args.checkpoint_freq,
         max_wall_s=args.max_wall_s,
+        action_repeat=args.action_repeat,
         progress_bar=not args.no_progress,
     )
     print(f"wrote {run}")

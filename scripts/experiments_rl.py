@@ -3,6 +3,8 @@ threshold rule (tuned on training seeds) and the oracle, >= 500 test episodes, 9
 
     nice -n 10 python scripts/experiments_rl.py --env ReachEnvs/Handover-v0 --max-wall-s 1080
     nice -n 10 python scripts/experiments_rl.py --env ReachEnvs/SortBins-v0 --max-wall-s 1080
+    nice -n 10 python scripts/experiments_rl.py --env ReachEnvs/SortBins-v0 --max-wall-s 900 \
+        --action-repeat 4 --tag _ar4 --tune-episodes 30
     nice -n 10 python scripts/experiments_rl.py --marl --marl-steps 20000   # legibility
 
 Each env run writes ``OUT/<scene>/`` (a `baselines.rl` run folder with ``summary.json`` and
@@ -29,7 +31,7 @@ HYPERPARAMS: dict[str, dict] = {
 def run_env(args: argparse.Namespace) -> dict:
     from baselines.rl import evaluate, format_summary, train
 
-    name = args.env.split("/")[-1].split("-")[0].lower()
+    name = args.env.split("/")[-1].split("-")[0].lower() + args.tag
     t0 = time.perf_counter()
     run = train(
         args.env,
@@ -39,11 +41,15 @@ def run_env(args: argparse.Namespace) -> dict:
         out=args.out / name,
         n_envs=args.n_envs,
         seed=args.seed,
-        hyperparams=HYPERPARAMS.get(args.env),
+        # with an action repeat the episode has Handover's ~35 decisions: Handover's settings
+        hyperparams=HYPERPARAMS["ReachEnvs/Handover-v0"]
+        if args.action_repeat > 1
+        else HYPERPARAMS.get(args.env),
         eval_freq=50_000,
         eval_episodes=20,
         checkpoint_freq=200_000,
         max_wall_s=args.max_wall_s,
+        action_repeat=args.action_repeat,
         progress_bar=False,
     )
     cfg = json.loads((run / "config.json").read_text())
@@ -93,6 +99,8 @@ def main() -> None:
     p.add_argument("--steps", type=int, default=5_000_000, help="step cap (wall cap usually hits)")
     p.add_argument("--max-wall-s", type=float, default=1080.0, help="training wall-time cap")
     p.add_argument("--n-envs", type=int, default=2)
+    p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
+    p.add_argument("--tag", default="", help="suffix of the run folder name")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--tune-episodes", type=int, default=100)

@@ -279,3 +279,29 @@ def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
     assert s["threshold_rule"]["threshold"] in (0.6, 0.9)
     assert s["oracle"]["accuracy"]["mean"] == 1.0
     assert {"policy", "threshold_rule", "oracle"} <= set(s)
+
+
+def test_action_repeat_in_stack(tmp_path: Path) -> None:
+    """``action_repeat=2`` halves the decisions per episode, keeps the return of a fixed policy,
+    and is recorded in (and rebuilt from) the run folder's wrapper stack."""
+    from baselines.rl import make_env_stack
+
+    plain, rep = make_env_stack(REVEAL_ID), make_env_stack(REVEAL_ID, action_repeat=2)
+    for env, n_dec in ((plain, 8), (rep, 4)):
+        env.reset(seed=5)
+        target = env.unwrapped._target
+        steps, ret, done = 0, 0.0, False
+        while not done:
+            _, r, term, trunc, _ = env.step(0 if steps == 0 else target + 1)
+            steps, ret, done = steps + 1, ret + r, term or trunc
+        assert steps == n_dec
+        assert ret == pytest.approx(1.0 + 0.5 * (1 - (1 if env is plain else 2) / 8))
+    run = train(
+        REVEAL_ID, predictor="none", steps=64, out=tmp_path, env_kwargs={}, action_repeat=2,
+        hyperparams={"n_steps": 32, "batch_size": 32}, eval_freq=0, checkpoint_freq=0,
+        progress_bar=False,
+    )  # fmt: skip
+    cfg = json.loads((run / "config.json").read_text())
+    assert [w["name"] for w in cfg["env_spec"]["additional_wrappers"]] == ["ActionRepeat"]
+    assert cfg["env_spec"]["additional_wrappers"][0]["kwargs"] == {"repeat": 2}
+    assert spec_record(rebuild_env(run)) == cfg["env_spec"]
