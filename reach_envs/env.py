@@ -208,6 +208,7 @@ class ReachEnv(gym.Env):
         )
         k = self.layout.n_targets
         self.action_space = spaces.Discrete(k + 1)
+        self._n_actions = k + 1
 
         # --- physics ---
         self.sim = PyBulletSim(gui=render_mode == "human")
@@ -221,6 +222,9 @@ class ReachEnv(gym.Env):
         self._query_m = max(0.3, 2.0 * self.task.safety_margin_m)
         self._near_radii: np.ndarray | None = None  # separation prefilter cache
         self._near_thr = np.zeros((0, 0))
+        self._robot_obs_version = -1  # observation cache of the robot's joint state
+        self._seg_src: np.ndarray | None = None  # hand path segment lengths (`_path_length`)
+        self._seg, self._seg_n = np.zeros(0), 0
 
         # --- observation space ---
         big = np.float32(10.0)
@@ -442,7 +446,9 @@ class ReachEnv(gym.Env):
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         if not self._ready:
             raise RuntimeError("call reset() before step()")
-        if not self.action_space.contains(action):
+        if not (type(action) is int and 0 <= action < self._n_actions) and (
+            not self.action_space.contains(action)
+        ):
             raise ValueError(f"action {action!r} not in {self.action_space} (0 = wait, k = commit)")
         self.task.begin_step()
         if self._accepting():
@@ -573,28 +579,54 @@ class ReachEnv(gym.Env):
         self.task.finish(pwl, float(self._k * self.dt_s))
 
     def _path_length(self, k: int) -> float:
-        h = self._true_hand[: min(k, self._n - 1) + 1]
-        return float(np.linalg.norm(np.diff(h, axis=0), axis=1).sum()) if len(h) > 1 else 0.0
+        """True hand path (m) over frames ``0..k`` (clamped to the reach).
+
+        Segment lengths are computed once each (frames up to the current step never change;
+        a new hand array, e.g. after a handover re-target, recomputes them) and summed with the
+        same values and order as ``norm(diff(h)).sum()``, so the result is bit-identical."""
+        m = min(k, self._n - 1)
+        h = self._true_hand
+        if h is not self._seg_src or self._seg.shape[0] < m:
+            self._seg = np.zeros(max(2 * self._n, m, 1))
+            self._seg_n = 0
+            self._seg_src = h
+        if self._seg_n == m - 1:  # the usual step: one new segment (same rounding as `norm`)
+            x1, y1, z1 = h[m].tolist()
+            x0, y0, z0 = h[m - 1].tolist()
+            dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
+            self._seg[m - 1] = math.sqrt(dx * dx + dy * dy + dz * dz)
+            self._seg_n = m
+        elif self._seg_n < m:
+            lo = self._seg_n
+            self._seg[lo:m] = np.linalg.norm(np.diff(h[lo : m + 1], axis=0), axis=1)
+            self._seg_n = m
+        return float(self._seg[:m].sum()) if m > 0 else 0.0
 
     def _deliver(self, k: int) -> dict[str, np.ndarray]:
         """Sensor frames arriving at step `k` (one frame, none after the reach's end)."""
-        sl = slice(k, k + 1) if k < self._n else slice(0, 0)
-        frames = {"t": self._t[sl].copy(), "hand": self._obs_hand[sl].copy()}
-        if self.has_skeleton and self._obs_joints is not None:
-            frames["joints"] = self._obs_joints[sl].copy()
+        with_joints = self.has_skeleton and self._obs_joints is not None
+        if k >= self._n:
+            frames = {"t": self._t[0:0].copy(), "hand": self._obs_hand[0:0].copy()}
+            if with_joints:
+                frames["joints"] = self._obs_joints[0:0].copy()
+            return frames
+        row = self._obs_hand[k]
+        frames = {"t": self._t[k : k + 1].copy(), "hand": row[None].copy()}
         # update the observation window
-        for row in frames["hand"]:
-            self._win_hand[:-1] = self._win_hand[1:]
-            self._win_valid[:-1] = self._win_valid[1:]
-            if np.all(np.isfinite(row)):
-                self._win_hand[-1] = np.clip(row, -10.0, 10.0)
-                self._win_valid[-1] = 1.0
-            else:
-                self._win_valid[-1] = 0.0
-            if "joints" in frames:
-                j = frames["joints"][-1]
-                if np.all(np.isfinite(j)):
-                    self._last_joints[:] = np.clip(j, -10.0, 10.0)
+        win_hand, win_valid = self._win_hand, self._win_valid
+        win_hand[:-1] = win_hand[1:]
+        win_valid[:-1] = win_valid[1:]
+        x, y, z = row.tolist()
+        if math.isfinite(x) and math.isfinite(y) and math.isfinite(z):
+            win_hand[-1] = np.minimum(np.maximum(row, -10.0), 10.0)
+            win_valid[-1] = 1.0
+        else:
+            win_valid[-1] = 0.0
+        if with_joints:
+            j = self._obs_joints[k]
+            frames["joints"] = j[None].copy()
+            if np.isfinite(j).all():
+                self._last_joints[:] = np.minimum(np.maximum(j, -10.0), 10.0)
         return frames
 
     def _observation(self) -> Any:
@@ -609,10 +641,14 @@ class ReachEnv(gym.Env):
         }
         if self.has_skeleton:
             parts["joints"] = self._last_joints.copy()
-        parts["robot_q"] = np.clip(robot.q, robot.lower, robot.upper).astype(np.float32)
-        parts["robot_qd"] = np.clip(robot.qd, -PANDA_MAX_VELOCITY, PANDA_MAX_VELOCITY).astype(
-            np.float32
-        )
+        if self._robot_obs_version != robot.pose_version:  # q, qd change only with a write
+            self._robot_q32 = np.clip(robot.q, robot.lower, robot.upper).astype(np.float32)
+            self._robot_qd32 = np.clip(robot.qd, -PANDA_MAX_VELOCITY, PANDA_MAX_VELOCITY).astype(
+                np.float32
+            )
+            self._robot_obs_version = robot.pose_version
+        parts["robot_q"] = self._robot_q32.copy()
+        parts["robot_qd"] = self._robot_qd32.copy()
         if self.flatten:
             return np.concatenate([parts[k].ravel() for k in self._obs_keys])
         return parts

@@ -171,23 +171,21 @@ class ReachTask:
         before the episode's end: pwl, mwl, ti), so infos compare equal across equal rollouts."""
         st = self.state
         terms = dict(st.terms)
-
-        def val(x: float) -> float:
-            return -1.0 if math.isnan(x) else float(x)
-
+        nan = math.isnan
+        fraction = st.decision_time_s / max(st.reach_end_s, 1e-9)
         out = {
             "true_target": st.true_target,
             "commitment": st.commitment,
-            "decision_time_s": val(st.decision_time_s),
-            "decision_fraction": val(self.decision_fraction),
-            "correct": self.correct,
+            "decision_time_s": -1.0 if nan(st.decision_time_s) else float(st.decision_time_s),
+            "decision_fraction": -1.0 if nan(fraction) else float(fraction),
+            "correct": st.commitment == st.true_target,
             "conflict": st.conflict,
             "min_separation_m": min(st.min_separation_m, separation_cap_m),
             "recommits": st.recommits,
             "near_misses": st.near_misses,
-            "pwl": val(st.pwl),
-            "mwl": val(st.mwl),
-            "ti": val(st.ti),
+            "pwl": -1.0 if nan(st.pwl) else float(st.pwl),
+            "mwl": -1.0 if nan(st.mwl) else float(st.mwl),
+            "ti": -1.0 if nan(st.ti) else float(st.ti),
             "reward_terms": terms,
         }
         for k, v in terms.items():
