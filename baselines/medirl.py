@@ -4,8 +4,13 @@ Learning"; the seed paper ``003``), with LSTM re-tracking (`baselines.retracking
 
 The model, equation by equation:
 
-- **MDP** (Sec. III-A): the (x, y) workspace cut into an ``n × n`` grid (paper: 30 × 30 over
-  60 × 60 cm; z is ignored, "assumed constant"); deterministic transitions; five forward actions
+- **MDP** (Sec. III-A): the (x, y) plane cut into an ``n × n`` grid (paper: 30 × 30 over the
+  60 × 60 cm workspace; z is ignored, "assumed constant"). By default (``grid_region="reaches"``)
+  the grid is the square around the training reaches and the bowls: on `handover` the hand
+  starts at x = 0.28 m, 12 cm before the paper's workspace (x ≥ 0.40 m), and the far bowls end at
+  x ≈ 0.97 m, so a 60 cm square cannot hold a whole reach; the square is ≈ 78 cm (2.6 cm cells
+  instead of 2 cm) and every frame of a reach is a state. ``grid_region="workspace"`` is the
+  paper's placement. Deterministic transitions; five forward actions
   `ACTIONS` (up, left, right, up-left, up-right), "forward" = away from the person = +x; an action
   that would leave the grid is not available. Row ``i`` runs along x, column ``j`` along y (+y is
   the person's left when facing +x). Hand positions outside the grid are clamped to the border.
@@ -42,7 +47,14 @@ The model, equation by equation:
   speed, acceleration and jerk minus its map reward: the paper's expert data carry "velocity,
   acceleration and jerk data at each time instant", and in a cell-only MDP the velocity feature
   can reach the prediction only this way. ``"map"`` leaves it out. Frames before the hand enters
-  the grid give no state (the belief stays the prior).
+  the grid give no state (the belief stays the prior). The partial path is read as the MDP
+  reads it (`forward_projection`): a cell behind the previous one along x keeps the previous row,
+  so tracking jitter backwards is no progress rather than a step no action explains (training
+  paths are read the same way). Goals are absorbing in prediction as in training
+  (`stop_at_goal`): once the path has entered G's goal cells, ``p(ψ | G)`` is that of the path up
+  to there with ``V_G = 0``, and the hand settling in the bowl adds nothing for G (without it the
+  frames in a near bowl kept charging that bowl and the far bowl behind it alike, and the
+  accuracy fell at the end of the reach).
 - **Forecast**: the most likely path under ``π_{G_pred}`` from the current cell to the goal (the
   paper: "future hand trajectory ... obtained from π_{G_pred}"), in `Belief.forecast`, scored by
   `forecast_dtw_cost` against the true remainder (Fig. 3a).
@@ -56,6 +68,7 @@ from dataclasses import dataclass
 from typing import Any, ClassVar, Literal
 
 import numpy as np
+from scipy.ndimage import gaussian_filter1d
 
 from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
 from baselines.retracking import (
@@ -79,6 +92,8 @@ ACTIONS: tuple[tuple[str, int, int], ...] = (
 N_FEATURES = 4  # distance, velocity, acceleration, jerk (Sec. III-B)
 OnlineFeatures = Literal["observed", "map"]
 ONLINE_FEATURES: tuple[str, ...] = ("observed", "map")
+GridRegion = Literal["reaches", "workspace"]
+GRID_REGIONS: tuple[str, ...] = ("reaches", "workspace")
 
 
 # -- the grid MDP ------------------------------------------------------------------------------
@@ -160,10 +175,25 @@ class Grid:
             for t in range(1, k + 1)
         ]
 
-    def path_cells(self, xy: np.ndarray, goal: np.ndarray | None = None) -> np.ndarray:
+    def forward_cell(self, cell: int, prev: int | None) -> int:
+        """`cell` with its row raised to `prev`'s row if it lies behind it (the MDP has forward
+        actions only, so a step back along x, e.g. tracking jitter, is read as no progress)."""
+        if prev is None:
+            return int(cell)
+        i, j = divmod(int(cell), self.n)
+        return max(i, int(prev) // self.n) * self.n + j
+
+    def path_cells(
+        self, xy: np.ndarray, goal: np.ndarray | None = None, *, forward: bool = False
+    ) -> np.ndarray:
         """The state sequence of a path (T, 2): cells with repeats dropped and jumps filled by
-        `line`, cut after the first cell in `goal` (a (S,) bool mask) if given."""
+        `line`, cut after the first cell in `goal` (a (S,) bool mask) if given; with `forward`
+        each cell goes through `forward_cell` first (row = running maximum)."""
         cells = self.cells_of(xy)
+        if forward:
+            cells = cells.copy()
+            for t in range(1, len(cells)):
+                cells[t] = self.forward_cell(int(cells[t]), int(cells[t - 1]))
         out = [int(cells[0])]
         for c in cells[1:]:
             if goal is not None and goal[out[-1]]:
@@ -174,6 +204,24 @@ class Grid:
                     if goal is not None and goal[m]:
                         break
         return np.asarray(out, dtype=np.int64)
+
+
+def reach_grid(paths: list[np.ndarray], layout: Layout, n: int, margin_m: float) -> Grid:
+    """The smallest square ``n × n`` grid (square cells, as the paper's 2 cm ones) centred on the
+    bounding box of every point of `paths` (each (T, >=2), metres) and of the target discs,
+    grown by `margin_m` on each side."""
+    pts = np.vstack([np.asarray(p, dtype=np.float64)[:, :2] for p in paths])
+    pts = pts[np.all(np.isfinite(pts), axis=1)]
+    tg = np.asarray(layout.targets, dtype=np.float64)[:, :2]
+    rad = np.asarray(layout.target_radius_m, dtype=np.float64)[:, None]
+    lo = np.minimum(pts.min(axis=0), (tg - rad).min(axis=0)) - margin_m
+    hi = np.maximum(pts.max(axis=0), (tg + rad).max(axis=0)) + margin_m
+    centre, half = (lo + hi) / 2.0, float(np.max(hi - lo)) / 2.0
+    return Grid(
+        (float(centre[0] - half), float(centre[1] - half)),
+        (float(centre[0] + half), float(centre[1] + half)),
+        n,
+    )
 
 
 def _logsumexp(q: np.ndarray, axis: int = -1) -> np.ndarray:
@@ -365,7 +413,15 @@ class MedirlConfig(PredictorConfig):
 
     Attributes:
         grid_size: cells per side (paper Sec. III-A: 30 × 30 over the 60 × 60 cm workspace).
-        grid_low_xy, grid_high_xy: grid bounds in metres (None: the layout's workspace x, y).
+        grid_region: where the grid lies when `grid_low_xy` / `grid_high_xy` are not given.
+            ``"reaches"`` (default): the smallest square, centred on the bounding box of the
+            training reaches (re-tracked, every frame) and the target discs plus a margin of
+            `grid_margin_m`, so that a reach is in the MDP from its first frame. ``"workspace"``:
+            the layout's workspace x, y (the paper's 60 × 60 cm; on `handover` the hand starts
+            at x = 0.28 m, outside it, and the first ~20 % of every reach would have no state).
+            Labels are not used for the region; it is fixed at `fit` and saved.
+        grid_margin_m: margin of the ``"reaches"`` region around the data (metres).
+        grid_low_xy, grid_high_xy: explicit grid bounds in metres (override `grid_region`).
         hidden: reward-net hidden widths (paper Sec. III-A: 4 layers of 128, ReLU).
         irl_iterations: MEDIRL gradient steps (paper: not stated; CPU-sized).
         lr: Adam learning rate of the reward net.
@@ -380,12 +436,26 @@ class MedirlConfig(PredictorConfig):
             goal cannot be reached (forward-only motion past it).
         online_features: reward of observed cells from the hand's own kinematics ("observed") or
             from the learned map ("map"); see the module docstring.
+        expert_smoothing_frames: σ (frames) of a Gaussian smoothing of the re-tracked training
+            reaches before they become expert data (0 = off, the paper's re-tracked motion as
+            is); offline, so it may look ahead.
+        forward_projection: read hand paths (training and streamed) as forward-only state
+            sequences: a cell behind the previous one along x keeps the previous row
+            (`Grid.forward_cell`), so every step is one of the five actions or a lateral run;
+            off: backward steps are kept as they are (no action of the MDP explains them).
+        stop_at_goal: goals are absorbing in prediction too: once the path enters G's goal
+            cells, ``p(ψ | G)`` is that of the path up to there (Eq. 9 with ``V_G(s_m) = 0``)
+            and later frames (the hand settling in the bowl) add nothing for G; off: every
+            frame adds its reward for every goal.
         retracking: run the re-tracking module on streamed frames (off: measurements pass
             through, dropout frames are skipped). Fitting always re-tracks the training reaches
             (paper Sec. V: the reward is learned from re-tracked motion in all cases).
         lstm_hidden, lstm_layers: re-tracking LSTM (paper Sec. III-C: 3 layers of 500).
         lstm_encoder: width of its linear encoder (paper: not stated).
         lstm_epochs, lstm_lr, lstm_noise_m: its full-batch training (noise added to inputs).
+        retrack_base_window: positions of the linear extrapolation the LSTM predicts a residual
+            against (2 = constant velocity; 5 measured best on handover: re-tracked RMS error
+            32 mm against 36 mm raw with mediapipe30, 36 mm with window 2).
         blend: weight of the measurement in the fused position (1 = measurement only).
         spike_threshold_m: a measurement this far from the LSTM prediction is a spike.
         max_rejections: spikes rejected in a row before the tracker is trusted again.
@@ -395,6 +465,8 @@ class MedirlConfig(PredictorConfig):
     """
 
     grid_size: int = 30  # paper Sec. III-A
+    grid_region: GridRegion = "reaches"
+    grid_margin_m: float = 0.02
     grid_low_xy: tuple[float, float] | None = None
     grid_high_xy: tuple[float, float] | None = None
     hidden: tuple[int, ...] = (128, 128, 128, 128)  # paper Sec. III-A
@@ -408,6 +480,9 @@ class MedirlConfig(PredictorConfig):
     kin_window: int = 7
     unreachable_penalty: float = 20.0
     online_features: OnlineFeatures = "observed"
+    expert_smoothing_frames: float = 0.0
+    forward_projection: bool = True
+    stop_at_goal: bool = True
     retracking: bool = True
     lstm_hidden: int = 64  # paper Sec. III-C: 500
     lstm_layers: int = 1  # paper Sec. III-C: 3
@@ -415,6 +490,7 @@ class MedirlConfig(PredictorConfig):
     lstm_epochs: int = 40
     lstm_lr: float = 3e-3
     lstm_noise_m: float = 0.005
+    retrack_base_window: int = 5
     blend: float = 0.5
     spike_threshold_m: float = 0.08
     max_rejections: int = 3
@@ -436,6 +512,10 @@ class MedirlConfig(PredictorConfig):
             raise ValueError(f"grid_size must be >= 2, got {self.grid_size}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"hidden must be non-empty positive widths, got {self.hidden}")
+        if self.grid_region not in GRID_REGIONS:
+            raise ValueError(f"grid_region must be one of {GRID_REGIONS}, got {self.grid_region!r}")
+        if not self.grid_margin_m >= 0:
+            raise ValueError(f"grid_margin_m must be >= 0, got {self.grid_margin_m}")
         if self.online_features not in ONLINE_FEATURES:
             raise ValueError(
                 f"online_features must be one of {ONLINE_FEATURES}, got {self.online_features!r}"
@@ -445,6 +525,14 @@ class MedirlConfig(PredictorConfig):
                 raise ValueError(f"{name} must be >= 0, got {getattr(self, name)}")
         if self.horizon is not None and self.horizon < 1:
             raise ValueError(f"horizon must be >= 1 or None, got {self.horizon}")
+        if not self.expert_smoothing_frames >= 0:
+            raise ValueError(
+                f"expert_smoothing_frames must be >= 0, got {self.expert_smoothing_frames}"
+            )
+        if self.retrack_base_window < 2:
+            raise ValueError(
+                f"retrack_base_window must be >= 2 (a line), got {self.retrack_base_window}"
+            )
         if self.kin_window < 4:
             raise ValueError(f"kin_window must be >= 4 (cubic fit), got {self.kin_window}")
         if self.goal_radius_m is not None and not self.goal_radius_m > 0:
@@ -496,14 +584,17 @@ class MedirlPredictor(Predictor):
         }
 
     # -- fitting -----------------------------------------------------------------------------
-    def _grid(self, layout: Layout) -> Grid:
+    def _grid(self, layout: Layout, paths: list[np.ndarray]) -> Grid:
+        """The grid (see `MedirlConfig.grid_region`); `paths` are the training hand paths
+        (each (T, >=2), metres, finite rows)."""
         cfg = self.config
         if cfg.grid_low_xy is not None and cfg.grid_high_xy is not None:
-            lo, hi = cfg.grid_low_xy, cfg.grid_high_xy
-        else:
+            return Grid(cfg.grid_low_xy, cfg.grid_high_xy, cfg.grid_size)
+        if cfg.grid_region == "workspace":
             lo = (float(layout.workspace_low[0]), float(layout.workspace_low[1]))
             hi = (float(layout.workspace_high[0]), float(layout.workspace_high[1]))
-        return Grid(lo, hi, cfg.grid_size)
+            return Grid(lo, hi, cfg.grid_size)
+        return reach_grid(paths, layout, cfg.grid_size, cfg.grid_margin_m)
 
     def fit(self, dataset: ReachDataset) -> MedirlPredictor:
         """Train on `dataset` (hand paths, targets); returns self."""
@@ -516,9 +607,7 @@ class MedirlPredictor(Predictor):
             raise ValueError("MEDIRL needs training reaches with at least 3 finite hand frames")
         rate = float(np.median([tr.rate_hz for tr in trajs]))
         dt = 1.0 / rate
-        grid = self._grid(layout)
         k = layout.n_targets
-        centers = grid.centers()
         goals_xy = layout.targets[:, :2]
         # 1-2. the re-tracking LSTM learns one-step prediction from smoothed training reaches
         refs = [offline_clean(tr.hand) for tr in trajs]
@@ -532,11 +621,19 @@ class MedirlPredictor(Predictor):
             noise_m=cfg.lstm_noise_m,
             seed=cfg.seed,
             progress=cfg.progress,
+            base_window=cfg.retrack_base_window,
         )
         # 3. expert data = re-tracked training reaches (paper Sec. III, Fig. 1 and Sec. V)
         rt = self._make_retracker(lstm_w, enabled=True)
         expert = [fill_nan_rows(rt.run(tr.hand))[:, :2] for tr in trajs]
+        if cfg.expert_smoothing_frames > 0:  # offline, training only (not in the paper)
+            expert = [
+                gaussian_filter1d(p, cfg.expert_smoothing_frames, axis=0, mode="nearest")
+                for p in expert
+            ]
         labels = np.array([tr.target for tr in trajs])
+        grid = self._grid(layout, expert)
+        centers = grid.centers()
         # 4. per-frame kinematics with the same causal estimator as streaming
         pts, speed, acc2, jerk2, x_end = [], [], [], [], []
         for p in expert:
@@ -589,7 +686,9 @@ class MedirlPredictor(Predictor):
         for p, g in zip(expert, labels, strict=True):
             inside = np.flatnonzero([grid.contains(q) for q in p])
             if inside.size:
-                paths[g].append(grid.path_cells(p[inside[0] :], goal[g]))
+                paths[g].append(
+                    grid.path_cells(p[inside[0] :], goal[g], forward=cfg.forward_projection)
+                )
         mu_d = np.stack([expert_svf(pp, grid.n_states) for pp in paths])
         starts = np.zeros((k, grid.n_states))
         for g in range(k):
@@ -699,6 +798,7 @@ class MedirlPredictor(Predictor):
             spike_threshold_m=cfg.spike_threshold_m,
             max_rejections=cfg.max_rejections,
             enabled=enabled,
+            base_window=cfg.retrack_base_window,
         )
 
     def _prepare(self) -> None:
@@ -722,7 +822,10 @@ class MedirlPredictor(Predictor):
     def _reset_stream(self) -> None:
         self._c0: int | None = None
         self._c: int | None = None
-        self._sum_r = np.zeros(self._fitted["values"].shape[0]) if self._fitted else np.zeros(0)
+        k = self._fitted["values"].shape[0] if self._fitted else 0
+        self._sum_r = np.zeros(k)
+        #: goals whose absorbing goal cells the path has entered (their Eq. 9 sum is complete)
+        self._arrived = np.zeros(k, dtype=bool)
         self._last_p: np.ndarray | None = None
         self._kin_now: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
@@ -769,12 +872,20 @@ class MedirlPredictor(Predictor):
         if self._c0 is None and not self._grid_obj.contains(p):
             return self._belief()  # not yet in the workspace: no MDP state, the prior holds
         c = self._grid_obj.cell_of(p)
+        if self.config.forward_projection:
+            c = self._grid_obj.forward_cell(c, self._c)
         if self._c0 is None:
             self._c0 = self._c = c
+            if self.config.stop_at_goal:
+                self._arrived |= f["goal"][:, c]
             return self._belief()
+        active = ~self._arrived
         if c != self._c:  # Eq. 9: the reward of every state entered (cells crossed too)
             for m in self._grid_obj.line(self._c, c):
-                self._sum_r += f["reward"][:, m]
+                live = ~self._arrived
+                self._sum_r[live] += f["reward"][live, m]
+                if self.config.stop_at_goal:
+                    self._arrived |= f["goal"][:, m]  # absorbing: G's path ends here
             self._c = c
         if self.config.online_features == "observed" and self._kin_now is not None:
             # every frame (30 Hz, the paper's "velocity, acceleration and jerk data at each
@@ -782,7 +893,8 @@ class MedirlPredictor(Predictor):
             # features: Σ_frames [r_G(s_t; observed) - r_G(s_t; map)]
             v, a, j = self._kin_now
             obs = self.observed_reward(c, float(np.hypot(v[0], v[1])), float(a @ a), float(j @ j))
-            self._sum_r += obs - f["reward"][:, c]
+            live = active & (~self._arrived | f["goal"][:, c])
+            self._sum_r[live] += obs[live] - f["reward"][live, c]
         return self._belief()
 
     def log_likelihood(self) -> np.ndarray:
@@ -791,7 +903,8 @@ class MedirlPredictor(Predictor):
         if self._c0 is None or self._c is None:
             return np.zeros(f["values"].shape[0])
         v = f["values"]
-        return self._sum_r + v[:, self._c] - v[:, self._c0]
+        v_m = np.where(self._arrived, 0.0, v[:, self._c])  # V_G = 0 in G's goal cells
+        return self._sum_r + v_m - v[:, self._c0]
 
     def _belief(self) -> Belief:
         probs = normalize_log(self._log_prior + self.log_likelihood())
@@ -822,7 +935,7 @@ class MedirlPredictor(Predictor):
     def stream_state_size(self) -> int:
         """Number of numbers held by the streaming state (constant in the frames seen)."""
         rt = self._retracker
-        n = self._sum_r.size + 2 + 3 * len(self._kin) * 2
+        n = 2 * self._sum_r.size + 2 + 3 * len(self._kin) * 2
         n += (
             rt.net.h.size
             + rt.net.c.size

@@ -13,8 +13,13 @@ combined"):
   fast motion cannot be rejected for ever);
 - otherwise the output is the blend ``blend · z + (1 - blend) · p̂``.
 
-The network predicts the *residual* of the next step against constant-velocity extrapolation
-(decoder initialised at zero, so an untrained model is a constant-velocity predictor). Training is
+The network predicts the *residual* of the next step against a linear least-squares
+extrapolation of the last `base_window` re-tracked positions (`extrapolation_weights`; window 2
+is constant-velocity extrapolation ``2 p_t - p_{t-1}``). The decoder starts at zero, so an
+untrained model is that extrapolator. A longer window lowers the noise the base prediction
+carries: for white measurement noise σ the one-step extrapolation has variance 5 σ² with 2
+points and 1.1 σ² with 5 (``σ² (1/W + (1 - t̄)² / Σ (t - t̄)²)``), at the cost of lag under
+acceleration, which the LSTM residual learns to correct. Training is
 in torch; streaming runs the same weights in numpy (one LSTM step per frame, no torch overhead),
 so a checkpoint holds plain arrays and reloads bit-exactly.
 
@@ -132,6 +137,16 @@ def path_kinematics(
 # -- the LSTM -------------------------------------------------------------------------------
 
 
+def extrapolation_weights(window: int) -> np.ndarray:
+    """(W,) weights ``w`` with ``p̂_{t+1} = Σ_k w_k p_{t-W+1+k}``: the straight line fitted by
+    least squares to the last `window` positions (oldest first), evaluated one frame ahead."""
+    if window < 2:
+        raise ValueError(f"window must be >= 2 frames for a linear fit, got {window}")
+    tt = np.arange(window, dtype=np.float64) - (window - 1)
+    fit = np.linalg.pinv(np.column_stack([np.ones(window), tt]))  # (2, W)
+    return fit[0] + fit[1]  # value at t = +1
+
+
 def lstm_inputs(p: np.ndarray, p_prev: np.ndarray, p_start: np.ndarray) -> np.ndarray:
     """Network input (6,) for the current position `p`: position from the reach's start and the
     last displacement, both scaled."""
@@ -176,18 +191,22 @@ def train_lstm(
     noise_m: float,
     seed: int,
     progress: bool = False,
+    base_window: int = 2,
 ) -> tuple[dict[str, np.ndarray], list[float]]:
     """Train the one-step predictor on clean paths (each (T, 3), T >= 3).
 
     Inputs are the paths plus white noise of `noise_m` (so the net learns to predict from a
     noisy past, as when it re-tracks); the target is the clean next position. Full-batch Adam on
-    the padded, masked batch. Returns (numpy weights, loss per epoch in m²).
+    the padded, masked batch; the residual is against `extrapolation_weights(base_window)` of
+    the noisy inputs (the first position repeated before the start, as `Retracker` does).
+    Returns (numpy weights, loss per epoch in m²).
     """
     import torch
 
     paths = [np.asarray(p, dtype=np.float64) for p in paths if len(p) >= 3]
     if not paths:
         raise ValueError("train_lstm needs at least one path of >= 3 frames")
+    wts = extrapolation_weights(base_window)
     torch.manual_seed(seed)
     rng = np.random.default_rng(seed)
     net = build_lstm_net(hidden, layers, encoder)
@@ -214,8 +233,10 @@ def train_lstm(
         x = np.concatenate(
             [(cur - noisy[:, :1]) / POS_SCALE_M, (cur - prev) / STEP_SCALE_M], axis=2
         )
+        padded = np.concatenate([np.repeat(noisy[:, :1], base_window - 1, axis=1), cur], axis=1)
+        base = sum(w * padded[:, k : k + tmax] for k, w in enumerate(wts))
         resid = net(torch.from_numpy(x.astype(np.float32)))
-        pred = torch.from_numpy((2 * cur - prev).astype(np.float32)) + RESID_SCALE_M * resid
+        pred = torch.from_numpy(base.astype(np.float32)) + RESID_SCALE_M * resid
         err = ((pred - target) ** 2).sum(-1)
         loss = (err * mask_t).sum() / mask_t.sum()
         opt.zero_grad()
@@ -271,7 +292,7 @@ class Retracker:
     """Streaming re-tracking (see the module docstring): `step(z)` takes one measurement (3,)
     (NaN for a dropout) and returns the re-tracked position (3,), or None before the first
     finite measurement. With ``enabled=False`` measurements pass through unchanged (NaN stays
-    NaN). O(1) per frame: the state is the LSTM state and the last two positions.
+    NaN). O(1) per frame: the state is the LSTM state and the last `base_window` positions.
     """
 
     def __init__(
@@ -282,6 +303,7 @@ class Retracker:
         spike_threshold_m: float = 0.08,
         max_rejections: int = 3,
         enabled: bool = True,
+        base_window: int = 2,
     ) -> None:
         if not 0.0 < blend <= 1.0:
             raise ValueError(f"blend must be in (0, 1], got {blend}")
@@ -290,6 +312,8 @@ class Retracker:
         if max_rejections < 0:
             raise ValueError(f"max_rejections must be >= 0, got {max_rejections}")
         self.net = NumpyLstm(weights)
+        self._wts = extrapolation_weights(base_window)
+        self._hist: deque[np.ndarray] = deque(maxlen=int(base_window))
         self.blend = float(blend)
         self.spike_threshold_m = float(spike_threshold_m)
         self.max_rejections = int(max_rejections)
@@ -298,6 +322,7 @@ class Retracker:
 
     def reset(self) -> None:
         self.net.reset()
+        self._hist.clear()
         self.p: np.ndarray | None = None
         self.p_prev: np.ndarray | None = None
         self.p_start: np.ndarray | None = None
@@ -310,7 +335,12 @@ class Retracker:
         assert self.p_start is not None
         prev = p if self.p is None else self.p
         resid = self.net.step(lstm_inputs(p, prev, self.p_start))
-        self.pred_next = p + (p - prev) + RESID_SCALE_M * resid
+        if not self._hist:  # the start repeated, as in training
+            self._hist.extend([p] * (self._hist.maxlen or 1))
+        else:
+            self._hist.append(p)
+        base = sum(w * q for w, q in zip(self._wts, self._hist, strict=True))
+        self.pred_next = base + RESID_SCALE_M * resid
         self.p_prev, self.p = prev, p
 
     def step(self, z: np.ndarray) -> np.ndarray | None:

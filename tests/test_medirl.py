@@ -26,6 +26,7 @@ from baselines.retracking import (
     NumpyLstm,
     Retracker,
     build_lstm_net,
+    extrapolation_weights,
     lstm_inputs,
     lstm_weights,
     train_lstm,
@@ -408,3 +409,121 @@ def test_tiny_config_fits_and_streams_valid_beliefs(dataset: ReachDataset) -> No
     for traj in dataset[::7]:
         for b in stream(pred, traj):
             b.validate(LAYOUT.n_targets)
+
+
+# -- grid placement, forward projection, absorbing goals, extrapolation base ------------------
+
+
+def test_reach_grid_holds_every_training_frame_with_square_cells(
+    fitted: MedirlPredictor, dataset: ReachDataset
+) -> None:
+    f = fitted._fitted
+    grid = fitted._grid_obj
+    np.testing.assert_allclose(grid.cell_m[0], grid.cell_m[1], rtol=1e-12)
+    assert grid.n == SMALL["grid_size"]
+    for tr in dataset:
+        assert all(grid.contains(q) for q in tr.hand), "a training frame lies outside the grid"
+    # the handover start (x = 0.28 m) is outside the paper's workspace but inside this grid
+    assert LAYOUT.starts[0][0] < LAYOUT.workspace_low[0]
+    assert grid.contains(LAYOUT.starts[0])
+    assert f["grid_low"][0] < LAYOUT.starts[0][0]
+
+
+def test_workspace_grid_region_is_the_layout_workspace(dataset: ReachDataset) -> None:
+    pred = MedirlPredictor(**{**MedirlPredictor.tiny_config(), "grid_region": "workspace"})
+    pred.fit(dataset[::4])
+    np.testing.assert_allclose(pred._fitted["grid_low"], LAYOUT.workspace_low[:2])
+    np.testing.assert_allclose(pred._fitted["grid_high"], LAYOUT.workspace_high[:2])
+    with pytest.raises(ValueError, match="grid_region"):
+        MedirlConfig(grid_region="table")
+
+
+def test_belief_moves_from_the_first_frames(fitted: MedirlPredictor) -> None:
+    """With the grid over the reaches, the start cell is a state: the belief leaves the prior
+    within the first third of a reach (it used to stay uniform until x = 0.40 m)."""
+    beliefs = stream(fitted, straight_reach(0, 30))
+    assert fitted._c0 is not None
+    assert np.ptp(beliefs[9].probs) > 1e-3
+
+
+def test_forward_cell_never_steps_back_and_keeps_the_column() -> None:
+    grid = Grid((0.0, 0.0), (1.0, 1.0), 10)
+    assert grid.forward_cell(3 * 10 + 4, None) == 34
+    assert grid.forward_cell(2 * 10 + 6, 3 * 10 + 4) == 3 * 10 + 6  # behind: row kept
+    assert grid.forward_cell(5 * 10 + 1, 3 * 10 + 4) == 51  # ahead: unchanged
+    rng = np.random.default_rng(0)
+    xy = np.cumsum(rng.normal([0.02, 0.0], 0.03, (60, 2)), axis=0) % 1.0
+    cells = grid.path_cells(xy, forward=True)
+    rows = cells // 10
+    assert np.all(np.diff(rows) >= 0)
+    succ = grid.successors()
+    # every step is one of the five actions
+    assert all(int(b) in succ[int(a)] for a, b in itertools.pairwise(cells))
+
+
+def test_goal_is_absorbing_in_prediction(fitted: MedirlPredictor) -> None:
+    """Once the hand is in a bowl, frames of it settling there change nothing for that goal:
+    its Eq. 9 log-likelihood is frozen (V_G = 0 there) while the other goals' keep moving."""
+    traj = straight_reach(2, 30)
+    hand = np.vstack([traj.hand, traj.hand[-1] + np.random.default_rng(0).normal(0, 0.01, (20, 3))])
+    hand[30:, 2] = traj.hand[-1, 2]
+    long = ReachTrajectory(t=np.arange(len(hand)) / RATE, hand=hand, target=2, layout="handover")
+    pred = MedirlPredictor(**{**SMALL, "retracking": False})
+    pred.set_state(fitted.get_state())
+    pred.reset(LAYOUT)
+    lls = []
+    for fr in frames_of(long):
+        pred.update(fr)
+        lls.append(pred.log_likelihood().copy())
+    assert pred._arrived[2]
+    settled = np.array(lls[32:])
+    assert np.ptp(settled[:, 2]) == 0.0  # red frozen
+    assert pred.log_likelihood()[2] > pred.log_likelihood()[[0, 1]].max()
+    off = MedirlPredictor(**{**SMALL, "retracking": False, "stop_at_goal": False})
+    off.set_state(fitted.get_state())
+    off.reset(LAYOUT)
+    for fr in frames_of(long):
+        off.update(fr)
+    assert not off._arrived.any()
+
+
+def test_extrapolation_weights_are_exact_on_lines() -> None:
+    np.testing.assert_allclose(extrapolation_weights(2), [-1.0, 2.0], atol=1e-12)
+    for w in (2, 3, 5, 8):
+        wts = extrapolation_weights(w)
+        t = np.arange(w) - (w - 1.0)
+        np.testing.assert_allclose(wts @ (0.3 + 1.7 * t), 0.3 + 1.7, atol=1e-12)
+        np.testing.assert_allclose(wts.sum(), 1.0, atol=1e-12)
+    # noise gain of the one-step extrapolation: 5 with 2 points, 1.1 with 5
+    assert abs(extrapolation_weights(2) @ extrapolation_weights(2) - 5.0) < 1e-12
+    assert abs(extrapolation_weights(5) @ extrapolation_weights(5) - 1.1) < 1e-12
+    with pytest.raises(ValueError, match="window"):
+        extrapolation_weights(1)
+
+
+def test_untrained_retracker_is_the_extrapolator_and_smooths_noise() -> None:
+    """Zero decoder: the prediction is the line fitted to the last positions; on a noisy
+    straight constant-speed path the 5-point base leaves less error than constant velocity."""
+    torch.manual_seed(0)
+    w = lstm_weights(build_lstm_net(hidden=4, layers=1, encoder=4))
+    truth = np.column_stack([np.linspace(0.3, 0.9, 60), np.zeros(60), np.full(60, 0.75)])
+    meas = truth + np.random.default_rng(1).normal(0, 0.01, truth.shape)
+    err = {}
+    for bw in (2, 5):
+        out = Retracker(w, blend=0.5, spike_threshold_m=1.0, base_window=bw).run(meas)
+        err[bw] = float(np.sqrt(np.mean((out[10:] - truth[10:]) ** 2)))
+    assert err[5] < err[2]
+    rt = Retracker(w, blend=1.0, spike_threshold_m=1.0, base_window=5)  # measurements kept
+    for z in truth[:8]:
+        rt.step(z)
+    np.testing.assert_allclose(rt.pred_next, truth[8], atol=1e-9)  # exact on a line
+
+
+def test_train_lstm_default_window_is_the_constant_velocity_base() -> None:
+    paths = [straight_reach(k, 25).hand for k in range(4)]
+    kw = {"hidden": 4, "layers": 1, "encoder": 4, "epochs": 2, "lr": 1e-2, "noise_m": 0.0}
+    _, l2 = train_lstm(paths, seed=0, **kw)
+    _, l2b = train_lstm(paths, seed=0, base_window=2, **kw)
+    assert l2 == l2b
+    _, l5 = train_lstm(paths, seed=0, base_window=5, **kw)
+    assert l5 != l2
