@@ -540,6 +540,31 @@ def _ci_block(values: np.ndarray, groups: np.ndarray, scale: float = 1.0) -> dic
     return {"mean": mean, "ci": [lo, hi]}
 
 
+#: this process's warm sandbox for the built-in predictors (spawned once, reused per task)
+_WARM: dict[str, SandboxedPredictor] = {}
+
+
+def _sandbox_for(entry: Entry, spec: FactorySpec, limits: Limits) -> SandboxedPredictor:
+    """A started sandbox for `spec`: submissions always get a fresh child process; built-ins
+    (trusted code) share one warm child per process, which saves the interpreter start and the
+    imports per task (the dominant cost of the quick suite on a loaded machine)."""
+    if entry.kind != "builtin":
+        return SandboxedPredictor(spec, limits, allow_label=False).start()
+    sb = _WARM.get("builtin")
+    if sb is not None and sb.alive:
+        return sb.rebuild(spec, limits)
+    sb = SandboxedPredictor(spec, limits, allow_label=True).start()
+    _WARM["builtin"] = sb
+    return sb
+
+
+def close_warm() -> None:
+    """Stop this process's warm sandbox (run_suite does it at the end)."""
+    for sb in _WARM.values():
+        sb.close()
+    _WARM.clear()
+
+
 def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]:
     """Fit and score `entry` on every seed of `task`; returns the task block of a result
     (``status`` ``ok`` or ``failed`` with the failure record)."""
@@ -576,9 +601,10 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
                 f"before seed {seed}",
             )
             return _failed(entry, task, seed, f, t_start)
-        sb = SandboxedPredictor(spec, Limits(left, task.memory_mb), allow_label=True)
+        limits = Limits(left, task.memory_mb)
+        sb: SandboxedPredictor | None = None
         try:
-            sb.start()
+            sb = _sandbox_for(entry, spec, limits)
             if entry.kind == "builtin":  # trusted code: one message per reach (see prefetch)
                 sb.prefetch([frames_of(tr) for tr in data.test])
             info = dict(sb.info)
@@ -639,7 +665,8 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
             f = SubmissionFailure("crash", f"harness error: {exc!r}\n{traceback.format_exc()}")
             return _failed(entry, task, seed, f, t_start, info)
         finally:
-            sb.close()
+            if sb is not None and (entry.kind != "builtin" or not sb.alive):
+                sb.close()
 
     seeds = np.array(per_reach["seed"])
     grid = np.asarray(grid)
@@ -851,6 +878,7 @@ def run_suite(
                         bar.set_postfix_str(f"{e.name} / {t.name}")
                         bar.update(1)
     finally:
+        close_warm()
         if bar is not None:
             bar.close()
     return [

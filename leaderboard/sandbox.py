@@ -188,9 +188,21 @@ def _load_factory(target: str) -> Any:
         raise ImportError(f"module {mod!r} has no attribute {attr!r}") from None
 
 
+def _seed_globals() -> None:
+    """Fixed global RNG states before every build, so that a predictor drawing from numpy's,
+    Python's or torch's global generator gets the same numbers in a fresh or a warm child."""
+    import random
+
+    random.seed(0)
+    np.random.seed(0)  # noqa: NPY002 - seeds the legacy global state a submission may use
+    if "torch" in sys.modules:
+        sys.modules["torch"].manual_seed(0)
+
+
 def _build(spec: dict[str, Any]) -> Any:
     """Import the submission (cause ``import``) and call its factory (cause ``factory``)."""
     target = spec["target"]
+    _seed_globals()
     if target.startswith("builtin:"):
         import baselines.base as base
 
@@ -301,6 +313,7 @@ def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
             sys.modules["torch"].set_num_threads(1)
         except Exception:
             pass
+    _seed_globals()
     if status != "ok":
         conn.send(("error", status, value))
         return
@@ -314,6 +327,18 @@ def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
         op = msg[0]
         if op == "close":
             return
+        if op == "build":  # a warm child: a new predictor (built-ins only, see `rebuild`)
+            try:
+                status, value = _build(msg[1])
+            except MemoryError:
+                status, value = "memory", "building the predictor ran out of memory"
+            if status != "ok":
+                conn.send(("error", status, value))
+                continue
+            pred = value
+            _seed_globals()
+            conn.send(("ok", _describe(pred)))
+            continue
         try:
             if op == "fit":
                 t0 = time.perf_counter()
@@ -405,6 +430,7 @@ class SandboxedPredictor:
     ) -> None:
         self.spec = spec
         self.limits = limits or Limits()
+        self._allow_label_req = allow_label
         self._allow_label = allow_label and spec.builtin_name == "oracle"
         self._proc: Any = None
         self._conn: Connection | None = None
@@ -436,6 +462,24 @@ class SandboxedPredictor:
         self._conn = parent
         self._phase = "import"
         self.info = self._recv("import")
+        return self
+
+    @property
+    def alive(self) -> bool:
+        return self._proc is not None and self._proc.is_alive() and self._conn is not None
+
+    def rebuild(self, spec: FactorySpec, limits: Limits) -> SandboxedPredictor:
+        """Reuse this (warm) child for a new built-in predictor: a fresh instance, a fresh
+        wall-clock budget, cleared records. The memory limit stays the one the child started
+        with. Built-ins only (submissions always get a fresh process)."""
+        if not (spec.is_builtin and self.spec.is_builtin):
+            raise PermissionError("only built-in predictors share a warm sandbox")
+        self.spec, self.limits = spec, limits
+        self._allow_label = self._allow_label_req and spec.builtin_name == "oracle"
+        self._deadline = time.monotonic() + limits.wall_s
+        self.update_ms, self.traces, self.forecasts = [], [], []
+        self._prefetch, self.layout, self.fit_s = None, None, float("nan")
+        self.info = self._call("build", spec.to_dict())
         return self
 
     def close(self) -> None:

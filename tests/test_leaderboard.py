@@ -204,3 +204,18 @@ def test_unknown_builtin_is_a_value_error() -> None:
         builtin_entries(["no_such_predictor"])
     assert Entry("x", FactorySpec.builtin("pft")).reference is None
     assert Entry("o", FactorySpec.builtin("oracle")).reference == "upper bound"
+
+
+def test_warm_sandbox_reuse_gives_the_same_scores() -> None:
+    from leaderboard.runner import _WARM, close_warm, run_task
+
+    task = bad.tiny_suite().tasks[0]
+    (entry,) = builtin_entries(["nearest_direction"])
+    try:
+        a = run_task(entry, task, online=False)
+        pid = _WARM["builtin"]._proc.pid
+        b = run_task(entry, task, online=False)
+        assert _WARM["builtin"]._proc.pid == pid  # the same child served both
+    finally:
+        close_warm()
+    assert a["per_reach"] == b["per_reach"] and a["primary"] == b["primary"]
