@@ -226,7 +226,7 @@ def _plots(recs: list[dict]) -> list[tuple[str, str]]:
                 label=r["name"],
             )
             fr = b.get("front_offline") or []
-            a2.plot(
+            (line,) = a2.plot(
                 [row["decision_fraction"] * 100 for row in fr],
                 [row["accuracy"] for row in fr],
                 marker=".",
@@ -238,6 +238,7 @@ def _plots(recs: list[dict]) -> list[tuple[str, str]]:
                     [(row["decision_fraction"]["mean"] or math.nan) * 100 for row in on],
                     [row["correct"]["mean"] for row in on],
                     marker="x",
+                    color=line.get_color(),
                 )
         a1.set(xlabel="% of the reach (time)", ylabel="accuracy %", title=f"{t}: accuracy")
         a2.set(
