@@ -235,6 +235,8 @@ def train_forecaster(
         raise ValueError(
             "no training windows: the dataset's motions are empty or all NaN; check the data"
         )
+    if len(windows) == 1:  # batch norm needs two samples per batch
+        windows = np.concatenate([windows, windows])
     truth_all = torch.as_tensor(windows, dtype=torch.float32)
     hist = truth_all[:, :history]
     inp_all = torch.cat([hist, hist[:, -1:].expand(-1, windows.shape[1] - history, -1, -1)], 1)
@@ -253,6 +255,8 @@ def train_forecaster(
         total, count = 0.0, 0
         for s in range(0, len(order), batch_size):
             idx = torch.as_tensor(order[s : s + batch_size])
+            if len(idx) == 1 and batch_size > 1:
+                continue  # a batch of one breaks batch norm (LTD) in training mode
             opt.zero_grad()
             loss = loss_fn(net(inp_all[idx]), truth_all[idx])
             loss.backward()
