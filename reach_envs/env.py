@@ -642,10 +642,10 @@ class ReachEnv(gym.Env):
         if self.has_skeleton:
             parts["joints"] = self._last_joints.copy()
         if self._robot_obs_version != robot.pose_version:  # q, qd change only with a write
-            self._robot_q32 = np.clip(robot.q, robot.lower, robot.upper).astype(np.float32)
-            self._robot_qd32 = np.clip(robot.qd, -PANDA_MAX_VELOCITY, PANDA_MAX_VELOCITY).astype(
-                np.float32
-            )
+            # min/max == clip here (finite values, lower <= upper), without clip's overhead
+            q = np.minimum(np.maximum(robot.q, robot.lower), robot.upper)
+            qd = np.minimum(np.maximum(robot.qd, -PANDA_MAX_VELOCITY), PANDA_MAX_VELOCITY)
+            self._robot_q32, self._robot_qd32 = q.astype(np.float32), qd.astype(np.float32)
             self._robot_obs_version = robot.pose_version
         parts["robot_q"] = self._robot_q32.copy()
         parts["robot_qd"] = self._robot_qd32.copy()

@@ -34,6 +34,10 @@ SEGMENTS: tuple[tuple[str, int, int, float, str], ...] = (
     ("forearm_r", _J["elbow_r"], _J["wrist_r"], 0.04, "arm"),
     ("hand_r", _J["wrist_r"], _J["fingertip_r"], 0.035, "arm"),
 )
+#: first column of each body (segments: centre 3 + quaternion 4; then the head: 3) in a row of
+#: `CapsuleHuman._pose_bits`
+_BODY_COLUMNS = np.arange(len(SEGMENTS) + 1) * 7
+_NO_ROTATION = (0.0, 0.0, 0.0, 1.0)
 HEAD_RADIUS_M = 0.10
 HEAD_ABOVE_NECK_M = 0.13
 _SKIN = (0.93, 0.76, 0.62, 1.0)
@@ -161,18 +165,26 @@ class CapsuleHuman:
         poses = [list(zip(c, q, strict=True)) for c, q in zip(centers, quats, strict=True)]
         up = joints[:, _J["neck"]] - pelvis
         up /= np.maximum(np.linalg.norm(up, axis=-1, keepdims=True), 1e-9)
-        head = (joints[:, _J["neck"]] + HEAD_ABOVE_NECK_M * up).tolist()
+        head_arr = joints[:, _J["neck"]] + HEAD_ABOVE_NECK_M * up
+        head = head_arr.tolist()
+        # every frame's body poses as raw bits: `show` skips bodies that a frame leaves unchanged
+        bits = np.concatenate([center, quat], axis=-1).reshape(t_n, -1)
+        bits = np.concatenate([bits, head_arr], axis=1).view(np.int64)
         ends = self._capsule_ends(center[:, self._arm_idx], quat[:, self._arm_idx])
         # two spheres per capsule, around the halves of its axis segment
         spheres = (0.75 * ends + 0.25 * ends[:, :, ::-1]).reshape(t_n, -1, 3)
         if start == 0:
             self._poses, self._head_pos, self._arm_ends = poses, head, ends
-            self._arm_spheres = spheres
+            self._arm_spheres, self._pose_bits = spheres, bits
         else:
             self._poses = self._poses[:start] + poses[start:]
             self._head_pos = self._head_pos[:start] + head[start:]
             self._arm_ends = np.concatenate([self._arm_ends[:start], ends[start:]])
             self._arm_spheres = np.concatenate([self._arm_spheres[:start], spheres[start:]])
+            self._pose_bits = np.concatenate([self._pose_bits[:start], bits[start:]])
+        moved = self._pose_bits[1:] != self._pose_bits[:-1]
+        #: per frame t >= 1: which bodies (segments, then the head) differ from frame t - 1
+        self._changed = [None, *(np.add.reduceat(moved, _BODY_COLUMNS, axis=1) > 0).tolist()]
         self._shown = -1
         side = "r" if hand_side == "right" else "l"
         self.reaching_uids = tuple(
@@ -214,15 +226,23 @@ class CapsuleHuman:
     def show(self, frame: int) -> None:
         """Put the body at precomputed frame `frame` (clamped to the last one).
 
-        Nothing is written when that frame is already shown (e.g. while the person holds the
-        final pose after the reach): the poses would be identical.
+        Only bodies whose pose differs (bit for bit) from the shown frame are written; nothing
+        when that frame is already shown (e.g. while the person holds the final pose).
         """
         frame = min(frame, len(self._poses) - 1)
         if frame == self._shown:
             return
         cid = self.sim.client_id
         reset = p.resetBasePositionAndOrientation
-        for uid, (pos, orn) in zip(self._uids, self._poses[frame], strict=True):
-            reset(uid, pos, orn, physicsClientId=cid)
-        reset(self._head_uid, self._head_pos[frame], (0.0, 0.0, 0.0, 1.0), physicsClientId=cid)
+        if self._shown >= 0 and frame == self._shown + 1:  # only the bodies that moved
+            changed = self._changed[frame]
+            for uid, (pos, orn), c in zip(self._uids, self._poses[frame], changed, strict=False):
+                if c:
+                    reset(uid, pos, orn, physicsClientId=cid)
+            if changed[-1]:
+                reset(self._head_uid, self._head_pos[frame], _NO_ROTATION, physicsClientId=cid)
+        else:
+            for uid, (pos, orn) in zip(self._uids, self._poses[frame], strict=True):
+                reset(uid, pos, orn, physicsClientId=cid)
+            reset(self._head_uid, self._head_pos[frame], _NO_ROTATION, physicsClientId=cid)
         self._shown = frame

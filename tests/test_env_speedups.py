@@ -134,3 +134,32 @@ def test_human_capsules_match_pybullet_and_skip_is_safe():
     ends, _ = human.arm_capsules()
     np.testing.assert_allclose(pos, ends[0].mean(axis=0), atol=1e-9)
     env.close()
+
+
+def test_partial_pose_writes_leave_no_stale_body():
+    """`show` writes only the bodies that moved since the shown frame; the scene must be the
+    same as after writing every body (a handover re-target and the final hold included)."""
+    env = gym.make("ReachEnvs/Handover-v0")
+    u = env.unwrapped
+    cid = u.sim.client_id
+    human = u.human
+    uids = [*human._uids, human._head_uid]
+
+    def poses():
+        return [p.getBasePositionAndOrientation(b, physicsClientId=cid) for b in uids]
+
+    skipped = 0
+    for seed in range(3):
+        env.reset(seed=seed)
+        done, k = False, 0
+        while not done:
+            _, _, te, tr, _ = env.step(u.oracle_action() if k == 2 else 0)
+            done, k = te or tr, k + 1
+            frame = human.shown_frame
+            skipped += frame >= 1 and not all(human._changed[frame])
+            partial = poses()
+            human._shown = -1  # force a full write of the same frame
+            human.show(frame)
+            assert poses() == partial
+    assert skipped > 0  # some writes were actually skipped
+    env.close()
