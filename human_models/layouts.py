@@ -229,7 +229,7 @@ def _sort_bins() -> Layout:
     table_z = 0.95
     bins_y = np.array([-0.39, -0.13, 0.13, 0.39])  # 26 cm apart
     targets = np.column_stack([np.full(4, 0.42), bins_y, np.full(4, table_z + 0.04)])
-    start_y = np.array([-0.32, -0.04, 0.24])
+    start_y = np.array([-0.22, 0.0, 0.22])
     starts = np.column_stack([np.full(3, 0.42 - 0.35), start_y, np.full(3, table_z + 0.04)])
     bases = np.tile([-0.12, 0.02, 0.0], (3, 1))  # the chest 30 cm from the bin axis
     robot_base = np.array([1.02, 0.0, table_z])
@@ -240,7 +240,7 @@ def _sort_bins() -> Layout:
         target_names=("bin_1", "bin_2", "bin_3", "bin_4"),
         target_radius_m=np.full(4, 0.04),
         starts=starts,
-        start_radius_m=0.03,
+        start_radius_m=0.02,
         human_bases=bases,
         posture="standing",
         table_height_m=table_z,

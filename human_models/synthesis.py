@@ -41,6 +41,11 @@ class SubjectProfile:
         arc_habit_m: extra height of the via point above the straight line.
         via_time: normalized time of the via point (0.5 = mid-reach).
         elbow_habit_rad: offset of the elbow swivel angle.
+        speed_skew: time warp ``w(τ) = τ + a·τ(1 - τ)`` of the minimum-jerk profile; ``a = 0.3``
+            puts the speed peak at 40 % of the movement time, with the longer deceleration of
+            reach-to-grasp (peak velocity at about 35–45 % of movement time: MacKenzie et al.,
+            "Three-dimensional movement trajectories in Fitts' task", 1987; Jeannerod 1984).
+            0 is the symmetric profile of Flash & Hogan.
         hand_side: reaching hand.
     """
 
@@ -51,6 +56,7 @@ class SubjectProfile:
     arc_habit_m: float = 0.03
     via_time: float = 0.5
     elbow_habit_rad: float = 0.0
+    speed_skew: float = 0.0
     hand_side: str = "right"
 
 
@@ -65,11 +71,14 @@ class Variability:
     """
 
     duration_frac: float = 0.10  # movement-time jitter, fraction of MT
-    lateral_frac: float = 0.06  # sideways bow jitter, fraction of distance
+    lateral_frac: float = 0.03  # sideways bow jitter, fraction of distance
     arc_m: float = 0.02  # via-point height jitter
     via_time: float = 0.05  # via-point timing jitter
     base_m: float = 0.02  # where the person stands/sits
     end_frac: float = 1.0  # end-point spread inside the target area (1 = whole radius)
+    # A recorded reach starts at motion onset: the first frame whose hand speed reaches this
+    # fraction of the peak speed (the usual 5 % onset criterion of reaching studies).
+    onset_speed_frac: float = 0.05
 
 
 def make_subjects(
@@ -79,7 +88,8 @@ def make_subjects(
 
     Heights ~ N(1.72, 0.08) m (adult population), speed factor log-normal (σ = 0.15), sideways
     bow N(0, 0.05) of the distance, arc height 2–6 cm, via time N(0.5, 0.04), elbow habit
-    N(0, 0.15) rad.
+    N(0, 0.15) rad, speed skew N(0.25, 0.06) in [0, 0.4] (speed peak at 37–50 % of the movement
+    time).
     """
     if n < 1:
         raise ValueError(f"need at least one subject, got {n}")
@@ -94,6 +104,7 @@ def make_subjects(
                 arc_habit_m=float(rng.uniform(0.02, 0.06)),
                 via_time=float(np.clip(rng.normal(0.5, 0.04), 0.4, 0.6)),
                 elbow_habit_rad=float(rng.normal(0.0, 0.15)),
+                speed_skew=float(np.clip(rng.normal(0.25, 0.06), 0.0, 0.4)),
                 hand_side=hand_side,
             )
         )
@@ -271,7 +282,19 @@ def sample_reach(
     n_frames = max(round(duration * rate) + 1, 4)
     t = np.arange(n_frames) / rate
     duration = float(t[-1])
-    hand = via_point_path(p0, pv, p1, duration, via_s * duration, t)
+    # time warp of the profile (speed_skew): earlier peak, longer deceleration, still at rest and
+    # with zero acceleration at both ends
+    tau = t / duration
+    warped = duration * (tau + subject.speed_skew * tau * (1.0 - tau))
+    hand = via_point_path(p0, pv, p1, duration, via_s * duration, warped)
+    via_time_s = via_s * duration
+    if var.onset_speed_frac > 0 and start_pos is None:
+        # (a reach that continues a task sequence has no onset to detect: it stays continuous)
+        speed = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+        onset = int(np.argmax(speed >= var.onset_speed_frac * speed.max()))
+        via_time_s -= float(t[onset])
+        hand, t = hand[onset:], t[onset:] - t[onset]
+        duration = float(t[-1])
     if dwell_s > 0:
         n_dwell = round(dwell_s * rate)
         td = (np.arange(1, n_dwell + 1)) / rate
@@ -298,7 +321,7 @@ def sample_reach(
         "hand_side": subject.hand_side,
         "base": [float(v) for v in base],
         "via": [float(v) for v in pv],
-        "via_time_s": via_s * duration,
+        "via_time_s": via_time_s,
     }
     return ReachTrajectory(
         t=t,

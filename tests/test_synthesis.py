@@ -11,6 +11,7 @@ import human_models as hm
 from human_models.body import BodyModel
 from human_models.synthesis import (
     SubjectProfile,
+    Variability,
     fitts_duration_s,
     minimum_jerk,
     minimum_jerk_retarget,
@@ -52,17 +53,33 @@ def test_via_point_path_is_smooth_and_passes_the_via_point():
     assert np.max(np.abs(np.diff(acc, axis=0))) < 0.05  # no jumps in acceleration
 
 
+def test_symmetric_profile_peaks_at_mid_reach():
+    """Without habits the speed is Flash & Hogan's symmetric bell, peaking at mid-reach."""
+    lay = hm.get_layout("grid_2x2")
+    plain = SubjectProfile("plain", lateral_habit=0.0, arc_habit_m=0.0, speed_skew=0.0)
+    var = Variability(onset_speed_frac=0.0, lateral_frac=0.0, arc_m=0.0, via_time=0.0)
+    tr = sample_reach(lay, np.random.default_rng(0), target=2, subject=plain, variability=var)
+    v = _speed(tr)
+    frac = tr.t[int(np.argmax(v))] / tr.duration_s
+    assert abs(frac - 0.5) < 0.03
+    assert np.allclose(v, v[::-1], rtol=0.05, atol=0.02 * v.max())  # symmetric
+
+
 @pytest.mark.parametrize("name", ["sort_bins", "grid_2x2", "handover"])
 def test_clean_speed_is_bell_shaped_with_peak_near_mid_reach(name):
+    """Synthesized reaches: one bell, peaking a little before mid-reach as reach-to-grasp does
+    (35–45 % of the movement time, MacKenzie et al. 1987), starting at motion onset."""
     ds = synthesize(name, n_per_class=3, subjects=2, seed=1)
+    fracs = []
     for tr in ds:
         v = _speed(tr)
         k = int(np.argmax(v))
-        frac = tr.t[k] / tr.duration_s
-        assert 0.3 < frac < 0.7, frac
+        fracs.append(tr.t[k] / tr.duration_s)
         # unimodal: rises before the peak and falls after it (allow float noise)
         assert np.all(np.diff(v[: k + 1]) > -1e-9) and np.all(np.diff(v[k:]) < 1e-9)
-        assert v[0] < 0.1 * v[k] and v[-1] < 0.1 * v[k]
+        assert v[0] < 0.25 * v[k] and v[-1] < 0.1 * v[k]  # onset: 5 % of peak (30 Hz: coarse)
+    assert 0.22 < min(fracs) and max(fracs) < 0.6
+    assert 0.3 < float(np.median(fracs)) < 0.5
 
 
 def test_fitts_law_durations():
@@ -103,7 +120,8 @@ def test_ends_within_target_areas_and_starts_within_start_area():
         end_err = np.linalg.norm(tr.hand[-1, :2] - lay.targets[tr.target, :2])
         assert end_err <= lay.target_radius_m[tr.target] + 1e-9
         start_err = np.linalg.norm(tr.hand[0, :2] - lay.starts[tr.start, :2])
-        assert start_err <= lay.start_radius_m + 1e-9
+        # the first frame is the motion onset (5 % of peak speed): < 1 cm from the rest position
+        assert start_err <= lay.start_radius_m + 0.01
 
 
 def test_deterministic_for_a_seed_and_different_across_seeds():
