@@ -118,9 +118,10 @@ class PandaRobot:
         (PyBullet's ``linkWorldPosition``) that contains the shape and its collision margin; and
         the (fixed) base's sphere (centre (3,) m, radius m).
 
-        A sphere around the origin that contains the link's world AABB contains the shape, in any
-        pose (the shape is rigid in the link frame); the smallest such radius over a few
-        deterministic poses is kept (each is valid). The arm is left at `q`.
+        A sphere around the centre of mass that contains the link's world AABB contains the shape
+        in any pose (the shape is rigid in the link frame; the fingers stay at their fixed
+        opening); the smallest such radius over a few deterministic poses is kept (each one is
+        valid). The arm is left at `q`.
         """
         uid, cid = self.uid, self._cid
         links = [
