@@ -20,6 +20,12 @@ def _cmd_synth_figure(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_main(args: argparse.Namespace) -> int:
+    from leaderboard.board_cli import main as board
+
+    return board(["run", "--suite", "quick", "--workers", str(args.workers)])
+
+
 def _cmd_synth(args: argparse.Namespace) -> int:
     from human_models.synthesis import synthesize
 
@@ -114,11 +120,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="reach-envs", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
-    m = sub.add_parser("main", help="the main job (see README)")
-    m.add_argument("--out", type=Path, default=Path("out/layouts.png"))
-    m.add_argument("--n-per-class", type=int, default=5)
-    m.add_argument("--seed", type=int, default=0)
-    m.set_defaults(func=_cmd_synth_figure)
+    m = sub.add_parser("main", help="the main job: the quick leaderboard of every baseline")
+    m.add_argument("--workers", type=int, default=2)
+    m.set_defaults(func=_cmd_main)
 
     f = sub.add_parser("synth-figure", help="synthesize every layout and draw the hand paths")
     f.add_argument("--out", type=Path, default=Path("out/layouts.png"))
