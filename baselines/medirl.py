@@ -208,14 +208,16 @@ class Grid:
 
 def reach_grid(paths: list[np.ndarray], layout: Layout, n: int, margin_m: float) -> Grid:
     """The smallest square ``n × n`` grid (square cells, as the paper's 2 cm ones) centred on the
-    bounding box of every point of `paths` (each (T, >=2), metres) and of the target discs,
-    grown by `margin_m` on each side."""
+    box holding the 0.5–99.5 % percentiles of the points of `paths` (each (T, >=2), metres) and
+    the target discs, grown by `margin_m` on each side (points outside are clamped)."""
     pts = np.vstack([np.asarray(p, dtype=np.float64)[:, :2] for p in paths])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
     tg = np.asarray(layout.targets, dtype=np.float64)[:, :2]
     rad = np.asarray(layout.target_radius_m, dtype=np.float64)[:, None]
-    lo = np.minimum(pts.min(axis=0), (tg - rad).min(axis=0)) - margin_m
-    hi = np.maximum(pts.max(axis=0), (tg + rad).max(axis=0)) + margin_m
+    # robust extent: tracker spikes that survive re-tracking must not stretch the grid
+    plo, phi = np.percentile(pts, [0.5, 99.5], axis=0)
+    lo = np.minimum(plo, (tg - rad).min(axis=0)) - margin_m
+    hi = np.maximum(phi, (tg + rad).max(axis=0)) + margin_m
     centre, half = (lo + hi) / 2.0, float(np.max(hi - lo)) / 2.0
     return Grid(
         (float(centre[0] - half), float(centre[1] - half)),
