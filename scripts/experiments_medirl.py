@@ -50,6 +50,14 @@ def evaluate(
     return hits, dtw
 
 
+def _mean_dtw_mm(dtw: list[np.ndarray]) -> np.ndarray:
+    """(F,) mean DTW cost (mm) per fraction over the reaches that have a forecast and a
+    remainder (NaN where none has, e.g. at 100 %: nothing is left to forecast)."""
+    d = np.vstack(dtw)
+    n = np.isfinite(d).sum(axis=0)
+    return np.where(n > 0, np.nansum(d, axis=0) / np.maximum(n, 1), np.nan) * 1000
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--folds", type=int, default=10, help="k of k-fold CV (1: one 180/20 split)")
@@ -101,11 +109,14 @@ def main() -> None:
     print("\nforecast DTW cost (mean Euclidean distance along the alignment, mm)")
     print(header)
     for (sensor, rt), r in results.items():
-        d = np.nanmean(np.vstack(r["dtw"]), axis=0) * 1000
+        d = _mean_dtw_mm(r["dtw"])
         print(f"{sensor:12s} {rt!s:7s} " + " ".join(f"{x:5.0f}" for x in d))
     n_test = sum(len(f) for f in folds)
     print(f"\n{len(folds)} fold(s), {n_test} test reaches per row")
     half = int(np.flatnonzero(FRACTIONS == 0.5)[0])
+    for (sensor, rt), r in results.items():
+        per_fold = " ".join(f"{h[:, half].mean():.2f}" for h in r["hits"])
+        print(f"accuracy at 50 % per fold, {sensor} re-track {rt}: {per_fold}")
     for sensor in args.sensors:
         on, off = summary[(sensor, True)][half], summary[(sensor, False)][half]
         print(
@@ -129,7 +140,7 @@ def main() -> None:
         axes[0].plot(
             FRACTIONS * 100, acc * 100, style, marker="o", label=f"{sensor}, re-track {rt}"
         )
-        d = np.nanmean(np.vstack(results[(sensor, rt)]["dtw"]), axis=0) * 1000
+        d = _mean_dtw_mm(results[(sensor, rt)]["dtw"])
         axes[1].plot(FRACTIONS * 100, d, style, marker="o", label=f"{sensor}, re-track {rt}")
     axes[0].axhline(85, color="grey", lw=0.8)
     axes[0].set(xlabel="distance to target covered (%)", ylabel="accuracy (%)", ylim=(0, 102))
