@@ -42,6 +42,12 @@ P_FOLLOW = 0.8
 #: Extra slack (m) on the separation prefilter's sphere test, for collision margins and round-off,
 #: so that it never skips a query that could return a distance below the query range.
 _SLACK_M = 0.01
+#: Use the separation prefilter in `step`. Off: on one core (best-of CPU time) it changed the
+#: step rate by -5 % (SortBins), -4 % (Handover), -3 % (Grid3x3, Assembly), +7 % (Grid2x2) and
+#: +21 % (HintGrid): `getClosestPoints` with a distance threshold already rejects a far pair in
+#: ~3 µs, about what the sphere test and the link-state read cost. Exact either way
+#: (tests/test_env_speedups.py).
+_SEPARATION_PREFILTER = False
 
 
 def _fill_nan(t: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -539,7 +545,7 @@ class ReachEnv(gym.Env):
         (the handover itself), so only the other arm's segments count; otherwise every arm and
         hand segment counts against every robot link.
         """
-        d = self._measure_separation()
+        d = self._measure_separation(prefilter=_SEPARATION_PREFILTER)
         self.task.observe_separation(d)
         self._last_separation_m = d
         return True
