@@ -240,7 +240,7 @@ def _sort_bins() -> Layout:
         target_names=("bin_1", "bin_2", "bin_3", "bin_4"),
         target_radius_m=np.full(4, 0.04),
         starts=starts,
-        start_radius_m=0.02,
+        start_radius_m=0.015,
         human_bases=bases,
         posture="standing",
         table_height_m=table_z,

@@ -71,7 +71,7 @@ class Variability:
     """
 
     duration_frac: float = 0.10  # movement-time jitter, fraction of MT
-    lateral_frac: float = 0.03  # sideways bow jitter, fraction of distance
+    lateral_frac: float = 0.02  # sideways bow jitter, fraction of distance
     arc_m: float = 0.02  # via-point height jitter
     via_time: float = 0.05  # via-point timing jitter
     base_m: float = 0.02  # where the person stands/sits
