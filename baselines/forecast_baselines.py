@@ -613,35 +613,27 @@ class LtdGcnConfig(ForecastConfig):
             raise ValueError(f"dropout must be in [0, 1), got {self.dropout}")
 
 
-@register
-class LtdGcnPredictor(ForecastPredictor):
-    """The LTD-style DCT + GCN forecaster as a predictor (see `LtdGcn`, `ForecastPredictor`)."""
-
-    name: ClassVar[str] = "ltd_gcn"
-    config_cls: ClassVar[type[PredictorConfig]] = LtdGcnConfig
-    config: LtdGcnConfig
+class NetForecastPredictor(ForecastPredictor):
+    """A `ForecastPredictor` backed by a torch network trained with `train_forecaster`
+    (LTD-GCN here, FST-Trans in `baselines.fst_trans`). Subclasses build the network
+    (`_new_net`) and may change the training loss (`_loss_fn`)."""
 
     def __init__(self, config: PredictorConfig | None = None, **kwargs: Any) -> None:
         super().__init__(config, **kwargs)
         self.train_loss: list[float] = []
         self.net = self._build()
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Small options for fast tests."""
-        return {"history": 5, "horizon": 8, "n_coeffs": 6, "hidden": 8, "n_blocks": 1,
-                "epochs": 1, "progress": False}  # fmt: skip
+    @abstractmethod
+    def _new_net(self) -> nn.Module:
+        """A freshly initialised network for this config."""
 
-    @classmethod
-    def paper_config(cls) -> dict[str, Any]:
-        """LTD's published sizes (Mao et al. 2019) at FST-Trans's horizon."""
-        return {"horizon": 100, "hidden": 256, "n_blocks": 12, "dropout": 0.5, "lr": 5e-4}
+    def _loss_fn(self) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+        return joint_mpjpe_loss
 
-    def _build(self) -> LtdGcn:
-        c = self.config
+    def _build(self) -> nn.Module:
         with torch.random.fork_rng():
-            torch.manual_seed(c.seed)
-            net = LtdGcn(c.history + c.horizon, c.n_coeffs, c.hidden, c.n_blocks, c.dropout)
+            torch.manual_seed(self.config.seed)
+            net = self._new_net()
         net.eval()
         return net
 
@@ -649,11 +641,11 @@ class LtdGcnPredictor(ForecastPredictor):
         c = self.config
         with torch.random.fork_rng():
             torch.manual_seed(c.seed)
-            self.net = LtdGcn(c.history + c.horizon, c.n_coeffs, c.hidden, c.n_blocks, c.dropout)
+            self.net = self._new_net()
             self.train_loss = train_forecaster(
                 self.net, windows, history=c.history, epochs=c.epochs, batch_size=c.batch_size,
                 lr=c.lr, lr_gamma=c.lr_gamma, lr_decay_every=c.lr_decay_every, seed=c.seed,
-                loss_fn=joint_mpjpe_loss, progress=c.progress, desc="ltd_gcn",
+                loss_fn=self._loss_fn(), progress=c.progress, desc=self.name,
             )  # fmt: skip
 
     @torch.no_grad()
@@ -672,3 +664,27 @@ class LtdGcnPredictor(ForecastPredictor):
         self.net.eval()
         self.train_loss = [float(v) for v in state.get("train_loss", [])]
         self._fitted = bool(state["fitted"])
+
+
+@register
+class LtdGcnPredictor(NetForecastPredictor):
+    """The LTD-style DCT + GCN forecaster as a predictor (see `LtdGcn`, `ForecastPredictor`)."""
+
+    name: ClassVar[str] = "ltd_gcn"
+    config_cls: ClassVar[type[PredictorConfig]] = LtdGcnConfig
+    config: LtdGcnConfig
+
+    @classmethod
+    def tiny_config(cls) -> dict[str, Any]:
+        """Small options for fast tests."""
+        return {"history": 5, "horizon": 8, "n_coeffs": 6, "hidden": 8, "n_blocks": 1,
+                "epochs": 1, "progress": False}  # fmt: skip
+
+    @classmethod
+    def paper_config(cls) -> dict[str, Any]:
+        """LTD's published sizes (Mao et al. 2019) at FST-Trans's horizon."""
+        return {"horizon": 100, "hidden": 256, "n_blocks": 12, "dropout": 0.5, "lr": 5e-4}
+
+    def _new_net(self) -> LtdGcn:
+        c = self.config
+        return LtdGcn(c.history + c.horizon, c.n_coeffs, c.hidden, c.n_blocks, c.dropout)

@@ -24,6 +24,7 @@ Defaults are CPU-sized; `FstTransPredictor.paper_config()` gives the paper's siz
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -34,14 +35,11 @@ from torch import nn
 from baselines.base import PredictorConfig, register
 from baselines.forecast_baselines import (
     ForecastConfig,
-    ForecastPredictor,
+    NetForecastPredictor,
     dct_matrix,
     fde,
     mpjpe,
     mpjpe_per_frame,
-    numpy_to_state,
-    state_to_numpy,
-    train_forecaster,
 )
 from human_models import N_JOINTS
 
@@ -347,7 +345,7 @@ class FstTransConfig(ForecastConfig):
 
 
 @register
-class FstTransPredictor(ForecastPredictor):
+class FstTransPredictor(NetForecastPredictor):
     """FST-Trans as an intent predictor: forecasts the 13 joints (``Belief.forecast``, (F, 13, 3)
     metres, world frame) and derives ``Belief.probs`` from the forecast hand path (see
     `ForecastPredictor` for streaming, padding and missing joints).
@@ -361,11 +359,6 @@ class FstTransPredictor(ForecastPredictor):
     name: ClassVar[str] = "fst_trans"
     config_cls: ClassVar[type[PredictorConfig]] = FstTransConfig
     config: FstTransConfig
-
-    def __init__(self, config: PredictorConfig | None = None, **kwargs: Any) -> None:
-        super().__init__(config, **kwargs)
-        self.train_loss: list[float] = []
-        self.net = self._build()
 
     @classmethod
     def tiny_config(cls) -> dict[str, Any]:
@@ -390,42 +383,11 @@ class FstTransPredictor(ForecastPredictor):
             c.dropout, c.use_dct, c.input_residual, c.standardize,
         )  # fmt: skip
 
-    def _build(self) -> FstTrans:
-        with torch.random.fork_rng():
-            torch.manual_seed(self.config.seed)
-            net = self._new_net()
-        net.eval()
-        return net
-
-    def _fit_windows(self, windows: np.ndarray) -> None:
-        c = self.config
-        alpha = c.vel_acc_alpha
+    def _loss_fn(self) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
+        """Reconstruction + α · velocity–acceleration loss (Eqs. 15–19)."""
+        alpha = self.config.vel_acc_alpha
 
         def loss_fn(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
             return fst_loss(pred, truth, alpha)
 
-        with torch.random.fork_rng():
-            torch.manual_seed(c.seed)
-            self.net = self._new_net()
-            self.train_loss = train_forecaster(
-                self.net, windows, history=c.history, epochs=c.epochs, batch_size=c.batch_size,
-                lr=c.lr, lr_gamma=c.lr_gamma, lr_decay_every=c.lr_decay_every, seed=c.seed,
-                loss_fn=loss_fn, progress=c.progress, desc="fst_trans",
-            )  # fmt: skip
-
-    @torch.no_grad()
-    def _forecast_local(self, padded: np.ndarray) -> np.ndarray:
-        x = torch.as_tensor(padded[None], dtype=torch.float32)
-        out = self.net(x)[0, self.config.history :]
-        return out.numpy().astype(np.float64)
-
-    def get_state(self) -> dict[str, Any]:
-        return {"fitted": self._fitted, "weights": state_to_numpy(self.net),
-                "train_loss": list(self.train_loss)}  # fmt: skip
-
-    def set_state(self, state: dict[str, Any]) -> None:
-        self.net = self._build()
-        numpy_to_state(self.net, state["weights"])
-        self.net.eval()
-        self.train_loss = [float(v) for v in state.get("train_loss", [])]
-        self._fitted = bool(state["fitted"])
+        return loss_fn
