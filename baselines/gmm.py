@@ -47,6 +47,9 @@ class GMMConfig(PredictorConfig):
             spread comparable to the hand's workspace in metres.
         max_step: library steps per frame of the online alignment (as PFT).
         max_fit_points: frames per class given to EM (evenly subsampled).
+        small_classes: ``raise`` (default) when a motion class has fewer than two training
+            reaches; ``pool`` fits what there is (a single reach still gives a mixture over its
+            frames) and leaves classes without reaches out (never predicted), as PFT does.
         seed: seed of k-means/EM.
     """
 
@@ -56,10 +59,13 @@ class GMMConfig(PredictorConfig):
     time_scale: float = 0.3
     max_step: int = 2
     max_fit_points: int = 800
+    small_classes: str = "raise"
     seed: int = 0
 
     def __post_init__(self) -> None:
         check_feature_kind(self.features)
+        if self.small_classes not in ("raise", "pool"):
+            raise ValueError(f"small_classes must be 'raise' or 'pool', got {self.small_classes!r}")
         if self.max_components < 1 or self.max_step < 1 or self.max_fit_points < 10:
             raise ValueError("max_components, max_step >= 1 and max_fit_points >= 10 required")
         if not self.reg_covar > 0 or not self.time_scale > 0:
@@ -87,12 +93,15 @@ class GMM(Predictor):
         cfg = self.config
         n_classes, series = class_series(dataset, cfg.features)
         counts = np.array([len(s) for s in series])
-        check_class_counts(counts, dataset.layout, 2, "raise", "GMM")
+        check_class_counts(counts, dataset.layout, 2, cfg.small_classes, "GMM")
         d = series[int(np.argmax(counts))][0].shape[1] + 1
         m = cfg.max_components
         lengths = np.array([0] * n_classes, dtype=np.int64)
-        fitted: list[GaussianMixture] = []
+        fitted: list[GaussianMixture | None] = []
         for c in range(n_classes):
+            if not series[c]:  # pooled mode: a class without training reaches is left out
+                fitted.append(None)
+                continue
             ref = series[c][medoid_index(series[c])]
             lengths[c] = len(ref)
             pts = np.concatenate(
@@ -104,7 +113,7 @@ class GMM(Predictor):
             if len(pts) > cfg.max_fit_points:
                 pts = pts[np.linspace(0, len(pts) - 1, cfg.max_fit_points).astype(int)]
             best, best_bic = None, np.inf
-            for k in range(1, min(m, len(pts) // (2 * d)) + 1):
+            for k in range(1, max(1, min(m, len(pts) // (2 * d))) + 1):
                 gm = GaussianMixture(
                     n_components=k,
                     covariance_type="full",
@@ -124,6 +133,8 @@ class GMM(Predictor):
         precs = np.tile(np.eye(d), (n_classes, m, 1, 1))
         logw = np.full((n_classes, m), -np.inf)
         for c, gm in enumerate(fitted):
+            if gm is None:
+                continue
             k = gm.n_components
             means[c, :k] = gm.means_
             precs[c, :k] = gm.precisions_
@@ -163,7 +174,7 @@ class GMM(Predictor):
         self._tau = tau[:, None, :]  # (C, 1, L)
         self._tau2 = (tau**2)[:, None, :]
         self._n_classes, self._n_comp = c, m
-        self._dtw = OnlineDTW(lengths, "asymmetric", self.config.max_step)
+        self._dtw = OnlineDTW(np.maximum(lengths, 1), "asymmetric", self.config.max_step)
         assert self.fitted_layout is not None
         self._classes = ClassSet(self.fitted_layout, lengths > 0)
         self._stream = FeatureStream(self.fitted_layout, self.config.features)
@@ -177,7 +188,11 @@ class GMM(Predictor):
         nll = self._a[..., None] * self._tau2 + b * self._tau + e  # (C, M, L)
         nll = np.where(self._active[..., None], nll, np.inf)
         lo = nll.min(axis=1, keepdims=True)
-        return lo[:, 0] - np.log(np.exp(lo - nll).sum(axis=1))
+        absent = ~np.isfinite(lo[:, 0])  # (C, L): classes left out (no training reaches)
+        lo = np.where(absent[:, None], 0.0, lo)
+        with np.errstate(divide="ignore"):
+            out = lo[:, 0] - np.log(np.exp(lo - nll).sum(axis=1))
+        return np.where(absent, np.inf, out)
 
     def reset(
         self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None

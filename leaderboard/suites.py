@@ -218,11 +218,11 @@ class Suite:
 
 
 # Options the class-based baselines need where a motion class can have a single training reach.
-_POOL = {"pft": {"small_classes": "pool"}}
+_POOL = {"pft": {"small_classes": "pool"}, "gmm": {"small_classes": "pool"}}
 
 QUICK = Suite(
     name="quick",
-    version="1",
+    version="2",
     description="all six scenes, small sizes, tiny configs of the learned baselines",
     tasks=(
         Task(
@@ -298,7 +298,7 @@ QUICK = Suite(
 
 STANDARD = Suite(
     name="standard",
-    version="1",
+    version="2",
     description="the papers' protocols (PFT, HINT, MEDIRL, FST-Trans), default configs",
     tasks=(
         Task(

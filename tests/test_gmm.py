@@ -63,3 +63,20 @@ def test_bad_input() -> None:
         GMM(features="x")
     with pytest.raises(ValueError, match="per motion class"):
         GMM().fit(toy_dataset("grid_2x2", n_per_class=1))
+
+
+def test_pooled_gmm_leaves_classes_without_reaches_out():
+    from human_models.synthesis import synthesize
+
+    ds = synthesize("grid_2x2", n_per_class=3, sensor="vicon120", seed=1)
+    train = ds.subset([i for i, tr in enumerate(ds) if tr.target != 3][:7])  # one target unseen
+    with pytest.raises(ValueError, match="small_classes='pool'"):
+        GMM(max_components=1).fit(train)
+    g = GMM(max_components=1, small_classes="pool").fit(train)
+    g.reset(ds.layout)
+    for fr in frames_of(ds[0]):
+        belief = g.update(fr)
+    belief.validate(4)
+    assert belief.probs[3] == 0.0  # never predicted: no training reach
+    with pytest.raises(ValueError, match="pool"):
+        GMM(small_classes="bogus")
