@@ -382,6 +382,7 @@ class ReachEnv(gym.Env):
         if options and "trajectory" in options:  # replay a given reach (tests, tools)
             truth = options["trajectory"]
             obs = options.get("observed", truth)
+            prior = options.get("task_prior")  # the drawn reach's prior does not apply
         self._setup_episode(truth, obs)
         self.robot.set_joints(self._ready_q)
         self.human.show(0)
