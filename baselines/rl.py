@@ -835,7 +835,8 @@ def plot_summary(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Pa
 # ---------------------------------------------------------------------------------------------
 # CLI pieces (wired into `reach-envs` by leaderboard/cli.py)
 # ---------------------------------------------------------------------------------------------
-def _kv(text: str) -> tuple[str, Any]:
+def parse_key_value(text: str) -> tuple[str, Any]:
+    """A ``KEY=VALUE`` command-line option: the value as JSON when it parses, else as text."""
     if "=" not in text:
         raise argparse.ArgumentTypeError(f"expected KEY=VALUE, got {text!r}")
     k, v = text.split("=", 1)
@@ -860,11 +861,11 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-wall-s", type=float, default=None, help="stop training after N s")
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument(
-        "--hp", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+        "--hp", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
         help="algorithm hyperparameter (JSON value), repeatable",
     )  # fmt: skip
     p.add_argument(
-        "--env-kwarg", type=_kv, action="append", default=[], metavar="KEY=VALUE",
+        "--env-kwarg", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
         help="gym.make kwarg (JSON value), repeatable",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")

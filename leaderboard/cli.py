@@ -57,16 +57,6 @@ def _cmd_scene_frames(args: argparse.Namespace) -> int:
     return 0
 
 
-def _parse_value(text: str):
-    """A command-line option value: JSON when it parses (numbers, booleans, lists), else text."""
-    import json
-
-    try:
-        return json.loads(text)
-    except json.JSONDecodeError:
-        return text
-
-
 def _cmd_train_predictor(args: argparse.Namespace) -> int:
     import dataclasses
     import json
@@ -80,12 +70,7 @@ def _cmd_train_predictor(args: argparse.Namespace) -> int:
     if args.name not in baselines.available():
         raise ValueError(f"unknown predictor {args.name!r}; available: {baselines.available()}")
     fields = {f.name for f in dataclasses.fields(baselines.registry()[args.name].config_cls)}
-    config = {}
-    for item in args.set or []:
-        key, sep, value = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set takes KEY=VALUE, got {item!r}")
-        config[key] = _parse_value(value)
+    config = dict(args.set or [])
     if args.epochs is not None:
         key = next((k for k in ("epochs", "irl_iterations") if k in fields), None)
         if key is None:
@@ -117,6 +102,8 @@ def _cmd_train_predictor(args: argparse.Namespace) -> int:
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from baselines import rl  # light: SB3 and torch load inside its functions
+
     p = argparse.ArgumentParser(prog="reach-envs", description=__doc__)
     sub = p.add_subparsers(dest="command", required=True)
 
@@ -160,10 +147,14 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--subjects", type=int, default=4)
     tp.add_argument("--sensor", default=None, help="default: the layout's sensor")
     tp.add_argument("--seed", type=int, default=0)
-    tp.add_argument("--set", action="append", metavar="KEY=VALUE", help="a config option")
+    tp.add_argument(
+        "--set",
+        action="append",
+        type=rl.parse_key_value,
+        metavar="KEY=VALUE",
+        help="a config option (JSON value)",
+    )
     tp.set_defaults(func=_cmd_train_predictor)
-
-    from baselines import rl
 
     t = sub.add_parser("train", help="train an SB3 robot policy (run folder: model, config, logs)")
     rl.add_train_arguments(t)
