@@ -593,7 +593,7 @@ class LtdGcnConfig(ForecastConfig):
     hidden: int = 64  # LTD: 256
     n_blocks: int = 2  # LTD: 12
     dropout: float = 0.2  # LTD: 0.5
-    epochs: int = 8
+    epochs: int = 24
     batch_size: int = 64
     lr: float = 1e-3  # LTD: 5e-4
     lr_gamma: float = 0.9

@@ -316,7 +316,7 @@ class FstTransConfig(ForecastConfig):
     input_residual: bool = True  # not in the paper (see `FstTrans`)
     standardize: bool = True  # not in the paper (see `FstTrans`)
     vel_acc_alpha: float = 0.1  # α of Eq. 19 (Sec. 4.3); 0 = the ablation of Table 8
-    epochs: int = 8  # paper: 300
+    epochs: int = 24  # paper: 300 (at 8 it only ties zero-velocity on assembly; 24: ~100 s CPU)
     batch_size: int = 64  # Sec. 4.3
     lr: float = 3e-3  # paper: 3e-4 (a few CPU epochs need a larger step)
     lr_gamma: float = 0.9  # Sec. 4.3: multistep decay rate γ = 0.9

@@ -7,7 +7,7 @@ Protocol: synthesized assembly task sequences (continuous motion of the 13-joint
 Test windows: H = 25 observed frames, F future frames, every `--test-stride` frames of each test
 sequence. Writes the table to stdout and docs/figures/fst_trans.png (error over the horizon).
 
-    python scripts/experiments_fst.py              # CPU defaults (a few minutes on 2 cores)
+    python scripts/experiments_fst.py              # CPU defaults (24 epochs; ~10 min on 1 core)
     python scripts/experiments_fst.py --jobs 2     # train the models in two processes
 """
 
@@ -84,7 +84,7 @@ def _run(job: tuple[str, str, dict[str, Any], argparse.Namespace]) -> dict[str, 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
-    ap.add_argument("--epochs", type=int, default=8)
+    ap.add_argument("--epochs", type=int, default=24)
     ap.add_argument("--history", type=int, default=25, help="H frames (paper: 25)")
     ap.add_argument("--horizon", type=int, default=30, help="F frames (paper: 100)")
     ap.add_argument("--subjects", type=int, default=6)
