@@ -75,6 +75,10 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
     "ddpg": {},
 }
 PREDICTOR_NONE = "none"
+#: Action modes of the env stack: ``targets`` = the env's own ``Discrete(K+1)`` (0 waits, k
+#: commits to target k-1); ``top`` = `BeliefRankActions`: 0 waits, 1 commits to the belief's top
+#: target (the threshold rule's policy class; needs a predictor).
+ACTION_MODES: tuple[str, ...] = ("targets", "top")
 CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
 PREDICTOR_FILE = "predictor.npz"
@@ -192,19 +196,34 @@ class ActionRepeat(gym.Wrapper, RecordConstructorArgs):
         return obs, total, term, trunc, info
 
 
+def check_actions(actions: str, has_predictor: bool) -> None:
+    """`ValueError` for an unknown action mode, or ``"top"`` without a predictor."""
+    if actions not in ACTION_MODES:
+        raise ValueError(f"unknown actions {actions!r}; expected one of {ACTION_MODES}")
+    if actions == "top" and not has_predictor:
+        raise ValueError(
+            "actions='top' commits to the belief's top target and needs a predictor; "
+            "pass predictor='pft' (or another), or actions='targets'"
+        )
+
+
 def make_env_stack(
     env_id: str,
     env_kwargs: Mapping[str, Any] | None = None,
     predictor_path: str | os.PathLike[str] | None = None,
     action_repeat: int = 1,
+    actions: str = "targets",
 ) -> Any:
     """``gym.make(env_id, **env_kwargs)``, then ``ActionRepeat`` (when `action_repeat` > 1: one
     decision every `action_repeat` frames), then `PredictorObservation` with the predictor saved
-    at `predictor_path` (None: raw observations), then ``FlattenObservation`` if the observation
-    is still a ``Dict``. Top-level and picklable through `functools.partial` (SubprocVecEnv)."""
+    at `predictor_path` (None: raw observations), then `BeliefRankActions` when `actions` is
+    ``"top"`` (wait / commit to the belief's top target), then ``FlattenObservation`` if the
+    observation is still a ``Dict``. Top-level and picklable through `functools.partial`
+    (SubprocVecEnv)."""
 
     import reach_envs  # noqa: F401 - registers the ids
 
+    check_actions(actions, predictor_path is not None)
     env = gym.make(env_id, **dict(env_kwargs or {}))
     if action_repeat > 1:
         env = ActionRepeat(env, action_repeat)
@@ -215,6 +234,10 @@ def make_env_stack(
         from baselines.wrappers import PredictorObservation
 
         env = PredictorObservation(env, load_predictor(Path(predictor_path)))
+        if actions == "top":
+            from baselines.wrappers import BeliefRankActions
+
+            env = BeliefRankActions(env, ranks=1)
     if isinstance(env.observation_space, gym.spaces.Dict):
         env = gym.wrappers.FlattenObservation(env)
     return env
@@ -272,6 +295,7 @@ def _stack_factory(cfg: Mapping[str, Any], run_dir: Path) -> Callable[[], Any]:
         cfg["env_kwargs"],
         None if ckpt is None else str(run_dir / ckpt),
         int(cfg.get("action_repeat", 1)),
+        str(cfg.get("actions", "targets")),
     )
 
 
@@ -330,6 +354,7 @@ def train(
     vec_env: str = "auto",
     max_wall_s: float | None = None,
     action_repeat: int = 1,
+    actions: str = "targets",
     progress_bar: bool = True,
     verbose: int = 0,
 ) -> Path:
@@ -358,6 +383,8 @@ def train(
             steps actually done are in ``config.json`` (``trained_steps``).
         action_repeat: one decision every `action_repeat` env steps (sensor frames); shortens
             the credit-assignment horizon of high-rate scenes (SortBins: 120 Hz).
+        actions: ``"targets"`` (the env's actions) or ``"top"`` (`BeliefRankActions`: wait or
+            commit to the belief's top target; needs a predictor). See `ACTION_MODES`.
         progress_bar: SB3's progress bar (needs ``rich`` and ``tqdm``).
     """
     import torch
@@ -374,6 +401,7 @@ def train(
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     if action_repeat < 1:
         raise ValueError(f"action_repeat must be >= 1 step, got {action_repeat}")
+    check_actions(actions, predictor != PREDICTOR_NONE)
     if vec_env not in ("auto", "dummy", "subproc"):
         raise ValueError(f"unknown vec_env {vec_env!r}; expected 'auto', 'dummy' or 'subproc'")
     if predictor != PREDICTOR_NONE and predictor not in register_predictors():
@@ -428,6 +456,7 @@ def train(
         "n_envs": int(n_envs),
         "seed": int(seed),
         "action_repeat": int(action_repeat),
+        "actions": actions,
         "versions": {**package_versions(), **_rl_versions()},
     }
     factory = _stack_factory(cfg, run_dir)
@@ -861,6 +890,10 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-wall-s", type=float, default=None, help="stop training after N s")
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument(
+        "--actions", choices=ACTION_MODES, default="targets",
+        help="targets: the env's wait/commit-to-k; top: wait/commit to the belief's top target",
+    )  # fmt: skip
+    p.add_argument(
         "--hp", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
         help="algorithm hyperparameter (JSON value), repeatable",
     )  # fmt: skip
@@ -888,6 +921,7 @@ def run_train(args: argparse.Namespace) -> int:
         checkpoint_freq=args.checkpoint_freq,
         max_wall_s=args.max_wall_s,
         action_repeat=args.action_repeat,
+        actions=args.actions,
         progress_bar=not args.no_progress,
     )
     print(f"wrote {run}")
@@ -954,6 +988,7 @@ if __name__ == "__main__":  # pragma: no cover
 
 
 __all__ = [
+    "ACTION_MODES",
     "ALGOS",
     "RunFolderError",
     "add_evaluate_arguments",

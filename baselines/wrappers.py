@@ -206,3 +206,43 @@ class ThresholdCommit:
             self.committed = int(np.argmax(p))
             return self.committed + 1
         return 0
+
+
+class BeliefRankActions(gym.ActionWrapper, RecordConstructorArgs):
+    """Commit actions relative to the belief: ``Discrete(1 + ranks)`` where 0 waits (keeps the
+    current commitment) and ``i`` commits to the i-th most probable target of the current belief
+    (1 = the top target). Committing to the target already committed to changes nothing, so
+    "wait, then commit to the top" — `ThresholdCommit`'s whole policy class — is two actions, and
+    the policy learns *when* to commit instead of also learning which of K indices is the top.
+
+    Args:
+        env: a `PredictorObservation` or a wrapper around one (searched through ``.env``).
+        ranks: how many ranked targets can be committed to (1..K).
+    """
+
+    def __init__(self, env: gym.Env, ranks: int = 1) -> None:
+        inner: Any = env
+        while not isinstance(inner, PredictorObservation):
+            if not hasattr(inner, "env"):
+                raise ValueError(
+                    "BeliefRankActions needs a PredictorObservation inside: wrap the env in "
+                    "PredictorObservation(env, predictor) first"
+                )
+            inner = inner.env
+        k = inner.layout.n_targets
+        if not 1 <= int(ranks) <= k:
+            raise ValueError(f"ranks must be in 1..{k} (the layout's targets), got {ranks}")
+        RecordConstructorArgs.__init__(self, ranks=int(ranks))
+        gym.ActionWrapper.__init__(self, env)
+        self.ranks = int(ranks)
+        self._source = inner
+        self.action_space = spaces.Discrete(1 + self.ranks)
+
+    def action(self, action: Any) -> int:
+        a = int(action)
+        if not 0 <= a <= self.ranks:
+            raise ValueError(f"action {action!r} not in {self.action_space} (0 = wait)")
+        if a == 0:
+            return 0
+        order = np.argsort(-self._source.belief.probs, kind="stable")
+        return int(order[a - 1]) + 1

@@ -50,6 +50,7 @@ def run_env(args: argparse.Namespace) -> dict:
         checkpoint_freq=200_000,
         max_wall_s=args.max_wall_s,
         action_repeat=args.action_repeat,
+        actions=args.actions,
         progress_bar=False,
     )
     cfg = json.loads((run / "config.json").read_text())
@@ -101,6 +102,10 @@ def main() -> None:
     p.add_argument("--n-envs", type=int, default=2)
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument("--tag", default="", help="suffix of the run folder name")
+    p.add_argument(
+        "--actions", default="top", choices=("targets", "top"),
+        help="top: wait / commit to the belief's top target (BeliefRankActions)",
+    )  # fmt: skip
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--tune-episodes", type=int, default=100)

@@ -223,6 +223,10 @@ def test_unknown_names() -> None:
         check_algo_fits("ppo2", spaces.Discrete(3))
     with pytest.raises(ValueError, match="unknown predictor 'pfft'"):
         train(REVEAL_ID, predictor="pfft", steps=10, out="unused", env_kwargs={})
+    with pytest.raises(ValueError, match="unknown actions 'best'"):
+        train(REVEAL_ID, predictor="none", actions="best", steps=10, out="unused", env_kwargs={})
+    with pytest.raises(ValueError, match="needs a predictor"):
+        train(REVEAL_ID, predictor="none", actions="top", steps=10, out="unused", env_kwargs={})
     assert algos_for(spaces.Box(0, 1, (2,))) == ["ppo", "a2c", "sac", "td3", "ddpg"]
 
 
@@ -250,24 +254,27 @@ def test_bootstrap_ci_known_answer() -> None:
 
 
 def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
-    """A few hundred PPO steps on Handover-v0 with the PFT belief, 2 envs in processes; the run
-    folder rebuilds the same wrapper stack and predictor, and `evaluate` scores all three."""
+    """A few hundred PPO steps on Handover-v0 with the PFT belief and belief-ranked actions, 2
+    envs in processes; the run folder rebuilds the same wrapper stack and predictor, and
+    `evaluate` scores all three."""
     from baselines.io import load_predictor
 
     run = train(
         "ReachEnvs/Handover-v0", algo="ppo", predictor="pft", steps=256, out=tmp_path / "h",
-        n_envs=2, seed=0, predictor_n_per_class=3,
+        n_envs=2, seed=0, predictor_n_per_class=3, actions="top",
         hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
         eval_freq=0, checkpoint_freq=0, progress_bar=False,
     )  # fmt: skip
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["trained_steps"] >= 256 and cfg["n_envs"] == 2
     wrappers = [w["name"] for w in cfg["env_spec"]["additional_wrappers"]]
-    assert wrappers == ["PredictorObservation"]
+    assert wrappers == ["PredictorObservation", "BeliefRankActions"]
     assert cfg["env_spec"]["additional_wrappers"][0]["kwargs"]["predictor"]["predictor"] == "pft"
+    assert cfg["actions"] == "top"
     env = rebuild_env(run)
     assert spec_record(env) == cfg["env_spec"]
     assert env.observation_space.shape == tuple(cfg["observation_shape"])
+    assert env.action_space == spaces.Discrete(2)
     k = env.unwrapped.layout.n_targets
     obs, _ = env.reset(seed=0)
     assert obs[-(k + 2) : -2].sum() == pytest.approx(1.0, abs=1e-5)  # the belief is in it

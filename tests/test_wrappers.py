@@ -10,7 +10,12 @@ from gymnasium import spaces
 
 from baselines.pft import PFT
 from baselines.reference import NearestDirection
-from baselines.wrappers import PredictorObservation, ThresholdCommit, frames_from_info
+from baselines.wrappers import (
+    BeliefRankActions,
+    PredictorObservation,
+    ThresholdCommit,
+    frames_from_info,
+)
 from human_models import get_layout
 
 
@@ -133,6 +138,37 @@ def test_threshold_commit_reads_belief_from_wrapper() -> None:
         acts.append(policy(obs, info))
         obs, _, done, _, info = env.step(acts[-1])
     assert sum(a != 0 for a in acts) <= 1
+
+
+@pytest.mark.parametrize("ranks", [1, 2, 4])
+def test_belief_rank_actions_commit_to_the_ranked_target(pft, ranks: int) -> None:
+    """Action i sends the env the index (+1) of the belief's i-th most probable target at that
+    step; 0 stays 0; the wrapped action space is Discrete(1 + ranks)."""
+    inner = PredictorObservation(FakeReachEnv(), pft)
+    env = BeliefRankActions(inner, ranks=ranks)
+    assert env.action_space == spaces.Discrete(1 + ranks)
+    obs, _ = env.reset(seed=2)
+    rng = np.random.default_rng(0)
+    done, sent = False, []
+    while not done:
+        a = int(rng.integers(0, ranks + 1))
+        assert np.allclose(obs["belief"], inner.belief.probs, atol=1e-6)
+        order = np.argsort(-inner.belief.probs, kind="stable")  # the belief acted on
+        sent.append((a, 0 if a == 0 else int(order[a - 1]) + 1))
+        obs, _, done, _, _ = env.step(a)
+    assert [expected for _, expected in sent] == env.unwrapped.actions
+    assert any(a > 0 for a, _ in sent) and any(a == 0 for a, _ in sent)
+
+
+def test_belief_rank_actions_bad_use(pft) -> None:
+    with pytest.raises(ValueError, match="PredictorObservation"):
+        BeliefRankActions(FakeReachEnv())
+    with pytest.raises(ValueError, match="ranks"):
+        BeliefRankActions(PredictorObservation(FakeReachEnv(), pft), ranks=5)
+    env = BeliefRankActions(PredictorObservation(FakeReachEnv(), pft))
+    env.reset(seed=0)
+    with pytest.raises(ValueError, match="not in"):
+        env.step(2)
 
 
 def test_bad_arguments(pft) -> None:
