@@ -679,7 +679,8 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
     block: dict[str, Any] = {
         "status": "ok",
         "task": task.name,
-        "layout": task.layout,
+        # the data's layout: a recorded task (``--data``) without a layout has a fitted one
+        "layout": prepare_task(task, task.seeds[0]).test.layout.name,
         "n_targets": int(prepare_task(task, task.seeds[0]).test.layout.n_targets),
         "n_reaches": int(seeds.size),
         "seeds": list(task.seeds),

@@ -219,3 +219,33 @@ def test_warm_sandbox_reuse_gives_the_same_scores() -> None:
     finally:
         close_warm()
     assert a["per_reach"] == b["per_reach"] and a["primary"] == b["primary"]
+
+
+def test_data_option_adds_a_recorded_task(tmp_path: Path, capsys) -> None:
+    """``--data PATH`` appends a task on the user's recorded dataset (layout fitted when not
+    given), scored offline like any other; the suite version says so; a missing file is a clear
+    error with exit code 2 and nothing written."""
+    import argparse
+
+    from human_models.synthesis import synthesize
+    from leaderboard.board_cli import _suite
+    from leaderboard.suites import Suite
+
+    path = synthesize("grid_2x2", n_per_class=4, subjects=2, seed=3).save(tmp_path / "rec.npz")
+    suite = _suite(argparse.Namespace(suite="quick", data=path, data_layout=None))
+    assert suite.version == f"{QUICK.version}+data" and suite.tasks[:-1] == QUICK.tasks
+    task = suite.tasks[-1]
+    assert task.data == str(path) and task.online.n_episodes == 0
+    only = Suite(suite.name, suite.version, (task,))
+    recs = run_suite(builtin_entries(["oracle", "nearest_direction"]), only, progress=False)
+    assert [r["status"] for r in recs] == ["ok", "ok"], [r["failures"] for r in recs]
+    oracle, nd = (r["tasks"][task.name] for r in recs)
+    assert oracle["layout"] == "grid_2x2" and oracle["n_reaches"] == 8  # half of 16 reaches
+    assert oracle["primary"]["mean"] == 100.0
+    assert 25.0 < nd["primary"]["mean"] <= 100.0
+
+    store = tmp_path / "results"
+    code = main(["run", "--predictors", "oracle", "--data", str(tmp_path / "nope.npz"),
+                 "--results", str(store)])  # fmt: skip
+    assert code == 2 and "no such file" in capsys.readouterr().err
+    assert not store.exists()
