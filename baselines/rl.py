@@ -94,6 +94,10 @@ THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
 #: min_fraction is `ThresholdCommit`'s elapsed fraction: time since the reach start over the
 #: env's time limit (reach + ``max_hold_s``), so a 1 s reach ends near 0.25.
 MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.1, 0.2, 0.25, 0.3, 0.4)
+#: Rows of an `evaluate` summary: the policy acting by its most probable action (SB3's
+#: ``deterministic=True``), the same policy sampling its actions (a stochastic policy is what PPO
+#: trains; seeded), the tuned threshold rule and the oracle.
+SUMMARY_ROWS: tuple[str, ...] = ("policy", "policy_sampled", "threshold_rule", "oracle")
 #: Metrics reported by `evaluate` (per-episode values; decision metrics over committed episodes).
 METRICS: tuple[str, ...] = (
     "reward",
@@ -755,6 +759,11 @@ def evaluate(
     same predictor (tuned on `tune_episodes` training-seed episodes) and the oracle; writes
     ``summary.json`` (and ``summary.png``) into the run folder and returns the summary.
 
+    The policy is scored twice on the same episodes (rows of `SUMMARY_ROWS`): ``policy`` takes
+    its most probable action (SB3's ``deterministic=True``), ``policy_sampled`` samples its
+    actions (seeded by `seed`) as during training. ``<row>_beats_rule`` /
+    ``rule_beats_<row>`` say whether the reward CIs are apart.
+
     Every metric comes with a 95 % bootstrap CI: ``reward`` (mean return), ``accuracy``,
     ``decision_time_s`` and ``decision_fraction`` (episodes with a commitment), ``conflict_rate``,
     ``ti`` (tolerance-index proxy, MEDIRL Eq. 12) and ``commit_rate``.
@@ -777,7 +786,13 @@ def evaluate(
             a, _ = model.predict(obs, deterministic=True)
             return int(a)
 
+        def sample(obs: Any, info: dict[str, Any]) -> int:
+            a, _ = model.predict(obs, deterministic=False)
+            return int(a)
+
         policy_rows = run_episodes(env, act, test_seeds)
+        torch.manual_seed(seed)  # the sampled actions are reproducible
+        sampled_rows = run_episodes(env, sample, test_seeds)
     finally:
         env.close()
 
@@ -796,6 +811,7 @@ def evaluate(
         "episodes": episodes,
         "test_seeds": f"{test_seeds[0]}..{test_seeds[-1]}",
         "policy": summarize(policy_rows, seed),
+        "policy_sampled": summarize(sampled_rows, seed),
     }
     try:
         ckpt = cfg["predictor"]["checkpoint"]
@@ -823,9 +839,11 @@ def evaluate(
             rule_env.close()
     out["eval_wall_s"] = time.perf_counter() - t0
     if "threshold_rule" in out:
-        p, r = out["policy"]["reward"], out["threshold_rule"]["reward"]
-        out["policy_beats_rule"] = bool(p["lo"] > r["hi"])
-        out["rule_beats_policy"] = bool(r["lo"] > p["hi"])
+        r = out["threshold_rule"]["reward"]
+        for name in ("policy", "policy_sampled"):
+            p = out[name]["reward"]
+            out[f"{name}_beats_rule"] = bool(p["lo"] > r["hi"])
+            out[f"rule_beats_{name}"] = bool(r["lo"] > p["hi"])
     _write_json(run_dir / SUMMARY_FILE, out)
     if plot:
         out["plot"] = str(plot_summary(out, run_dir / PLOT_FILE))
@@ -839,9 +857,11 @@ def plot_summary(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Pa
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = [n for n in ("policy", "threshold_rule", "oracle") if n in summary]
-    labels = {"policy": f"{summary.get('algo', 'RL')} policy", "threshold_rule": "threshold rule"}
-    fig, axes = plt.subplots(1, 2, figsize=(8, 3.2))
+    names = [n for n in SUMMARY_ROWS if n in summary]
+    algo = summary.get("algo", "RL")
+    labels = {"policy": f"{algo}\n(argmax)", "policy_sampled": f"{algo}\n(sampled)",
+              "threshold_rule": "threshold\nrule"}  # fmt: skip
+    fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.4))
     for ax, metric, title in zip(
         axes, ("reward", "decision_time_s"), ("mean reward", "decision time (s)"), strict=True
     ):
@@ -947,7 +967,7 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
 def format_summary(s: Mapping[str, Any]) -> str:
     """A plain-text table of an `evaluate` summary."""
-    names = [n for n in ("policy", "threshold_rule", "oracle") if n in s]
+    names = [n for n in SUMMARY_ROWS if n in s]
     lines = [f"{s['env_id']}  {s['episodes']} test episodes  (mean [95 % CI])"]
     lines.append(f"{'metric':18s}" + "".join(f"{n:>28s}" for n in names))
     for m in METRICS:

@@ -163,6 +163,9 @@ def test_evaluate_rebuilds_stack_and_writes_summary(reveal_run: Path) -> None:
     for m in ("reward", "accuracy", "decision_fraction", "conflict_rate", "ti"):
         assert p[m]["lo"] <= p[m]["mean"] <= p[m]["hi"], m
     assert p["accuracy"]["mean"] > 0.9
+    assert s["policy_sampled"]["reward"]["n"] == 40  # the same episodes, sampled actions
+    again = evaluate(reveal_run, episodes=40, seed=1, plot=False)
+    assert again["policy_sampled"] == s["policy_sampled"]  # seeded sampling reproduces
     assert "threshold_rule" not in s  # no predictor: nothing to threshold
 
 
