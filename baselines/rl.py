@@ -10,8 +10,10 @@ stack and score the policy:
   (`spec_record`);
 - ``predictor.npz`` — the fitted predictor (`baselines.io`), when one is used.
 
-The env stack is ``gym.make(env_id, **env_kwargs)`` → ``PredictorObservation(env, predictor)``
-(optional; the belief added to the observation) → ``FlattenObservation`` (only if the
+The env stack is ``gym.make(env_id, **env_kwargs)`` → ``ActionRepeat`` (optional) →
+``PredictorObservation(env, predictor)`` (optional; the belief added to the observation) →
+``BeliefRankActions`` (with a predictor by default: 0 waits, 1 commits to the belief's top
+target, so the policy learns *when* to commit) → ``FlattenObservation`` (only if the
 observation is still a ``Dict``) → SB3's ``Monitor``.
 
 Episodes and seeds: RL training uses env seeds ``seed .. seed + n_envs - 1`` (every later reach
@@ -79,6 +81,14 @@ PREDICTOR_NONE = "none"
 #: commits to target k-1); ``top`` = `BeliefRankActions`: 0 waits, 1 commits to the belief's top
 #: target (the threshold rule's policy class; needs a predictor).
 ACTION_MODES: tuple[str, ...] = ("targets", "top")
+#: `train`'s default: ``top`` with a predictor, ``targets`` without.
+ACTIONS_AUTO = "auto"
+#: Overrides of `DEFAULT_HYPERPARAMS` with ``actions="top"``: no entropy bonus. The policy then
+#: only times its commit; an entropy bonus keeps the per-step commit probability soft, so the
+#: sampled policy commits (at a random step) while the argmax policy never does (Handover-v0,
+#: 240 s of PPO, 100-200 test episodes: argmax return -0.99 with ent_coef 0.01 while the
+#: sampled training episodes earned ~0.75; 0.85 with ent_coef 0).
+TOP_HYPERPARAMS: dict[str, dict[str, Any]] = {"ppo": {"ent_coef": 0.0}, "a2c": {"ent_coef": 0.0}}
 CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
 PREDICTOR_FILE = "predictor.npz"
@@ -358,7 +368,7 @@ def train(
     vec_env: str = "auto",
     max_wall_s: float | None = None,
     action_repeat: int = 1,
-    actions: str = "targets",
+    actions: str = ACTIONS_AUTO,
     progress_bar: bool = True,
     verbose: int = 0,
 ) -> Path:
@@ -387,8 +397,10 @@ def train(
             steps actually done are in ``config.json`` (``trained_steps``).
         action_repeat: one decision every `action_repeat` env steps (sensor frames); shortens
             the credit-assignment horizon of high-rate scenes (SortBins: 120 Hz).
-        actions: ``"targets"`` (the env's actions) or ``"top"`` (`BeliefRankActions`: wait or
-            commit to the belief's top target; needs a predictor). See `ACTION_MODES`.
+        actions: ``"targets"`` (the env's actions), ``"top"`` (`BeliefRankActions`: wait or
+            commit to the belief's top target; needs a predictor; PPO/A2C then default to no
+            entropy bonus, `TOP_HYPERPARAMS`) or ``"auto"``: ``top`` with a predictor, else
+            ``targets``.
         progress_bar: SB3's progress bar (needs ``rich`` and ``tqdm``).
     """
     import torch
@@ -405,6 +417,8 @@ def train(
         raise ValueError(f"n_envs must be >= 1, got {n_envs}")
     if action_repeat < 1:
         raise ValueError(f"action_repeat must be >= 1 step, got {action_repeat}")
+    if actions == ACTIONS_AUTO:
+        actions = "targets" if predictor == PREDICTOR_NONE else "top"
     check_actions(actions, predictor != PREDICTOR_NONE)
     if vec_env not in ("auto", "dummy", "subproc"):
         raise ValueError(f"unknown vec_env {vec_env!r}; expected 'auto', 'dummy' or 'subproc'")
@@ -447,7 +461,8 @@ def train(
             "train_data": {"n_per_class": predictor_n_per_class, "seed": predictor_seed},
             "sensor": sensor,
         }
-    hp = {**DEFAULT_HYPERPARAMS[key], **dict(hyperparams or {})}
+    top = TOP_HYPERPARAMS.get(key, {}) if actions == "top" else {}
+    hp = {**DEFAULT_HYPERPARAMS[key], **top, **dict(hyperparams or {})}
     cfg: dict[str, Any] = {
         "format": RUN_FORMAT,
         "version": RUN_VERSION,
@@ -910,8 +925,9 @@ def add_train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--max-wall-s", type=float, default=None, help="stop training after N s")
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument(
-        "--actions", choices=ACTION_MODES, default="targets",
-        help="targets: the env's wait/commit-to-k; top: wait/commit to the belief's top target",
+        "--actions", choices=(ACTIONS_AUTO, *ACTION_MODES), default=ACTIONS_AUTO,
+        help="targets: the env's wait/commit-to-k; top: wait/commit to the belief's top "
+        "target; auto (default): top with a predictor, else targets",
     )  # fmt: skip
     p.add_argument(
         "--hp", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",

@@ -264,7 +264,7 @@ def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
 
     run = train(
         "ReachEnvs/Handover-v0", algo="ppo", predictor="pft", steps=256, out=tmp_path / "h",
-        n_envs=2, seed=0, predictor_n_per_class=3, actions="top",
+        n_envs=2, seed=0, predictor_n_per_class=3,
         hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
         eval_freq=0, checkpoint_freq=0, progress_bar=False,
     )  # fmt: skip
@@ -273,7 +273,7 @@ def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
     wrappers = [w["name"] for w in cfg["env_spec"]["additional_wrappers"]]
     assert wrappers == ["PredictorObservation", "BeliefRankActions"]
     assert cfg["env_spec"]["additional_wrappers"][0]["kwargs"]["predictor"]["predictor"] == "pft"
-    assert cfg["actions"] == "top"
+    assert cfg["actions"] == "top" and cfg["hyperparams"]["ent_coef"] == 0.0  # actions="auto"
     env = rebuild_env(run)
     assert spec_record(env) == cfg["env_spec"]
     assert env.observation_space.shape == tuple(cfg["observation_shape"])
