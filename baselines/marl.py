@@ -35,6 +35,7 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 Policy = Callable[[Any], Any]
 """A frozen policy: observation -> action (an SB3 model is wrapped by `frozen`)."""
@@ -134,6 +135,96 @@ class AgentView(gym.Env):
         terminated = bool(term.get(me, False)) or (done_all and not trunc.get(me, False))
         truncated = bool(trunc.get(me, False))
         return self._obs[me], r, terminated, truncated, info
+
+    def close(self) -> None:
+        self.par.close()
+
+
+class RobotBelief(BaseParallelWrapper):
+    """A PettingZoo ``ParallelEnv`` wrapper giving the robot a predictor's belief and
+    belief-ranked actions, as `PredictorObservation` + `BeliefRankActions` do in the
+    single-agent stack: the robot's (1-D ``Box``) observation gains the belief (K,), its top
+    probability and its entropy (nats); its action is ``Discrete(2)``: 0 waits, 1 commits to the
+    belief's top target. The predictor is fed the robot's ``info["sensor_frames"]``, so a robot
+    policy acting on this observation is the same whichever agent is learning (`AgentView`).
+
+    Args:
+        par: a reach-envs parallel env (``reach_envs.parallel_env``).
+        predictor: a fitted predictor for its layout (e.g. ``NearestDirection()``, which needs no
+            training data and so does not favour the synthesized reaches of the scripted human).
+    """
+
+    def __init__(self, par: Any, predictor: Any) -> None:
+        from gymnasium import spaces
+
+        inner = getattr(par, "env", None)
+        layout = getattr(getattr(inner, "unwrapped", None), "layout", None)
+        if layout is None:
+            raise ValueError("RobotBelief needs a reach-envs parallel env (it has no .env.layout)")
+        base = par.observation_space("robot")
+        if not isinstance(base, spaces.Box) or len(base.shape) != 1:
+            raise ValueError(
+                f"the robot's observation must be a 1-D Box (flatten=True), got {base}"
+            )
+        super().__init__(par)
+        self.par, self.predictor, self.layout = par, predictor, layout
+        k = layout.n_targets
+        low = np.concatenate([base.low, np.zeros(k + 2)]).astype(base.dtype)
+        high = np.concatenate([base.high, np.ones(k + 1), [np.log(k) + 1e-6]]).astype(base.dtype)
+        self._obs_space = spaces.Box(low, high, dtype=base.dtype)
+        self._act_space = spaces.Discrete(2)
+        self.possible_agents = list(par.possible_agents)
+        self.metadata = getattr(par, "metadata", {})
+        self.render_mode = getattr(par, "render_mode", None)
+        self.probs = np.full(k, 1.0 / k)
+
+    @property
+    def agents(self) -> list[str]:
+        return self.par.agents
+
+    def observation_space(self, agent: str) -> Any:
+        return self._obs_space if agent == "robot" else self.par.observation_space(agent)
+
+    def action_space(self, agent: str) -> Any:
+        return self._act_space if agent == "robot" else self.par.action_space(agent)
+
+    def _feed(self, infos: Mapping[str, Any]) -> None:
+        from baselines.wrappers import frames_from_info
+
+        for f in frames_from_info(dict(infos.get("robot", {}))):
+            self.probs = np.asarray(self.predictor.update(f).probs, dtype=np.float64)
+
+    def _augment(self, obs: dict[str, Any]) -> dict[str, Any]:
+        from baselines.wrappers import _entropy
+
+        if "robot" in obs:
+            p = self.probs
+            ent = _entropy(p)
+            extra = np.concatenate([p, [p.max(), ent]])
+            obs = {**obs, "robot": np.concatenate([obs["robot"], extra]).astype(np.float32)}
+        return obs
+
+    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
+        from baselines.wrappers import _reset_predictor
+
+        obs, infos = self.par.reset(seed=seed, options=options)
+        self.probs = _reset_predictor(self.predictor, self.layout, dict(infos["robot"])).probs
+        self._feed(infos)
+        return self._augment(obs), infos
+
+    def step(self, actions: Mapping[str, Any]):
+        actions = dict(actions)
+        if "robot" in actions:
+            a = int(actions["robot"])
+            if a not in (0, 1):
+                raise ValueError(f"robot action {a!r} not in {self._act_space} (0 = wait)")
+            actions["robot"] = 0 if a == 0 else int(np.argmax(self.probs)) + 1
+        obs, rew, term, trunc, infos = self.par.step(actions)
+        self._feed(infos)
+        return self._augment(obs), rew, term, trunc, infos
+
+    def render(self) -> Any:
+        return self.par.render()
 
     def close(self) -> None:
         self.par.close()
@@ -270,6 +361,7 @@ __all__ = [
     "AgentView",
     "HumanReward",
     "Policy",
+    "RobotBelief",
     "frozen",
     "legibility_experiment",
     "legibility_reward",

@@ -67,16 +67,29 @@ def run_env(args: argparse.Namespace) -> dict:
 
 def run_marl(args: argparse.Namespace) -> dict:
     import reach_envs
-    from baselines.marl import legibility_experiment
+    from baselines.base import make
+    from baselines.marl import RobotBelief, legibility_experiment
+    from baselines.rl import register_predictors
+
+    register_predictors()
+
+    def scene(human: str):
+        par = reach_envs.parallel_env(scene="handover", human=human)
+        if args.marl_predictor == "none":
+            return par
+        # a predictor that needs no training data, so it favours neither kind of human
+        return RobotBelief(par, make(args.marl_predictor))
 
     t0 = time.perf_counter()
     rep = legibility_experiment(
-        lambda human: reach_envs.parallel_env(scene="handover", human=human),
+        scene,
         rounds=args.marl_rounds,
         steps_per_round=args.marl_steps,
         episodes=args.marl_episodes,
         seed=args.seed,
+        hyperparams=None if args.marl_predictor == "none" else {"ent_coef": 0.0},
     )
+    rep["robot_predictor"] = args.marl_predictor
     rep["wall_s"] = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "marl_handover.json"
@@ -113,6 +126,10 @@ def main() -> None:
     p.add_argument("--marl-rounds", type=int, default=3)
     p.add_argument("--marl-steps", type=int, default=20_000)
     p.add_argument("--marl-episodes", type=int, default=200)
+    p.add_argument(
+        "--marl-predictor", default="nearest_direction",
+        help="the robot's belief (RobotBelief; 'none': raw observations, Discrete(K+1))",
+    )  # fmt: skip
     args = p.parse_args()
     torch.set_num_threads(1)
     if args.marl:
