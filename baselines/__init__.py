@@ -27,10 +27,11 @@ from baselines.base import (
     registry,
 )
 from baselines.io import CheckpointError, load_predictor
-from baselines.wrappers import PredictorObservation, ThresholdCommit
+from baselines.wrappers import BeliefRankActions, PredictorObservation, ThresholdCommit
 
 __all__ = [
     "Belief",
+    "BeliefRankActions",
     "CheckpointError",
     "Frame",
     "Predictor",
