@@ -856,7 +856,9 @@ def run_suite(
                     bar.update(1)
         else:
             ctx = mp.get_context("spawn")
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx) as ex:
+            from leaderboard.sandbox import die_with_parent
+
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=die_with_parent) as ex:
                 futs = {
                     ex.submit(_unit, (e.to_dict(), t.to_dict(), online)): (e, t) for e, t in units
                 }

@@ -294,8 +294,24 @@ def _one_update(pred: Any, frame: Frame) -> tuple[Any, ...] | str:
     return (np.asarray(b.probs), _opt(b.mean), _opt(b.precision), _opt(b.forecast), ms)
 
 
+def die_with_parent() -> None:
+    """Linux: have the kernel send this process SIGTERM when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``), so killing a leaderboard run leaves no worker or sandbox
+    process behind blocked on its pipe. Elsewhere (or without libc) a no-op."""
+    if not sys.platform.startswith("linux"):
+        return
+    try:
+        import ctypes
+        import signal
+
+        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1: PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
 def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
     """Entry point of the child: set limits, build, then serve calls until ``close``."""
+    die_with_parent()
     os.environ.setdefault("OMP_NUM_THREADS", "1")
     os.environ.setdefault("MKL_NUM_THREADS", "1")
     if memory_mb > 0:

@@ -106,3 +106,80 @@ def test_factory_spec_validation() -> None:
         FactorySpec("no_colon_here")
     with pytest.raises(ValueError, match="builtin"):
         FactorySpec("pkg.mod:make", {"a": 1})
+
+
+def _descendants(pid: int) -> set[int]:
+    """Live descendants of `pid` (from /proc)."""
+    parents: dict[int, int] = {}
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(") ", 1)[1].split()
+        except OSError:
+            continue
+        if fields[0] != "Z":
+            parents[int(stat.parent.name)] = int(fields[1])
+    out, frontier = set(), {pid}
+    while frontier:
+        frontier = {c for c, p in parents.items() if p in frontier} - out
+        out |= frontier
+    return out
+
+
+def test_killed_run_leaves_no_processes_behind() -> None:
+    """SIGKILL of a ``run_suite(workers=2)`` process (no cleanup code runs) while a submission
+    sleeps in its sandbox: the pool workers and their sandbox children all end too
+    (`die_with_parent`), instead of waiting forever on their pipes."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    if not sys.platform.startswith("linux"):
+        pytest.skip("PR_SET_PDEATHSIG and /proc are Linux-only")
+    script = (
+        "import importlib.util\n"
+        "from leaderboard.runner import Entry, run_suite\n"
+        "from leaderboard.sandbox import FactorySpec\n"
+        f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
+        "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"
+        f"e = Entry('slow', FactorySpec({str(FIX) + ':sleeps'!r}), 'submission')\n"
+        "run_suite([e], bad.with_budget(bad.tiny_suite(), 600.0), workers=2, progress=False)\n"
+    )
+    parent = subprocess.Popen([sys.executable, "-c", script])
+    try:
+        deadline = time.monotonic() + 120
+        procs: set[int] = set()
+        while time.monotonic() < deadline:  # the pool worker and its sandbox child are up
+            procs = _descendants(parent.pid)
+            if any(_descendants(p) for p in procs):
+                break
+            time.sleep(0.5)
+        assert procs, "the run did not start its workers"
+        time.sleep(3.0)  # the sandbox imports the submission and starts sleeping in fit
+        procs = _descendants(parent.pid)
+        parent.send_signal(signal.SIGKILL)
+        parent.wait(timeout=30)
+        deadline = time.monotonic() + 30
+        while time.monotonic() < deadline and _live(procs):
+            time.sleep(0.3)
+        left = _live(procs)
+        for p in left:
+            os.kill(p, signal.SIGKILL)
+        assert not left, f"processes {sorted(left)} outlived the killed run"
+    finally:
+        if parent.poll() is None:
+            parent.kill()
+
+
+def _live(pids: set[int]) -> set[int]:
+    """The pids of `pids` that are still running (not gone, not zombies)."""
+    out = set()
+    for p in pids:
+        try:
+            state = Path(f"/proc/{p}/stat").read_text().rsplit(") ", 1)[1].split()[0]
+        except OSError:
+            continue
+        if state != "Z":
+            out.add(p)
+    return out
