@@ -208,12 +208,17 @@ class ThresholdCommit:
         return 0
 
 
-class BeliefRankActions(gym.ActionWrapper, RecordConstructorArgs):
+class BeliefRankActions(gym.Wrapper, RecordConstructorArgs):
     """Commit actions relative to the belief: ``Discrete(1 + ranks)`` where 0 waits (keeps the
     current commitment) and ``i`` commits to the i-th most probable target of the current belief
     (1 = the top target). Committing to the target already committed to changes nothing, so
     "wait, then commit to the top" — `ThresholdCommit`'s whole policy class — is two actions, and
     the policy learns *when* to commit instead of also learning which of K indices is the top.
+
+    The observation gains ``committed_to_top`` (1,): 1 when the current commitment
+    (``info["commitment"]``) is the belief's top target, else 0 — so "re-commit when the top
+    changed" is one input, not a comparison of two one-hots the policy would have to learn. A
+    ``Box`` observation is extended by that value.
 
     Args:
         env: a `PredictorObservation` or a wrapper around one (searched through ``.env``).
@@ -233,12 +238,22 @@ class BeliefRankActions(gym.ActionWrapper, RecordConstructorArgs):
         if not 1 <= int(ranks) <= k:
             raise ValueError(f"ranks must be in 1..{k} (the layout's targets), got {ranks}")
         RecordConstructorArgs.__init__(self, ranks=int(ranks))
-        gym.ActionWrapper.__init__(self, env)
+        gym.Wrapper.__init__(self, env)
         self.ranks = int(ranks)
         self._source = inner
+        self._commitment = -1
         self.action_space = spaces.Discrete(1 + self.ranks)
+        space = env.observation_space
+        flag = spaces.Box(0.0, 1.0, (1,), np.float32)
+        if isinstance(space, spaces.Dict):
+            self.observation_space = spaces.Dict({**space.spaces, "committed_to_top": flag})
+        else:  # a 1-D Box (PredictorObservation accepts nothing else)
+            low = np.concatenate([space.low, [0.0]]).astype(space.dtype)
+            high = np.concatenate([space.high, [1.0]]).astype(space.dtype)
+            self.observation_space = spaces.Box(low, high, dtype=space.dtype)
 
     def action(self, action: Any) -> int:
+        """The env action (0 or target + 1) of the wrapped action `action`."""
         a = int(action)
         if not 0 <= a <= self.ranks:
             raise ValueError(f"action {action!r} not in {self.action_space} (0 = wait)")
@@ -246,3 +261,20 @@ class BeliefRankActions(gym.ActionWrapper, RecordConstructorArgs):
             return 0
         order = np.argsort(-self._source.belief.probs, kind="stable")
         return int(order[a - 1]) + 1
+
+    def _augment(self, obs: Any) -> Any:
+        top = int(np.argmax(self._source.belief.probs))
+        flag = np.array([float(self._commitment == top)], dtype=np.float32)
+        if isinstance(self.observation_space, spaces.Dict):
+            return {**obs, "committed_to_top": flag}
+        return np.concatenate([np.asarray(obs), flag]).astype(self.observation_space.dtype)
+
+    def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
+        obs, info = self.env.reset(**kwargs)
+        self._commitment = int(info.get("commitment", -1))
+        return self._augment(obs), info
+
+    def step(self, action: Any) -> tuple[Any, SupportsFloat, bool, bool, dict[str, Any]]:
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
+        self._commitment = int(info.get("commitment", self._commitment))
+        return self._augment(obs), reward, terminated, truncated, info

@@ -280,7 +280,11 @@ def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
     assert env.action_space == spaces.Discrete(2)
     k = env.unwrapped.layout.n_targets
     obs, _ = env.reset(seed=0)
-    assert obs[-(k + 2) : -2].sum() == pytest.approx(1.0, abs=1e-5)  # the belief is in it
+    # the belief (K), its top and entropy, then BeliefRankActions' committed-to-top flag
+    assert obs[-(k + 3) : -3].sum() == pytest.approx(1.0, abs=1e-5) and obs[-1] == 0.0
+    obs, *_ = env.step(1)  # commit to the top target
+    committed = env.unwrapped.task.state.commitment
+    assert committed >= 0 and obs[-1] == float(int(np.argmax(obs[-(k + 3) : -3])) == committed)
     env.close()
     assert load_predictor(run / "predictor.npz").config.to_dict() == cfg["predictor"]["config"]
     s = evaluate(

@@ -66,9 +66,11 @@ class FakeReachEnv(gym.Env):
 
     def step(self, action):
         self.actions.append(int(action))
+        commits = [a - 1 for a in self.actions if a > 0]
         self.k += 1
         done = self.k >= len(self.traj) - 1
-        info = {"sensor_frames": self._frame(), "true_target": self.traj.target}
+        info = {"sensor_frames": self._frame(), "true_target": self.traj.target,
+                "commitment": commits[-1] if commits else -1}  # fmt: skip
         return self._obs(), 0.0, done, False, info
 
 
@@ -149,15 +151,20 @@ def test_belief_rank_actions_commit_to_the_ranked_target(pft, ranks: int) -> Non
     assert env.action_space == spaces.Discrete(1 + ranks)
     obs, _ = env.reset(seed=2)
     rng = np.random.default_rng(0)
-    done, sent = False, []
+    done, sent, flags = False, [], []
     while not done:
         a = int(rng.integers(0, ranks + 1))
         assert np.allclose(obs["belief"], inner.belief.probs, atol=1e-6)
         order = np.argsort(-inner.belief.probs, kind="stable")  # the belief acted on
         sent.append((a, 0 if a == 0 else int(order[a - 1]) + 1))
-        obs, _, done, _, _ = env.step(a)
+        obs, _, done, _, info = env.step(a)
+        # the flag: the commitment is the belief's top target
+        on_top = info["commitment"] == int(np.argmax(inner.belief.probs))
+        assert obs["committed_to_top"][0] == float(on_top)
+        flags.append(on_top)
     assert [expected for _, expected in sent] == env.unwrapped.actions
     assert any(a > 0 for a, _ in sent) and any(a == 0 for a, _ in sent)
+    assert any(flags) and env.observation_space.contains(obs)
 
 
 def test_belief_rank_actions_bad_use(pft) -> None:
