@@ -45,7 +45,9 @@ def ppo_rate(env_id: str, predictor_path: str | None, n_envs: int, steps: int) -
 
     from baselines.rl import make_env_stack
 
-    factory = partial(make_env_stack, env_id, {"flatten": True}, predictor_path)
+    # the stack `reach-envs train` builds: with a predictor, belief-ranked actions
+    actions = "targets" if predictor_path is None else "top"
+    factory = partial(make_env_stack, env_id, {"flatten": True}, predictor_path, 1, actions)
     venv = make_vec_env(
         factory, n_envs=n_envs, seed=0, vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv
     )
