@@ -1,11 +1,10 @@
 """Issue 7 "Done means" experiment: PPO with the PFT belief in its observation against the best
 threshold rule (tuned on training seeds) and the oracle, >= 500 test episodes, 95 % bootstrap CIs.
 
-    nice -n 10 python scripts/experiments_rl.py --env ReachEnvs/Handover-v0 --max-wall-s 1080
-    nice -n 10 python scripts/experiments_rl.py --env ReachEnvs/SortBins-v0 --max-wall-s 1080
-    nice -n 10 python scripts/experiments_rl.py --env ReachEnvs/SortBins-v0 --max-wall-s 900 \
-        --action-repeat 4 --tag _ar4 --tune-episodes 30
-    nice -n 10 python scripts/experiments_rl.py --marl --marl-steps 20000   # legibility
+    python scripts/experiments_rl.py --env ReachEnvs/Handover-v0 --max-wall-s 600 --n-envs 1
+    python scripts/experiments_rl.py --env ReachEnvs/SortBins-v0 --action-repeat 4 \
+        --max-wall-s 1200 --n-envs 1 --tune-episodes 40 --tag _ar4
+    python scripts/experiments_rl.py --marl --marl-steps 30000   # legibility (docs/results_rl.md)
 
 Each env run writes ``OUT/<scene>/`` (a `baselines.rl` run folder with ``summary.json`` and
 ``summary.png``) and prints the summary table; ``--marl`` writes ``OUT/marl_handover.json``.
