@@ -213,7 +213,10 @@ class ActionRepeat(gym.Wrapper, RecordConstructorArgs):
 def check_actions(actions: str, has_predictor: bool) -> None:
     """`ValueError` for an unknown action mode, or ``"top"`` without a predictor."""
     if actions not in ACTION_MODES:
-        raise ValueError(f"unknown actions {actions!r}; expected one of {ACTION_MODES}")
+        raise ValueError(
+            f"unknown actions {actions!r}; expected one of {ACTION_MODES} (or {ACTIONS_AUTO!r} "
+            "in train: 'top' with a predictor, else 'targets')"
+        )
     if actions == "top" and not has_predictor:
         raise ValueError(
             "actions='top' commits to the belief's top target and needs a predictor; "
