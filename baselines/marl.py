@@ -167,11 +167,11 @@ class RobotBelief(BaseParallelWrapper):
                 f"the robot's observation must be a 1-D Box (flatten=True), got {base}"
             )
         super().__init__(par)
+        from baselines.wrappers import belief_box
+
         self.par, self.predictor, self.layout = par, predictor, layout
         k = layout.n_targets
-        low = np.concatenate([base.low, np.zeros(k + 2)]).astype(base.dtype)
-        high = np.concatenate([base.high, np.ones(k + 1), [np.log(k) + 1e-6]]).astype(base.dtype)
-        self._obs_space = spaces.Box(low, high, dtype=base.dtype)
+        self._obs_space = belief_box(base, k)
         self._act_space = spaces.Discrete(2)
         self.possible_agents = list(par.possible_agents)
         self.metadata = getattr(par, "metadata", {})
@@ -195,12 +195,10 @@ class RobotBelief(BaseParallelWrapper):
             self.probs = np.asarray(self.predictor.update(f).probs, dtype=np.float64)
 
     def _augment(self, obs: dict[str, Any]) -> dict[str, Any]:
-        from baselines.wrappers import _entropy
+        from baselines.wrappers import belief_features
 
         if "robot" in obs:
-            p = self.probs
-            ent = _entropy(p)
-            extra = np.concatenate([p, [p.max(), ent]])
+            extra = belief_features(self.probs)
             obs = {**obs, "robot": np.concatenate([obs["robot"], extra]).astype(np.float32)}
         return obs
 

@@ -59,6 +59,20 @@ def _entropy(p: np.ndarray) -> float:
     return float(-(q * np.log(q)).sum())
 
 
+def belief_box(space: spaces.Box, k: int) -> spaces.Box:
+    """`space` (a 1-D ``Box``) extended by the K + 2 values of `belief_features`."""
+    low = np.concatenate([space.low, np.zeros(k + 2)]).astype(space.dtype)
+    high = np.concatenate([space.high, np.ones(k + 1), [np.log(k) + 1e-6]]).astype(space.dtype)
+    return spaces.Box(low, high, dtype=space.dtype)
+
+
+def belief_features(probs: np.ndarray) -> np.ndarray:
+    """The K + 2 belief values added to a flat observation: probabilities, top probability and
+    entropy (nats), float32."""
+    p = np.asarray(probs, dtype=np.float64)
+    return np.concatenate([p, [p.max(), _entropy(p)]]).astype(np.float32)
+
+
 class PredictorObservation(gym.Wrapper, RecordConstructorArgs):
     """Adds a predictor's belief to the observation.
 
@@ -91,9 +105,7 @@ class PredictorObservation(gym.Wrapper, RecordConstructorArgs):
                 raise ValueError(f"observation already has keys {sorted(clash)}")
             self.observation_space = spaces.Dict({**space.spaces, **extra})
         elif isinstance(space, spaces.Box) and len(space.shape) == 1:
-            low = np.concatenate([space.low, np.zeros(k + 2)]).astype(space.dtype)
-            high = np.concatenate([space.high, np.ones(k + 1), [np.log(k) + 1e-6]])
-            self.observation_space = spaces.Box(low, high.astype(space.dtype), dtype=space.dtype)
+            self.observation_space = belief_box(space, k)
         else:
             raise ValueError(
                 f"PredictorObservation needs a Dict or 1-D Box observation space, got {space}"
@@ -105,13 +117,10 @@ class PredictorObservation(gym.Wrapper, RecordConstructorArgs):
             self.belief = self.predictor.update(f)
 
     def _augment(self, obs: Any) -> Any:
-        p = self.belief.probs.astype(np.float32)
-        top = np.array([p.max()], dtype=np.float32)
-        ent = np.array([_entropy(self.belief.probs)], dtype=np.float32)
+        f = belief_features(self.belief.probs)
         if isinstance(self.observation_space, spaces.Dict):
-            return {**obs, "belief": p, "belief_top": top, "belief_entropy": ent}
-        dtype = self.observation_space.dtype
-        return np.concatenate([np.asarray(obs), p, top, ent]).astype(dtype)
+            return {**obs, "belief": f[:-2], "belief_top": f[-2:-1], "belief_entropy": f[-1:]}
+        return np.concatenate([np.asarray(obs), f]).astype(self.observation_space.dtype)
 
     def reset(self, **kwargs: Any) -> tuple[Any, dict[str, Any]]:
         obs, info = self.env.reset(**kwargs)

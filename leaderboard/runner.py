@@ -676,12 +676,13 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> dict[str, Any]
     p95 = float(np.percentile(lat_a, 95))
     seen = np.array(per_reach["seen"])
     prim = np.array(per_reach["primary"])
+    # the data's layout: a recorded task (``--data``) without a layout has a fitted one
+    data_layout = prepare_task(task, task.seeds[0]).test.layout
     block: dict[str, Any] = {
         "status": "ok",
         "task": task.name,
-        # the data's layout: a recorded task (``--data``) without a layout has a fitted one
-        "layout": prepare_task(task, task.seeds[0]).test.layout.name,
-        "n_targets": int(prepare_task(task, task.seeds[0]).test.layout.n_targets),
+        "layout": data_layout.name,
+        "n_targets": int(data_layout.n_targets),
         "n_reaches": int(seeds.size),
         "seeds": list(task.seeds),
         "predictor_info": info,
