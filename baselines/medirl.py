@@ -54,7 +54,8 @@ The model, equation by equation:
   (`stop_at_goal`): once the path has entered G's goal cells, ``p(ψ | G)`` is that of the path up
   to there with ``V_G = 0``, and the hand settling in the bowl adds nothing for G (without it the
   frames in a near bowl kept charging that bowl and the far bowl behind it alike, and the
-  accuracy fell at the end of the reach).
+  accuracy fell at the end of the reach). A path that leaves G's goal cells again is none of
+  G's absorbing paths; it is then scored as if G did not absorb (`goal_exit`).
 - **Forecast**: the most likely path under ``π_{G_pred}`` from the current cell to the goal (the
   paper: "future hand trajectory ... obtained from π_{G_pred}"), in `Belief.forecast`, scored by
   `forecast_dtw_cost` against the true remainder (Fig. 3a).
@@ -92,6 +93,8 @@ ACTIONS: tuple[tuple[str, int, int], ...] = (
 N_FEATURES = 4  # distance, velocity, acceleration, jerk (Sec. III-B)
 OnlineFeatures = Literal["observed", "map"]
 ONLINE_FEATURES: tuple[str, ...] = ("observed", "map")
+GoalExit = Literal["rescore", "keep"]
+GOAL_EXITS: tuple[str, ...] = ("rescore", "keep")
 GridRegion = Literal["reaches", "workspace"]
 GRID_REGIONS: tuple[str, ...] = ("reaches", "workspace")
 
@@ -449,6 +452,12 @@ class MedirlConfig(PredictorConfig):
             cells, ``p(ψ | G)`` is that of the path up to there (Eq. 9 with ``V_G(s_m) = 0``)
             and later frames (the hand settling in the bowl) add nothing for G; off: every
             frame adds its reward for every goal.
+        goal_exit: with `stop_at_goal`, a path that leaves G's goal cells again (the hand
+            passing over a near bowl on its way to a far one) is none of G's absorbing paths;
+            ``"rescore"`` (default) then scores it as if G did not absorb (every cell charged,
+            ``V_G`` of the current cell, which lies past the goal: the floor), ``"keep"``
+            keeps the likelihood frozen at the entry (measured on `handover`, clean tracking,
+            4 folds: 90 % against 85 % at the end of the reach, 96 % against 90 % at 80 %).
         retracking: run the re-tracking module on streamed frames (off: measurements pass
             through, dropout frames are skipped). Fitting always re-tracks the training reaches
             (paper Sec. V: the reward is learned from re-tracked motion in all cases).
@@ -482,6 +491,7 @@ class MedirlConfig(PredictorConfig):
     kin_window: int = 7
     unreachable_penalty: float = 20.0
     online_features: OnlineFeatures = "observed"
+    goal_exit: GoalExit = "rescore"
     expert_smoothing_frames: float = 0.0
     forward_projection: bool = True
     stop_at_goal: bool = True
@@ -514,6 +524,8 @@ class MedirlConfig(PredictorConfig):
             raise ValueError(f"grid_size must be >= 2, got {self.grid_size}")
         if not self.hidden or min(self.hidden) < 1:
             raise ValueError(f"hidden must be non-empty positive widths, got {self.hidden}")
+        if self.goal_exit not in GOAL_EXITS:
+            raise ValueError(f"goal_exit must be one of {GOAL_EXITS}, got {self.goal_exit!r}")
         if self.grid_region not in GRID_REGIONS:
             raise ValueError(f"grid_region must be one of {GRID_REGIONS}, got {self.grid_region!r}")
         if not self.grid_margin_m >= 0:
@@ -826,6 +838,8 @@ class MedirlPredictor(Predictor):
         self._c: int | None = None
         k = self._fitted["values"].shape[0] if self._fitted else 0
         self._sum_r = np.zeros(k)
+        #: the same sum with no goal absorbing (every cell entered, every frame's correction)
+        self._sum_all = np.zeros(k)
         #: goals whose absorbing goal cells the path has entered (their Eq. 9 sum is complete)
         self._arrived = np.zeros(k, dtype=bool)
         self._last_p: np.ndarray | None = None
@@ -886,6 +900,7 @@ class MedirlPredictor(Predictor):
             for m in self._grid_obj.line(self._c, c):
                 live = ~self._arrived
                 self._sum_r[live] += f["reward"][live, m]
+                self._sum_all += f["reward"][:, m]
                 if self.config.stop_at_goal:
                     self._arrived |= f["goal"][:, m]  # absorbing: G's path ends here
             self._c = c
@@ -897,6 +912,7 @@ class MedirlPredictor(Predictor):
             obs = self.observed_reward(c, float(np.hypot(v[0], v[1])), float(a @ a), float(j @ j))
             live = active & (~self._arrived | f["goal"][:, c])
             self._sum_r[live] += obs[live] - f["reward"][live, c]
+            self._sum_all += obs - f["reward"][:, c]
         return self._belief()
 
     def log_likelihood(self) -> np.ndarray:
@@ -906,7 +922,13 @@ class MedirlPredictor(Predictor):
             return np.zeros(f["values"].shape[0])
         v = f["values"]
         v_m = np.where(self._arrived, 0.0, v[:, self._c])  # V_G = 0 in G's goal cells
-        return self._sum_r + v_m - v[:, self._c0]
+        ll = self._sum_r + v_m - v[:, self._c0]
+        if self.config.stop_at_goal and self.config.goal_exit == "rescore":
+            # a path that has left G's goal cells again is none of G's (absorbing) paths:
+            # score it as if G did not absorb (its cells charged, V_G of the current cell)
+            left = self._arrived & ~f["goal"][:, self._c]
+            ll = np.where(left, self._sum_all + v[:, self._c] - v[:, self._c0], ll)
+        return ll
 
     def _belief(self) -> Belief:
         probs = normalize_log(self._log_prior + self.log_likelihood())
@@ -937,7 +959,7 @@ class MedirlPredictor(Predictor):
     def stream_state_size(self) -> int:
         """Number of numbers held by the streaming state (constant in the frames seen)."""
         rt = self._retracker
-        n = 2 * self._sum_r.size + 2 + 3 * len(self._kin) * 2
+        n = 3 * self._sum_r.size + 2 + 3 * len(self._kin) * 2
         n += (
             rt.net.h.size
             + rt.net.c.size

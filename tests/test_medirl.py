@@ -488,6 +488,39 @@ def test_goal_is_absorbing_in_prediction(fitted: MedirlPredictor) -> None:
     assert not off._arrived.any()
 
 
+def test_a_bowl_the_hand_passes_over_loses_its_frozen_likelihood(
+    fitted: MedirlPredictor,
+) -> None:
+    """A reach to the far green bowl through the near red bowl: red's goal cells absorb the path
+    on the way, and once the hand has left them red is scored as a non-absorbing goal again
+    (`goal_exit="rescore"`), so it ends below green; ``"keep"`` leaves red frozen at its entry
+    value."""
+    red, green = LAYOUT.targets[2], LAYOUT.targets[3]
+    hand = np.vstack([min_jerk(LAYOUT.starts[0], red, 20), min_jerk(red, green, 20)[1:]])
+    traj = ReachTrajectory(t=np.arange(len(hand)) / RATE, hand=hand, target=3, layout="handover")
+    out = {}
+    for mode in ("rescore", "keep"):
+        pred = MedirlPredictor(**{**SMALL, "retracking": False, "goal_exit": mode})
+        pred.set_state(fitted.get_state())
+        lls = []
+        pred.reset(LAYOUT)
+        for fr in frames_of(traj):
+            pred.update(fr)
+            lls.append(pred.log_likelihood().copy())
+        assert pred._arrived[2] and pred._arrived[3]
+        out[mode] = np.array(lls)
+    inside = int(
+        np.flatnonzero([fitted._fitted["goal"][2, fitted._grid_obj.cell_of(p)] for p in hand])[0]
+    )
+    # identical while the path has not left red's goal cells
+    np.testing.assert_array_equal(out["rescore"][: inside + 1], out["keep"][: inside + 1])
+    assert out["keep"][-1, 2] == out["keep"][inside, 2]
+    assert out["rescore"][-1, 2] < out["rescore"][-1, 3]
+    assert out["rescore"][-1, 2] < out["keep"][-1, 2]
+    with pytest.raises(ValueError, match="goal_exit"):
+        MedirlPredictor(goal_exit="drop")
+
+
 def test_extrapolation_weights_are_exact_on_lines() -> None:
     np.testing.assert_allclose(extrapolation_weights(2), [-1.0, 2.0], atol=1e-12)
     for w in (2, 3, 5, 8):
