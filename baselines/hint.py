@@ -5,7 +5,9 @@ HINT paper, "Predicting the Target in Human-Robot Manipulation Tasks"
 
 - the hand position (x, y, z) at each frame goes through 4 dense layers of 128 units (tanh), an LSTM
   of 128 hidden units, then dense 128, 64 (tanh) and 2 (linear): the target estimate
-  ``p_new = (x, y)``;
+  ``p_new = (x, y)``. By default (`HintConfig.hand_residual`, our departure) the hand's own
+  (x, y) is added to that output, a skip connection: the layers learn the target's offset from
+  the hand, which tends to 0 as the reach ends;
 - a precision branch reads ``[p_new, the 64-unit features]`` through dense 32, 16 (tanh) and 4
   (linear): the 2×2 precision ``Σ_new⁻¹`` of ``p_new`` (kept positive definite here, see
   `precision_from_outputs`);
@@ -63,6 +65,7 @@ class HintConfig(PredictorConfig):
             Σ⁻¹ stays invertible.
         scale_m: length scale of the normalization in metres; None = RMS distance of the layout's
             targets from their centroid in the (x, y) plane.
+        hand_residual: add the (normalized) hand (x, y) to the network's position output.
         probs: how `Belief.probs` is derived from the Gaussian N(mean, precision⁻¹):
             ``isotropic`` (default) uses the isotropic precision √det(Σ⁻¹)·I, so argmax probs is the
             Euclidean-nearest target (the paper's classification rule); ``mahalanobis`` uses the
@@ -95,6 +98,12 @@ class HintConfig(PredictorConfig):
     min_precision: float = 1e-3
     scale_m: float | None = None
     probs: ProbsKind = "isotropic"
+    # Not in the paper (Fig. 2 outputs the target itself; False restores it): an identity skip
+    # from the hand's (x, y) to p_new, so the network predicts the target minus the hand. Same
+    # layers, same function class; measured on hint_grid (HINT protocol, seed 0,
+    # scripts/experiments_hint.py): final-frame test accuracy 88.7 % (91.0 % on unseen targets)
+    # against 48 % without; without it the tanh layers do not learn to follow the hand to the end.
+    hand_residual: bool = True
     # Training hyper-parameters are not given in the paper; these are CPU-sized choices (the
     # default model is the paper's size and trains on 2 cores in a few minutes on ~350 reaches).
     lr: float = 1e-3
@@ -227,6 +236,7 @@ class HintNet(nn.Module):
         self.precision, n = _dense(cfg.precision_sizes, 2 + n_feat)
         self.precision_out = nn.Linear(n, 4)
         self.min_precision = cfg.min_precision
+        self.hand_residual = cfg.hand_residual
 
     def forward(
         self,
@@ -237,6 +247,8 @@ class HintNet(nn.Module):
         z, state = self.lstm(self.encoder(x), state)
         feat = self.head(z)
         p = self.position(feat)
+        if self.hand_residual:
+            p = p + x[..., :2]
         m = self.precision_out(self.precision(torch.cat([p, feat], -1)))
         return p, precision_from_outputs(m, self.min_precision), state
 

@@ -139,6 +139,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--epochs", type=int, default=None, help="HINT epochs (default: config's)")
     ap.add_argument("--gamma", type=float, default=None, help="HINT discount (default: config's)")
+    ap.add_argument(
+        "--no-hand-residual",
+        action="store_true",
+        help="HINT outputs the target itself (the paper's Fig. 2), not its offset from the hand",
+    )
     ap.add_argument("--no-pft", action="store_true", help="skip PFT even if registered")
     ap.add_argument("--out", type=Path, default=Path("docs/figures/hint_vs_pft.png"))
     args = ap.parse_args(argv)
@@ -156,6 +161,8 @@ def main(argv: list[str] | None = None) -> int:
         opts["epochs"] = args.epochs
     if args.gamma is not None:
         opts["gamma"] = args.gamma
+    if args.no_hand_residual:
+        opts["hand_residual"] = False
     predictors: dict[str, Predictor] = {"hint": make("hint", **opts)}
     if not args.no_pft and _pft_available():
         # 0-4 reaches per class: PFT pools the covariance of 1-reach classes and leaves classes

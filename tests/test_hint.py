@@ -143,6 +143,21 @@ def test_network_and_belief_precisions_positive_definite(fitted: HintPredictor) 
         assert np.all(np.linalg.eigvalsh(b.precision) > 0)
 
 
+def test_hand_residual_adds_the_hand_to_the_position_output() -> None:
+    """With the position layer zeroed, p_new is the hand's normalized (x, y) with the skip
+    connection (default) and 0 without it (the paper's Fig. 2 output)."""
+    x = torch.randn(2, 7, 3)
+    for residual in (True, False):
+        net = HintNet(HintConfig(**{**HintPredictor.tiny_config(), "hand_residual": residual}))
+        with torch.no_grad():
+            net.position.weight.zero_()
+            net.position.bias.zero_()
+            p_new, _, _ = net(x)
+        expected = x[..., :2] if residual else torch.zeros(2, 7, 2)
+        torch.testing.assert_close(p_new, expected, rtol=0.0, atol=0.0)
+    assert HintConfig().hand_residual
+
+
 # -- training ---------------------------------------------------------------------------------
 
 
