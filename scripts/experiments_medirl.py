@@ -10,6 +10,12 @@ clean truth), the DTW forecast cost by the same fraction, and the issue's target
     python scripts/experiments_medirl.py --max-folds 2
 
 Writes docs/figures/medirl_accuracy.png.
+
+``--ceiling`` adds, per sensor, what the partial path tells at all: a gradient-boosting classifier
+(scikit-learn) trained on causal features of every prefix of the training reaches (8 resampled
+positions relative to the first frame, the current position and velocity, the frame count; a
+lost frame holds the last valid one), scored at the same fractions on the same folds. It is
+not a predictor of the benchmark, only a bound on what a model of the tracked path can reach.
 """
 
 from __future__ import annotations
@@ -50,6 +56,53 @@ def evaluate(
     return hits, dtw
 
 
+def _hold_last(hand: np.ndarray) -> np.ndarray:
+    """(T, 2) x, y with a lost (NaN) frame replaced by the last valid one (causal), leading
+    NaN frames by the first valid one."""
+    xy = np.asarray(hand, dtype=np.float64)[:, :2].copy()
+    ok = np.all(np.isfinite(xy), axis=1)
+    first = int(np.argmax(ok))
+    xy[:first] = xy[first]
+    for t in range(first + 1, len(xy)):
+        if not ok[t]:
+            xy[t] = xy[t - 1]
+    return xy
+
+
+def prefix_features(xy: np.ndarray, k: int) -> np.ndarray:
+    """Causal features of the prefix ``xy[: k + 1]`` (metres, frames): 8 positions resampled in
+    time relative to the first, the current position, the velocity over the last 3 frames and
+    k."""
+    h = xy[: k + 1]
+    s = np.linspace(0, k, 8)
+    pts = np.column_stack([np.interp(s, np.arange(k + 1), h[:, d]) for d in range(2)])
+    back = min(3, k)
+    vel = (h[-1] - h[k - back]) / max(back, 1)
+    return np.concatenate([(pts - h[0]).ravel(), h[-1], vel, [k]])
+
+
+def ceiling_hits(
+    clean: ReachDataset, noisy: ReachDataset, train_idx: np.ndarray, test_idx: np.ndarray
+) -> np.ndarray:
+    """(N, F) correct top class of the prefix classifier (see ``--ceiling``) at each fraction."""
+    from sklearn.ensemble import HistGradientBoostingClassifier
+
+    x, y = [], []
+    for i in train_idx:
+        xy = _hold_last(noisy[int(i)].hand)
+        for k in range(3, len(xy)):
+            x.append(prefix_features(xy, k))
+            y.append(clean[int(i)].target)
+    model = HistGradientBoostingClassifier(max_iter=200, random_state=0).fit(x, y)
+    hits = np.zeros((len(test_idx), len(FRACTIONS)))
+    for n, i in enumerate(test_idx):
+        frac = distance_fraction(clean[int(i)].hand)
+        xy = _hold_last(noisy[int(i)].hand)
+        feats = [prefix_features(xy, max(int(np.argmax(frac >= f - 1e-9)), 3)) for f in FRACTIONS]
+        hits[n] = model.predict(np.array(feats)) == clean[int(i)].target
+    return hits
+
+
 def _mean_dtw_mm(dtw: list[np.ndarray]) -> np.ndarray:
     """(F,) mean DTW cost (mm) per fraction over the reaches that have a forecast and a
     remainder (NaN where none has, e.g. at 100 %: nothing is left to forecast)."""
@@ -66,6 +119,7 @@ def main() -> None:
     ap.add_argument("--irl-iterations", type=int, default=None)
     ap.add_argument("--lstm-epochs", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--ceiling", action="store_true", help="also score the prefix classifier")
     ap.add_argument("--out", default="docs/figures/medirl_accuracy.png")
     args = ap.parse_args()
     torch.set_num_threads(1)
@@ -81,6 +135,7 @@ def main() -> None:
     folds = [order[: n // 10]] if args.folds == 1 else np.array_split(order, args.folds)
     folds = folds[: args.max_folds] if args.max_folds else folds
     results: dict[tuple[str, bool], dict[str, list[np.ndarray]]] = {}
+    ceiling: dict[str, list[np.ndarray]] = {}
     for sensor in args.sensors:
         rng = np.random.default_rng(args.seed + 1)
         noisy = ReachDataset([apply_sensor(t, sensor, rng) for t in clean], clean.layout)
@@ -97,6 +152,10 @@ def main() -> None:
                 r = results.setdefault((sensor, rt), {"hits": [], "dtw": []})
                 r["hits"].append(hits)
                 r["dtw"].append(dtw)
+            if args.ceiling:
+                ceiling.setdefault(sensor, []).append(
+                    ceiling_hits(clean, noisy, train_idx, test_idx)
+                )
             print(f"{sensor} fold {fi + 1}/{len(folds)}: fit {fit_s:.1f} s", flush=True)
     header = "sensor       retrack " + " ".join(f"{f:>5.0%}" for f in FRACTIONS)
     print("\naccuracy by fraction of the distance to the target")
@@ -106,6 +165,9 @@ def main() -> None:
         acc = np.vstack(r["hits"]).mean(axis=0)
         summary[(sensor, rt)] = acc
         print(f"{sensor:12s} {rt!s:7s} " + " ".join(f"{a:5.2f}" for a in acc))
+    for sensor, hits in ceiling.items():
+        acc = np.vstack(hits).mean(axis=0)
+        print(f"{sensor:12s} ceiling " + " ".join(f"{a:5.2f}" for a in acc))
     print("\nforecast DTW cost (mean Euclidean distance along the alignment, mm)")
     print(header)
     for (sensor, rt), r in results.items():
@@ -142,6 +204,9 @@ def main() -> None:
         )
         d = _mean_dtw_mm(results[(sensor, rt)]["dtw"])
         axes[1].plot(FRACTIONS * 100, d, style, marker="o", label=f"{sensor}, re-track {rt}")
+    for sensor, hits in ceiling.items():
+        acc = np.vstack(hits).mean(axis=0)
+        axes[0].plot(FRACTIONS * 100, acc * 100, ":", label=f"{sensor}, prefix classifier")
     axes[0].axhline(85, color="grey", lw=0.8)
     axes[0].set(xlabel="distance to target covered (%)", ylabel="accuracy (%)", ylim=(0, 102))
     axes[1].set(xlabel="distance to target covered (%)", ylabel="forecast DTW cost (mm)")
