@@ -3,9 +3,12 @@
     python benchmarks/predictor_speed.py [--reaches 20]
 
 For ``sort_bins`` (12 motion classes, vicon120, 10 training reaches per class) and ``hint_grid``
-(176 classes, depthcam30, 3 per class) every registered predictor is fitted (learned models other
-than PFT/GMM with their ``tiny_config`` — marked in the table) and streamed
-test reaches; the table gives the median and p99 of ``update`` in milliseconds. PFT is then
+(176 classes, depthcam30, 3 per class) every registered predictor is fitted and streamed test
+reaches; the table gives the median and p99 of ``update`` in milliseconds. The learned models
+(HINT, MEDIRL, FST-Trans, LTD-GCN) have their default sizes, the sizes the leaderboard runs, but
+train for a step or two (`SHORT_TRAINING`): the cost of an update depends on the size of the
+model, not on how long it trained. Any other predictor without a default here uses its
+``tiny_config``. PFT is then
 compared with `LoopPFT`, a straightforward implementation of the same maths with a Python loop
 over the classes (numpy within a class), measured in the same run on the same frames; the two are
 checked to give the same posterior.
@@ -33,6 +36,13 @@ from human_models.synthesis import synthesize
 #: predictors benchmarked with their default config; every other one (learned models that
 #: train too long for a benchmark) uses its ``tiny_config`` when it declares one
 FULL_CONFIG = {"pft", "gmm", "constant_velocity", "nearest_direction", "random", "oracle"}
+#: learned models at their default size with training cut short (latency only)
+SHORT_TRAINING: dict[str, dict[str, object]] = {
+    "hint": {"epochs": 2, "progress": False},
+    "medirl": {"irl_iterations": 2, "lstm_epochs": 2, "progress": False},
+    "fst_trans": {"epochs": 1, "progress": False},
+    "ltd_gcn": {"epochs": 1, "progress": False},
+}
 
 
 class LoopPFT:
@@ -115,7 +125,12 @@ def main() -> None:
         n_classes = data.layout.n_motion_classes
         for name in available():
             cls = registry()[name]
-            kwargs = {} if name in FULL_CONFIG else getattr(cls, "tiny_config", dict)()
+            if name in FULL_CONFIG:
+                kwargs: dict[str, object] = {}
+            elif name in SHORT_TRAINING:
+                kwargs = dict(SHORT_TRAINING[name])
+            else:
+                kwargs = getattr(cls, "tiny_config", dict)()
             if name == "gmm" and scene == "hint_grid":
                 kwargs = {"max_components": 2}
             t0 = time.perf_counter()
@@ -126,7 +141,13 @@ def main() -> None:
                 continue
             fit_s = time.perf_counter() - t0
             lat = _latency(pred, test, args.reaches)
-            tag = "" if name in FULL_CONFIG else " (tiny config)"
+            tag = (
+                ""
+                if name in FULL_CONFIG
+                else " (default size, short training)"
+                if name in SHORT_TRAINING
+                else " (tiny config)"
+            )
             print(
                 f"| {scene} | {n_classes} | {name}{tag} | {np.median(lat):.4f} | "
                 f"{np.percentile(lat, 99):.4f} | {fit_s:.1f} |"
