@@ -363,6 +363,32 @@ def test_retracking_replaces_dropout_and_spike_and_keeps_clean_frames(
     assert np.max(np.linalg.norm(out[clean] - truth[clean], axis=1)) < 0.015
 
 
+def test_retracking_trusts_the_tracker_after_a_long_dropout(
+    retracker_weights: dict[str, np.ndarray],
+) -> None:
+    """Dropout frames count towards `max_rejections`: after 3 lost frames the next measurement
+    is blended in even when it lies beyond the spike threshold from a drifted prediction
+    (before, it was rejected as a spike up to 3 more times)."""
+    truth = straight_reach(1, 35).hand
+    meas = truth.copy()
+    meas[12:15] = np.nan
+    meas[15:] += [0.0, 0.10, 0.0]  # the tracker comes back 10 cm off the prediction
+    rt = Retracker(retracker_weights, blend=0.5, spike_threshold_m=0.08, max_rejections=3)
+    actions = []
+    for z in meas:
+        rt.step(z)
+        actions.append(rt.last_action)
+    assert actions[12:15] == ["dropout"] * 3
+    assert actions[15] == "blend"
+    rt = Retracker(retracker_weights, blend=0.5, spike_threshold_m=0.08, max_rejections=3)
+    meas[12:15] = truth[12:15]  # no dropout: the same jump is a spike, rejected 3 times
+    actions = []
+    for z in meas:
+        rt.step(z)
+        actions.append(rt.last_action)
+    assert actions[15:18] == ["spike"] * 3 and actions[18] == "blend"
+
+
 def test_retracking_off_passes_measurements_through(
     retracker_weights: dict[str, np.ndarray],
 ) -> None:
