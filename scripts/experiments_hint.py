@@ -17,7 +17,8 @@ Run (2 cores, one thread):
 
     python scripts/experiments_hint.py --seed 0
 
-(seed 0, defaults: HINT 48 % at the end of the reach, 48.7 % on unseen targets; PFT 10 % / 0 %)
+(seed 0, defaults: HINT 88.7 % at the end of the reach, 91.0 % on unseen targets, 83.5 % on
+average over the last 20 %; PFT 10.5 % / 0 % / 9.2 %; 2.5 min)
 
 writes ``docs/figures/hint_vs_pft.png`` and prints the curves and the per-update latency.
 """
