@@ -93,7 +93,8 @@ class HintConfig(PredictorConfig):
     # HINT's depth camera): the averaged precision stays bounded (≤ 2 × the per-frame precision,
     # unlike γ = 1) and late, well-informed estimates are not diluted by early, ambiguous ones.
     # Measured on hint_grid (HINT protocol, seed 0, scripts/experiments_hint.py): final-frame test
-    # accuracy 48 % with γ = 0.5 (100 epochs) against 36 % with γ = 0.9 (150 epochs).
+    # accuracy 48 % with γ = 0.5 (100 epochs) against 36 % with γ = 0.9 (150 epochs) without the
+    # hand skip connection; 88.7 % against 73.0 % (100 epochs each) with it.
     gamma: float = 0.5
     min_precision: float = 1e-3
     scale_m: float | None = None
