@@ -8,8 +8,12 @@ off. Reported: accuracy by the fraction of the straight start→end distance cov
 clean truth), the DTW forecast cost by the same fraction, and the issue's targets.
 
     python scripts/experiments_medirl.py --max-folds 2
+    python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling
 
-Writes docs/figures/medirl_accuracy.png.
+(the second, 10 folds, 3.5 min on 2 cores, gave at 50 % of the distance, re-tracking on / off /
+prefix classifier: none 74 / 80 / 95 %, kinect30 70 / 72 / 78 %, mediapipe30 64 / 64 / 67 %;
+with mediapipe30 re-tracking gains +2.9 % [-0.8, +6.6] on average over the reach, +5 to +8
+points from 70 % on.) Writes docs/figures/medirl_accuracy.png.
 
 ``--ceiling`` adds, per sensor, what the partial path tells at all: a gradient-boosting classifier
 (scikit-learn) trained on causal features of every prefix of the training reaches (8 resampled
@@ -191,6 +195,20 @@ def main() -> None:
             f"target: mediapipe30 re-tracking > none at 50 %: {on:.0%} vs {off:.0%} "
             f"{'MET' if on > off else 'MISSED'}"
         )
+    for sensor in args.sensors:
+        # paired over the same test reaches: re-tracking on minus off, at 50 % and averaged over
+        # the fractions, with a 95 % bootstrap interval (2000 resamples of the reaches)
+        diff = np.vstack(results[(sensor, True)]["hits"]) - np.vstack(
+            results[(sensor, False)]["hits"]
+        )
+        rng = np.random.default_rng(0)
+        boot = rng.integers(0, len(diff), (2000, len(diff)))
+        for label, d in (("at 50 %", diff[:, half]), ("mean over 10-100 %", diff.mean(axis=1))):
+            lo, hi = np.percentile(d[boot].mean(axis=1), [2.5, 97.5])
+            print(
+                f"re-tracking gain {label} ({sensor}): {d.mean():+.1%} "
+                f"[95 % CI {lo:+.1%}, {hi:+.1%}]"
+            )
     import matplotlib
 
     matplotlib.use("Agg")
