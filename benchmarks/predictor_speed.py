@@ -14,7 +14,9 @@ over the classes (numpy within a class), measured in the same run on the same fr
 checked to give the same posterior.
 
 Aim (issue 4): PFT <= 0.1 ms/update for 12 classes and <= 1 ms for 176 on one core (the paper
-needed 4.96 ms multithreaded for 12 classes, Table I).
+needed 4.96 ms multithreaded for 12 classes, Table I). Aim (issue 5): <= 1 ms per update for
+HINT and MEDIRL, <= 10 ms per forecast for FST-Trans (by default it forecasts at every update),
+one core.
 """
 
 from __future__ import annotations
@@ -35,7 +37,15 @@ from human_models.synthesis import synthesize
 
 #: predictors benchmarked with their default config; every other one (learned models that
 #: train too long for a benchmark) uses its ``tiny_config`` when it declares one
-FULL_CONFIG = {"pft", "gmm", "constant_velocity", "nearest_direction", "random", "oracle"}
+FULL_CONFIG = {
+    "pft",
+    "gmm",
+    "constant_velocity",
+    "nearest_direction",
+    "zero_velocity",
+    "random",
+    "oracle",
+}
 #: learned models at their default size with training cut short (latency only)
 SHORT_TRAINING: dict[str, dict[str, object]] = {
     "hint": {"epochs": 2, "progress": False},
