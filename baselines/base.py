@@ -126,6 +126,10 @@ class Predictor(ABC):
     name: ClassVar[str] = ""
     #: the config dataclass of this predictor
     config_cls: ClassVar[type[PredictorConfig]] = PredictorConfig
+    #: options added after checkpoints of this predictor were first written, with the value
+    #: that reproduces those older checkpoints; `baselines.io.load_predictor` uses it for a
+    #: checkpoint whose config lacks the option (the new default applies to new models only)
+    legacy_defaults: ClassVar[dict[str, Any]] = {}
 
     def __init__(self, config: PredictorConfig | None = None, **kwargs: Any) -> None:
         if config is None:

@@ -277,6 +277,8 @@ class HintPredictor(Predictor):
 
     name: ClassVar[str] = "hint"
     config_cls: ClassVar[type[PredictorConfig]] = HintConfig
+    #: checkpoints written before the hand skip connection existed have none
+    legacy_defaults: ClassVar[dict[str, Any]] = {"hand_residual": False}
     config: HintConfig
 
     def __init__(self, config: HintConfig | None = None, **kwargs: Any) -> None:

@@ -122,12 +122,14 @@ def load_predictor(path: Path, *, layout: Any = None) -> Any:
         layout: when given, the checkpoint must have been fitted on this layout
             (else `CheckpointError` naming both).
     """
-    from baselines.base import make
+    from baselines.base import make, registry
     from human_models import Layout
 
     header, arrays = read_header(path)
     try:
-        pred = make(header["name"], **header["config"])
+        cls = registry().get(header["name"])
+        config = {**getattr(cls, "legacy_defaults", {}), **header["config"]}
+        pred = make(header["name"], **config)
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: cannot rebuild the predictor ({exc})") from exc
     if header["layout"] is not None:

@@ -576,6 +576,8 @@ class MedirlPredictor(Predictor):
 
     name: ClassVar[str] = "medirl"
     config_cls: ClassVar[type[PredictorConfig]] = MedirlConfig
+    #: checkpoints written before goal-exit rescoring existed kept the entry likelihood
+    legacy_defaults: ClassVar[dict[str, Any]] = {"goal_exit": "keep"}
     config: MedirlConfig
 
     def __init__(self, config: MedirlConfig | None = None, **kwargs: Any) -> None:

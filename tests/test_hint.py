@@ -6,6 +6,8 @@ Data: hand-made straight minimum-jerk reaches (no synthesis module needed), tiny
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 import torch
@@ -19,7 +21,7 @@ from baselines.hint import (
     precision_average_step,
     precision_from_outputs,
 )
-from baselines.io import CheckpointError, load_predictor
+from baselines.io import CheckpointError, load_predictor, read_header
 from human_models import ReachDataset, ReachTrajectory, get_layout
 
 torch.set_num_threads(1)
@@ -243,6 +245,25 @@ def test_save_load_gives_identical_beliefs(fitted: HintPredictor, tmp_path) -> N
         np.testing.assert_array_equal(a.probs, b.probs)
     with pytest.raises(CheckpointError, match="layout"):
         load_predictor(path, layout=get_layout("sort_bins"))
+
+
+def test_checkpoint_from_before_the_skip_connection_loads_without_it(
+    data: ReachDataset, tmp_path
+) -> None:
+    """A checkpoint whose config has no ``hand_residual`` (written before the option existed)
+    is rebuilt with the output it was trained with (`HintPredictor.legacy_defaults`), not with
+    the new default, and streams the same beliefs."""
+    old = tiny(epochs=2, hand_residual=False).fit(data)
+    path = old.save(tmp_path / "old")
+    header, arrays = read_header(path)
+    del header["config"]["hand_residual"]
+    blob = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
+    np.savez(path, __header__=blob, **arrays)
+    loaded = load_predictor(path)
+    assert loaded.config.hand_residual is False
+    traj = make_dataset(1, seed=6)[0]
+    for a, b in zip(stream(old, traj), stream(loaded, traj), strict=True):
+        np.testing.assert_array_equal(a.mean, b.mean)
 
 
 # -- validation -------------------------------------------------------------------------------
