@@ -457,7 +457,8 @@ class MedirlConfig(PredictorConfig):
             ``"rescore"`` (default) then scores it as if G did not absorb (every cell charged,
             ``V_G`` of the current cell, which lies past the goal: the floor), ``"keep"``
             keeps the likelihood frozen at the entry (measured on `handover`, clean tracking,
-            4 folds: 90 % against 85 % at the end of the reach, 96 % against 90 % at 80 %).
+            4 folds × 20 reaches, re-tracking on: 97 % against 91 % at the end of the reach,
+            95 % against 90 % at 80 %; identical up to 60 %).
         retracking: run the re-tracking module on streamed frames (off: measurements pass
             through, dropout frames are skipped). Fitting always re-tracks the training reaches
             (paper Sec. V: the reward is learned from re-tracked motion in all cases).
