@@ -810,6 +810,18 @@ def _failed(
 # -- suites ----------------------------------------------------------------------------------------
 
 
+def _worker_init() -> None:
+    """Process-pool initializer: die with the parent, and stop this worker's warm sandbox when
+    the worker exits (a sandbox killed with its worker leaves its semaphores to the resource
+    tracker, which then warns of leaked semaphores at the end of the run)."""
+    from multiprocessing import util
+
+    from leaderboard.sandbox import die_with_parent
+
+    die_with_parent()
+    util.Finalize(None, close_warm, exitpriority=10)
+
+
 def _unit(args: tuple[dict, dict, bool]) -> dict[str, Any]:
     """Process-pool entry: one (entry, task)."""
     e, t, online = args
@@ -857,9 +869,7 @@ def run_suite(
                     bar.update(1)
         else:
             ctx = mp.get_context("spawn")
-            from leaderboard.sandbox import die_with_parent
-
-            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=die_with_parent) as ex:
+            with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init) as ex:
                 futs = {
                     ex.submit(_unit, (e.to_dict(), t.to_dict(), online)): (e, t) for e, t in units
                 }

@@ -172,6 +172,31 @@ def test_killed_run_leaves_no_processes_behind() -> None:
             parent.kill()
 
 
+def test_pool_run_ends_without_leaked_semaphores() -> None:
+    """A ``run_suite(workers=2)`` of built-ins ends cleanly: each pool worker stops its warm
+    sandbox as it exits, so the resource tracker has no leaked semaphores to warn about (it
+    did, twice per run, when the sandboxes were killed with their workers)."""
+    import subprocess
+    import sys
+
+    script = (
+        "import importlib.util\n"
+        "from leaderboard.runner import Entry, run_suite\n"
+        "from leaderboard.sandbox import FactorySpec\n"
+        f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
+        "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"
+        "es = [Entry(n, FactorySpec(f'builtin:{n}', tiny=True), 'builtin')"
+        " for n in ('pft', 'hint')]\n"
+        "r = run_suite(es, bad.tiny_suite(), workers=2, progress=False, online=False)\n"
+        "assert all(x['status'] == 'ok' for x in r), [x['status'] for x in r]\n"
+    )
+    out = subprocess.run(
+        [sys.executable, "-c", script], capture_output=True, text=True, timeout=300
+    )
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert "leaked semaphore" not in out.stderr, out.stderr[-2000:]
+
+
 def _live(pids: set[int]) -> set[int]:
     """The pids of `pids` that are still running (not gone, not zombies)."""
     out = set()
