@@ -125,6 +125,17 @@ def _descendants(pid: int) -> set[int]:
     return out
 
 
+#: start of a script that runs `run_suite` in a fresh interpreter with the bad-predictor
+#: fixtures loaded as ``bad``
+_SUITE_SCRIPT_HEAD = (
+    "import importlib.util\n"
+    "from leaderboard.runner import Entry, run_suite\n"
+    "from leaderboard.sandbox import FactorySpec\n"
+    f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
+    "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"
+)
+
+
 def test_killed_run_leaves_no_processes_behind() -> None:
     """SIGKILL of a ``run_suite(workers=2)`` process (no cleanup code runs) while a submission
     sleeps in its sandbox: the pool workers and their sandbox children all end too
@@ -137,12 +148,7 @@ def test_killed_run_leaves_no_processes_behind() -> None:
 
     if not sys.platform.startswith("linux"):
         pytest.skip("PR_SET_PDEATHSIG and /proc are Linux-only")
-    script = (
-        "import importlib.util\n"
-        "from leaderboard.runner import Entry, run_suite\n"
-        "from leaderboard.sandbox import FactorySpec\n"
-        f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
-        "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"
+    script = _SUITE_SCRIPT_HEAD + (
         f"e = Entry('slow', FactorySpec({str(FIX) + ':sleeps'!r}), 'submission')\n"
         "run_suite([e], bad.with_budget(bad.tiny_suite(), 600.0), workers=2, progress=False)\n"
     )
@@ -179,12 +185,7 @@ def test_pool_run_ends_without_leaked_semaphores() -> None:
     import subprocess
     import sys
 
-    script = (
-        "import importlib.util\n"
-        "from leaderboard.runner import Entry, run_suite\n"
-        "from leaderboard.sandbox import FactorySpec\n"
-        f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
-        "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"
+    script = _SUITE_SCRIPT_HEAD + (
         "es = [Entry(n, FactorySpec(f'builtin:{n}', tiny=True), 'builtin')"
         " for n in ('pft', 'hint')]\n"
         "r = run_suite(es, bad.tiny_suite(), workers=2, progress=False, online=False)\n"
