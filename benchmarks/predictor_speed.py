@@ -35,8 +35,7 @@ from baselines.pft import PFT
 from human_models import ReachDataset
 from human_models.synthesis import synthesize
 
-#: predictors benchmarked with their default config; every other one (learned models that
-#: train too long for a benchmark) uses its ``tiny_config`` when it declares one
+#: predictors benchmarked with their default config (no training to cut short)
 FULL_CONFIG = {
     "pft",
     "gmm",

@@ -10,7 +10,7 @@ clean truth), the DTW forecast cost by the same fraction, and the issue's target
     python scripts/experiments_medirl.py --max-folds 2
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling
 
-(the second, 10 folds, 3.5 min on 2 cores, gave at 50 % of the distance, re-tracking on / off /
+(the second, 10 folds, 3.5 min on one core, gave at 50 % of the distance, re-tracking on / off /
 prefix classifier: none 74 / 80 / 95 %, kinect30 70 / 72 / 78 %, mediapipe30 64 / 64 / 67 %;
 with mediapipe30 re-tracking gains +2.9 % [-0.8, +6.6] on average over the reach, +5 to +8
 points from 70 % on.) Writes docs/figures/medirl_accuracy.png.
@@ -19,7 +19,8 @@ points from 70 % on.) Writes docs/figures/medirl_accuracy.png.
 (scikit-learn) trained on causal features of every prefix of the training reaches (8 resampled
 positions relative to the first frame, the current position and velocity, the frame count; a
 lost frame holds the last valid one), scored at the same fractions on the same folds. It is
-not a predictor of the benchmark, only a bound on what a model of the tracked path can reach.
+not a predictor of the benchmark: it measures how much the tracked path tells a model trained
+for this one task (what one such model reaches, not a proof that none can do better).
 """
 
 from __future__ import annotations
