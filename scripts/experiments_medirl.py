@@ -33,6 +33,7 @@ import numpy as np
 import torch
 
 from baselines.base import frames_of
+from baselines.forecast_baselines import fill_missing
 from baselines.medirl import MedirlPredictor, distance_fraction, forecast_dtw_cost
 from human_models.data import ReachDataset
 from human_models.sensors import apply_sensor
@@ -61,19 +62,6 @@ def evaluate(
     return hits, dtw
 
 
-def _hold_last(hand: np.ndarray) -> np.ndarray:
-    """(T, 2) x, y with a lost (NaN) frame replaced by the last valid one (causal), leading
-    NaN frames by the first valid one."""
-    xy = np.asarray(hand, dtype=np.float64)[:, :2].copy()
-    ok = np.all(np.isfinite(xy), axis=1)
-    first = int(np.argmax(ok))
-    xy[:first] = xy[first]
-    for t in range(first + 1, len(xy)):
-        if not ok[t]:
-            xy[t] = xy[t - 1]
-    return xy
-
-
 def prefix_features(xy: np.ndarray, k: int) -> np.ndarray:
     """Causal features of the prefix ``xy[: k + 1]`` (metres, frames): 8 positions resampled in
     time relative to the first, the current position, the velocity over the last 3 frames and
@@ -94,7 +82,7 @@ def ceiling_hits(
 
     x, y = [], []
     for i in train_idx:
-        xy = _hold_last(noisy[int(i)].hand)
+        xy = fill_missing(noisy[int(i)].hand[:, None, :2])[:, 0]
         for k in range(3, len(xy)):
             x.append(prefix_features(xy, k))
             y.append(clean[int(i)].target)
@@ -102,7 +90,7 @@ def ceiling_hits(
     hits = np.zeros((len(test_idx), len(FRACTIONS)))
     for n, i in enumerate(test_idx):
         frac = distance_fraction(clean[int(i)].hand)
-        xy = _hold_last(noisy[int(i)].hand)
+        xy = fill_missing(noisy[int(i)].hand[:, None, :2])[:, 0]
         feats = [prefix_features(xy, max(int(np.argmax(frac >= f - 1e-9)), 3)) for f in FRACTIONS]
         hits[n] = model.predict(np.array(feats)) == clean[int(i)].target
     return hits
