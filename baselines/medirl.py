@@ -818,6 +818,11 @@ class MedirlPredictor(Predictor):
             base_window=cfg.retrack_base_window,
         )
 
+    def retracker(self) -> Retracker:
+        """A fresh re-tracking module with the fitted LSTM and this config's fusion options
+        (enabled whatever `retracking` says), e.g. to re-track whole paths offline."""
+        return self._make_retracker(self._require_fit()["lstm"], enabled=True)
+
     def _prepare(self) -> None:
         """Derived streaming objects from the fitted state."""
         f = self._require_fit()

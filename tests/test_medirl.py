@@ -318,6 +318,21 @@ def test_retracking_flag_changes_only_streaming(fitted: MedirlPredictor) -> None
     assert np.array_equal(off_b[12].probs, off_b[11].probs)
 
 
+def test_offline_retracker_is_the_fitted_one_even_with_streaming_off(
+    fitted: MedirlPredictor,
+) -> None:
+    hand = straight_reach(3).hand.copy()
+    hand[12] = np.nan
+    hand[16] += [0.0, 0.25, 0.0]  # spike
+    on = fitted.retracker().run(hand)
+    off = MedirlPredictor(**{**SMALL, "retracking": False})
+    off.set_state(fitted.get_state())
+    np.testing.assert_array_equal(off.retracker().run(hand), on)
+    assert np.all(np.isfinite(on))
+    assert np.linalg.norm(on[16] - hand[16]) > 0.15  # the spike is rejected
+    np.testing.assert_array_equal(fitted.retracker().run(hand), on)  # a fresh state each time
+
+
 # -- re-tracking -----------------------------------------------------------------------------
 
 
