@@ -10,17 +10,19 @@ clean truth), the DTW forecast cost by the same fraction, and the issue's target
     python scripts/experiments_medirl.py --max-folds 2
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling
 
-(the second, 10 folds, 3.5 min on one core, gave at 50 % of the distance, re-tracking on / off /
-prefix classifier: none 74 / 80 / 95 %, kinect30 70 / 72 / 78 %, mediapipe30 64 / 64 / 67 %;
-with mediapipe30 re-tracking gains +2.9 % [-0.8, +6.6] on average over the reach, +5 to +8
-points from 70 % on.) Writes docs/figures/medirl_accuracy.png.
+(the second, 10 folds, 5 min on one core, gave at 50 % of the distance, re-tracking on / off /
+prefix classifier on the tracked / on the re-tracked path: none 74 / 80 / 95 / 94 %, kinect30
+70 / 72 / 78 / 81 %, mediapipe30 64 / 64 / 67 / 61 %; with mediapipe30 re-tracking gains +2.9 %
+[-0.8, +6.6] on average over the reach, +5 to +8 points from 70 % on.) Writes
+docs/figures/medirl_accuracy.png.
 
 ``--ceiling`` adds, per sensor, what the partial path tells at all: a gradient-boosting classifier
 (scikit-learn) trained on causal features of every prefix of the training reaches (8 resampled
 positions relative to the first frame, the current position and velocity, the frame count; a
-lost frame holds the last valid one), scored at the same fractions on the same folds. It is
-not a predictor of the benchmark: it measures how much the tracked path tells a model trained
-for this one task (what one such model reaches, not a proof that none can do better).
+lost frame holds the last valid one), scored at the same fractions on the same folds, once on
+the tracked path and once on the path the fold's re-tracking module makes of it. It is not a
+predictor of the benchmark: it measures how much the path tells a model trained for this one
+task (what one such model reaches, not a proof that none can do better).
 """
 
 from __future__ import annotations
@@ -75,25 +77,30 @@ def prefix_features(xy: np.ndarray, k: int) -> np.ndarray:
 
 
 def ceiling_hits(
-    clean: ReachDataset, noisy: ReachDataset, train_idx: np.ndarray, test_idx: np.ndarray
+    clean: ReachDataset, paths: list[np.ndarray], train_idx: np.ndarray, test_idx: np.ndarray
 ) -> np.ndarray:
-    """(N, F) correct top class of the prefix classifier (see ``--ceiling``) at each fraction."""
+    """(N, F) correct top class of the prefix classifier (see ``--ceiling``) at each fraction,
+    trained and scored on `paths` (one (T, 2) tracked path per reach of `clean`, no NaN)."""
     from sklearn.ensemble import HistGradientBoostingClassifier
 
     x, y = [], []
     for i in train_idx:
-        xy = fill_missing(noisy[int(i)].hand[:, None, :2])[:, 0]
-        for k in range(3, len(xy)):
-            x.append(prefix_features(xy, k))
+        for k in range(3, len(paths[int(i)])):
+            x.append(prefix_features(paths[int(i)], k))
             y.append(clean[int(i)].target)
     model = HistGradientBoostingClassifier(max_iter=200, random_state=0).fit(x, y)
     hits = np.zeros((len(test_idx), len(FRACTIONS)))
     for n, i in enumerate(test_idx):
         frac = distance_fraction(clean[int(i)].hand)
-        xy = fill_missing(noisy[int(i)].hand[:, None, :2])[:, 0]
+        xy = paths[int(i)]
         feats = [prefix_features(xy, max(int(np.argmax(frac >= f - 1e-9)), 3)) for f in FRACTIONS]
         hits[n] = model.predict(np.array(feats)) == clean[int(i)].target
     return hits
+
+
+def _xy_filled(hand: np.ndarray) -> np.ndarray:
+    """(T, 2) x, y of a tracked hand path (T, 3), a lost frame holding the last valid one."""
+    return fill_missing(np.asarray(hand)[:, None, :2])[:, 0]
 
 
 def _mean_dtw_mm(dtw: list[np.ndarray]) -> np.ndarray:
@@ -128,7 +135,7 @@ def main() -> None:
     folds = [order[: n // 10]] if args.folds == 1 else np.array_split(order, args.folds)
     folds = folds[: args.max_folds] if args.max_folds else folds
     results: dict[tuple[str, bool], dict[str, list[np.ndarray]]] = {}
-    ceiling: dict[str, list[np.ndarray]] = {}
+    ceiling: dict[tuple[str, str], list[np.ndarray]] = {}
     for sensor in args.sensors:
         rng = np.random.default_rng(args.seed + 1)
         noisy = ReachDataset([apply_sensor(t, sensor, rng) for t in clean], clean.layout)
@@ -146,8 +153,15 @@ def main() -> None:
                 r["hits"].append(hits)
                 r["dtw"].append(dtw)
             if args.ceiling:
-                ceiling.setdefault(sensor, []).append(
-                    ceiling_hits(clean, noisy, train_idx, test_idx)
+                raw = [_xy_filled(t.hand) for t in noisy]
+                ceiling.setdefault((sensor, "tracked"), []).append(
+                    ceiling_hits(clean, raw, train_idx, test_idx)
+                )
+                # the same classifier on the path this fold's re-tracking module makes of it
+                rt = model.retracker()
+                fused = [_xy_filled(rt.run(t.hand)) for t in noisy]
+                ceiling.setdefault((sensor, "re-tracked"), []).append(
+                    ceiling_hits(clean, fused, train_idx, test_idx)
                 )
             print(f"{sensor} fold {fi + 1}/{len(folds)}: fit {fit_s:.1f} s", flush=True)
     header = "sensor       retrack " + " ".join(f"{f:>5.0%}" for f in FRACTIONS)
@@ -158,9 +172,10 @@ def main() -> None:
         acc = np.vstack(r["hits"]).mean(axis=0)
         summary[(sensor, rt)] = acc
         print(f"{sensor:12s} {rt!s:7s} " + " ".join(f"{a:5.2f}" for a in acc))
-    for sensor, hits in ceiling.items():
+    for (sensor, path), hits in ceiling.items():
         acc = np.vstack(hits).mean(axis=0)
-        print(f"{sensor:12s} ceiling " + " ".join(f"{a:5.2f}" for a in acc))
+        tag = "clf" if path == "tracked" else "clf/rt"
+        print(f"{sensor:12s} {tag:7s} " + " ".join(f"{a:5.2f}" for a in acc))
     print("\nforecast DTW cost (mean Euclidean distance along the alignment, mm)")
     print(header)
     for (sensor, rt), r in results.items():
@@ -203,23 +218,26 @@ def main() -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(10, 4))
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.6))
+    # one colour per sensor; MEDIRL solid (re-tracking on) / dashed (off), the prefix classifier
+    # dotted (tracked path) / dash-dot (re-tracked path)
+    colour = {s: f"C{i}" for i, s in enumerate(args.sensors)}
     for (sensor, rt), acc in summary.items():
-        style = "-" if rt else "--"
-        axes[0].plot(
-            FRACTIONS * 100, acc * 100, style, marker="o", label=f"{sensor}, re-track {rt}"
-        )
-        d = _mean_dtw_mm(results[(sensor, rt)]["dtw"])
-        axes[1].plot(FRACTIONS * 100, d, style, marker="o", label=f"{sensor}, re-track {rt}")
-    for sensor, hits in ceiling.items():
+        kw = {"color": colour[sensor], "ls": "-" if rt else "--", "marker": "o", "ms": 4}
+        label = f"MEDIRL, {sensor}, re-tracking {'on' if rt else 'off'}"
+        axes[0].plot(FRACTIONS * 100, acc * 100, label=label, **kw)
+        axes[1].plot(FRACTIONS * 100, _mean_dtw_mm(results[(sensor, rt)]["dtw"]), **kw)
+    for (sensor, path), hits in ceiling.items():
         acc = np.vstack(hits).mean(axis=0)
-        axes[0].plot(FRACTIONS * 100, acc * 100, ":", label=f"{sensor}, prefix classifier")
+        ls = ":" if path == "tracked" else "-."
+        label = f"prefix classifier, {sensor}, {path} path"
+        axes[0].plot(FRACTIONS * 100, acc * 100, ls, color=colour[sensor], label=label)
     axes[0].axhline(85, color="grey", lw=0.8)
     axes[0].set(xlabel="distance to target covered (%)", ylabel="accuracy (%)", ylim=(0, 102))
     axes[1].set(xlabel="distance to target covered (%)", ylabel="forecast DTW cost (mm)")
-    axes[0].legend(fontsize=8)
+    fig.legend(loc="lower center", ncol=3, fontsize=7, frameon=False)
     fig.suptitle(f"MEDIRL, handover, {len(folds)} fold(s) × 20 test reaches")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0.17 if ceiling else 0.1, 1, 1))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
