@@ -104,15 +104,19 @@ class FeatureStream:
         return frame_features(frame, self.origin, self.kind)
 
 
-def fill_gaps(x: np.ndarray) -> np.ndarray:
+def fill_gaps(x: np.ndarray, min_valid: int = 2) -> np.ndarray:
     """Linear interpolation over NaN rows of a (T, d) series (ends held at the nearest valid
-    row). Raises `ValueError` when fewer than 2 rows are valid."""
+    row). Raises `ValueError` when fewer than `min_valid` rows are valid (a row is valid when
+    all its entries are finite)."""
     x = np.asarray(x, dtype=np.float64)
     ok = np.all(np.isfinite(x), axis=1)
     if ok.all():
         return x.copy()
-    if ok.sum() < 2:
-        raise ValueError("a reach has fewer than 2 valid (non-NaN) frames")
+    if ok.sum() < max(min_valid, 1):
+        raise ValueError(
+            f"the series has {int(ok.sum())} valid (non-NaN) frame(s), fewer than {min_valid}; "
+            "drop this trajectory"
+        )
     idx = np.arange(len(x))
     return np.column_stack([np.interp(idx, idx[ok], x[ok, i]) for i in range(x.shape[1])])
 

@@ -72,10 +72,10 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
 from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
+from baselines.features import fill_gaps
 from baselines.retracking import (
     KinematicsWindow,
     Retracker,
-    fill_nan_rows,
     offline_clean,
     path_kinematics,
     train_lstm,
@@ -642,7 +642,7 @@ class MedirlPredictor(Predictor):
         )
         # 3. expert data = re-tracked training reaches (paper Sec. III, Fig. 1 and Sec. V)
         rt = self._make_retracker(lstm_w, enabled=True)
-        expert = [fill_nan_rows(rt.run(tr.hand))[:, :2] for tr in trajs]
+        expert = [fill_gaps(rt.run(tr.hand), min_valid=1)[:, :2] for tr in trajs]
         if cfg.expert_smoothing_frames > 0:  # offline, training only (not in the paper)
             expert = [
                 gaussian_filter1d(p, cfg.expert_smoothing_frames, axis=0, mode="nearest")
@@ -1014,7 +1014,7 @@ def distance_fraction(hand_true: np.ndarray) -> np.ndarray:
     """(T,) fraction of the straight start→end distance covered at each frame: the projection
     of ``p_t - p_0`` on the unit start→end direction over ``|p_end - p_0|``, running maximum,
     clipped to [0, 1] (the paper's "fraction of task completed", Sec. V)."""
-    h = fill_nan_rows(hand_true)
+    h = fill_gaps(hand_true, min_valid=1)
     d = h[-1] - h[0]
     length = float(np.linalg.norm(d))
     if length <= 0:

@@ -41,26 +41,14 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 
+from baselines.features import fill_gaps
+
 #: scale of the input position relative to the reach's first re-tracked position (m)
 POS_SCALE_M = 0.3
 #: scale of a frame-to-frame displacement at 30 Hz (m)
 STEP_SCALE_M = 0.03
 #: scale of the predicted residual against constant-velocity extrapolation (m)
 RESID_SCALE_M = 0.01
-
-
-def fill_nan_rows(x: np.ndarray) -> np.ndarray:
-    """(T, d) with NaN rows linearly interpolated (edges: nearest valid row).
-
-    Raises `ValueError` when no row is finite."""
-    x = np.asarray(x, dtype=np.float64)
-    ok = np.all(np.isfinite(x), axis=1)
-    if not ok.any():
-        raise ValueError("the path has no finite frame; drop this trajectory")
-    if ok.all():
-        return x.copy()
-    idx = np.arange(len(x))
-    return np.column_stack([np.interp(idx, idx[ok], x[ok, k]) for k in range(x.shape[1])])
 
 
 def offline_clean(
@@ -71,7 +59,7 @@ def offline_clean(
     NaN rows are interpolated; a frame farther than `spike_threshold_m` from the 5-frame running
     median is replaced by the median (a Hampel-type filter); then a Gaussian of `sigma_frames`.
     """
-    x = fill_nan_rows(hand)
+    x = fill_gaps(hand, min_valid=1)
     if len(x) >= 5:
         med = median_filter(x, size=(5, 1), mode="nearest")
         bad = np.linalg.norm(x - med, axis=1) > spike_threshold_m

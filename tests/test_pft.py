@@ -9,6 +9,7 @@ from _toy import toy_dataset
 
 from baselines.base import Frame, frames_of, normalize_log
 from baselines.dtw import align_to_reference
+from baselines.features import fill_gaps
 from baselines.pft import PFT
 from human_models import ReachDataset, get_layout
 
@@ -178,3 +179,22 @@ def test_normalize_consistency(fitted: PFT, data) -> None:
     b = _run(fitted, traj)[-1]
     lp = fitted.class_log_posterior()
     assert np.allclose(b.probs, normalize_log(lp).reshape(3, 4).sum(axis=0))
+
+
+def test_fill_gaps_interpolates_holds_the_ends_and_refuses_too_few_frames() -> None:
+    t = np.arange(8.0)
+    x = np.column_stack([2.0 * t, -t])
+    gappy = x.copy()
+    gappy[[0, 3, 4, 7]] = np.nan
+    out = fill_gaps(gappy)
+    np.testing.assert_allclose(out[1:7], x[1:7])  # exact on a line
+    np.testing.assert_array_equal(out[0], x[1])  # ends hold the nearest valid row
+    np.testing.assert_array_equal(out[7], x[6])
+    assert np.isnan(gappy[3]).all()  # the input is left as it was
+    one = np.full((5, 2), np.nan)
+    one[2] = [1.0, 2.0]
+    np.testing.assert_array_equal(fill_gaps(one, min_valid=1), np.tile([1.0, 2.0], (5, 1)))
+    with pytest.raises(ValueError, match=r"1 valid .* fewer than 2"):
+        fill_gaps(one)
+    with pytest.raises(ValueError, match="0 valid"):
+        fill_gaps(np.full((3, 2), np.nan), min_valid=1)
