@@ -5,7 +5,8 @@ test per fold; ``--folds 1`` = one 180/20 split, ``--max-folds`` runs only the f
 For each sensor (``kinect30``, ``mediapipe30``) one model is trained per fold (the reward is
 learned from re-tracked motion in all cases, paper Sec. V) and evaluated with re-tracking on and
 off. Reported: accuracy by the fraction of the straight start→end distance covered (on the
-clean truth), the DTW forecast cost by the same fraction, and the issue's targets.
+clean truth), the DTW forecast cost by the same fraction, and the issue's targets; first, the
+scene's geometry at 50 % (`print_halfway_detours`).
 
     python scripts/experiments_medirl.py --max-folds 2
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling
@@ -36,7 +37,13 @@ import torch
 
 from baselines.base import frames_of
 from baselines.forecast_baselines import fill_missing
-from baselines.medirl import MedirlPredictor, distance_fraction, forecast_dtw_cost
+from baselines.medirl import (
+    MedirlPredictor,
+    detour_feature,
+    distance_fraction,
+    forecast_dtw_cost,
+)
+from human_models import Layout
 from human_models.data import ReachDataset
 from human_models.sensors import apply_sensor
 from human_models.synthesis import synthesize
@@ -103,6 +110,24 @@ def _xy_filled(hand: np.ndarray) -> np.ndarray:
     return fill_missing(np.asarray(hand)[:, None, :2])[:, 0]
 
 
+def print_halfway_detours(layout: Layout) -> None:
+    """For each target, the bowl whose Eq. 3 detour is smallest at the point halfway along the
+    straight line from the nominal start to the target: how little the path's cells tell the two
+    apart at 50 % (the detour is ``-log f_d`` with a scale of 1 m)."""
+    start, goals = layout.starts[0, :2], layout.targets[:, :2]
+    half = start + 0.5 * (goals - start)  # (K, 2)
+    detour = -np.log(detour_feature(half, start, goals, 1.0))  # (K goals, K points)
+    heading = np.degrees(np.arctan2(*(goals - start).T[::-1]))
+    print("halfway along the straight line to each bowl: the smallest detour (Eq. 3) of another")
+    for k, name in enumerate(layout.target_names):
+        others = [j for j in range(len(goals)) if j != k]
+        j = min(others, key=lambda j: detour[j, k])
+        print(
+            f"  {name:>8s}: {detour[j, k] * 100:4.1f} cm with respect to "
+            f"{layout.target_names[j]} ({abs(heading[j] - heading[k]):.1f} degrees apart)"
+        )
+
+
 def _mean_dtw_mm(dtw: list[np.ndarray]) -> np.ndarray:
     """(F,) mean DTW cost (mm) per fraction over the reaches that have a forecast and a
     remainder (NaN where none has, e.g. at 100 %: nothing is left to forecast)."""
@@ -130,6 +155,7 @@ def main() -> None:
         cfg["lstm_epochs"] = args.lstm_epochs
     # paper Sec. V: 200 trajectories, 10 users, 5 per target each (here 50 per bowl, 10 subjects)
     clean = synthesize("handover", n_per_class=50, subjects=10, sensor=None, seed=args.seed)
+    print_halfway_detours(clean.layout)
     n = len(clean)
     order = np.random.default_rng(args.seed).permutation(n)
     folds = [order[: n // 10]] if args.folds == 1 else np.array_split(order, args.folds)
@@ -139,6 +165,7 @@ def main() -> None:
     for sensor in args.sensors:
         rng = np.random.default_rng(args.seed + 1)
         noisy = ReachDataset([apply_sensor(t, sensor, rng) for t in clean], clean.layout)
+        raw = [_xy_filled(t.hand) for t in noisy]
         for fi, test_idx in enumerate(folds):
             train_idx = np.setdiff1d(np.arange(n), test_idx)
             t0 = time.perf_counter()
@@ -153,7 +180,6 @@ def main() -> None:
                 r["hits"].append(hits)
                 r["dtw"].append(dtw)
             if args.ceiling:
-                raw = [_xy_filled(t.hand) for t in noisy]
                 ceiling.setdefault((sensor, "tracked"), []).append(
                     ceiling_hits(clean, raw, train_idx, test_idx)
                 )
