@@ -418,6 +418,10 @@ class MedirlConfig(PredictorConfig):
 
     Attributes:
         grid_size: cells per side (paper Sec. III-A: 30 × 30 over the 60 × 60 cm workspace).
+            Over the larger ``"reaches"`` region of `handover` (≈ 78 cm) 30 cells are 2.6 cm;
+            39 gives the paper's 2 cm cells: at 50 % of the distance (10 folds,
+            scripts/experiments_medirl.py) clean 79 % against 74, kinect30 72 against 70,
+            mediapipe30 64 against 64, for 1.7 × the fit time; 30 stays the default.
         grid_region: where the grid lies when `grid_low_xy` / `grid_high_xy` are not given.
             ``"reaches"`` (default): the smallest square, centred on the bounding box of the
             training reaches (re-tracked, every frame) and the target discs plus a margin of

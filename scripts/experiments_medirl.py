@@ -10,12 +10,16 @@ scene's geometry at 50 % (`print_halfway_detours`).
 
     python scripts/experiments_medirl.py --max-folds 2
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling
+    python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 \
+        --config '{"grid_size": 39}'
 
 (the second, 10 folds, 5 min on one core, gave at 50 % of the distance, re-tracking on / off /
 prefix classifier on the tracked / on the re-tracked path: none 74 / 80 / 95 / 94 %, kinect30
 70 / 72 / 78 / 81 %, mediapipe30 64 / 64 / 67 / 61 %; with mediapipe30 re-tracking gains +2.9 %
-[-0.8, +6.6] on average over the reach, +5 to +8 points from 70 % on.) Writes
-docs/figures/medirl_accuracy.png.
+[-0.8, +6.6] on average over the reach, +5 to +8 points from 70 % on. The third, 2 cm cells
+as in the paper over our larger grid region, 8 min: re-tracking on / off, none 79 / 81 %,
+kinect30 72 / 73 %, mediapipe30 64 / 71 %.) Writes docs/figures/medirl_accuracy.png (the
+committed one is the second command's; ``--out`` puts another run's elsewhere).
 
 ``--ceiling`` adds, per sensor, what the partial path tells at all: a gradient-boosting classifier
 (scikit-learn) trained on causal features of every prefix of the training reaches (8 resampled
@@ -29,6 +33,7 @@ task (what one such model reaches, not a proof that none can do better).
 from __future__ import annotations
 
 import argparse
+import json
 import time
 from pathlib import Path
 
@@ -136,6 +141,19 @@ def _mean_dtw_mm(dtw: list[np.ndarray]) -> np.ndarray:
     return np.where(n > 0, np.nansum(d, axis=0) / np.maximum(n, 1), np.nan) * 1000
 
 
+def _json_object(text: str) -> dict:
+    """The ``--config`` value: a JSON object of MedirlPredictor options."""
+    try:
+        value = json.loads(text)
+    except json.JSONDecodeError as err:
+        raise argparse.ArgumentTypeError(
+            f"not JSON ({err}); e.g. '{{\"grid_size\": 39}}'"
+        ) from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"needs a JSON object of options, got {text!r}")
+    return value
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--folds", type=int, default=10, help="k of k-fold CV (1: one 180/20 split)")
@@ -144,6 +162,9 @@ def main() -> None:
     ap.add_argument("--irl-iterations", type=int, default=None)
     ap.add_argument("--lstm-epochs", type=int, default=None)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--config", type=_json_object, default={}, help="MEDIRL options as a JSON object"
+    )
     ap.add_argument("--ceiling", action="store_true", help="also score the prefix classifier")
     ap.add_argument("--out", default="docs/figures/medirl_accuracy.png")
     args = ap.parse_args()
@@ -153,6 +174,8 @@ def main() -> None:
         cfg["irl_iterations"] = args.irl_iterations
     if args.lstm_epochs is not None:
         cfg["lstm_epochs"] = args.lstm_epochs
+    cfg.update(args.config)
+    MedirlPredictor(**cfg)  # an unknown or invalid option fails here, before any training
     # paper Sec. V: 200 trajectories, 10 users, 5 per target each (here 50 per bowl, 10 subjects)
     clean = synthesize("handover", n_per_class=50, subjects=10, sensor=None, seed=args.seed)
     print_halfway_detours(clean.layout)
