@@ -17,7 +17,7 @@ scene's geometry at 50 % (`print_halfway_detours`).
 prefix classifier on the tracked / on the re-tracked path: none 74 / 80 / 95 / 94 %, kinect30
 70 / 72 / 78 / 81 %, mediapipe30 64 / 64 / 67 / 61 %; with mediapipe30 re-tracking gains +2.9 %
 [-0.8, +6.6] on average over the reach, +5 to +8 points from 70 % on. The third, 2 cm cells
-as in the paper over our larger grid region, 8 min: re-tracking on / off, none 79 / 81 %,
+as in the paper over our larger grid region, about 7 min: re-tracking on / off, none 79 / 81 %,
 kinect30 72 / 73 %, mediapipe30 64 / 71 %.) Writes docs/figures/medirl_accuracy.png (the
 committed one is the second command's; ``--out`` puts another run's elsewhere).
 
