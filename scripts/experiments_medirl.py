@@ -123,7 +123,8 @@ def print_halfway_detours(layout: Layout) -> None:
     half = start + 0.5 * (goals - start)  # (K, 2)
     detour = -np.log(detour_feature(half, start, goals, 1.0))  # (K goals, K points)
     heading = np.degrees(np.arctan2(*(goals - start).T[::-1]))
-    print("halfway along the straight line to each bowl: the smallest detour (Eq. 3) of another")
+    print("halfway along the straight line to each bowl, the smallest detour (Eq. 3) of a path")
+    print("through that point with respect to another bowl:")
     for k, name in enumerate(layout.target_names):
         others = [j for j in range(len(goals)) if j != k]
         j = min(others, key=lambda j: detour[j, k])
