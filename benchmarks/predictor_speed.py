@@ -134,12 +134,13 @@ def main() -> None:
         n_classes = data.layout.n_motion_classes
         for name in available():
             cls = registry()[name]
+            kwargs: dict[str, object]
             if name in FULL_CONFIG:
-                kwargs: dict[str, object] = {}
+                kwargs, tag = {}, ""
             elif name in SHORT_TRAINING:
-                kwargs = dict(SHORT_TRAINING[name])
+                kwargs, tag = dict(SHORT_TRAINING[name]), " (default size, short training)"
             else:
-                kwargs = getattr(cls, "tiny_config", dict)()
+                kwargs, tag = getattr(cls, "tiny_config", dict)(), " (tiny config)"
             if name == "gmm" and scene == "hint_grid":
                 kwargs = {"max_components": 2}
             t0 = time.perf_counter()
@@ -150,13 +151,6 @@ def main() -> None:
                 continue
             fit_s = time.perf_counter() - t0
             lat = _latency(pred, test, args.reaches)
-            tag = (
-                ""
-                if name in FULL_CONFIG
-                else " (default size, short training)"
-                if name in SHORT_TRAINING
-                else " (tiny config)"
-            )
             print(
                 f"| {scene} | {n_classes} | {name}{tag} | {np.median(lat):.4f} | "
                 f"{np.percentile(lat, 99):.4f} | {fit_s:.1f} |"

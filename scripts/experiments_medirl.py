@@ -189,7 +189,7 @@ def main() -> None:
     for sensor in args.sensors:
         rng = np.random.default_rng(args.seed + 1)
         noisy = ReachDataset([apply_sensor(t, sensor, rng) for t in clean], clean.layout)
-        raw = [_xy_filled(t.hand) for t in noisy]
+        raw = [_xy_filled(t.hand) for t in noisy] if args.ceiling else []
         for fi, test_idx in enumerate(folds):
             train_idx = np.setdiff1d(np.arange(n), test_idx)
             t0 = time.perf_counter()
