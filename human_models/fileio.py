@@ -1,0 +1,121 @@
+"""Writing files safely: one atomic write and one JSON sanitiser for the whole project.
+
+An atomic write goes to a temporary file beside the target and is moved into place, so a
+reader never sees a half-written file and a failed write leaves the old file untouched. Files
+get mode 0666 masked by the process umask (0644 under the usual umask), like `open()` would
+give, not the 0600 of a bare `tempfile.mkstemp`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tempfile
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
+from pathlib import Path
+from typing import IO, Any
+
+import numpy as np
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+@contextmanager
+def atomic_open(
+    path: str | os.PathLike[str], mode: str = "wb", *, overwrite: bool = True, fsync: bool = False
+) -> Iterator[IO[Any]]:
+    """Open a temporary file beside `path` for writing; on a clean exit it becomes `path`.
+
+    Args:
+        path: the final file; its folder is created if missing.
+        mode: ``"wb"`` (bytes) or ``"w"`` (UTF-8 text).
+        overwrite: False keeps an existing `path` as it is (the new content is dropped), and
+            two writers racing for the same name cannot both win (a hard link is used where
+            the file system has them).
+        fsync: flush the data to disk before the move.
+
+    On an exception inside the block the temporary file is removed and `path` is untouched.
+    """
+    if mode not in ("wb", "w"):
+        raise ValueError(f"atomic_open mode must be 'wb' or 'w', not {mode!r}")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        os.chmod(tmp, 0o666 & ~_umask())
+        with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as fh:
+            yield fh
+            if fsync:
+                fh.flush()
+                os.fsync(fh.fileno())
+        if overwrite:
+            os.replace(tmp, path)
+        else:
+            _place_new(Path(tmp), path)
+    finally:
+        Path(tmp).unlink(missing_ok=True)
+
+
+def _place_new(tmp: Path, path: Path) -> None:
+    try:
+        os.link(tmp, path)
+    except FileExistsError:
+        pass
+    except OSError:  # no hard links on this file system
+        if not path.exists():
+            os.replace(tmp, path)
+
+
+def atomic_write(
+    path: str | os.PathLike[str], data: str | bytes, *, overwrite: bool = True, fsync: bool = False
+) -> Path:
+    """Write `data` (text as UTF-8, or bytes) to `path` atomically; returns the path.
+    `overwrite` and `fsync` as in `atomic_open`."""
+    with atomic_open(
+        path, "w" if isinstance(data, str) else "wb", overwrite=overwrite, fsync=fsync
+    ) as fh:
+        fh.write(data)
+    return Path(path)
+
+
+def to_jsonable(
+    value: Any, *, digits: int | None = None, fallback: Callable[[Any], Any] | None = None
+) -> Any:
+    """`value` as plain JSON types: numpy scalars and arrays to Python numbers and lists,
+    tuples to lists, mapping keys to strings.
+
+    Args:
+        digits: round floats to this many decimals, write NaN/inf as None (strict JSON) and
+            flatten arrays to lists of floats.
+        fallback: called on any other object (its result is converted again); None keeps the
+            object as it is.
+    """
+
+    def conv(v: Any) -> Any:
+        if isinstance(v, bool | str) or v is None:
+            return v
+        if isinstance(v, np.integer | int):
+            return int(v)
+        if isinstance(v, np.floating | float):
+            f = float(v)
+            if digits is None:
+                return f
+            return round(f, digits) if math.isfinite(f) else None
+        if isinstance(v, np.ndarray):
+            if digits is not None:  # the leaderboard's records: flat lists of rounded floats
+                return [conv(float(x)) for x in v.ravel()]
+            return conv(v.tolist())
+        if isinstance(v, Mapping):
+            return {str(k): conv(x) for k, x in v.items()}
+        if isinstance(v, list | tuple):
+            return [conv(x) for x in v]
+        if isinstance(v, np.bool_):
+            return bool(v)
+        return v if fallback is None else conv(fallback(v))
+
+    return conv(value)

@@ -1,0 +1,86 @@
+"""Bootstrap confidence intervals: the one implementation the leaderboard and RL share.
+
+Percentile bootstrap of the mean, optionally hierarchical: resample the groups (seeds), then the
+items within each drawn group, as rliable recommends for scores over runs.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+N_BOOT = 1000  # bootstrap replicates (the leaderboard's CIs)
+
+
+@dataclass(frozen=True)
+class MeanCI:
+    """Mean of the finite values with a percentile-bootstrap interval.
+
+    Attributes:
+        mean: mean of the finite values (NaN when there are none).
+        lo: lower end of the interval.
+        hi: upper end.
+        n: number of finite values.
+    """
+
+    mean: float
+    lo: float
+    hi: float
+    n: int
+
+    def as_dict(self) -> dict[str, float]:
+        """``{"mean", "lo", "hi", "n"}`` (for JSON records)."""
+        return asdict(self)
+
+
+def _members(values: ArrayLike, groups: ArrayLike | None) -> tuple[np.ndarray, list[np.ndarray]]:
+    v = np.asarray(values, dtype=np.float64).ravel()
+    g = np.zeros(v.size, dtype=np.int64) if groups is None else np.asarray(groups).ravel()
+    if g.shape != v.shape:
+        raise ValueError(f"groups has shape {g.shape}, values {v.shape}: give one group per value")
+    ok = np.isfinite(v)
+    v, g = v[ok], g[ok]
+    return v, [v[g == u] for u in np.unique(g)]
+
+
+def bootstrap_replicates(
+    values: ArrayLike, groups: ArrayLike | None = None, *, n_boot: int = N_BOOT, seed: int = 0
+) -> np.ndarray:
+    """(n_boot,) bootstrap replicates of the mean of the finite `values`: draw the groups with
+    replacement, then the items within each drawn group (one group when `groups` is None)."""
+    _, members = _members(values, groups)
+    out = np.full(n_boot, math.nan)
+    if not members:
+        return out
+    rng = np.random.default_rng(seed)
+    for b in range(n_boot):
+        pick = rng.integers(len(members), size=len(members))
+        out[b] = np.concatenate(
+            [members[i][rng.integers(members[i].size, size=members[i].size)] for i in pick]
+        ).mean()
+    return out
+
+
+def bootstrap_ci(
+    values: ArrayLike,
+    groups: ArrayLike | None = None,
+    *,
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    level: float = 0.95,
+) -> MeanCI:
+    """Mean and percentile-bootstrap interval at `level` of the finite `values` (replicates as
+    `bootstrap_replicates`). No finite value gives NaNs; one gives (mean, mean)."""
+    v, _ = _members(values, groups)
+    if v.size == 0:
+        return MeanCI(math.nan, math.nan, math.nan, 0)
+    mean = float(v.mean())
+    if v.size < 2:
+        return MeanCI(mean, mean, mean, 1)
+    stats = bootstrap_replicates(values, groups, n_boot=n_boot, seed=seed)
+    a = (1.0 - level) / 2.0
+    lo, hi = np.quantile(stats, [a, 1.0 - a])
+    return MeanCI(mean, float(lo), float(hi), int(v.size))
