@@ -1,33 +1,34 @@
 """Intent predictors (PFT, GMM, HINT, MEDIRL, FST-Trans and references), their contract and
 the wrappers that put them into the environments.
 
-Importing the package registers every built-in predictor: `available()` lists them and
-`make(name, **config)` builds one.
+`available()` lists the predictors and `make(name, preset=None, **config)` builds one; the
+registry (`baselines.registry`) imports a predictor's module only when it is first asked for,
+and the other names below are imported on first use, so ``import baselines`` loads no torch.
+
+The functions of the registry module are bound here by name, so `baselines.registry` is the
+function `registry()`; import the module's table as ``from baselines.registry import BUILTINS``.
 """
 
-# Registration side effects: each module registers its predictors with `@register`.
-from baselines import (  # noqa: F401
-    forecast_baselines,
-    fst_trans,
-    gmm,
-    hint,
-    medirl,
-    pft,
-    reference,
-)
-from baselines.base import (
-    Belief,
-    Frame,
-    Predictor,
-    PredictorConfig,
-    available,
-    frames_of,
-    make,
-    register,
-    registry,
-)
-from baselines.io import CheckpointError, load_predictor
-from baselines.wrappers import BeliefRankActions, PredictorObservation, ThresholdCommit
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+from baselines.registry import available, builtin_modules, get, make, register, registry
+
+_EXPORTS = {
+    "Belief": "baselines.base",
+    "Frame": "baselines.base",
+    "Predictor": "baselines.base",
+    "PredictorConfig": "baselines.base",
+    "frames_of": "baselines.base",
+    "normalize_log": "baselines.base",
+    "CheckpointError": "baselines.io",
+    "load_predictor": "baselines.io",
+    "BeliefRankActions": "baselines.wrappers",
+    "PredictorObservation": "baselines.wrappers",
+    "ThresholdCommit": "baselines.wrappers",
+}
 
 __all__ = [
     "Belief",
@@ -39,9 +40,22 @@ __all__ = [
     "PredictorObservation",
     "ThresholdCommit",
     "available",
+    "builtin_modules",
     "frames_of",
+    "get",
     "load_predictor",
     "make",
+    "normalize_log",
     "register",
     "registry",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    try:
+        module = _EXPORTS[name]
+    except KeyError:
+        raise AttributeError(f"module 'baselines' has no attribute {name!r}") from None
+    value = getattr(importlib.import_module(module), name)
+    globals()[name] = value
+    return value

@@ -1,23 +1,29 @@
-"""The predictor contract (DESIGN.md): `Frame` in, `Belief` out, and the registry.
+"""The predictor contract: `Frame` in, `Belief` out (docs/ARCHITECTURE.md, "Contracts").
 
 A predictor is fitted on a `ReachDataset`, then for every test reach it is `reset` with the
 layout (and optionally the start index and a task-level prior over targets) and fed one `Frame`
-at a time. It never sees the label or future frames.
+at a time. It never sees future frames, nor the label unless it is an upper bound
+(`Predictor.uses_label`).
 """
 
 from __future__ import annotations
 
 import dataclasses
 import os
-from abc import ABC, abstractmethod
-from collections.abc import Callable
+from abc import ABC
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 
 import numpy as np
 
+from baselines import io
+from baselines.registry import available, make, register, registry
 from human_models import Layout, ReachDataset, ReachTrajectory
+
+if TYPE_CHECKING:
+    from typing_extensions import Self
 
 
 @dataclass(frozen=True)
@@ -113,14 +119,21 @@ class PredictorConfig:
     """Base of every predictor's typed config; subclasses validate in `__post_init__`."""
 
     def to_dict(self) -> dict[str, Any]:
+        """The options as a plain dict (what a checkpoint stores)."""
         return dataclasses.asdict(self)
 
 
 C = TypeVar("C", bound=PredictorConfig)
 
 
-class Predictor(ABC):
-    """The contract every predictor follows (see the module docstring)."""
+class Predictor(ABC):  # noqa: B024 - _fit/_update become abstract once every class has them
+    """The contract every predictor follows (see the module docstring).
+
+    `fit`, `reset`, `update` and `set_label` are template methods: they check the state once
+    (fitted, reset, label given) and call the hooks a subclass implements: `_fit`, `_update`
+    and optionally `_reset`. Checkpoints: `save`, `load`, with the state hooks `get_state` /
+    `set_state`.
+    """
 
     #: registry name
     name: ClassVar[str] = ""
@@ -129,7 +142,14 @@ class Predictor(ABC):
     #: options added after checkpoints of this predictor were first written, with the value
     #: that reproduces those older checkpoints; `baselines.io.load_predictor` uses it for a
     #: checkpoint whose config lacks the option (the new default applies to new models only)
-    legacy_defaults: ClassVar[dict[str, Any]] = {}
+    legacy_defaults: ClassVar[Mapping[str, Any]] = {}
+    #: named config options: ``"tiny"`` (small and fast, for tests and the quick suite) and,
+    #: where the paper gives sizes, ``"paper"``; ``"default"`` (no options) is implicit
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {}
+    #: True only for upper bounds (the oracle): the harness calls `set_label` after each reset
+    uses_label: ClassVar[bool] = False
+    #: False for training-free predictors, which may be reset without `fit`
+    requires_fit: ClassVar[bool] = True
 
     def __init__(self, config: PredictorConfig | None = None, **kwargs: Any) -> None:
         if config is None:
@@ -139,16 +159,67 @@ class Predictor(ABC):
         self.config = config
         self.layout: Layout | None = None
         self.fitted_layout: Layout | None = None
+        #: package versions recorded in the checkpoint this predictor was loaded from
+        self.checkpoint_versions: dict[str, str] = {}
+        self.__fitted = False
+        self.__label: int | None = None
+        self._start: int | None = None
+        self._prior: np.ndarray | None = None
+
+    # -- presets ------------------------------------------------------------------------------
+    @classmethod
+    def preset(cls, name: str) -> dict[str, Any]:
+        """A copy of the options of preset `name` (``"default"``: no options).
+
+        Raises:
+            ValueError: unknown preset (the message lists this class's presets).
+        """
+        if name == "default":
+            return {}
+        if name not in cls.presets:
+            raise ValueError(
+                f"{cls.__name__} has no preset {name!r}; presets: {['default', *cls.presets]}"
+            )
+        return dict(cls.presets[name])
+
+    @classmethod
+    def from_preset(cls, name: str, **overrides: Any) -> Self:
+        """A new predictor with the options of preset `name`, updated with `overrides`."""
+        return cls(**{**cls.preset(name), **overrides})
+
+    # -- state --------------------------------------------------------------------------------
+    @property
+    def who(self) -> str:
+        """The predictor's name in error messages (registry name, else class name)."""
+        return self.name or type(self).__name__
+
+    @property
+    def is_fitted(self) -> bool:
+        """Whether `fit` (or `load`) has given this predictor its fitted state."""
+        return self.__fitted
 
     @property
     def n_targets(self) -> int:
+        """Number of targets of the layout of the current reach."""
         if self.layout is None:
-            raise RuntimeError(f"{type(self).__name__}: call reset(layout) before update()")
+            raise RuntimeError(f"{self.who}: call reset(layout) before update()")
         return self.layout.n_targets
 
-    @abstractmethod
-    def fit(self, dataset: ReachDataset) -> Predictor:
-        """Learn from training reaches; returns self."""
+    @property
+    def label(self) -> int | None:
+        """The true target given by `set_label` for the current reach (upper bounds only)."""
+        return self.__label
+
+    # -- template methods ---------------------------------------------------------------------
+    def fit(self, dataset: ReachDataset) -> Self:
+        """Learn from training reaches (`_fit`); records the fitted layout. Returns self."""
+        if not isinstance(dataset, ReachDataset):
+            raise TypeError(f"{self.who}.fit needs a ReachDataset, got {type(dataset).__name__}")
+        self.__fitted = False
+        self.fitted_layout = dataset.layout
+        self._fit(dataset)
+        self.__fitted = True
+        return self
 
     def reset(
         self,
@@ -158,10 +229,13 @@ class Predictor(ABC):
         prior: np.ndarray | None = None,
     ) -> None:
         """Start a new reach in `layout` (optionally from start index `start`, with a task-level
-        prior over the K targets)."""
+        prior over the K targets); clears the label, then calls `_reset`."""
+        if self.requires_fit and not self.__fitted and type(self).fit is Predictor.fit:
+            # (a class still overriding `fit` checks this itself)
+            raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
         if self.fitted_layout is not None and not self.fitted_layout.equals(layout):
             raise ValueError(
-                f"{type(self).__name__} was fitted on layout {self.fitted_layout.name!r} but reset "
+                f"{self.who} was fitted on layout {self.fitted_layout.name!r} but reset "
                 f"with layout {layout.name!r}: fit it on data from this layout first"
             )
         if prior is not None:
@@ -174,28 +248,65 @@ class Predictor(ABC):
         self.layout = layout
         self._start = start
         self._prior = prior
+        self.__label = None
+        self._reset()
 
-    @abstractmethod
     def update(self, frame: Frame) -> Belief:
-        """Take one new frame; return the current belief."""
+        """Take one new frame; return the current belief (`_update`)."""
+        if self.layout is None:
+            raise RuntimeError(f"{self.who}: call reset(layout) before update()")
+        if self.uses_label and self.__label is None:
+            raise RuntimeError(
+                f"{self.who}: call set_label(target) after each reset (only the evaluation "
+                "harness does this; an upper bound, not a baseline)"
+            )
+        return self._update(frame)
 
+    def set_label(self, target: int) -> None:
+        """Give an upper bound (`uses_label`) the true target of the reach just `reset`."""
+        if not self.uses_label:
+            raise TypeError(
+                f"{self.who} does not take the label (uses_label is False); only upper bounds "
+                "such as the oracle do"
+            )
+        if self.layout is None:
+            raise RuntimeError(f"{self.who}: call reset(layout) before set_label()")
+        if not 0 <= int(target) < self.layout.n_targets:
+            raise ValueError(f"target {target} outside 0..{self.layout.n_targets - 1}")
+        self.__label = int(target)
+
+    # -- hooks --------------------------------------------------------------------------------
+    def _fit(self, dataset: ReachDataset) -> None:
+        """Learn the fitted state from `dataset` (`self.fitted_layout` is its layout)."""
+        raise NotImplementedError(f"{type(self).__name__} implements neither _fit nor fit")
+
+    def _reset(self) -> None:  # noqa: B027 - optional hook, no-op
+        """Prepare a new reach (`self.layout`, `self._start`, `self._prior` are set)."""
+
+    def _update(self, frame: Frame) -> Belief:
+        """The belief after `frame` (reset was called, and the label given if `uses_label`)."""
+        raise NotImplementedError(f"{type(self).__name__} implements neither _update nor update")
+
+    # -- checkpoints --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the fitted predictor to `path` (see `baselines.io`)."""
-        from baselines.io import save_predictor
-
-        return save_predictor(self, Path(path))
+        """Write the fitted predictor to `path` (``.npz``; see `baselines.io`)."""
+        return io.save_predictor(self, Path(path))
 
     @classmethod
-    def load(cls, path: str | os.PathLike[str]) -> Predictor:
-        """Read a predictor written by `save`."""
-        from baselines.io import load_predictor
-
-        pred = load_predictor(Path(path))
+    def load(cls, path: str | os.PathLike[str], *, layout: Layout | None = None) -> Self:
+        """Read a predictor written by `save` (`layout`: it must have been fitted on it)."""
+        pred = io.load_predictor(Path(path), layout=layout)
         if not isinstance(pred, cls):
             raise TypeError(f"{path} holds a {type(pred).__name__}, not a {cls.__name__}")
         return pred
 
-    # -- state for save/load: subclasses override -----------------------------------------
+    def restore(self, state: dict[str, Any], fitted_layout: Layout | None) -> None:
+        """Take a saved state (`set_state`) and the layout it was fitted on; marks the
+        predictor fitted."""
+        self.fitted_layout = fitted_layout
+        self.set_state(state)
+        self.__fitted = True
+
     def get_state(self) -> dict[str, Any]:
         """Fitted state as a dict of numpy arrays / JSON values (for `save`)."""
         return {}
@@ -204,7 +315,7 @@ class Predictor(ABC):
         """Inverse of `get_state`."""
 
 
-def make_config(config_cls: type[C], kwargs: dict[str, Any]) -> C:
+def make_config(config_cls: type[C], kwargs: Mapping[str, Any]) -> C:
     """Build a config from keyword arguments; an unknown name raises `ValueError` listing the
     allowed ones."""
     allowed = [f.name for f in dataclasses.fields(config_cls)]
@@ -216,36 +327,19 @@ def make_config(config_cls: type[C], kwargs: dict[str, Any]) -> C:
     return config_cls(**kwargs)
 
 
-_REGISTRY: dict[str, type[Predictor]] = {}
-
-
-def register(cls: type[Predictor]) -> type[Predictor]:
-    """Class decorator adding a predictor to the registry under `cls.name`."""
-    if not cls.name:
-        raise ValueError(f"{cls.__name__} needs a non-empty `name` to be registered")
-    if cls.name in _REGISTRY and _REGISTRY[cls.name] is not cls:
-        raise ValueError(f"a predictor named {cls.name!r} is already registered")
-    _REGISTRY[cls.name] = cls
-    return cls
-
-
-def registry() -> dict[str, type[Predictor]]:
-    """Name -> class of every registered predictor (a copy)."""
-    return dict(_REGISTRY)
-
-
-def available() -> list[str]:
-    """Names of the registered predictors, sorted."""
-    return sorted(_REGISTRY)
-
-
-def make(name: str, **config: Any) -> Predictor:
-    """A new, unfitted predictor `name` with config options `config`."""
-    try:
-        cls = _REGISTRY[name]
-    except KeyError:
-        raise ValueError(f"unknown predictor {name!r}; available: {available()}") from None
-    return cls(**config)
-
-
 PredictorFactory = Callable[[], Predictor]
+
+__all__ = [
+    "Belief",
+    "Frame",
+    "Predictor",
+    "PredictorConfig",
+    "PredictorFactory",
+    "available",
+    "frames_of",
+    "make",
+    "make_config",
+    "normalize_log",
+    "register",
+    "registry",
+]

@@ -1,17 +1,25 @@
 """Predictor checkpoints: one ``.npz`` holding the name, config, layout, package versions and
 fitted state. Written atomically; a corrupted file or one from another layout gives a clear error.
+
+`Predictor.save` and `Predictor.load` call the functions here; this module needs the registry
+(to rebuild a predictor by name) but not `baselines.base`, which imports it.
 """
 
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from importlib import metadata
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+
+from baselines.registry import get as get_predictor_class
+from human_models import Layout
+from human_models.fileio import atomic_open
+
+if TYPE_CHECKING:
+    from baselines.base import Predictor
 
 CHECKPOINT_FORMAT = "reach-envs/predictor"
 CHECKPOINT_VERSION = 1
@@ -61,8 +69,9 @@ def _join_state(obj: Any, arrays: dict[str, np.ndarray]) -> Any:
     return obj
 
 
-def save_predictor(predictor: Any, path: Path) -> Path:
-    """Write `predictor` (name, config, fitted layout, state) to `path` atomically."""
+def save_predictor(predictor: Predictor, path: Path) -> Path:
+    """Write `predictor` (name, config, fitted layout, state) to `path` atomically; a missing
+    ``.npz`` suffix is added. Returns the path written."""
     if path.suffix != ".npz":
         path = path.with_name(path.name + ".npz")
     state_json, arrays = _split_state(predictor.get_state())
@@ -77,15 +86,8 @@ def save_predictor(predictor: Any, path: Path) -> Path:
         "state": state_json,
     }
     blob = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, __header__=blob, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with atomic_open(path, "wb") as fh:
+        np.savez(fh, __header__=blob, **arrays)
     return path
 
 
@@ -115,33 +117,27 @@ def read_header(path: Path) -> tuple[dict[str, Any], dict[str, np.ndarray]]:
     return header, arrays
 
 
-def load_predictor(path: Path, *, layout: Any = None) -> Any:
-    """Rebuild the predictor saved at `path`.
+def load_predictor(path: Path, *, layout: Layout | None = None) -> Predictor:
+    """Rebuild the predictor saved at `path`, fitted.
 
     Args:
         layout: when given, the checkpoint must have been fitted on this layout
             (else `CheckpointError` naming both).
     """
-    from baselines.base import make, registry
-    from human_models import Layout
-
     header, arrays = read_header(path)
     try:
-        cls = registry().get(header["name"])
-        config = {**getattr(cls, "legacy_defaults", {}), **header["config"]}
-        pred = make(header["name"], **config)
+        cls = get_predictor_class(header["name"])
+        pred = cls(**{**cls.legacy_defaults, **header["config"]})
     except (KeyError, TypeError, ValueError) as exc:
         raise CheckpointError(f"{path}: cannot rebuild the predictor ({exc})") from exc
-    if header["layout"] is not None:
-        fitted = Layout.from_dict(header["layout"])
-        if layout is not None and not fitted.equals(layout):
-            raise CheckpointError(
-                f"{path}: fitted on layout {fitted.name!r}, but layout {layout.name!r} was asked "
-                "for; train a predictor on this layout"
-            )
-        pred.fitted_layout = fitted
+    fitted = None if header["layout"] is None else Layout.from_dict(header["layout"])
+    if fitted is not None and layout is not None and not fitted.equals(layout):
+        raise CheckpointError(
+            f"{path}: fitted on layout {fitted.name!r}, but layout {layout.name!r} was asked "
+            "for; train a predictor on this layout"
+        )
     try:
-        pred.set_state(_join_state(header["state"], arrays))
+        pred.restore(_join_state(header["state"], arrays), fitted)
     except (KeyError, ValueError, TypeError, RuntimeError) as exc:
         raise CheckpointError(f"{path}: state does not fit {header['name']!r} ({exc})") from exc
     pred.checkpoint_versions = header.get("versions", {})
