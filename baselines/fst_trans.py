@@ -1,6 +1,6 @@
 """FST-Trans: the Fast Spatial–Temporal Transformer for human assembly motion (FST-Trans paper,
-"An Accurate Prediction Method of Human Assembly Motion for Human–Robot Collaboration",
-/work/shared/seeds/004_424345edb8c39d63.txt), implemented equation by equation.
+"An Accurate Prediction Method of Human Assembly Motion for Human–Robot Collaboration"),
+implemented equation by equation.
 
 Pipeline (Sec. 3):
 
@@ -33,14 +33,9 @@ import torch
 from torch import nn
 
 from baselines.base import PredictorConfig, register
-from baselines.forecast_baselines import (
-    ForecastConfig,
-    NetForecastPredictor,
-    dct_matrix,
-    fde,
-    mpjpe,
-    mpjpe_per_frame,
-)
+from baselines.forecast_baselines.metrics import fde, mpjpe, mpjpe_per_frame
+from baselines.forecast_baselines.motion import dct_matrix
+from baselines.forecast_baselines.predictor import ForecastConfig, NetForecastPredictor
 from human_models import N_JOINTS
 
 __all__ = [
@@ -316,7 +311,7 @@ class FstTransConfig(ForecastConfig):
     input_residual: bool = True  # not in the paper (see `FstTrans`)
     standardize: bool = True  # not in the paper (see `FstTrans`)
     vel_acc_alpha: float = 0.1  # α of Eq. 19 (Sec. 4.3); 0 = the ablation of Table 8
-    epochs: int = 24  # paper: 300 (at 8 it only ties zero-velocity on assembly; 24: ~100 s CPU)
+    epochs: int = 24  # paper: 300 (CPU-sized; see docs/results_fst.md)
     batch_size: int = 64  # Sec. 4.3
     lr: float = 3e-3  # paper: 3e-4 (a few CPU epochs need a larger step)
     lr_gamma: float = 0.9  # Sec. 4.3: multistep decay rate γ = 0.9
