@@ -198,7 +198,7 @@ def main() -> None:
             state = model.get_state()
             for rt in (True, False):
                 pred = MedirlPredictor(**{**cfg, "retracking": rt})
-                pred.set_state(state)
+                pred.restore(state, model.fitted_layout)
                 hits, dtw = evaluate(pred, clean, noisy, test_idx)
                 r = results.setdefault((sensor, rt), {"hits": [], "dtw": []})
                 r["hits"].append(hits)

@@ -305,7 +305,7 @@ def test_update_work_does_not_grow_with_frames(fitted: MedirlPredictor) -> None:
 
 def test_retracking_flag_changes_only_streaming(fitted: MedirlPredictor) -> None:
     off = MedirlPredictor(**{**SMALL, "retracking": False})
-    off.set_state(fitted.get_state())
+    off.restore(fitted.get_state(), fitted.fitted_layout)
     traj = straight_reach(3)
     hand = traj.hand.copy()
     hand[12] = np.nan
@@ -326,7 +326,7 @@ def test_offline_retracker_is_the_fitted_one_even_with_streaming_off(
     hand[16] += [0.0, 0.25, 0.0]  # spike
     on = fitted.retracker().run(hand)
     off = MedirlPredictor(**{**SMALL, "retracking": False})
-    off.set_state(fitted.get_state())
+    off.restore(fitted.get_state(), fitted.fitted_layout)
     np.testing.assert_array_equal(off.retracker().run(hand), on)
     assert np.all(np.isfinite(on))
     assert np.linalg.norm(on[16] - hand[16]) > 0.15  # the spike is rejected
@@ -445,8 +445,8 @@ def test_config_validation_and_paper_defaults() -> None:
         MedirlConfig(blend=0.0)
 
 
-def test_tiny_config_fits_and_streams_valid_beliefs(dataset: ReachDataset) -> None:
-    pred = MedirlPredictor(**MedirlPredictor.tiny_config()).fit(dataset[::3])
+def test_tiny_preset_fits_and_streams_valid_beliefs(dataset: ReachDataset) -> None:
+    pred = MedirlPredictor.from_preset("tiny").fit(dataset[::3])
     for traj in dataset[::7]:
         for b in stream(pred, traj):
             b.validate(LAYOUT.n_targets)
@@ -458,8 +458,8 @@ def test_tiny_config_fits_and_streams_valid_beliefs(dataset: ReachDataset) -> No
 def test_reach_grid_holds_every_training_frame_with_square_cells(
     fitted: MedirlPredictor, dataset: ReachDataset
 ) -> None:
-    f = fitted._fitted
-    grid = fitted._grid_obj
+    f = fitted.fitted_state
+    grid = fitted.grid
     np.testing.assert_allclose(grid.cell_m[0], grid.cell_m[1], rtol=1e-12)
     assert grid.n == SMALL["grid_size"]
     for tr in dataset:
@@ -472,10 +472,10 @@ def test_reach_grid_holds_every_training_frame_with_square_cells(
 
 
 def test_workspace_grid_region_is_the_layout_workspace(dataset: ReachDataset) -> None:
-    pred = MedirlPredictor(**{**MedirlPredictor.tiny_config(), "grid_region": "workspace"})
+    pred = MedirlPredictor.from_preset("tiny", grid_region="workspace")
     pred.fit(dataset[::4])
-    np.testing.assert_allclose(pred._fitted["grid_low"], LAYOUT.workspace_low[:2])
-    np.testing.assert_allclose(pred._fitted["grid_high"], LAYOUT.workspace_high[:2])
+    np.testing.assert_allclose(pred.fitted_state["grid_low"], LAYOUT.workspace_low[:2])
+    np.testing.assert_allclose(pred.fitted_state["grid_high"], LAYOUT.workspace_high[:2])
     with pytest.raises(ValueError, match="grid_region"):
         MedirlConfig(grid_region="table")
 
@@ -484,7 +484,7 @@ def test_belief_moves_from_the_first_frames(fitted: MedirlPredictor) -> None:
     """With the grid over the reaches, the start cell is a state: the belief leaves the prior
     within the first third of a reach (it used to stay uniform until x = 0.40 m)."""
     beliefs = stream(fitted, straight_reach(0, 30))
-    assert fitted._c0 is not None
+    assert fitted.cell is not None
     assert np.ptp(beliefs[9].probs) > 1e-3
 
 
@@ -511,22 +511,22 @@ def test_goal_is_absorbing_in_prediction(fitted: MedirlPredictor) -> None:
     hand[30:, 2] = traj.hand[-1, 2]
     long = ReachTrajectory(t=np.arange(len(hand)) / RATE, hand=hand, target=2, layout="handover")
     pred = MedirlPredictor(**{**SMALL, "retracking": False})
-    pred.set_state(fitted.get_state())
+    pred.restore(fitted.get_state(), fitted.fitted_layout)
     pred.reset(LAYOUT)
     lls = []
     for fr in frames_of(long):
         pred.update(fr)
         lls.append(pred.log_likelihood().copy())
-    assert pred._arrived[2]
+    assert pred.arrived[2]
     settled = np.array(lls[32:])
     assert np.ptp(settled[:, 2]) == 0.0  # red frozen
     assert pred.log_likelihood()[2] > pred.log_likelihood()[[0, 1]].max()
     off = MedirlPredictor(**{**SMALL, "retracking": False, "stop_at_goal": False})
-    off.set_state(fitted.get_state())
+    off.restore(fitted.get_state(), fitted.fitted_layout)
     off.reset(LAYOUT)
     for fr in frames_of(long):
         off.update(fr)
-    assert not off._arrived.any()
+    assert not off.arrived.any()
 
 
 def test_a_bowl_the_hand_passes_over_loses_its_frozen_likelihood(
@@ -542,16 +542,16 @@ def test_a_bowl_the_hand_passes_over_loses_its_frozen_likelihood(
     out = {}
     for mode in ("rescore", "keep"):
         pred = MedirlPredictor(**{**SMALL, "retracking": False, "goal_exit": mode})
-        pred.set_state(fitted.get_state())
+        pred.restore(fitted.get_state(), fitted.fitted_layout)
         lls = []
         pred.reset(LAYOUT)
         for fr in frames_of(traj):
             pred.update(fr)
             lls.append(pred.log_likelihood().copy())
-        assert pred._arrived[2] and pred._arrived[3]
+        assert pred.arrived[2] and pred.arrived[3]
         out[mode] = np.array(lls)
     inside = int(
-        np.flatnonzero([fitted._fitted["goal"][2, fitted._grid_obj.cell_of(p)] for p in hand])[0]
+        np.flatnonzero([fitted.fitted_state["goal"][2, fitted.grid.cell_of(p)] for p in hand])[0]
     )
     # identical while the path has not left red's goal cells
     np.testing.assert_array_equal(out["rescore"][: inside + 1], out["keep"][: inside + 1])

@@ -6,17 +6,19 @@ Units: metres, seconds; world frame z-up.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 from scipy.ndimage import gaussian_filter1d
 
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log
 from baselines.features import fill_gaps
 from baselines.medirl.config import MedirlConfig
 from baselines.medirl.feature_maps import N_FEATURES, feature_maps, normalize_features
 from baselines.medirl.mdp import Grid, goal_cells, reach_grid, soft_policy, soft_value_iteration
 from baselines.medirl.reward import demonstrations, reward_forward, train_reward
+from baselines.registry import register
 from baselines.retracking import KinematicsWindow, Retracker, offline_clean, train_lstm
 from human_models import Layout, ReachDataset
 
@@ -107,18 +109,10 @@ class MedirlPredictor(Predictor):
     name: ClassVar[str] = "medirl"
     config_cls: ClassVar[type[PredictorConfig]] = MedirlConfig
     #: checkpoints written before goal-exit rescoring existed kept the entry likelihood
-    legacy_defaults: ClassVar[dict[str, Any]] = {"goal_exit": "keep"}
-    config: MedirlConfig
-
-    def __init__(self, config: MedirlConfig | None = None, **kwargs: Any) -> None:
-        super().__init__(config, **kwargs)
-        self._fitted: dict[str, Any] | None = None
-        self.history: dict[str, list[float]] = {}
-
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Options of a very small, fast model (contract tests)."""
-        return {
+    legacy_defaults: ClassVar[Mapping[str, Any]] = {"goal_exit": "keep"}
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        # a very small, fast model (contract tests, the quick suite)
+        "tiny": {
             "grid_size": 8,
             "hidden": (16, 16),
             "irl_iterations": 5,
@@ -127,10 +121,21 @@ class MedirlPredictor(Predictor):
             "lstm_epochs": 3,
             "kin_window": 4,
             "progress": False,
-        }
+        },
+    }
+    config: MedirlConfig
 
-    def fit(self, dataset: ReachDataset) -> MedirlPredictor:
-        """Train on `dataset` (hand paths, targets); returns self."""
+    def __init__(self, config: MedirlConfig | None = None, **kwargs: Any) -> None:
+        super().__init__(config, **kwargs)
+        self._fitted: dict[str, Any] | None = None
+        self.history: dict[str, list[float]] = {}
+        #: streaming state: first and current cell, goals arrived at (see `_reset_stream`)
+        self._c0: int | None = None
+        self._c: int | None = None
+        self._arrived = np.zeros(0, dtype=bool)
+
+    def _fit(self, dataset: ReachDataset) -> None:
+        """Train on `dataset` (hand paths, targets)."""
         cfg = self.config
         layout = dataset.layout
         trajs = [tr for tr in dataset if int(np.all(np.isfinite(tr.hand), axis=1).sum()) >= 3]
@@ -179,38 +184,56 @@ class MedirlPredictor(Predictor):
             "lstm": lstm_w,
         }
         self.history = {**hist, "lstm_loss": lstm_loss}
-        self.fitted_layout = layout
         self._prepare()
-        return self
 
     # -- streaming ---------------------------------------------------------------------------
-    def retracker(self) -> Retracker:
-        """A fresh re-tracking module with the fitted LSTM and this config's fusion options
-        (enabled whatever `retracking` says), e.g. to re-track whole paths offline."""
-        return make_retracker(self.config, self._require_fit()["lstm"], enabled=True)
+    @property
+    def fitted_state(self) -> dict[str, Any]:
+        """The fitted state (what `get_state` saves, without the history): grid bounds (m),
+        features, goal cells, rewards, soft values, most likely next cells, the reward net's
+        and the re-tracking LSTM's weights."""
+        if self._fitted is None:
+            raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
+        return self._fitted
 
-    def _prepare(self) -> None:
-        """Derived streaming objects from the fitted state."""
-        f = self._require_fit()
-        self._grid_obj = Grid(
+    @property
+    def grid(self) -> Grid:
+        """The fitted grid of the MDP."""
+        f = self.fitted_state
+        return Grid(
             (float(f["grid_low"][0]), float(f["grid_low"][1])),
             (float(f["grid_high"][0]), float(f["grid_high"][1])),
             self.config.grid_size,
         )
+
+    @property
+    def cell(self) -> int | None:
+        """The path's current state (cell), None before the hand has entered the grid."""
+        return self._c
+
+    @property
+    def arrived(self) -> np.ndarray:
+        """(K,) goals whose absorbing goal cells the path has entered (a copy)."""
+        return self._arrived.copy()
+
+    def retracker(self) -> Retracker:
+        """A fresh re-tracking module with the fitted LSTM and this config's fusion options
+        (enabled whatever `retracking` says), e.g. to re-track whole paths offline."""
+        return make_retracker(self.config, self.fitted_state["lstm"], enabled=True)
+
+    def _prepare(self) -> None:
+        """Derived streaming objects from the fitted state."""
+        f = self.fitted_state
+        self._grid_obj = self.grid
         self._centers = self._grid_obj.centers()
         self._retracker = make_retracker(self.config, f["lstm"], enabled=self.config.retracking)
         self._kin = KinematicsWindow(self.config.kin_window, 1.0 / float(f["rate_hz"]))
         self._reset_stream()
 
-    def _require_fit(self) -> dict[str, Any]:
-        if self._fitted is None:
-            raise RuntimeError("MedirlPredictor: call fit(dataset) (or load a checkpoint) first")
-        return self._fitted
-
     def _reset_stream(self) -> None:
-        self._c0: int | None = None
-        self._c: int | None = None
-        k = self._fitted["values"].shape[0] if self._fitted else 0
+        self._c0 = None
+        self._c = None
+        k = self.fitted_state["values"].shape[0]
         self._sum_r = np.zeros(k)
         #: the same sum with no goal absorbing (every cell entered, every frame's correction)
         self._sum_all = np.zeros(k)
@@ -219,23 +242,19 @@ class MedirlPredictor(Predictor):
         self._last_p: np.ndarray | None = None
         self._kin_now: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        super().reset(layout, start=start, prior=prior)
-        self._require_fit()
+    def _reset(self) -> None:
         self._retracker.reset()
         self._kin.reset()
         self._reset_stream()
         with np.errstate(divide="ignore"):
             self._log_prior = (
-                np.zeros(layout.n_targets) if self._prior is None else np.log(self._prior)
+                np.zeros(self.n_targets) if self._prior is None else np.log(self._prior)
             )
 
     def observed_reward(self, cell: int, speed_mps: float, acc2: float, jerk2: float) -> np.ndarray:
         """(K,) reward of `cell` for each goal with the hand's own speed (m/s), squared
         acceleration (m²/s⁴) and squared jerk (m²/s⁶) in the features."""
-        f = self._require_fit()
+        f = self.fitted_state
         k = f["values"].shape[0]
         raw = np.zeros((k, N_FEATURES))  # column 0 is taken from the (normalised) map below
         raw[:, 1] = -((np.polyval(f["vdes"], f["dist_goal"][:, cell]) - speed_mps) ** 2)
@@ -245,11 +264,9 @@ class MedirlPredictor(Predictor):
         feats[:, 0] = f["features"][:, cell, 0]
         return reward_forward(f["reward_net"], feats)
 
-    def update(self, frame: Frame) -> Belief:
+    def _update(self, frame: Frame) -> Belief:
         """Re-track the frame, move to its cell, add the step's reward (Eq. 9), Bayes (Eq. 10)."""
-        f = self._require_fit()
-        if self.layout is None:
-            raise RuntimeError("MedirlPredictor: call reset(layout) before update()")
+        f = self.fitted_state
         hand = np.asarray(frame.hand, dtype=np.float64)
         if self.config.retracking:
             p = self._retracker.step(hand)
@@ -291,7 +308,7 @@ class MedirlPredictor(Predictor):
 
     def log_likelihood(self) -> np.ndarray:
         """(K,) ``log p(ψ | G) = Σ_{i≥2} r_G(s_i) + V_G(s_m) - V_G(s_1)`` (Eq. 9) so far."""
-        f = self._require_fit()
+        f = self.fitted_state
         if self._c0 is None or self._c is None:
             return np.zeros(f["values"].shape[0])
         v = f["values"]
@@ -315,7 +332,7 @@ class MedirlPredictor(Predictor):
         """(F, 3) future hand positions (m): the most likely cell path under π_goal from the
         current cell into the goal, then the target; z goes linearly from the current hand
         height to the target's."""
-        f = self._require_fit()
+        f = self.fitted_state
         assert self._c is not None and self._last_p is not None
         nxt = f["best_next"][goal]
         cells: list[int] = []
@@ -343,7 +360,7 @@ class MedirlPredictor(Predictor):
 
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
-        f = self._require_fit()
+        f = self.fitted_state
         return {**f, "history": {k: [float(x) for x in v] for k, v in self.history.items()}}
 
     def set_state(self, state: dict[str, Any]) -> None:
