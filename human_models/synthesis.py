@@ -19,7 +19,7 @@ import numpy as np
 
 from human_models.body import BodyModel, skeleton_from_hand
 from human_models.data import ReachDataset, ReachTrajectory
-from human_models.layouts import Layout, get_layout
+from human_models.layouts import Layout, get_layout, scene_rules
 from human_models.prior import procedure_sample
 
 # Fitts' law constants for reaching-to-grasp on a table. A = 0.40 s intercept and B = 0.20 s/bit
@@ -226,6 +226,88 @@ def _disc(rng: np.random.Generator, radius: float) -> np.ndarray:
     return np.array([r * math.cos(a), r * math.sin(a), 0.0])
 
 
+def _reach_ends(
+    layout: Layout,
+    rng: np.random.Generator,
+    target: int,
+    start: int,
+    start_pos: np.ndarray | None,
+    end_frac: float,
+) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) hand start and end (m): the start jittered in the layout's start disc (and ±5 mm in
+    height) unless given, the end in the target's area."""
+    if start_pos is None:
+        p0 = layout.starts[start] + _disc(rng, layout.start_radius_m)
+        p0[2] += rng.normal(0.0, 0.005)
+    else:
+        p0 = np.asarray(start_pos, dtype=np.float64).copy()
+    p1 = layout.targets[target] + end_frac * _disc(rng, 0.8 * layout.target_radius_m[target])
+    return p0, p1
+
+
+def _via_point(
+    layout: Layout,
+    rng: np.random.Generator,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    subject: SubjectProfile,
+    var: Variability,
+) -> tuple[np.ndarray, float]:
+    """The via point (3,) m, mid-way, bowed sideways (habit + trial jitter) and lifted (arc
+    habit + the layout's lift), and its normalized time."""
+    dist = float(np.linalg.norm(p1 - p0))
+    via_s = float(np.clip(subject.via_time + rng.normal(0.0, var.via_time), 0.35, 0.65))
+    mid = p0 + via_s * (p1 - p0)
+    horiz = (p1 - p0) * np.array([1.0, 1.0, 0.0])
+    n = np.linalg.norm(horiz)
+    side = np.array([-horiz[1], horiz[0], 0.0]) / n if n > 1e-6 else np.zeros(3)
+    bow = (subject.lateral_habit + rng.normal(0.0, var.lateral_frac)) * dist
+    lift = layout.lift_height_m + subject.arc_habit_m + rng.normal(0.0, var.arc_m)
+    return mid + bow * side + np.array([0.0, 0.0, max(lift, 0.0)]), via_s
+
+
+def _hand_path(
+    p0: np.ndarray,
+    pv: np.ndarray,
+    p1: np.ndarray,
+    duration_s: float,
+    via_s: float,
+    rate: float,
+    skew: float,
+    onset_frac: float,
+) -> tuple[np.ndarray, np.ndarray, float, float]:
+    """(t (T,) s, hand (T, 3) m, reach duration s, via time s) of the time-warped via-point
+    path, starting at motion onset when `onset_frac` > 0."""
+    n_frames = max(round(duration_s * rate) + 1, 4)
+    t = np.arange(n_frames) / rate
+    duration = float(t[-1])
+    # time warp of the profile (speed_skew): earlier peak, longer deceleration, still at rest and
+    # with zero acceleration at both ends
+    tau = t / duration
+    warped = duration * (tau + skew * tau * (1.0 - tau))
+    hand = via_point_path(p0, pv, p1, duration, via_s * duration, warped)
+    via_time_s = via_s * duration
+    if onset_frac > 0:
+        speed = np.linalg.norm(np.diff(hand, axis=0), axis=1)
+        onset = int(np.argmax(speed >= onset_frac * speed.max()))
+        via_time_s -= float(t[onset])
+        hand, t = hand[onset:], t[onset:] - t[onset]
+        duration = float(t[-1])
+    return t, hand, duration, via_time_s
+
+
+def _dwell(
+    t: np.ndarray, hand: np.ndarray, p1: np.ndarray, dwell_s: float, rate: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """`t`, `hand` extended by the "act" at the target: `dwell_s` of small manipulation motions
+    around `p1` (1 cm, ~2 Hz)."""
+    n_dwell = round(dwell_s * rate)
+    td = (np.arange(1, n_dwell + 1)) / rate
+    wob = 0.01 * np.sin(2 * np.pi * 2.0 * td)[:, None] * np.array([0.3, 1.0, 0.5])
+    wob *= np.sin(np.pi * td / td[-1])[:, None]
+    return np.concatenate([t, t[-1] + td]), np.vstack([hand, p1 + wob])
+
+
 def sample_reach(
     layout: Layout | str,
     rng: np.random.Generator,
@@ -246,7 +328,7 @@ def sample_reach(
         subject: the person (default: a 1.75 m subject without habits).
         rate_hz: sampling rate (default `layout.rate_hz`).
         start_pos: (3,) hand start in metres (overrides the layout's start, e.g. the previous
-            reach's end in a sequence).
+            reach's end in a sequence; such a reach has no motion onset to detect).
         dwell_s: time the hand stays at the target after arriving ("act"), with small motions.
     """
     layout = get_layout(layout)
@@ -259,50 +341,18 @@ def sample_reach(
         start = int(rng.integers(layout.n_starts))
     if not 0 <= start < layout.n_starts:
         raise ValueError(f"start {start} out of range for {layout.name!r} (S={layout.n_starts})")
-    if start_pos is None:
-        p0 = layout.starts[start] + _disc(rng, layout.start_radius_m)
-        p0[2] += rng.normal(0.0, 0.005)
-    else:
-        p0 = np.asarray(start_pos, dtype=np.float64).copy()
-    p1 = layout.targets[target] + var.end_frac * _disc(rng, 0.8 * layout.target_radius_m[target])
+    p0, p1 = _reach_ends(layout, rng, target, start, start_pos, var.end_frac)
     dist = float(np.linalg.norm(p1 - p0))
     width = 2.0 * float(layout.target_radius_m[target])
     duration = fitts_duration_s(dist, width, subject.speed_factor)
     duration *= float(np.clip(1.0 + rng.normal(0.0, var.duration_frac), 0.7, 1.4))
-    duration = max(duration, 0.35)
-    # via point: mid-way, bowed sideways (habit + trial jitter) and lifted (arc habit + lift)
-    via_s = float(np.clip(subject.via_time + rng.normal(0.0, var.via_time), 0.35, 0.65))
-    mid = p0 + via_s * (p1 - p0)
-    horiz = (p1 - p0) * np.array([1.0, 1.0, 0.0])
-    n = np.linalg.norm(horiz)
-    side = np.array([-horiz[1], horiz[0], 0.0]) / n if n > 1e-6 else np.zeros(3)
-    bow = (subject.lateral_habit + rng.normal(0.0, var.lateral_frac)) * dist
-    lift = layout.lift_height_m + subject.arc_habit_m + rng.normal(0.0, var.arc_m)
-    pv = mid + bow * side + np.array([0.0, 0.0, max(lift, 0.0)])
-    n_frames = max(round(duration * rate) + 1, 4)
-    t = np.arange(n_frames) / rate
-    duration = float(t[-1])
-    # time warp of the profile (speed_skew): earlier peak, longer deceleration, still at rest and
-    # with zero acceleration at both ends
-    tau = t / duration
-    warped = duration * (tau + subject.speed_skew * tau * (1.0 - tau))
-    hand = via_point_path(p0, pv, p1, duration, via_s * duration, warped)
-    via_time_s = via_s * duration
-    if var.onset_speed_frac > 0 and start_pos is None:
-        # (a reach that continues a task sequence has no onset to detect: it stays continuous)
-        speed = np.linalg.norm(np.diff(hand, axis=0), axis=1)
-        onset = int(np.argmax(speed >= var.onset_speed_frac * speed.max()))
-        via_time_s -= float(t[onset])
-        hand, t = hand[onset:], t[onset:] - t[onset]
-        duration = float(t[-1])
+    pv, via_s = _via_point(layout, rng, p0, p1, subject, var)
+    onset = var.onset_speed_frac if start_pos is None else 0.0
+    t, hand, duration, via_time_s = _hand_path(
+        p0, pv, p1, max(duration, 0.35), via_s, rate, subject.speed_skew, onset
+    )
     if dwell_s > 0:
-        n_dwell = round(dwell_s * rate)
-        td = (np.arange(1, n_dwell + 1)) / rate
-        # the "act": small manipulation motions around the target (1 cm, ~2 Hz)
-        wob = 0.01 * np.sin(2 * np.pi * 2.0 * td)[:, None] * np.array([0.3, 1.0, 0.5])
-        wob *= np.sin(np.pi * td / td[-1])[:, None]
-        hand = np.vstack([hand, p1 + wob])
-        t = np.concatenate([t, duration + td])
+        t, hand = _dwell(t, hand, p1, dwell_s, rate)
     base = layout.human_bases[start] + _disc(rng, var.base_m)
     body = BodyModel.from_height(subject.height_m, hand_side=subject.hand_side)
     motion = skeleton_from_hand(
@@ -336,6 +386,47 @@ def sample_reach(
     )
 
 
+#: Range (s) of the time the hand acts at each target of a continuous task (`chained_starts`).
+ACT_DWELL_S = (0.4, 0.9)
+
+
+def _profiles(
+    subjects: int | Sequence[SubjectProfile], seq: np.random.SeedSequence, layout: Layout
+) -> list[SubjectProfile]:
+    """`subjects` synthetic profiles drawn from `seq`, or the given ones."""
+    if isinstance(subjects, int):
+        return make_subjects(subjects, np.random.default_rng(seq), hand_side=layout.hand_side)
+    profiles = list(subjects)
+    if not profiles:
+        raise ValueError("subjects must not be empty")
+    return profiles
+
+
+def _plan(
+    layout: Layout,
+    n_per_class: int,
+    n_sequences: int | None,
+    p_follow: float,
+    reach_seq: np.random.SeedSequence,
+) -> list[dict]:
+    """One entry per reach: target, start, and ``sequence``/``step`` (sequence layouts) or
+    ``rep``."""
+    plan: list[dict] = []
+    if layout.sequences:
+        steps = len(layout.procedure)
+        n_seq = n_sequences or max(1, math.ceil(n_per_class * layout.n_targets / steps))
+        plan_rng = np.random.default_rng(reach_seq.spawn(1)[0])
+        for s in range(n_seq):
+            for step, k in enumerate(procedure_sample(layout, plan_rng, p_follow)):
+                plan.append({"target": k, "start": 0, "sequence": s, "step": step})
+    else:
+        for start in range(1 if layout.free_start else layout.n_starts):
+            for k in range(layout.n_targets):
+                for r in range(n_per_class):
+                    plan.append({"target": k, "start": start, "rep": r})
+    return plan
+
+
 def synthesize(
     layout: Layout | str,
     n_per_class: int = 20,
@@ -353,7 +444,7 @@ def synthesize(
     Args:
         n_per_class: reaches per motion class (start × target; per target for free starts).
         subjects: number of synthetic subjects (drawn from `seed`) or explicit profiles; reaches
-            are spread over subjects in turn.
+            are spread over subjects in turn (per sequence in sequence layouts).
         sensor: a sensor preset applied to the observations (`human_models.sensors`), or None
             for clean truth at `rate_hz`.
         seed: everything is deterministic for a seed.
@@ -370,56 +461,24 @@ def synthesize(
         raise ValueError(f"n_per_class must be >= 1, got {n_per_class}")
     sensor_preset = None if sensor is None else get_sensor(sensor)
     rate = float(rate_hz or (sensor_preset.rate_hz if sensor_preset else layout.rate_hz))
-    root = np.random.SeedSequence(seed)
-    subj_seq, reach_seq = root.spawn(2)
-    if isinstance(subjects, int):
-        profiles = make_subjects(
-            subjects, np.random.default_rng(subj_seq), hand_side=layout.hand_side
-        )
-    else:
-        profiles = list(subjects)
-        if not profiles:
-            raise ValueError("subjects must not be empty")
-
-    plan: list[dict] = []  # one entry per reach: target, start, subject, sequence info
-    if layout.sequences:
-        steps = len(layout.procedure)
-        n_seq = n_sequences or max(1, math.ceil(n_per_class * layout.n_targets / steps))
-        plan_rng = np.random.default_rng(reach_seq.spawn(1)[0])
-        for s in range(n_seq):
-            for step, k in enumerate(procedure_sample(layout, plan_rng, p_follow)):
-                plan.append({"target": k, "start": 0, "sequence": s, "step": step})
-    else:
-        for start in range(1 if layout.free_start else layout.n_starts):
-            for k in range(layout.n_targets):
-                for r in range(n_per_class):
-                    plan.append({"target": k, "start": start, "rep": r})
+    subj_seq, reach_seq = np.random.SeedSequence(seed).spawn(2)
+    profiles = _profiles(subjects, subj_seq, layout)
+    plan = _plan(layout, n_per_class, n_sequences, p_follow, reach_seq)
+    chained = layout.sequences and scene_rules(layout).chained_starts
     children = reach_seq.spawn(len(plan) + 1)[1:]
     trajs: list[ReachTrajectory] = []
     prev_end: np.ndarray | None = None
     for i, (item, child) in enumerate(zip(plan, children, strict=True)):
         rng = np.random.default_rng(child)
-        if layout.sequences:
-            subject = profiles[item["sequence"] % len(profiles)]
-        else:
-            subject = profiles[i % len(profiles)]
-        start_pos = None
-        dwell = 0.0
-        if layout.kind == "assembly" and layout.sequences:
-            # continuous assembly: each reach starts where the last one ended, then acts
+        subject = profiles[(item["sequence"] if layout.sequences else i) % len(profiles)]
+        start_pos, dwell = None, 0.0
+        if chained:  # each reach starts where the last one ended, then acts
             start_pos = prev_end if item["step"] > 0 else None
-            dwell = float(rng.uniform(0.4, 0.9))
+            dwell = float(rng.uniform(*ACT_DWELL_S))
         tr = sample_reach(
-            layout,
-            rng,
-            target=item["target"],
-            start=item["start"],
-            subject=subject,
-            rate_hz=rate,
-            start_pos=start_pos,
-            variability=variability,
-            dwell_s=dwell,
-        )
+            layout, rng, target=item["target"], start=item["start"], subject=subject,
+            rate_hz=rate, start_pos=start_pos, variability=variability, dwell_s=dwell,
+        )  # fmt: skip
         prev_end = tr.hand[-1]
         if layout.sequences:
             tr = tr.replace(meta={**tr.meta, "sequence": item["sequence"], "step": item["step"]})

@@ -6,8 +6,8 @@ and hand (wrist -> fingertip). The pelvis is not in the skeleton: it is the hip 
 above the person's base (floor point under the upright shoulder midpoint) at the body model's hip
 height, i.e. the pivot of the trunk lean in `human_models.body`.
 
-All poses are computed for a whole episode at once (`set_motion`) and written with
-`resetBasePositionAndOrientation` per step (`show`). Metres, world frame, z up.
+All poses are computed for a whole episode at once (`set_motion`) and written through
+`PyBulletSim.set_poses` per step (`show`). Metres, world frame, z up.
 """
 
 from __future__ import annotations
@@ -15,7 +15,6 @@ from __future__ import annotations
 from typing import Literal
 
 import numpy as np
-import pybullet as p
 
 from human_models.data import JOINT_NAMES
 from reach_envs.sim import PyBulletSim
@@ -82,18 +81,18 @@ class CapsuleHuman:
     def __init__(self, sim: PyBulletSim) -> None:
         self.sim = sim
         self._lengths = np.zeros(len(SEGMENTS))
+        self._key: tuple[float, ...] | None = None
         self._uids: list[int] = []
         self._sets: dict[tuple[float, ...], list[int]] = {}
         self._poses: list[list[tuple[list[float], list[float]]]] = []
         self._head_pos: list[list[float]] = []
         self._shown = -1  # frame last written by `show` (-1: none / stale)
-        self._arm_idx = np.array([i for i, s in enumerate(SEGMENTS) if s[4] == "arm"])
-        #: (n_arm,) radii (m) of the arm capsules, in the order of `arm_uids`
-        self.arm_radii = np.array([SEGMENTS[i][3] for i in self._arm_idx])
-        self._arm_ends = np.zeros((0, len(self._arm_idx), 2, 3))
+        #: unique ids of the arm and hand capsules of the active set
         self.arm_uids: tuple[int, ...] = ()
         #: the reaching arm (hand, forearm, upper arm) of the current episode (`set_motion`)
         self.reaching_uids: tuple[int, ...] = ()
+        #: the arm capsules not in `reaching_uids`, in the order of `arm_uids`
+        self.other_arm_uids: tuple[int, ...] = ()
         self._build(np.array([0.45, 0.32, 0.30, 0.27, 0.19, 0.30, 0.27, 0.19]))
         self.sim.create_shape(
             "human/head", "sphere", (HEAD_RADIUS_M,), (0.0, 0.0, -5.0), rgba=_SKIN
@@ -107,14 +106,10 @@ class CapsuleHuman:
         active set. Creating bodies is the slow part of a reset, so each set is built only once.
         """
         key = tuple(np.round(np.asarray(lengths, dtype=np.float64), 2).tolist())
-        if key == getattr(self, "_key", None):
+        if key == self._key:
             return
         if self._uids:  # park the previous set out of the way
-            cid = self.sim.client_id
-            for uid in self._uids:
-                p.resetBasePositionAndOrientation(
-                    uid, (0.0, 0.0, -5.0), (0, 0, 0, 1), physicsClientId=cid
-                )
+            self.sim.set_poses(self._uids, [((0.0, 0.0, -5.0), (0, 0, 0, 1))] * len(self._uids))
         if key not in self._sets:
             n = len(self._sets)
             uids = []
@@ -134,9 +129,6 @@ class CapsuleHuman:
         self._shown = -1
         self._uids = self._sets[key]
         self._lengths = np.array(key)
-        half = 0.5 * np.maximum(self._lengths[self._arm_idx], 1e-3)
-        #: (2 n_arm,) radii (m) of the spheres of `arm_spheres` (a new array per capsule set)
-        self.arm_sphere_radii = np.repeat(0.5 * half + self.arm_radii, 2)
         self.arm_uids = tuple(u for u, s in zip(self._uids, SEGMENTS, strict=True) if s[4] == "arm")
 
     def set_motion(
@@ -170,17 +162,11 @@ class CapsuleHuman:
         # every frame's body poses as raw bits: `show` skips bodies that a frame leaves unchanged
         bits = np.concatenate([center, quat], axis=-1).reshape(t_n, -1)
         bits = np.concatenate([bits, head_arr], axis=1).view(np.int64)
-        ends = self._capsule_ends(center[:, self._arm_idx], quat[:, self._arm_idx])
-        # two spheres per capsule, around the halves of its axis segment
-        spheres = (0.75 * ends + 0.25 * ends[:, :, ::-1]).reshape(t_n, -1, 3)
         if start == 0:
-            self._poses, self._head_pos, self._arm_ends = poses, head, ends
-            self._arm_spheres, self._pose_bits = spheres, bits
+            self._poses, self._head_pos, self._pose_bits = poses, head, bits
         else:
             self._poses = self._poses[:start] + poses[start:]
             self._head_pos = self._head_pos[:start] + head[start:]
-            self._arm_ends = np.concatenate([self._arm_ends[:start], ends[start:]])
-            self._arm_spheres = np.concatenate([self._arm_spheres[:start], spheres[start:]])
             self._pose_bits = np.concatenate([self._pose_bits[:start], bits[start:]])
         moved = self._pose_bits[1:] != self._pose_bits[:-1]
         #: per frame t >= 1: which bodies (segments, then the head) differ from frame t - 1
@@ -192,36 +178,23 @@ class CapsuleHuman:
             for u, s in zip(self._uids, SEGMENTS, strict=True)
             if s[0] in (f"hand_{side}", f"forearm_{side}", f"upper_arm_{side}")
         )
+        self.other_arm_uids = tuple(u for u in self.arm_uids if u not in self.reaching_uids)
 
     @property
     def n_frames(self) -> int:
+        """Frames of the current motion (`set_motion`)."""
         return len(self._poses)
 
-    def _capsule_ends(self, center: np.ndarray, quat: np.ndarray) -> np.ndarray:
-        """(T, n_arm, 2, 3) end points (m) of the arm capsules' axis segments as PyBullet places
-        them: the body's centre ± half the built length along its local z axis (from the
-        quaternion, so a degenerate zero-length segment is handled as PyBullet sees it)."""
-        x, y, z, w = (quat[..., i] for i in range(4))
-        axis = np.stack([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)], -1)
-        half = 0.5 * np.maximum(self._lengths[self._arm_idx], 1e-3)[:, None] * axis
-        return np.stack([center - half, center + half], axis=-2)
+    @property
+    def body_uids(self) -> tuple[int, ...]:
+        """Unique ids of the active set's segment bodies (in `SEGMENTS` order), then the head."""
+        return (*self._uids, self._head_uid)
 
     @property
     def shown_frame(self) -> int:
         """Frame index last written by `show`, or -1 if the bodies may differ from every frame
         (nothing shown yet, or the motion / capsule set changed since)."""
         return self._shown
-
-    def arm_spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """Two spheres per arm capsule of the shown frame that together contain it:
-        ((2 n_arm, 3) centres m, (2 n_arm,) radii m); spheres ``2i, 2i + 1`` bound capsule ``i``
-        of `arm_uids`. Call after `show`."""
-        return self._arm_spheres[max(self._shown, 0)], self.arm_sphere_radii
-
-    def arm_capsules(self) -> tuple[np.ndarray, np.ndarray]:
-        """The shown frame's arm capsules: ((n_arm, 2, 3) axis end points m, (n_arm,) radii m),
-        in the order of `arm_uids`. Call after `show`."""
-        return self._arm_ends[max(self._shown, 0)], self.arm_radii
 
     def show(self, frame: int) -> None:
         """Put the body at precomputed frame `frame` (clamped to the last one).
@@ -232,17 +205,15 @@ class CapsuleHuman:
         frame = min(frame, len(self._poses) - 1)
         if frame == self._shown:
             return
-        cid = self.sim.client_id
-        reset = p.resetBasePositionAndOrientation
+        set_poses = self.sim.set_poses
         if self._shown >= 0 and frame == self._shown + 1:  # only the bodies that moved
             changed = self._changed[frame]
-            for uid, (pos, orn), c in zip(self._uids, self._poses[frame], changed, strict=False):
-                if c:
-                    reset(uid, pos, orn, physicsClientId=cid)
+            moved = [i for i, c in enumerate(changed[:-1]) if c]
+            poses = self._poses[frame]
+            set_poses([self._uids[i] for i in moved], [poses[i] for i in moved])
             if changed[-1]:
-                reset(self._head_uid, self._head_pos[frame], _NO_ROTATION, physicsClientId=cid)
+                set_poses((self._head_uid,), ((self._head_pos[frame], _NO_ROTATION),))
         else:
-            for uid, (pos, orn) in zip(self._uids, self._poses[frame], strict=True):
-                reset(uid, pos, orn, physicsClientId=cid)
-            reset(self._head_uid, self._head_pos[frame], _NO_ROTATION, physicsClientId=cid)
+            set_poses(self._uids, self._poses[frame])
+            set_poses((self._head_uid,), ((self._head_pos[frame], _NO_ROTATION),))
         self._shown = frame

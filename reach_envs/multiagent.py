@@ -73,17 +73,18 @@ class ReachParallelEnv(ParallelEnv):
         return self._spaces_act[agent]
 
     def _human_obs(self) -> np.ndarray:
+        """The human's observation: its true hand (3,) m, its target's centre (3,) m, the
+        target's one-hot (K,), the robot's joints (7,) rad and the elapsed fraction (1,)."""
         u = self.env
         onehot = np.zeros(self._k, np.float32)
-        onehot[u._true_target] = 1.0
-        elapsed = min(1.0, u._k * u.dt_s / u._time_limit_s)
+        onehot[u.true_target] = 1.0
         return np.concatenate(
             [
                 np.clip(u.true_hand_m, -10, 10).astype(np.float32),
-                u.layout.targets[u._true_target].astype(np.float32),
+                u.layout.targets[u.true_target].astype(np.float32),
                 onehot,
                 np.clip(u.robot.q, -10, 10).astype(np.float32),
-                np.array([elapsed], np.float32),
+                np.array([u.elapsed_fraction], np.float32),
             ]
         )
 
@@ -98,20 +99,8 @@ class ReachParallelEnv(ParallelEnv):
 
     def _move_hand(self, velocity: np.ndarray) -> None:
         """Velocity mode: the next true hand frame (and every later one) from the command."""
-        u = self.env
-        k = u._k
-        if k + 1 >= u._n:
-            return
         v = np.clip(np.asarray(velocity, np.float64), -HUMAN_MAX_SPEED_M_S, HUMAN_MAX_SPEED_M_S)
-        new = u._true_hand[k] + v * u.dt_s
-        u._true_hand[k + 1 :] = new
-        motion = u._skeleton(u._true_hand)
-        u._true_joints = motion.joints
-        u._motion = motion
-        u._obs_hand = u._true_hand + u._res_hand[: u._n]
-        if u._obs_joints is not None and u._res_joints is not None:
-            u._obs_joints = motion.joints + u._res_joints[: u._n]
-        u.human.set_motion(u._true_joints, u._pelvis, u._body.hand_side, start=k + 1)
+        self.env.human.steer(self.env.frame, v, self.env.dt_s)
 
     def step(self, actions: dict[str, Any]):
         if not self.agents:

@@ -53,7 +53,7 @@ def render_episode(
         fps = fps or rate / every
         rng = np.random.default_rng(seed)
         env.reset(seed=seed)
-        commit_at = int(rng.integers(0, max(2, u._n // 2)))
+        commit_at = int(rng.integers(0, max(2, u.n_frames // 2)))
         wrong = int(rng.integers(1, env.action_space.n))
         frames = [env.render()]
         k, done = 0, False
@@ -94,7 +94,7 @@ def write_scene_frames(
             u = env.unwrapped
             env.reset(seed=seed)
             env.step(u.oracle_action())
-            for _ in range(max(1, int(0.6 * u._n))):
+            for _ in range(max(1, int(0.6 * u.n_frames))):
                 _, _, te, tr, _ = env.step(0)
                 if te or tr:
                     break

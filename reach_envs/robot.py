@@ -3,17 +3,15 @@
 A commit turns a goal pose (x, y, z, qx, qy, qz, qw; metres, world frame) into joint goals by
 inverse kinematics, and ruckig plans a time-optimal, jerk-limited joint trajectory within the
 Panda's published limits. Each env step advances the trajectory by the control period and writes
-the joint positions with `resetJointState` (no dynamics). A re-commit replans from the current
+the joint positions through `PyBulletSim` (no dynamics). A re-commit replans from the current
 position, velocity *and* acceleration, so velocity and acceleration stay continuous.
 """
 
 from __future__ import annotations
 
-import itertools
 from collections.abc import Sequence
 
 import numpy as np
-import pybullet as p
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
 from reach_envs.sim import PyBulletSim
@@ -31,12 +29,9 @@ ARM_JOINTS = tuple(range(N_ARM_JOINTS))
 FINGER_JOINTS = (9, 10)
 #: Link index of ``panda_grasptarget`` (between the finger tips): the end-effector point.
 EE_LINK = 11
-#: Links that can come near the human (forearm to fingers); the base, shoulder and upper arm
-#: stay at the robot's side of the table, so distance queries skip them.
-NEAR_LINKS = (3, 4, 5, 6, 7, 8, 9, 10)
-GRIPPER_LINKS = (8, 9, 10, 11)
+#: Finger opening (m per finger) the gripper is held at.
+FINGER_OPENING_M = 0.04
 _ARM_JOINT_LIST = list(ARM_JOINTS)
-_ZERO_VELOCITIES = [[0.0] for _ in ARM_JOINTS]
 
 
 def yaw_quaternion(yaw_rad: float) -> tuple[float, float, float, float]:
@@ -71,10 +66,7 @@ class PandaRobot:
         self.uid = sim.load_urdf(
             name, "franka_panda/panda.urdf", base_position, yaw_quaternion(yaw_rad)
         )
-        info = [sim.joint_info(name, j) for j in ARM_JOINTS]
-        self.lower = np.array([i[8] for i in info])
-        self.upper = np.array([i[9] for i in info])
-        self._cid = sim.client_id
+        self.lower, self.upper = sim.joint_limits(self.uid, ARM_JOINTS)
         self._otg = Ruckig(N_ARM_JOINTS)
         self._inp = InputParameter(N_ARM_JOINTS)
         self._inp.max_velocity = PANDA_MAX_VELOCITY.tolist()
@@ -85,75 +77,17 @@ class PandaRobot:
         self.q = PANDA_READY_Q.copy()
         self.qd = np.zeros(N_ARM_JOINTS)
         self.qdd = np.zeros(N_ARM_JOINTS)
-        self.q_home = PANDA_READY_Q.copy()
         self.goal_q: np.ndarray | None = None
         #: incremented at every joint write: equal values mean the links have not moved
         self.pose_version = 0
-        for j in FINGER_JOINTS:
-            p.resetJointState(self.uid, j, 0.04, physicsClientId=self._cid)
-        self._sphere_links, self._sphere_radii, self._base_sphere = self._bounding_spheres()
-        self._spheres_version = -1
-        self._sphere_centers = np.zeros((len(self._sphere_links) + 1, 3))
-        self._sphere_centers[-1] = self._base_sphere[0]
-        self._all_radii = np.append(self._sphere_radii, self._base_sphere[1])
+        sim.set_joint_states(self.uid, list(FINGER_JOINTS), [FINGER_OPENING_M] * 2)
         self._write()
 
     # -- kinematics ------------------------------------------------------------------------------
     def _write(self) -> None:
-        """Write `q` to the arm joints in one `resetJointStatesMultiDof` call (velocities zero;
-        the same link transforms as one `resetJointState` per joint, 1/7 of the calls)."""
-        p.resetJointStatesMultiDof(
-            self.uid,
-            _ARM_JOINT_LIST,
-            [[v] for v in self.q.tolist()],
-            _ZERO_VELOCITIES,
-            physicsClientId=self._cid,
-        )
+        """Write `q` to the arm joints (velocities zero)."""
+        self.sim.set_joint_states(self.uid, _ARM_JOINT_LIST, self.q.tolist())
         self.pose_version += 1
-
-    def _bounding_spheres(
-        self, n_poses: int = 24
-    ) -> tuple[list[int], np.ndarray, tuple[np.ndarray, float]]:
-        """Per moving link with a collision shape, a radius (m) around the link's centre of mass
-        (PyBullet's ``linkWorldPosition``) that contains the shape and its collision margin; and
-        the (fixed) base's sphere (centre (3,) m, radius m).
-
-        A sphere around the centre of mass that contains the link's world AABB contains the shape
-        in any pose (the shape is rigid in the link frame; the fingers stay at their fixed
-        opening); the smallest such radius over a few deterministic poses is kept (each one is
-        valid). The arm is left at `q`.
-        """
-        uid, cid = self.uid, self._cid
-        links = [
-            j
-            for j in range(p.getNumJoints(uid, physicsClientId=cid))
-            if p.getCollisionShapeData(uid, j, physicsClientId=cid)
-        ]
-        rng = np.random.default_rng(0)
-        radii = np.full(len(links), np.inf)
-        saved = self.q.copy()
-        for i in range(n_poses):
-            self.q[:] = PANDA_READY_Q if i == 0 else rng.uniform(self.lower, self.upper)
-            self._write()
-            states = p.getLinkStates(uid, links, physicsClientId=cid)
-            for n, (j, st) in enumerate(zip(links, states, strict=True)):
-                lo, hi = p.getAABB(uid, j, physicsClientId=cid)
-                corners = np.array(list(itertools.product(*zip(lo, hi, strict=True))))
-                r = float(np.max(np.linalg.norm(corners - np.array(st[0]), axis=1)))
-                radii[n] = min(radii[n], r)
-        self.q[:] = saved
-        lo, hi = (np.array(v) for v in p.getAABB(uid, -1, physicsClientId=cid))
-        base = (0.5 * (lo + hi), float(0.5 * np.linalg.norm(hi - lo)))
-        return links, radii, base
-
-    def bounding_spheres(self) -> tuple[np.ndarray, np.ndarray]:
-        """Spheres that contain every collision shape of the robot at its current pose:
-        ((n, 3) centres m, world frame; (n,) radii m). Recomputed only after the arm moved."""
-        if self._spheres_version != self.pose_version:
-            states = p.getLinkStates(self.uid, self._sphere_links, physicsClientId=self._cid)
-            self._sphere_centers[:-1] = [st[0] for st in states]
-            self._spheres_version = self.pose_version
-        return self._sphere_centers, self._all_radii
 
     def set_joints(self, q: Sequence[float]) -> None:
         """Put the arm at `q` (rad), at rest, with no trajectory."""
@@ -166,7 +100,7 @@ class PandaRobot:
 
     def ee_pose(self) -> tuple[np.ndarray, np.ndarray]:
         """World (position (3,) m, quaternion (4,)) of the grasp target between the fingers."""
-        return self.sim.link_pose(self.name, EE_LINK)
+        return self.sim.link_pose(self.uid, EE_LINK)
 
     def solve_ik(
         self,
@@ -216,7 +150,7 @@ class PandaRobot:
                 "residualThreshold": 1e-6,
             }
             sol = self.sim.inverse_kinematics(
-                self.name, EE_LINK, pose[:3], pose[3:] if use_orientation else None, **kwargs
+                self.uid, EE_LINK, pose[:3], pose[3:] if use_orientation else None, **kwargs
             )
             q = np.clip(sol[:N_ARM_JOINTS], self.lower, self.upper)
             self.q[:] = q

@@ -1,8 +1,10 @@
 """`PyBulletSim`: the one object that owns a PyBullet client (panda-gym style).
 
 Every env owns its own client (DIRECT mode unless ``render_mode="human"``); the global default
-client is never used. Bodies are addressed by name. Units: metres, radians, world frame z-up;
-orientations are quaternions (x, y, z, w).
+client is never used, and no other module calls PyBullet. Bodies are created by name and
+addressed by their PyBullet unique id (`body`). Units: metres, radians, world frame z-up;
+orientations are quaternions (x, y, z, w). Every body is driven kinematically (poses and joint
+states are written, never simulated).
 """
 
 from __future__ import annotations
@@ -14,35 +16,34 @@ import numpy as np
 import pybullet as p
 import pybullet_data
 
+Pose = tuple[Sequence[float], Sequence[float]]
+
 
 class PyBulletSim:
     """A PyBullet physics client with bodies addressed by name.
 
     Args:
         gui: open the PyBullet GUI instead of DIRECT (headless) mode.
-        timestep_s: physics time step in seconds (only used by `step`, which the envs do not
-            need: every body is driven kinematically).
     """
 
-    def __init__(self, gui: bool = False, timestep_s: float = 1.0 / 240.0) -> None:
+    def __init__(self, gui: bool = False) -> None:
         mode = p.GUI if gui else p.DIRECT
         self._cid: int = p.connect(mode)
         if self._cid < 0:
             raise RuntimeError("could not connect to PyBullet")
         self.gui = gui
-        self.timestep_s = float(timestep_s)
         self._bodies: dict[str, int] = {}
         self._shape_cache: dict[tuple[Any, ...], tuple[int, int]] = {}
+        self._zero_velocities: dict[int, list[list[float]]] = {}
         p.setAdditionalSearchPath(pybullet_data.getDataPath(), physicsClientId=self._cid)
         p.setGravity(0.0, 0.0, -9.81, physicsClientId=self._cid)
-        p.setTimeStep(self.timestep_s, physicsClientId=self._cid)
         if gui:
             p.configureDebugVisualizer(p.COV_ENABLE_GUI, 0, physicsClientId=self._cid)
 
     # -- lifecycle -------------------------------------------------------------------------------
     @property
     def client_id(self) -> int:
-        """The PyBullet client id (for advanced use; prefer the methods)."""
+        """The PyBullet client id (for tests that cross-check against raw PyBullet)."""
         return self._cid
 
     @property
@@ -66,10 +67,6 @@ class PyBulletSim:
         except Exception:  # interpreter shutdown: pybullet may already be gone
             pass
 
-    def step(self) -> None:
-        """Advance the physics by one `timestep_s` (not used by the kinematic envs)."""
-        p.stepSimulation(physicsClientId=self._cid)
-
     # -- bodies ----------------------------------------------------------------------------------
     def body(self, name: str) -> int:
         """PyBullet unique id of the body called `name`."""
@@ -77,9 +74,6 @@ class PyBulletSim:
             return self._bodies[name]
         except KeyError:
             raise ValueError(f"no body {name!r}; have {sorted(self._bodies)}") from None
-
-    def has_body(self, name: str) -> bool:
-        return name in self._bodies
 
     @property
     def body_names(self) -> tuple[str, ...]:
@@ -90,10 +84,6 @@ class PyBulletSim:
             raise ValueError(f"a body called {name!r} already exists")
         self._bodies[name] = uid
         return uid
-
-    def remove_body(self, name: str) -> None:
-        uid = self._bodies.pop(name)
-        p.removeBody(uid, physicsClientId=self._cid)
 
     def load_urdf(
         self,
@@ -115,50 +105,25 @@ class PyBulletSim:
         return self._register(name, uid)
 
     def _shapes(self, kind: str, dims: tuple[float, ...], rgba: Sequence[float], ghost: bool):
+        """(collision, visual) shape ids of one primitive, created once per distinct shape."""
         key = (kind, tuple(round(d, 4) for d in dims), tuple(rgba), ghost)
         if key in self._shape_cache:
             return self._shape_cache[key]
-        cid = self._cid
+        cid, color = self._cid, list(rgba)
         if kind == "box":
-            half = list(dims)
-            vis = p.createVisualShape(
-                p.GEOM_BOX, halfExtents=half, rgbaColor=list(rgba), physicsClientId=cid
-            )
-            col = (
-                -1
-                if ghost
-                else p.createCollisionShape(p.GEOM_BOX, halfExtents=half, physicsClientId=cid)
-            )
-        elif kind == "cylinder":
+            vis_kw = col_kw = {"halfExtents": list(dims)}
+            geom = p.GEOM_BOX
+        elif kind in ("cylinder", "capsule"):
             r, h = dims
-            vis = p.createVisualShape(
-                p.GEOM_CYLINDER, radius=r, length=h, rgbaColor=list(rgba), physicsClientId=cid
-            )
-            col = -1
-            if not ghost:
-                col = p.createCollisionShape(
-                    p.GEOM_CYLINDER, radius=r, height=h, physicsClientId=cid
-                )
-        elif kind == "capsule":
-            r, h = dims
-            vis = p.createVisualShape(
-                p.GEOM_CAPSULE, radius=r, length=h, rgbaColor=list(rgba), physicsClientId=cid
-            )
-            col = (
-                -1
-                if ghost
-                else p.createCollisionShape(p.GEOM_CAPSULE, radius=r, height=h, physicsClientId=cid)
-            )
+            vis_kw, col_kw = {"radius": r, "length": h}, {"radius": r, "height": h}
+            geom = p.GEOM_CYLINDER if kind == "cylinder" else p.GEOM_CAPSULE
         elif kind == "sphere":
-            (r,) = dims
-            vis = p.createVisualShape(
-                p.GEOM_SPHERE, radius=r, rgbaColor=list(rgba), physicsClientId=cid
-            )
-            col = -1
-            if not ghost:
-                col = p.createCollisionShape(p.GEOM_SPHERE, radius=r, physicsClientId=cid)
-        else:  # pragma: no cover - internal
-            raise ValueError(f"unknown shape kind {kind!r}")
+            vis_kw = col_kw = {"radius": dims[0]}
+            geom = p.GEOM_SPHERE
+        else:
+            raise ValueError(f"unknown shape {kind!r}; expected box, cylinder, capsule or sphere")
+        vis = p.createVisualShape(geom, rgbaColor=color, physicsClientId=cid, **vis_kw)
+        col = -1 if ghost else p.createCollisionShape(geom, physicsClientId=cid, **col_kw)
         self._shape_cache[key] = (col, vis)
         return col, vis
 
@@ -172,7 +137,7 @@ class PyBulletSim:
         rgba: Sequence[float] = (0.6, 0.6, 0.6, 1.0),
         ghost: bool = False,
     ) -> int:
-        """A static (mass 0) body of one primitive shape.
+        """A static (mass 0) body of one primitive shape; returns its unique id.
 
         Args:
             kind: ``box`` (dims = half extents x, y, z), ``cylinder`` / ``capsule``
@@ -192,84 +157,68 @@ class PyBulletSim:
         return self._register(name, uid)
 
     # -- kinematic state -------------------------------------------------------------------------
-    def set_base_pose(
-        self, name: str, position: Sequence[float], orientation: Sequence[float]
-    ) -> None:
-        """Teleport body `name` (position in metres, quaternion x, y, z, w; world frame)."""
-        p.resetBasePositionAndOrientation(
-            self._bodies[name], position, orientation, physicsClientId=self._cid
+    def set_poses(self, uids: Sequence[int], poses: Sequence[Pose]) -> None:
+        """Teleport bodies `uids[i]` to `poses[i]` = (position m, quaternion), world frame."""
+        reset, cid = p.resetBasePositionAndOrientation, self._cid
+        for uid, (pos, orn) in zip(uids, poses, strict=True):
+            reset(uid, pos, orn, physicsClientId=cid)
+
+    def set_joint_states(self, uid: int, joints: list[int], positions: Sequence[float]) -> None:
+        """Set joint positions (rad) of body `uid` at rest, in one `resetJointStatesMultiDof`
+        call (the same link transforms as one `resetJointState` per joint)."""
+        zeros = self._zero_velocities.get(len(joints))
+        if zeros is None:
+            zeros = self._zero_velocities.setdefault(len(joints), [[0.0] for _ in joints])
+        p.resetJointStatesMultiDof(
+            uid, joints, [[v] for v in positions], zeros, physicsClientId=self._cid
         )
 
-    def base_pose(self, name: str) -> tuple[np.ndarray, np.ndarray]:
-        """(position (3,) m, quaternion (4,) x, y, z, w) of body `name`, world frame."""
-        pos, orn = p.getBasePositionAndOrientation(self._bodies[name], physicsClientId=self._cid)
-        return np.array(pos), np.array(orn)
-
-    def set_joint_positions(
-        self, name: str, joints: Sequence[int], positions: Sequence[float]
-    ) -> None:
-        """Set joint positions (radians) of body `name` kinematically (velocities zero)."""
-        uid, cid = self._bodies[name], self._cid
-        for j, q in zip(joints, positions, strict=True):
-            p.resetJointState(uid, j, q, physicsClientId=cid)
-
-    def joint_positions(self, name: str, joints: Sequence[int]) -> np.ndarray:
-        states = p.getJointStates(self._bodies[name], list(joints), physicsClientId=self._cid)
-        return np.array([s[0] for s in states])
-
-    def link_pose(self, name: str, link: int) -> tuple[np.ndarray, np.ndarray]:
-        """World (position (3,) m, quaternion (4,)) of link `link` of body `name`."""
-        st = p.getLinkState(
-            self._bodies[name], link, computeForwardKinematics=True, physicsClientId=self._cid
-        )
+    def link_pose(self, uid: int, link: int) -> tuple[np.ndarray, np.ndarray]:
+        """World (position (3,) m, quaternion (4,)) of link `link` of body `uid`."""
+        st = p.getLinkState(uid, link, computeForwardKinematics=True, physicsClientId=self._cid)
         return np.array(st[4]), np.array(st[5])
 
-    def num_joints(self, name: str) -> int:
-        return p.getNumJoints(self._bodies[name], physicsClientId=self._cid)
-
-    def joint_info(self, name: str, joint: int) -> tuple:
-        return p.getJointInfo(self._bodies[name], joint, physicsClientId=self._cid)
+    def joint_limits(self, uid: int, joints: Sequence[int]) -> tuple[np.ndarray, np.ndarray]:
+        """(lower, upper) position limits (rad) of `joints` of body `uid`, from its URDF."""
+        info = [p.getJointInfo(uid, j, physicsClientId=self._cid) for j in joints]
+        return np.array([i[8] for i in info]), np.array([i[9] for i in info])
 
     def inverse_kinematics(
         self,
-        name: str,
+        uid: int,
         link: int,
         position: Sequence[float],
         orientation: Sequence[float] | None,
         **kwargs: Any,
     ) -> np.ndarray:
-        """`p.calculateInverseKinematics` for body `name` (all movable joints, radians);
+        """`p.calculateInverseKinematics` for body `uid` (all movable joints, radians);
         position only when `orientation` is None."""
         if orientation is not None:
             kwargs["targetOrientation"] = list(orientation)
         q = p.calculateInverseKinematics(
-            self._bodies[name], link, list(position), physicsClientId=self._cid, **kwargs
+            uid, link, list(position), physicsClientId=self._cid, **kwargs
         )
         return np.array(q)
 
     # -- distance queries ------------------------------------------------------------------------
-    def min_distance(
-        self,
-        body_a: int,
-        body_b: int,
-        max_distance_m: float,
-        link_a: int | None = None,
-    ) -> float:
+    def min_distance(self, body_a: int, body_b: int, max_distance_m: float) -> float:
         """Smallest signed distance (m) between two bodies, or `max_distance_m` if farther.
 
         Uses `getClosestPoints` with a distance threshold, so far pairs cost little. Negative
-        values are penetration depths. Body ids come from `body`.
+        values are penetration depths.
         """
-        if link_a is None:
-            pts = p.getClosestPoints(body_a, body_b, max_distance_m, physicsClientId=self._cid)
-        else:
-            pts = p.getClosestPoints(
-                body_a, body_b, max_distance_m, linkIndexA=link_a, physicsClientId=self._cid
-            )
         d = max_distance_m
-        for pt in pts:
+        for pt in p.getClosestPoints(body_a, body_b, max_distance_m, physicsClientId=self._cid):
             if pt[8] < d:
                 d = pt[8]
+        return d
+
+    def min_distance_to_any(self, body: int, others: Sequence[int], max_distance_m: float) -> float:
+        """Smallest `min_distance` (m) from `body` to any of `others`, capped at `max_distance_m`
+        (each query's threshold is the smallest distance found so far)."""
+        d = max_distance_m
+        for other in others:
+            d = min(d, self.min_distance(body, other, d))
         return d
 
     # -- rendering -------------------------------------------------------------------------------
@@ -308,20 +257,3 @@ class PyBulletSim:
         )
         img = np.asarray(rgba, dtype=np.uint8).reshape(height, width, 4)
         return np.ascontiguousarray(img[:, :, :3])
-
-
-def sphere_thresholds(radii_a: np.ndarray, radii_b: np.ndarray, gap_m: float) -> np.ndarray:
-    """(n_a, n_b) squared centre distances (m²) below which sphere a_i and sphere b_j may be
-    closer than `gap_m`: ``(r_a + r_b + gap)²``. Input for `spheres_near`."""
-    return (radii_a[:, None] + radii_b[None, :] + float(gap_m)) ** 2
-
-
-def spheres_near(centers_a: np.ndarray, centers_b: np.ndarray, thresholds: np.ndarray) -> list:
-    """Per sphere b_j (list of bools): does any sphere a_i come within the gap of
-    `sphere_thresholds`? False means every point in b_j is at least that gap from every a_i.
-
-    Args:
-        centers_a: (n_a, 3) m. centers_b: (n_b, 3) m. thresholds: (n_a, n_b) m².
-    """
-    diff = centers_a[:, None, :] - centers_b[None, :, :]
-    return (np.einsum("abk,abk->ab", diff, diff) < thresholds).any(axis=0).tolist()

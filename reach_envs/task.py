@@ -115,13 +115,10 @@ class ReachTask:
         st.decision_time_s = float(t_s)
         return True
 
-    def observe_separation(self, separation_m: float, counting: bool = True) -> None:
-        """Feed the robot–human separation of this step; `counting=False` during an intended
-        contact (a handover in progress), which is neither a conflict nor a near miss."""
+    def observe_separation(self, separation_m: float) -> None:
+        """Feed the robot–human separation (m) of this step: a first dip below the margin is a
+        near miss, the episode's first one also a conflict."""
         st = self.state
-        if not counting:
-            st.below = False
-            return
         st.min_separation_m = min(st.min_separation_m, separation_m)
         below = separation_m < self.safety_margin_m
         if below and not st.below:

@@ -1,190 +1,12 @@
-"""The six scenes: one table (`SCENES`) drives layouts, env ids, docs and tests.
-
-World frame (every layout): metres, z up, floor at z = 0. The person stands or sits with the
-midpoint of the shoulders above ``human_bases[s]`` and faces +x; the right hand is on the -y side.
-The table top is at ``table_height_m``; the robot stands across or beside the table.
-"""
+"""The six scene layouts, built from their source papers' geometry (`human_models.layouts`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-Posture = Literal["standing", "seated"]
-SceneKind = Literal["bins", "handover", "assembly"]
-
-#: Gripper pointing straight down (quaternion x, y, z, w): a rotation of π about x.
-DOWN_QUAT = (1.0, 0.0, 0.0, 0.0)
-
-
-@dataclass(frozen=True)
-class SceneSpec:
-    """One row of the scene table."""
-
-    layout: str
-    env_id: str
-    source: str
-    notes: str
-
-
-#: The scene table (DESIGN.md). Everything else derives from it.
-SCENES: tuple[SceneSpec, ...] = (
-    SceneSpec("sort_bins", "ReachEnvs/SortBins-v0", "PFT, 1-axis task", "3 starts × 4 bins"),
-    SceneSpec("grid_2x2", "ReachEnvs/Grid2x2-v0", "PFT, 2-axes task", "arm-DOF features matter"),
-    SceneSpec("grid_3x3", "ReachEnvs/Grid3x3-v0", "PFT, task-prior study", "task sequences"),
-    SceneSpec("hint_grid", "ReachEnvs/HintGrid-v0", "HINT", "176 cells, free starts"),
-    SceneSpec("handover", "ReachEnvs/Handover-v0", "MEDIRL", "robot meets the hand"),
-    SceneSpec("assembly", "ReachEnvs/Assembly-v0", "FST-Trans", "13-joint assembly sequences"),
-)
-
-
-def _arr(a: Any) -> np.ndarray:
-    out = np.array(a, dtype=np.float64, copy=True)
-    out.setflags(write=False)
-    return out
-
-
-@dataclass(frozen=True, eq=False)
-class Layout:
-    """Geometry of one scene (metres, radians, world frame z-up).
-
-    Attributes:
-        name: layout name (a row of `SCENES`).
-        kind: ``bins`` (robot works a complementary place), ``handover`` (robot meets the hand)
-            or ``assembly`` (robot keeps clear of a multi-step task).
-        targets: (K, 3) target centres on the table top.
-        target_names: K names.
-        target_radius_m: (K,) radius of each target's area; synthesized end points are jittered
-            within it.
-        starts: (S, 3) nominal hand start positions.
-        start_radius_m: radius of the start jitter; ``free_start`` layouts draw starts anywhere in
-            that radius and label them ``start=-1``.
-        human_bases: (S, 3) floor point below the shoulder midpoint for each start.
-        posture: ``standing`` or ``seated``.
-        table_height_m: height of the table top.
-        table_center: (3,) centre of the table top; ``table_size_m`` its (x, y) extent.
-        robot_base: (3,) Panda base position; ``robot_yaw_rad`` its heading.
-        robot_goals: (K, 7) per-target robot goal pose (x, y, z, qx, qy, qz, qw): the handover
-            point for ``handover``; a complementary, conflict-free work place otherwise.
-        workspace_low, workspace_high: (3,) bounds of the reaching workspace.
-        rate_hz: default sensor rate; ``default_sensor`` the sensor preset of the source paper.
-        lift_height_m: height of the lift arc over the table where the task carries an object
-            (0 for plain reaches).
-        sequences: whether reaches come in task sequences (reach, act, move on).
-        procedure: for sequence layouts, the task procedure as a list of target indices.
-        hand_side: ``right`` or ``left``.
-    """
-
-    name: str
-    kind: SceneKind
-    targets: np.ndarray
-    target_names: tuple[str, ...]
-    target_radius_m: np.ndarray
-    starts: np.ndarray
-    start_radius_m: float
-    human_bases: np.ndarray
-    posture: Posture
-    table_height_m: float
-    table_center: np.ndarray
-    table_size_m: tuple[float, float]
-    robot_base: np.ndarray
-    robot_yaw_rad: float
-    robot_goals: np.ndarray
-    workspace_low: np.ndarray
-    workspace_high: np.ndarray
-    rate_hz: float
-    default_sensor: str
-    lift_height_m: float = 0.0
-    free_start: bool = False
-    sequences: bool = False
-    procedure: tuple[int, ...] = ()
-    hand_side: Literal["right", "left"] = "right"
-    meta: dict[str, Any] = field(default_factory=dict)
-
-    def __post_init__(self) -> None:
-        for name in (
-            "targets",
-            "target_radius_m",
-            "starts",
-            "human_bases",
-            "table_center",
-            "robot_base",
-            "robot_goals",
-            "workspace_low",
-            "workspace_high",
-        ):
-            object.__setattr__(self, name, _arr(getattr(self, name)))
-        k = self.targets.shape[0]
-        if self.targets.shape != (k, 3) or k < 2:
-            raise ValueError(f"targets must be (K>=2, 3), got {self.targets.shape}")
-        if len(self.target_names) != k:
-            raise ValueError(f"{len(self.target_names)} target names for {k} targets")
-        if self.target_radius_m.shape != (k,):
-            raise ValueError(f"target_radius_m must be ({k},), got {self.target_radius_m.shape}")
-        if self.starts.ndim != 2 or self.starts.shape[1] != 3:
-            raise ValueError(f"starts must be (S, 3), got {self.starts.shape}")
-        if self.human_bases.shape != self.starts.shape:
-            raise ValueError("human_bases must have one row per start")
-        if self.robot_goals.shape != (k, 7):
-            raise ValueError(f"robot_goals must be ({k}, 7), got {self.robot_goals.shape}")
-        if self.posture not in ("standing", "seated"):
-            raise ValueError(f"posture must be 'standing' or 'seated', got {self.posture!r}")
-        if self.hand_side not in ("right", "left"):
-            raise ValueError(f"hand_side must be 'right' or 'left', got {self.hand_side!r}")
-        object.__setattr__(self, "target_names", tuple(self.target_names))
-        object.__setattr__(self, "procedure", tuple(int(p) for p in self.procedure))
-        object.__setattr__(self, "table_size_m", tuple(float(v) for v in self.table_size_m))
-
-    @property
-    def n_targets(self) -> int:
-        """K, the number of targets."""
-        return int(self.targets.shape[0])
-
-    @property
-    def n_starts(self) -> int:
-        """S, the number of nominal start positions."""
-        return int(self.starts.shape[0])
-
-    @property
-    def n_motion_classes(self) -> int:
-        """PFT's motion classes: start × target (K for free-start layouts)."""
-        return self.n_targets * (1 if self.free_start else self.n_starts)
-
-    @property
-    def env_id(self) -> str | None:
-        """The Gymnasium id of this layout's scene (None for a layout fitted to recorded data)."""
-        return next((s.env_id for s in SCENES if s.layout == self.name), None)
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON-serializable form; `from_dict` inverts it exactly."""
-        out: dict[str, Any] = {}
-        for name in self.__dataclass_fields__:
-            v = getattr(self, name)
-            out[name] = v.tolist() if isinstance(v, np.ndarray) else v
-        out["target_names"] = list(self.target_names)
-        out["procedure"] = list(self.procedure)
-        out["table_size_m"] = list(self.table_size_m)
-        return out
-
-    @classmethod
-    def from_dict(cls, d: dict[str, Any]) -> Layout:
-        """Inverse of `to_dict`; unknown keys raise `ValueError`."""
-        unknown = set(d) - set(cls.__dataclass_fields__)
-        if unknown:
-            raise ValueError(f"unknown layout fields {sorted(unknown)}")
-        return cls(**d)
-
-    def equals(self, other: Layout) -> bool:
-        """Exact equality of every field."""
-        return self.to_dict() == other.to_dict()
-
-    def __repr__(self) -> str:
-        return (
-            f"Layout({self.name!r}, kind={self.kind!r}, targets={self.targets.shape}, "
-            f"starts={self.starts.shape}, rate_hz={self.rate_hz:g})"
-        )
+from human_models.layouts.spec import DOWN_QUAT, Layout
 
 
 def _goal(pos: Any) -> list[float]:
@@ -221,7 +43,8 @@ def _robot_side_places(targets: np.ndarray, dx: float, ys: tuple[float, ...]) ->
     return np.array([[x, y, z] for y in ys])
 
 
-def _sort_bins() -> Layout:
+def sort_bins_layout() -> Layout:
+    """PFT's 1-axis task: four bins on a line, three starts."""
     # PFT (Pérez-D'Arpino & Shah 2015, Sec. V-A): four targets on a line, 25–30 cm apart; the
     # subject stands 30 cm from the bin axis; three initial hand positions on a parallel axis
     # 35 cm from the objects (our reading of "separated from the objects by 35 cm along a parallel
@@ -257,55 +80,27 @@ def _sort_bins() -> Layout:
     )
 
 
-def _grid_2x2() -> Layout:
-    # PFT Sec. V-B: four targets on a 30 × 40 cm grid; the subject 30 cm from the first row.
+def _pft_grid(
+    name: str,
+    xs: np.ndarray,
+    ys: np.ndarray,
+    names: tuple[str, ...],
+    radius_m: float,
+    half_width_m: float,
+    **extra: Any,
+) -> Layout:
+    """A PFT grid scene: targets at the (x, y) grid points 4 cm above a standing-height table,
+    one start, the robot across the table working beside the grid (`extra`: more `Layout`
+    fields)."""
     table_z = 0.95
-    xs, ys = np.array([0.42, 0.72]), np.array([-0.20, 0.20])
     targets = np.array([[x, y, table_z + 0.04] for x in xs for y in ys])
     starts = np.array([[0.12, -0.18, table_z + 0.04]])
     return Layout(
-        name="grid_2x2",
-        kind="bins",
-        targets=targets,
-        target_names=("near_right", "near_left", "far_right", "far_left"),
-        target_radius_m=np.full(4, 0.04),
-        starts=starts,
-        start_radius_m=0.03,
-        human_bases=[[-0.05, 0.0, 0.0]],
-        posture="standing",
-        table_height_m=table_z,
-        table_center=[0.60, 0.0, table_z],
-        table_size_m=(1.00, 1.20),
-        robot_base=[1.25, 0.0, table_z],
-        robot_yaw_rad=np.pi,
-        robot_goals=clear_goals(
-            targets,
-            starts,
-            np.vstack([targets, _robot_side_places(targets, 0.2, (-0.3, 0.0, 0.3))]),
-            0.25,
-        ),
-        workspace_low=[0.05, -0.45, table_z],
-        workspace_high=[0.85, 0.45, table_z + 0.45],
-        rate_hz=120.0,
-        default_sensor="vicon120",
-    )
-
-
-def _grid_3x3() -> Layout:
-    # PFT Sec. V-C: "a two-axes case with nine possible motion classes that frequently overlapped";
-    # targets 15 cm apart so neighbouring reaches overlap. Reaches come in task sequences
-    # (reach, act, return home); the next target follows the task procedure (TaskPrior).
-    table_z = 0.95
-    xs, ys = np.array([0.38, 0.53, 0.68]), np.array([-0.15, 0.0, 0.15])
-    targets = np.array([[x, y, table_z + 0.04] for x in xs for y in ys])
-    names = tuple(f"cell_{r}{c}" for r in range(3) for c in range(3))
-    starts = np.array([[0.12, -0.18, table_z + 0.04]])
-    return Layout(
-        name="grid_3x3",
+        name=name,
         kind="bins",
         targets=targets,
         target_names=names,
-        target_radius_m=np.full(9, 0.03),
+        target_radius_m=np.full(len(targets), radius_m),
         starts=starts,
         start_radius_m=0.03,
         human_bases=[[-0.05, 0.0, 0.0]],
@@ -321,17 +116,38 @@ def _grid_3x3() -> Layout:
             np.vstack([targets, _robot_side_places(targets, 0.2, (-0.3, 0.0, 0.3))]),
             0.25,
         ),
-        workspace_low=[0.05, -0.40, table_z],
-        workspace_high=[0.85, 0.40, table_z + 0.45],
+        workspace_low=[0.05, -half_width_m, table_z],
+        workspace_high=[0.85, half_width_m, table_z + 0.45],
         rate_hz=120.0,
         default_sensor="vicon120",
-        sequences=True,
-        # a fixed picking procedure through the grid (the task-level model follows it)
-        procedure=(0, 4, 8, 2, 6, 1, 7, 3, 5),
+        **extra,
     )
 
 
-def _hint_grid() -> Layout:
+def grid_2x2_layout() -> Layout:
+    """PFT's 2-axes task: four targets on a 30 × 40 cm grid."""
+    # PFT Sec. V-B: four targets on a 30 × 40 cm grid; the subject 30 cm from the first row.
+    xs, ys = np.array([0.42, 0.72]), np.array([-0.20, 0.20])
+    names = ("near_right", "near_left", "far_right", "far_left")
+    return _pft_grid("grid_2x2", xs, ys, names, radius_m=0.04, half_width_m=0.45)
+
+
+def grid_3x3_layout() -> Layout:
+    """PFT's task-prior study: nine overlapping targets visited in task sequences."""
+    # PFT Sec. V-C: "a two-axes case with nine possible motion classes that frequently overlapped";
+    # targets 15 cm apart so neighbouring reaches overlap. Reaches come in task sequences
+    # (reach, act, return home); the next target follows the task procedure (TaskPrior).
+    xs, ys = np.array([0.38, 0.53, 0.68]), np.array([-0.15, 0.0, 0.15])
+    names = tuple(f"cell_{r}{c}" for r in range(3) for c in range(3))
+    return _pft_grid(
+        "grid_3x3", xs, ys, names, radius_m=0.03, half_width_m=0.40, sequences=True,
+        # a fixed picking procedure through the grid (the task-level model follows it)
+        procedure=(0, 4, 8, 2, 6, 1, 7, 3, 5),
+    )  # fmt: skip
+
+
+def hint_grid_layout() -> Layout:
+    """HINT's 16 × 11 grid of 5 cm cells, free starts."""
     # HINT (Sec. 3): a 16 × 11 grid of 5 × 5 cm cells fixed on the table = 176 targets; the subject
     # starts wherever comfortable and moves freely (free starts), standing at the table; depth
     # camera + LED at the hand.
@@ -374,7 +190,8 @@ def _hint_grid() -> Layout:
     )
 
 
-def _handover() -> Layout:
+def handover_layout() -> Layout:
+    """MEDIRL's four bowls and the robot meeting the hand at a handover point."""
     # MEDIRL (Mitra et al., Sec. IV-A): four bowls of 14 cm diameter, {black, red} at 95 cm and
     # {yellow, green} at 115 cm from the user, symmetric and close together; a 60 × 60 cm
     # workspace on a 70 cm table; the user sits on a 45.7 cm chair 40 cm from its nearest edge.
@@ -429,7 +246,8 @@ def _handover() -> Layout:
     )
 
 
-def _assembly() -> Layout:
+def assembly_layout() -> Layout:
+    """FST-Trans's assembly: parts and tools around a fixture, continuous sequences."""
     # FST-Trans (Sec. 4.1): (1) take and install an interface; (2) take the wrench, tighten, put it
     # back; (3) take a bolt and install it; (4) take a nut and install it; (5) take the
     # screwdriver, screw, put it back. Parts and tools at fixed places around a fixture.
@@ -479,32 +297,3 @@ def _assembly() -> Layout:
         sequences=True,
         procedure=procedure,
     )
-
-
-_BUILDERS = {
-    "sort_bins": _sort_bins,
-    "grid_2x2": _grid_2x2,
-    "grid_3x3": _grid_3x3,
-    "hint_grid": _hint_grid,
-    "handover": _handover,
-    "assembly": _assembly,
-}
-assert tuple(_BUILDERS) == tuple(s.layout for s in SCENES)
-
-#: Every layout by name, built once (layouts are frozen).
-LAYOUTS: dict[str, Layout] = {name: build() for name, build in _BUILDERS.items()}
-LAYOUT_NAMES: tuple[str, ...] = tuple(LAYOUTS)
-
-
-def get_layout(name: str | Layout) -> Layout:
-    """The layout called `name` (a `Layout` is returned as is).
-
-    Raises:
-        ValueError: for an unknown name, listing the known ones.
-    """
-    if isinstance(name, Layout):
-        return name
-    try:
-        return LAYOUTS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown layout {name!r}; expected one of {LAYOUT_NAMES}") from None
