@@ -230,9 +230,7 @@ class Predictor(ABC):  # noqa: B024 - _fit/_update become abstract once every cl
     ) -> None:
         """Start a new reach in `layout` (optionally from start index `start`, with a task-level
         prior over the K targets); clears the label, then calls `_reset`."""
-        if self.requires_fit and not self.__fitted and type(self).fit is Predictor.fit:
-            # (a class still overriding `fit` checks this itself)
-            raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
+        self._check_fitted()
         if self.fitted_layout is not None and not self.fitted_layout.equals(layout):
             raise ValueError(
                 f"{self.who} was fitted on layout {self.fitted_layout.name!r} but reset "
@@ -275,6 +273,13 @@ class Predictor(ABC):  # noqa: B024 - _fit/_update become abstract once every cl
             raise ValueError(f"target {target} outside 0..{self.layout.n_targets - 1}")
         self.__label = int(target)
 
+    def _check_fitted(self) -> None:
+        """Raise `RuntimeError` naming the fix when a predictor that `requires_fit` is not
+        fitted."""
+        if self.requires_fit and not self.__fitted and type(self).fit is Predictor.fit:
+            # (a class still overriding `fit` checks this itself)
+            raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
+
     # -- hooks --------------------------------------------------------------------------------
     def _fit(self, dataset: ReachDataset) -> None:
         """Learn the fitted state from `dataset` (`self.fitted_layout` is its layout)."""
@@ -290,6 +295,7 @@ class Predictor(ABC):  # noqa: B024 - _fit/_update become abstract once every cl
     # -- checkpoints --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:
         """Write the fitted predictor to `path` (``.npz``; see `baselines.io`)."""
+        self._check_fitted()
         return io.save_predictor(self, Path(path))
 
     @classmethod

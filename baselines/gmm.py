@@ -19,6 +19,7 @@ two "for similar runtime").
 from __future__ import annotations
 
 import warnings
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -26,11 +27,19 @@ import numpy as np
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, register
-from baselines.dtw import OnlineDTW, align_to_reference, medoid_index
-from baselines.features import FeatureKind, FeatureStream, check_feature_kind
-from baselines.pft import ClassSet, check_class_counts, class_series, quad_features
-from human_models import Layout, ReachDataset
+from baselines.base import PredictorConfig
+from baselines.dtw import align_to_reference, medoid_index
+from baselines.features import FeatureKind, check_feature_kind
+from baselines.motion_classes import (
+    MotionClassPredictor,
+    SmallClasses,
+    check_class_counts,
+    check_small_classes,
+    class_series,
+    quad_features,
+)
+from baselines.registry import register
+from human_models import ReachDataset
 
 
 @dataclass(frozen=True)
@@ -59,89 +68,85 @@ class GMMConfig(PredictorConfig):
     time_scale: float = 0.3
     max_step: int = 2
     max_fit_points: int = 800
-    small_classes: str = "raise"
+    small_classes: SmallClasses = "raise"
     seed: int = 0
 
     def __post_init__(self) -> None:
         check_feature_kind(self.features)
-        if self.small_classes not in ("raise", "pool"):
-            raise ValueError(f"small_classes must be 'raise' or 'pool', got {self.small_classes!r}")
+        check_small_classes(self.small_classes)
         if self.max_components < 1 or self.max_step < 1 or self.max_fit_points < 10:
             raise ValueError("max_components, max_step >= 1 and max_fit_points >= 10 required")
         if not self.reg_covar > 0 or not self.time_scale > 0:
             raise ValueError("reg_covar and time_scale must be > 0")
 
 
+def fit_mixture(points: np.ndarray, cfg: GMMConfig) -> GaussianMixture:
+    """The mixture of 1..``max_components`` full-covariance components (at most one per 2·d
+    points) with the lowest BIC, EM seeded by k-means (PFT Sec. V-D)."""
+    n_max = max(1, min(cfg.max_components, len(points) // (2 * points.shape[1])))
+    best, best_bic = None, np.inf
+    for k in range(1, n_max + 1):
+        gm = GaussianMixture(
+            n_components=k,
+            covariance_type="full",
+            reg_covar=cfg.reg_covar,
+            init_params="kmeans",
+            random_state=cfg.seed,
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gm.fit(points)
+        bic = gm.bic(points)
+        if bic < best_bic:
+            best, best_bic = gm, bic
+    assert best is not None
+    return best
+
+
+def phase_points(series: list[np.ndarray], cfg: GMMConfig) -> tuple[np.ndarray, int]:
+    """The points (τ·time_scale, f) of one class's reaches, τ the phase of the medoid step each
+    frame matches (at most ``max_fit_points``, evenly subsampled), and the medoid's length."""
+    ref = series[medoid_index(series)]
+    pts = np.concatenate(
+        [np.column_stack([align_to_reference(s, ref)[1] * cfg.time_scale, s]) for s in series]
+    )
+    if len(pts) > cfg.max_fit_points:
+        pts = pts[np.linspace(0, len(pts) - 1, cfg.max_fit_points).astype(int)]
+    return pts, len(ref)
+
+
 @register
-class GMM(Predictor):
+class GMM(MotionClassPredictor):
     """Gaussian mixture models over (phase, features) with DTW alignment (module docstring)."""
 
     name: ClassVar[str] = "gmm"
     config_cls: ClassVar[type[PredictorConfig]] = GMMConfig
     config: GMMConfig
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        "tiny": {"max_components": 2, "max_fit_points": 200}
+    }
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Options for fast contract tests."""
-        return {"max_components": 2, "max_fit_points": 200}
-
-    def __init__(self, config: GMMConfig | None = None, **kwargs: Any) -> None:
-        super().__init__(config, **kwargs)
-        self._means: np.ndarray | None = None
-
-    def fit(self, dataset: ReachDataset) -> GMM:
+    def _fit(self, dataset: ReachDataset) -> None:
         cfg = self.config
         n_classes, series = class_series(dataset, cfg.features)
         counts = np.array([len(s) for s in series])
         check_class_counts(counts, dataset.layout, 2, cfg.small_classes, "GMM")
         d = series[int(np.argmax(counts))][0].shape[1] + 1
         m = cfg.max_components
-        lengths = np.array([0] * n_classes, dtype=np.int64)
-        fitted: list[GaussianMixture | None] = []
-        for c in range(n_classes):
-            if not series[c]:  # pooled mode: a class without training reaches is left out
-                fitted.append(None)
-                continue
-            ref = series[c][medoid_index(series[c])]
-            lengths[c] = len(ref)
-            pts = np.concatenate(
-                [
-                    np.column_stack([align_to_reference(s, ref)[1] * cfg.time_scale, s])
-                    for s in series[c]
-                ]
-            )
-            if len(pts) > cfg.max_fit_points:
-                pts = pts[np.linspace(0, len(pts) - 1, cfg.max_fit_points).astype(int)]
-            best, best_bic = None, np.inf
-            for k in range(1, max(1, min(m, len(pts) // (2 * d))) + 1):
-                gm = GaussianMixture(
-                    n_components=k,
-                    covariance_type="full",
-                    reg_covar=cfg.reg_covar,
-                    init_params="kmeans",
-                    random_state=cfg.seed,
-                )
-                with warnings.catch_warnings():
-                    warnings.simplefilter("ignore", ConvergenceWarning)
-                    gm.fit(pts)
-                bic = gm.bic(pts)
-                if bic < best_bic:
-                    best, best_bic = gm, bic
-            assert best is not None
-            fitted.append(best)
+        lengths = np.zeros(n_classes, dtype=np.int64)
         means = np.zeros((n_classes, m, d))
         precs = np.tile(np.eye(d), (n_classes, m, 1, 1))
         logw = np.full((n_classes, m), -np.inf)
-        for c, gm in enumerate(fitted):
-            if gm is None:
+        for c in range(n_classes):
+            if not series[c]:  # pooled mode: a class without training reaches is left out
                 continue
+            pts, lengths[c] = phase_points(series[c], cfg)
+            gm = fit_mixture(pts, cfg)
             k = gm.n_components
             means[c, :k] = gm.means_
             precs[c, :k] = gm.precisions_
             logw[c, :k] = np.log(gm.weights_)
-        self.fitted_layout = dataset.layout
         self._set_model(means, precs, logw, lengths)
-        return self
 
     def _set_model(
         self, means: np.ndarray, precs: np.ndarray, logw: np.ndarray, lengths: np.ndarray
@@ -174,10 +179,7 @@ class GMM(Predictor):
         self._tau = tau[:, None, :]  # (C, 1, L)
         self._tau2 = (tau**2)[:, None, :]
         self._n_classes, self._n_comp = c, m
-        self._dtw = OnlineDTW(np.maximum(lengths, 1), "asymmetric", self.config.max_step)
-        assert self.fitted_layout is not None
-        self._classes = ClassSet(self.fitted_layout, lengths > 0)
-        self._stream = FeatureStream(self.fitted_layout, self.config.features)
+        self._start_alignment(lengths)
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) −log p(τ_j, f | class) at the phase of every medoid step."""
@@ -194,37 +196,12 @@ class GMM(Predictor):
             out = lo[:, 0] - np.log(np.exp(lo - nll).sum(axis=1))
         return np.where(absent, np.inf, out)
 
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        if self._means is None:
-            raise RuntimeError("GMM: call fit(dataset) (or load a checkpoint) before use")
-        super().reset(layout, start=start, prior=prior)
-        self._log_prior = self._classes.log_prior(start, self._prior)
-        self._dtw.reset()
-        self._stream.reset()
-        self._belief = Belief(self._classes.target_probs(self._log_prior))
-
-    def update(self, frame: Frame) -> Belief:
-        if self.layout is None:
-            raise RuntimeError("GMM: call reset(layout) before update()")
-        f = self._stream(frame)
-        if f is None:
-            return self._belief
-        cost = self._dtw.step(self.frame_costs(f))
-        self._belief = Belief(
-            self._classes.target_probs(self._log_prior - cost / self._dtw.n_steps)
-        )
-        return self._belief
-
     @property
     def n_components(self) -> np.ndarray:
         """(C,) number of mixture components BIC chose for each class."""
         return self._active.sum(axis=1)
 
     def get_state(self) -> dict[str, Any]:
-        if self._means is None:
-            raise RuntimeError("GMM: nothing to save before fit()")
         return {
             "means": self._means,
             "precisions": self._precs,
@@ -233,8 +210,6 @@ class GMM(Predictor):
         }
 
     def set_state(self, state: dict[str, Any]) -> None:
-        if self.fitted_layout is None:
-            raise ValueError("GMM state needs the fitted layout")
         self._set_model(
             np.asarray(state["means"], dtype=np.float64),
             np.asarray(state["precisions"], dtype=np.float64),

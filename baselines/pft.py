@@ -9,38 +9,33 @@ few demonstrations). The quantities of Eq. 7 known in advance are precomputed: g
 every library step of every class is one matrix–vector product: ½ δᵀΣ⁻¹δ + g with δ = f − μ
 expands to ½ Σ⁻¹:ffᵀ − (Σ⁻¹μ)·f + (½ μᵀΣ⁻¹μ + g).
 
-Online (Sec. IV, Eqs. 5–7): an incremental open-end DTW (`baselines.dtw.OnlineDTW`, asymmetric
-step pattern: every observed frame matched to one library step, the library advancing 0..
-``max_step`` steps per frame) aligns the partial reach to every class at once; its cost divided by
-the number K of observed frames is minus the time-averaged log-likelihood of Eq. 7 along the
-best alignment δ[k]. The log posterior is ``log P(t | T(a)) - cost_t / K`` (Eq. 7 with the
-task-level prior of Eq. 5), and the class posterior is marginalized over starts to give one
-probability per target. ``reset(start=s)`` restricts the classes to start s.
-
-Dropout frames (NaN) are skipped: the alignment and the belief stay as they were.
+Online (Sec. IV, Eqs. 5–7): an incremental open-end DTW (asymmetric step pattern: every observed
+frame matched to one library step, the library advancing 0..``max_step`` steps per frame) aligns
+the partial reach to every class at once; the class posterior of Eq. 7 is marginalized over
+starts (`baselines.motion_classes.MotionClassPredictor`, shared with GMM).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal
+from typing import Any, ClassVar
 
 import numpy as np
 
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
-from baselines.dtw import OnlineDTW, align_to_reference, medoid_index
-from baselines.features import (
-    FEATURE_DIMS,
-    FeatureKind,
-    FeatureStream,
-    check_feature_kind,
-    fill_gaps,
-    trajectory_features,
+from baselines.base import PredictorConfig
+from baselines.dtw import align_to_reference, medoid_index
+from baselines.features import FEATURE_DIMS, FeatureKind, check_feature_kind
+from baselines.motion_classes import (
+    MotionClassPredictor,
+    SmallClasses,
+    check_class_counts,
+    check_small_classes,
+    class_series,
+    quad_features,
 )
-from human_models import Layout, ReachDataset
-
-SmallClasses = Literal["raise", "pool"]
-SMALL_CLASSES: tuple[str, ...] = ("raise", "pool")
+from baselines.registry import register
+from human_models import ReachDataset
 
 
 @dataclass(frozen=True)
@@ -76,31 +71,13 @@ class PFTConfig(PredictorConfig):
 
     def __post_init__(self) -> None:
         check_feature_kind(self.features)
-        if self.small_classes not in SMALL_CLASSES:
-            raise ValueError(
-                f"unknown small_classes {self.small_classes!r}; expected one of {SMALL_CLASSES}"
-            )
+        check_small_classes(self.small_classes)
         if not self.reg_covar > 0:
             raise ValueError(f"reg_covar must be > 0, got {self.reg_covar}")
         if self.max_step < 1 or self.align_iterations < 1 or self.min_reaches_per_class < 2:
             raise ValueError(
                 "max_step and align_iterations must be >= 1, min_reaches_per_class >= 2"
             )
-
-
-def class_series(dataset: ReachDataset, kind: FeatureKind) -> tuple[int, list[list[np.ndarray]]]:
-    """Number of motion classes of the dataset's layout and the gap-filled (T, d) feature series
-    of the reaches of each class."""
-    layout = dataset.layout
-    n_classes = layout.n_motion_classes
-    classes = dataset.motion_classes()
-    if np.any(classes >= n_classes):
-        bad = sorted(set(dataset.starts[classes >= n_classes].tolist()))
-        raise ValueError(f"reaches with start index {bad} outside layout {layout.name!r}")
-    out: list[list[np.ndarray]] = [[] for _ in range(n_classes)]
-    for tr, c in zip(dataset, classes, strict=True):
-        out[int(c)].append(fill_gaps(trajectory_features(tr, layout, kind)))
-    return n_classes, out
 
 
 def align_class(series: list[np.ndarray], iterations: int = 1) -> tuple[np.ndarray, np.ndarray]:
@@ -117,64 +94,6 @@ def align_class(series: list[np.ndarray], iterations: int = 1) -> tuple[np.ndarr
         reference = aligned.mean(axis=0)
         aligned = np.stack([align_to_reference(s, reference)[0] for s in series])
     return reference, aligned
-
-
-def check_class_counts(
-    counts: np.ndarray, layout: Layout, minimum: int, small: str, what: str
-) -> None:
-    """Raise `ValueError` naming the motion classes with fewer than `minimum` reaches."""
-    if small == "pool":
-        if counts.sum() == 0:
-            raise ValueError(f"{what}: the training set has no reaches")
-        return
-    few = np.flatnonzero(counts < minimum)
-    if few.size:
-        k = layout.n_targets
-        desc = ", ".join(
-            f"class {c} (start {c // k}, target {c % k}): {counts[c]}" for c in few[:6]
-        )
-        raise ValueError(
-            f"{what} needs >= {minimum} training reaches per motion class; {few.size} class(es) "
-            f"have fewer: {desc}{' …' if few.size > 6 else ''}. Synthesize/record more reaches or "
-            "pass small_classes='pool'"
-        )
-
-
-class ClassSet:
-    """Bookkeeping shared by class-based predictors: class → (start, target), class priors and
-    the marginalization of a class posterior to targets."""
-
-    def __init__(self, layout: Layout, present: np.ndarray) -> None:
-        k = layout.n_targets
-        n = layout.n_motion_classes
-        self.n_targets = k
-        self.n_starts = 1 if layout.free_start else layout.n_starts
-        self.class_target = np.arange(n) % k
-        self.class_start = np.arange(n) // k
-        self.present = np.asarray(present, dtype=bool)
-        self.onehot = np.zeros((n, k))
-        self.onehot[np.arange(n), self.class_target] = 1.0
-
-    def log_prior(self, start: int | None, prior: np.ndarray | None) -> np.ndarray:
-        """(C,) log prior of every class (−inf for excluded classes).
-
-        The target prior is split evenly over the present classes of each target, so that the
-        marginal target prior is `prior` (uniform when None)."""
-        allowed = self.present.copy()
-        if start is not None and start >= 0 and self.n_starts > 1:
-            if start >= self.n_starts:
-                raise ValueError(f"start {start} outside 0..{self.n_starts - 1}")
-            allowed &= self.class_start == start
-        tprior = np.full(self.n_targets, 1.0 / self.n_targets) if prior is None else prior
-        per_target = np.bincount(self.class_target[allowed], minlength=self.n_targets)
-        with np.errstate(divide="ignore"):
-            share = tprior[self.class_target] / np.maximum(per_target[self.class_target], 1)
-            out = np.where(allowed, np.log(share), -np.inf)
-        return out
-
-    def target_probs(self, log_post: np.ndarray) -> np.ndarray:
-        """(K,) target probabilities from a (C,) class log posterior."""
-        return normalize_log(log_post) @ self.onehot
 
 
 def gaussian_cost_coefficients(mu: np.ndarray, cov: np.ndarray, valid: np.ndarray) -> np.ndarray:
@@ -202,30 +121,17 @@ def gaussian_cost_coefficients(mu: np.ndarray, cov: np.ndarray, valid: np.ndarra
     return np.ascontiguousarray(a)
 
 
-def quad_features(f: np.ndarray) -> np.ndarray:
-    """[vec(ffᵀ), f, 1] for `gaussian_cost_coefficients`."""
-    return np.concatenate([np.outer(f, f).ravel(), f, [1.0]])
-
-
 @register
-class PFT(Predictor):
+class PFT(MotionClassPredictor):
     """Probabilistic flow tubes with online DTW (see the module docstring)."""
 
     name: ClassVar[str] = "pft"
     config_cls: ClassVar[type[PredictorConfig]] = PFTConfig
     config: PFTConfig
-
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Options for fast contract tests."""
-        return {}
-
-    def __init__(self, config: PFTConfig | None = None, **kwargs: Any) -> None:
-        super().__init__(config, **kwargs)
-        self._mu: np.ndarray | None = None
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {"tiny": {}}
 
     # -- library ------------------------------------------------------------------------------
-    def fit(self, dataset: ReachDataset) -> PFT:
+    def _fit(self, dataset: ReachDataset) -> None:
         """Build the library of motions (Eqs. 3–4) from the training reaches."""
         cfg = self.config
         n_classes, series = class_series(dataset, cfg.features)
@@ -259,71 +165,31 @@ class PFT(Predictor):
             mu[c, :n] = refs[c]
             cv = covs[c] if covs[c] is not None else np.broadcast_to(pooled, (n, d, d))
             cov[c, :n] = cv + cfg.reg_covar * np.eye(d)
-        self.fitted_layout = dataset.layout
         self._set_library(mu, cov, lengths)
-        return self
 
     def _set_library(self, mu: np.ndarray, cov: np.ndarray, lengths: np.ndarray) -> None:
         self._mu, self._cov, self._lengths = mu, cov, lengths
-        present = lengths > 0
-        self._n_classes, ll, self._dim = mu.shape
+        self._n_classes, ll, _ = mu.shape
         valid = np.arange(ll)[None, :] < lengths[:, None]
         self._coef = gaussian_cost_coefficients(mu, cov, valid)
-        self._dtw = OnlineDTW(np.maximum(lengths, 1), "asymmetric", self.config.max_step)
-        assert self.fitted_layout is not None
-        self._classes = ClassSet(self.fitted_layout, present)
-        self._stream = FeatureStream(self.fitted_layout, self.config.features)
+        self._start_alignment(lengths)
 
     @property
     def library(self) -> dict[str, np.ndarray]:
         """The library: ``mu`` (C, L, d), ``cov`` (C, L, d, d) (ridge included), ``lengths``
         (C,) (0 for a class without reaches; steps past a class's length are padding)."""
         self._check_fitted()
-        assert self._mu is not None
         return {"mu": self._mu, "cov": self._cov, "lengths": self._lengths}
-
-    def _check_fitted(self) -> None:
-        if self._mu is None:
-            raise RuntimeError("PFT: call fit(dataset) (or load a checkpoint) before use")
-
-    # -- online -------------------------------------------------------------------------------
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        self._check_fitted()
-        super().reset(layout, start=start, prior=prior)
-        self._log_prior = self._classes.log_prior(start, self._prior)
-        self._dtw.reset()
-        self._stream.reset()
-        self._belief = Belief(self._classes.target_probs(self._log_prior))
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) −log N(f; μ_t[k], Σ_t[k]) of a feature vector at every library step."""
         return (self._coef @ quad_features(f)).reshape(self._n_classes, -1)
 
-    def update(self, frame: Frame) -> Belief:
-        if self.layout is None:
-            raise RuntimeError("PFT: call reset(layout) before update()")
-        f = self._stream(frame)
-        if f is None:  # dropout: skip, alignment untouched
-            return self._belief
-        cost = self._dtw.step(self.frame_costs(f))
-        self._log_post = self._log_prior - cost / self._dtw.n_steps  # Eq. 7
-        self._belief = Belief(self._classes.target_probs(self._log_post))
-        return self._belief
-
-    def class_log_posterior(self) -> np.ndarray:
-        """(C,) the current log posterior of every motion class (Eq. 7, unnormalized)."""
-        return getattr(self, "_log_post", self._log_prior)
-
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
-        self._check_fitted()
-        return {"mu": self._mu, "cov": self._cov, "lengths": self._lengths}
+        return self.library
 
     def set_state(self, state: dict[str, Any]) -> None:
-        if self.fitted_layout is None:
-            raise ValueError("PFT state needs the fitted layout")
         self._set_library(
             np.asarray(state["mu"], dtype=np.float64),
             np.asarray(state["cov"], dtype=np.float64),

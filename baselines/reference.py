@@ -7,39 +7,37 @@
   frame against the directions from there to the targets.
 - `RandomPredictor` (``random``): the uniform distribution (chance level; with the tie-aware
   accuracy of `leaderboard.offline` it scores exactly 1/K).
-- `Oracle` (``oracle``): reads the label through a test-only hook. It is a bound for tests and
-  the leaderboard, **never a baseline**.
+- `Oracle` (``oracle``): reads the label through the contract's `Predictor.set_label` hook
+  (``uses_label = True``). It is a bound for tests and the leaderboard, **never a baseline**.
 
-None of these needs training; ``fit`` only records the layout.
+None of these needs training (``requires_fit = False``); ``fit`` only records the layout.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import numpy as np
 
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
-from human_models import Layout, ReachDataset
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log
+from baselines.registry import register
+from human_models import ReachDataset
 
 
 class _Untrained(Predictor):
-    """Predictors that need no training data."""
+    """Predictors that need no training data: the belief starts at the prior (uniform when
+    none is given)."""
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        return {}
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {"tiny": {}}
+    requires_fit: ClassVar[bool] = False
 
-    def fit(self, dataset: ReachDataset) -> _Untrained:
-        self.fitted_layout = dataset.layout
-        return self
+    def _fit(self, dataset: ReachDataset) -> None:
+        """Nothing to learn (`fit` records the layout)."""
 
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        super().reset(layout, start=start, prior=prior)
-        k = layout.n_targets
+    def _reset(self) -> None:
+        k = self.n_targets
         self._base = np.full(k, 1.0 / k) if self._prior is None else self._prior
         self._belief = Belief(self._base.copy())
 
@@ -83,16 +81,12 @@ class ConstantVelocity(_Untrained):
     config_cls: ClassVar[type[PredictorConfig]] = ConstantVelocityConfig
     config: ConstantVelocityConfig
 
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        super().reset(layout, start=start, prior=prior)
+    def _reset(self) -> None:
+        super()._reset()
         self._hist_t: list[float] = []
         self._hist_p: list[np.ndarray] = []
 
-    def update(self, frame: Frame) -> Belief:
-        if self.layout is None:
-            raise RuntimeError("constant_velocity: call reset(layout) before update()")
+    def _update(self, frame: Frame) -> Belief:
         if frame.is_dropout:
             return self._belief
         cfg = self.config
@@ -143,15 +137,11 @@ class NearestDirection(_Untrained):
     config_cls: ClassVar[type[PredictorConfig]] = NearestDirectionConfig
     config: NearestDirectionConfig
 
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        super().reset(layout, start=start, prior=prior)
+    def _reset(self) -> None:
+        super()._reset()
         self._origin: np.ndarray | None = None
 
-    def update(self, frame: Frame) -> Belief:
-        if self.layout is None:
-            raise RuntimeError("nearest_direction: call reset(layout) before update()")
+    def _update(self, frame: Frame) -> Belief:
         if frame.is_dropout:
             return self._belief
         p = np.asarray(frame.hand, dtype=np.float64)
@@ -180,9 +170,7 @@ class RandomPredictor(_Untrained):
     name: ClassVar[str] = "random"
     config_cls: ClassVar[type[PredictorConfig]] = RandomConfig
 
-    def update(self, frame: Frame) -> Belief:
-        if self.layout is None:
-            raise RuntimeError("random: call reset(layout) before update()")
+    def _update(self, frame: Frame) -> Belief:
         return self._belief
 
 
@@ -205,40 +193,19 @@ class OracleConfig(PredictorConfig):
 class Oracle(_Untrained):
     """Knows the answer: a bound for tests and the leaderboard, never a baseline.
 
-    Test-only hook: the evaluation harness (`leaderboard.offline.evaluate_offline`) calls
-    ``set_label(target)`` after every ``reset``, because the class sets ``uses_label = True``.
-    No other code may call it; ``update`` without it raises.
+    ``uses_label = True``: the evaluation harness (`leaderboard.offline.evaluate_offline`)
+    calls `set_label(target)` after every `reset`, and `update` without it raises. The belief
+    puts ``confidence`` on the label and spreads the rest evenly.
     """
 
     name: ClassVar[str] = "oracle"
     config_cls: ClassVar[type[PredictorConfig]] = OracleConfig
     config: OracleConfig
-    #: the harness hands this predictor the label (the only one that gets it)
     uses_label: ClassVar[bool] = True
 
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        super().reset(layout, start=start, prior=prior)
-        self._label: int | None = None
-
-    def set_label(self, target: int) -> None:
-        """Test-only: the true target of the reach that was just `reset`."""
-        if self.layout is None:
-            raise RuntimeError("oracle: call reset(layout) before set_label()")
-        if not 0 <= int(target) < self.layout.n_targets:
-            raise ValueError(f"target {target} outside 0..{self.layout.n_targets - 1}")
-        k = self.layout.n_targets
+    def _update(self, frame: Frame) -> Belief:
+        k = self.n_targets
         c = self.config.confidence
         p = np.full(k, (1.0 - c) / (k - 1))
-        p[int(target)] = c
-        self._label = int(target)
-        self._belief = Belief(p)
-
-    def update(self, frame: Frame) -> Belief:
-        if self._label is None:
-            raise RuntimeError(
-                "oracle: set_label(target) must be called after each reset (only the evaluation "
-                "harness does this; the oracle is a bound, not a baseline)"
-            )
-        return self._belief
+        p[self.label] = c
+        return Belief(p)
