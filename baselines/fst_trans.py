@@ -18,13 +18,14 @@ Coordinates: metres, local to the neck of the last history frame (see
 `baselines.forecast_baselines`). The paper divides Kinect millimetres by 1000 for the same
 reason: values of order 1 (Sec. 4.3).
 
-Defaults are CPU-sized; `FstTransPredictor.paper_config()` gives the paper's sizes.
+Defaults are CPU-sized; the preset ``"paper"`` (`FstTransPredictor.from_preset`) gives the
+paper's sizes.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
@@ -32,10 +33,11 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.base import PredictorConfig, register
+from baselines.base import PredictorConfig
 from baselines.forecast_baselines.metrics import fde, mpjpe, mpjpe_per_frame
 from baselines.forecast_baselines.motion import dct_matrix
 from baselines.forecast_baselines.predictor import ForecastConfig, NetForecastPredictor
+from baselines.registry import register
 from human_models import N_JOINTS
 
 __all__ = [
@@ -296,7 +298,7 @@ class FstTransConfig(ForecastConfig):
     """Options of `FstTransPredictor` (see also `ForecastConfig`: history, horizon, sigma_m...).
 
     CPU-sized defaults; the paper's values (Sec. 4.3) are in the comments and in
-    `FstTransPredictor.paper_config()`.
+    the ``"paper"`` preset of `FstTransPredictor`.
     """
 
     n_coeffs: int = 20  # L = 20 (Sec. 4.3, Table 6)
@@ -348,28 +350,25 @@ class FstTransPredictor(NetForecastPredictor):
     Example::
 
         pred = FstTransPredictor(epochs=3).fit(train)          # CPU defaults
-        paper = FstTransPredictor(**FstTransPredictor.paper_config())
+        paper = FstTransPredictor.from_preset("paper")
     """
 
     name: ClassVar[str] = "fst_trans"
     config_cls: ClassVar[type[PredictorConfig]] = FstTransConfig
     config: FstTransConfig
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Small options for fast tests."""
-        return {"history": 5, "horizon": 8, "n_coeffs": 6, "d_model": 8, "n_layers": 2,
-                "n_heads": 2, "d_ff": 16, "epochs": 1, "progress": False}  # fmt: skip
-
-    @classmethod
-    def paper_config(cls) -> dict[str, Any]:
-        """The paper's sizes and schedule (Sec. 4.3): H = 25, F = 100, L = 20, N = 4, d = 256,
-        8 heads, FFN 1024, 300 epochs, batch 64, Adam lr 3e-4, γ = 0.9, α = 0.1, dropout 0.2.
-        (The decay milestones are not given; every 10 epochs is our choice.)"""
-        return {"history": 25, "horizon": 100, "n_coeffs": 20, "d_model": 256, "n_layers": 4,
-                "n_heads": 8, "d_ff": 1024, "dropout": 0.2, "epochs": 300, "batch_size": 64,
-                "lr": 3e-4, "lr_gamma": 0.9, "lr_decay_every": 10, "vel_acc_alpha": 0.1,
-                "input_residual": False, "standardize": False}  # fmt: skip
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        # small options for fast tests
+        "tiny": {"history": 5, "horizon": 8, "n_coeffs": 6, "d_model": 8, "n_layers": 2,
+                 "n_heads": 2, "d_ff": 16, "epochs": 1, "progress": False},
+        # the paper's sizes and schedule (Sec. 4.3): H = 25, F = 100, L = 20, N = 4, d = 256,
+        # 8 heads, FFN 1024, 300 epochs, batch 64, Adam lr 3e-4, γ = 0.9, α = 0.1, dropout 0.2
+        # (the decay milestones are not given; every 10 epochs is our choice)
+        "paper": {"history": 25, "horizon": 100, "n_coeffs": 20, "d_model": 256, "n_layers": 4,
+                  "n_heads": 8, "d_ff": 1024, "dropout": 0.2, "epochs": 300, "batch_size": 64,
+                  "lr": 3e-4, "lr_gamma": 0.9, "lr_decay_every": 10, "vel_acc_alpha": 0.1,
+                  "input_residual": False, "standardize": False},
+    }  # fmt: skip
 
     def _new_net(self) -> FstTrans:
         c = self.config

@@ -209,7 +209,7 @@ def test_sequence_motions_follow_steps_and_windows_are_body_centred(data: ReachD
     with pytest.raises(ValueError, match="joints"):
         sequence_motions(bad)
     with pytest.raises(ValueError, match="joints"):
-        FstTransPredictor(**FstTransPredictor.tiny_config()).fit(bad)
+        FstTransPredictor.from_preset("tiny").fit(bad)
 
 
 def test_fill_missing_repeats_previous_values() -> None:
@@ -239,7 +239,7 @@ def test_loss_falls_over_a_few_steps(data: ReachDataset) -> None:
 
 
 def test_determinism_for_a_seed(data: ReachDataset) -> None:
-    cfg = FstTransPredictor.tiny_config()
+    cfg = FstTransPredictor.preset("tiny")
     a = FstTransPredictor(**cfg).fit(data).get_state()["weights"]
     b = FstTransPredictor(**cfg).fit(data).get_state()["weights"]
     c = FstTransPredictor(**{**cfg, "seed": 1}).fit(data).get_state()["weights"]
@@ -256,7 +256,7 @@ def test_determinism_for_a_seed(data: ReachDataset) -> None:
 # -- streaming, checkpoints ------------------------------------------------------------------------
 @pytest.mark.parametrize("cls", [FstTransPredictor, LtdGcnPredictor, ZeroVelocityPredictor])
 def test_save_load_gives_identical_beliefs(cls, data: ReachDataset, tmp_path) -> None:
-    pred = cls(**cls.tiny_config()).fit(data)
+    pred = cls.from_preset("tiny").fit(data)
     path = pred.save(tmp_path / "ckpt")
     loaded = cls.load(path)
     frames = [f for tr in data[:2] for f in frames_of(tr)]
@@ -271,7 +271,7 @@ def test_save_load_gives_identical_beliefs(cls, data: ReachDataset, tmp_path) ->
 
 
 def test_streaming_pads_history_and_repeats_nan_frames(data: ReachDataset) -> None:
-    pred = FstTransPredictor(**FstTransPredictor.tiny_config()).fit(data)
+    pred = FstTransPredictor.from_preset("tiny").fit(data)
     H = pred.config.history
     frames = frames_of(data[0])
     pred.reset(LAYOUT)
@@ -292,7 +292,7 @@ def test_streaming_pads_history_and_repeats_nan_frames(data: ReachDataset) -> No
 
 
 def test_forecast_every_reuses_the_last_forecast(data: ReachDataset) -> None:
-    cfg = {**FstTransPredictor.tiny_config(), "forecast_every": 3}
+    cfg = {**FstTransPredictor.preset("tiny"), "forecast_every": 3}
     pred = FstTransPredictor(**cfg).fit(data)
     pred.reset(LAYOUT)
     fc = [pred.update(f).forecast for f in frames_of(data[0])[:6]]
@@ -336,6 +336,6 @@ def test_config_validation_names_the_option() -> None:
     # Paper Table 2: 1.852 M parameters. With d = 256, N = 4, L = 20 our network has exactly that
     # many when the FFN width equals d (7 d² per block: Q_S, K_S, Q_T, K_T, V, W_1, W_2), which
     # also checks there is no extra output projection; the text's width 1024 gives 3.43 M.
-    paper = FstTransPredictor(**{**FstTransPredictor.paper_config(), "d_ff": 256})
+    paper = FstTransPredictor.from_preset("paper", d_ff=256)
     n_params = sum(p.numel() for p in paper.net.parameters())
     assert abs(n_params / 1e6 - 1.852) < 0.001

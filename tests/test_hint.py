@@ -51,7 +51,7 @@ def make_dataset(n_per_target: int = 4, seed: int = 0) -> ReachDataset:
 
 
 def tiny(**kw: object) -> HintPredictor:
-    return HintPredictor(**{**HintPredictor.tiny_config(), **kw})
+    return HintPredictor.from_preset("tiny", **kw)
 
 
 @pytest.fixture(scope="module")
@@ -131,7 +131,7 @@ def test_precision_from_outputs_is_positive_definite_for_any_output() -> None:
 def test_network_and_belief_precisions_positive_definite(fitted: HintPredictor) -> None:
     with torch.random.fork_rng(devices=[]):
         torch.manual_seed(0)
-        net = HintNet(HintConfig(**HintPredictor.tiny_config()))
+        net = HintNet(HintConfig(**HintPredictor.preset("tiny")))
         x = 10.0 * torch.randn(4, 30, 3)
     with torch.no_grad():
         p_new, lam_new, _ = net(x)
@@ -150,7 +150,7 @@ def test_hand_residual_adds_the_hand_to_the_position_output() -> None:
     connection (default) and 0 without it (the paper's Fig. 2 output)."""
     x = torch.randn(2, 7, 3)
     for residual in (True, False):
-        net = HintNet(HintConfig(**{**HintPredictor.tiny_config(), "hand_residual": residual}))
+        net = HintNet(HintConfig(**{**HintPredictor.preset("tiny"), "hand_residual": residual}))
         with torch.no_grad():
             net.position.weight.zero_()
             net.position.bias.zero_()
@@ -221,9 +221,8 @@ def test_probs_follow_the_classification_rule(fitted: HintPredictor) -> None:
         b.validate(LAYOUT.n_targets)
         assert b.top == fitted.nearest_target(b.mean)
         assert b.top == int(np.argmin(np.linalg.norm(xy - b.mean, axis=1)))
-    maha = HintPredictor(HintConfig(**{**HintPredictor.tiny_config(), "probs": "mahalanobis"}))
-    maha.set_state(fitted.get_state())
-    maha.fitted_layout = fitted.fitted_layout
+    maha = HintPredictor.from_preset("tiny", probs="mahalanobis")
+    maha.restore(fitted.get_state(), fitted.fitted_layout)
     for b in stream(maha, traj):
         d = xy - b.mean
         assert b.top == int(np.argmin(np.einsum("ki,ij,kj->k", d, b.precision, d)))
@@ -284,6 +283,8 @@ def test_bad_inputs_raise_clear_errors(fitted: HintPredictor) -> None:
     with pytest.raises(ValueError, match="encoder_sizes"):
         HintPredictor(encoder_sizes=128)
     with pytest.raises(RuntimeError, match="fit"):
-        HintPredictor().update(Frame(t=0.0, hand=np.zeros(3)))
+        HintPredictor().reset(LAYOUT)
+    with pytest.raises(RuntimeError, match="fit"):
+        HintPredictor().predict_sequence(np.zeros((5, 3)))
     with pytest.raises(ValueError, match="layout"):
         fitted.reset(get_layout("sort_bins"))

@@ -8,15 +8,17 @@ Coordinates: metres, local (see `baselines.forecast_baselines`).
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import torch
 from torch import nn
 
-from baselines.base import PredictorConfig, register
+from baselines.base import PredictorConfig
 from baselines.forecast_baselines.motion import dct_matrix
 from baselines.forecast_baselines.predictor import ForecastConfig, NetForecastPredictor
+from baselines.registry import register
 from human_models import N_JOINTS
 
 
@@ -136,16 +138,13 @@ class LtdGcnPredictor(NetForecastPredictor):
     config_cls: ClassVar[type[PredictorConfig]] = LtdGcnConfig
     config: LtdGcnConfig
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Small options for fast tests."""
-        return {"history": 5, "horizon": 8, "n_coeffs": 6, "hidden": 8, "n_blocks": 1,
-                "epochs": 1, "progress": False}  # fmt: skip
-
-    @classmethod
-    def paper_config(cls) -> dict[str, Any]:
-        """LTD's published sizes (Mao et al. 2019) at FST-Trans's horizon."""
-        return {"horizon": 100, "hidden": 256, "n_blocks": 12, "dropout": 0.5, "lr": 5e-4}
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        # small options for fast tests
+        "tiny": {"history": 5, "horizon": 8, "n_coeffs": 6, "hidden": 8, "n_blocks": 1,
+                 "epochs": 1, "progress": False},
+        # LTD's published sizes (Mao et al. 2019) at FST-Trans's horizon
+        "paper": {"horizon": 100, "hidden": 256, "n_blocks": 12, "dropout": 0.5, "lr": 5e-4},
+    }  # fmt: skip
 
     def _new_net(self) -> LtdGcn:
         c = self.config

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from abc import abstractmethod
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar, Literal, get_args
 
@@ -16,7 +16,7 @@ import numpy as np
 import torch
 from torch import nn
 
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log
 from baselines.forecast_baselines.motion import (
     HAND_JOINT,
     NECK,
@@ -31,7 +31,8 @@ from baselines.forecast_baselines.training import (
     state_to_numpy,
     train_forecaster,
 )
-from human_models import N_JOINTS, Layout, ReachDataset
+from baselines.registry import register
+from human_models import N_JOINTS, ReachDataset
 
 IntentRule = Literal["end", "closest"]
 INTENT_RULES: tuple[str, ...] = get_args(IntentRule)
@@ -119,14 +120,13 @@ class ForecastPredictor(Predictor):
 
     def __init__(self, config: PredictorConfig | None = None, **kwargs: Any) -> None:
         super().__init__(config, **kwargs)
-        self._fitted = False
         self._hist: deque[np.ndarray] = deque(maxlen=self.config.history)
         self._n_updates = 0
         self._last_forecast: np.ndarray | None = None
         self._last_joints: np.ndarray | None = None
 
     # -- fitting -------------------------------------------------------------------------------
-    def fit(self, dataset: ReachDataset) -> ForecastPredictor:
+    def _fit(self, dataset: ReachDataset) -> None:
         """Train on the continuous motions of `dataset` (`sequence_motions`, `motion_windows`).
 
         Raises:
@@ -138,9 +138,6 @@ class ForecastPredictor(Predictor):
         cfg = self.config
         windows = motion_windows(motions, cfg.history, cfg.horizon, cfg.window_stride)
         self._fit_windows(windows)
-        self.fitted_layout = dataset.layout
-        self._fitted = True
-        return self
 
     @abstractmethod
     def _fit_windows(self, windows: np.ndarray) -> None:
@@ -157,8 +154,8 @@ class ForecastPredictor(Predictor):
         The last H frames are used; a shorter history is padded at its front with its first
         frame. NaN values must have been filled (see `fill_missing`).
         """
-        if not self._fitted:
-            raise RuntimeError(f"{type(self).__name__}: call fit(dataset) before forecasting")
+        if not self.is_fitted:
+            raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
         h = np.asarray(history, dtype=np.float64)
         if h.ndim != 3 or h.shape[1:] != (N_JOINTS, 3) or len(h) == 0:
             raise ValueError(f"history must be (n>=1, {N_JOINTS}, 3) metres, got {h.shape}")
@@ -173,21 +170,13 @@ class ForecastPredictor(Predictor):
         return out + origin
 
     # -- streaming -----------------------------------------------------------------------------
-    def reset(
-        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
-    ) -> None:
-        super().reset(layout, start=start, prior=prior)
+    def _reset(self) -> None:
         self._hist = deque(maxlen=self.config.history)
         self._n_updates = 0
         self._last_forecast = None
         self._last_joints = None
 
-    def update(self, frame: Frame) -> Belief:
-        layout = self.layout
-        if layout is None:
-            raise RuntimeError(f"{type(self).__name__}: call reset(layout) before update()")
-        if not self._fitted:
-            raise RuntimeError(f"{type(self).__name__}: call fit(dataset) before update()")
+    def _update(self, frame: Frame) -> Belief:
         if frame.joints is None:
             raise ValueError(
                 f"{self.name} forecasts the 13-joint skeleton: Frame.joints must be given "
@@ -212,6 +201,7 @@ class ForecastPredictor(Predictor):
         if self._last_forecast is None or self._n_updates % self.config.forecast_every == 0:
             self._last_forecast = self.forecast(np.stack(self._hist))
         self._n_updates += 1
+        layout = self.layout
         hand = self._last_forecast[:, HAND_JOINT[layout.hand_side]]
         probs = intent_probs(hand, layout.targets, self.config.sigma_m, self.config.intent,
                              self._prior)  # fmt: skip
@@ -229,22 +219,13 @@ class ZeroVelocityPredictor(ForecastPredictor):
     name: ClassVar[str] = "zero_velocity"
     config_cls: ClassVar[type[PredictorConfig]] = ForecastConfig
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Small options for fast tests."""
-        return {"history": 5, "horizon": 8}
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {"tiny": {"history": 5, "horizon": 8}}
 
     def _fit_windows(self, windows: np.ndarray) -> None:
         pass
 
     def _forecast_local(self, padded: np.ndarray) -> np.ndarray:
         return zero_velocity(padded[: self.config.history], self.config.horizon)
-
-    def get_state(self) -> dict[str, Any]:
-        return {"fitted": self._fitted}
-
-    def set_state(self, state: dict[str, Any]) -> None:
-        self._fitted = bool(state["fitted"])
 
 
 class NetForecastPredictor(ForecastPredictor):
@@ -289,12 +270,10 @@ class NetForecastPredictor(ForecastPredictor):
         return out.numpy().astype(np.float64)
 
     def get_state(self) -> dict[str, Any]:
-        return {"fitted": self._fitted, "weights": state_to_numpy(self.net),
-                "train_loss": list(self.train_loss)}  # fmt: skip
+        return {"weights": state_to_numpy(self.net), "train_loss": list(self.train_loss)}
 
     def set_state(self, state: dict[str, Any]) -> None:
         self.net = self._build()
         numpy_to_state(self.net, state["weights"])
         self.net.eval()
         self.train_loss = [float(v) for v in state.get("train_loss", [])]
-        self._fitted = bool(state["fitted"])

@@ -6,16 +6,18 @@ Units: metres, world frame; `Belief.precision` in 1/m².
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any, ClassVar
 
 import numpy as np
 import torch
 from torch import nn
 
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log, register
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log
 from baselines.features import targets_origin
 from baselines.hint.config import HintConfig
 from baselines.hint.net import HintNet, precision_average, precision_average_step
+from baselines.registry import register
 from human_models import Layout, ReachDataset
 
 
@@ -40,7 +42,19 @@ class HintPredictor(Predictor):
     name: ClassVar[str] = "hint"
     config_cls: ClassVar[type[PredictorConfig]] = HintConfig
     #: checkpoints written before the hand skip connection existed have none
-    legacy_defaults: ClassVar[dict[str, Any]] = {"hand_residual": False}
+    legacy_defaults: ClassVar[Mapping[str, Any]] = {"hand_residual": False}
+    presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
+        # a very small, fast model (contract tests, the quick suite)
+        "tiny": {
+            "encoder_sizes": (8,),
+            "lstm_size": 8,
+            "head_sizes": (8, 8),
+            "precision_sizes": (4,),
+            "epochs": 2,
+            "batch_size": 8,
+            "progress": False,
+        },
+    }
     config: HintConfig
 
     def __init__(self, config: HintConfig | None = None, **kwargs: Any) -> None:
@@ -54,23 +68,10 @@ class HintPredictor(Predictor):
         self._lam: torch.Tensor | None = None
         self._belief: Belief | None = None
 
-    @classmethod
-    def tiny_config(cls) -> dict[str, Any]:
-        """Options of a very small, fast model (for contract tests)."""
-        return {
-            "encoder_sizes": (8,),
-            "lstm_size": 8,
-            "head_sizes": (8, 8),
-            "precision_sizes": (4,),
-            "epochs": 2,
-            "batch_size": 8,
-            "progress": False,
-        }
-
     # -- normalization ------------------------------------------------------------------------
     def _check_fitted(self) -> tuple[HintNet, np.ndarray, float]:
         if self.net is None or self.origin is None or self.scale_m is None:
-            raise RuntimeError("HintPredictor is not fitted: call fit(dataset) or load(path) first")
+            raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
         return self.net, self.origin, self.scale_m
 
     def _normalize_hand(self, hand: np.ndarray) -> np.ndarray:
@@ -101,8 +102,8 @@ class HintPredictor(Predictor):
             torch.manual_seed(self.config.seed)
             return HintNet(self.config)
 
-    def fit(self, dataset: ReachDataset) -> HintPredictor:
-        """Train on `dataset` (deterministic for `config.seed`); returns self.
+    def _fit(self, dataset: ReachDataset) -> None:
+        """Train on `dataset` (deterministic for `config.seed`).
 
         Loss: the squared error ‖p_t − target‖² of the Precision-Averaged estimate, in normalized
         units, averaged over every valid frame t of every reach of a batch (HINT Sec. 2: "the
@@ -158,8 +159,6 @@ class HintPredictor(Predictor):
             bar.set_postfix(loss=f"{self.loss_history[-1]:.4f}")
         bar.close()
         self.net.eval()
-        self.fitted_layout = layout
-        return self
 
     # -- inference ----------------------------------------------------------------------------
     def predict_sequence(self, hand: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -186,27 +185,18 @@ class HintPredictor(Predictor):
         precs[seen] = pr[pos[seen]]
         return means, precs
 
-    def reset(
-        self,
-        layout: Layout,
-        *,
-        start: int | None = None,
-        prior: np.ndarray | None = None,
-    ) -> None:
+    def _reset(self) -> None:
         """Start a new reach: clears the LSTM state and the Precision Averaging state."""
-        super().reset(layout, start=start, prior=prior)
         self._state = None
         self._p = torch.zeros(1, 2)
         self._lam = torch.zeros(1, 2, 2)
-        k = layout.n_targets
+        k = self.n_targets
         probs = self._prior if self._prior is not None else np.full(k, 1.0 / k)
         self._belief = Belief(probs=probs)
 
-    def update(self, frame: Frame) -> Belief:
+    def _update(self, frame: Frame) -> Belief:
         """One LSTM step + dense layers + one Precision Averaging step; NaN frames are skipped."""
         net, _, _ = self._check_fitted()
-        if self._belief is None or self.layout is None:
-            raise RuntimeError("HintPredictor: call reset(layout) before update()")
         hand = np.asarray(frame.hand, dtype=np.float64)
         if hand.shape != (3,):
             raise ValueError(f"Frame.hand must have shape (3,) in metres, got {hand.shape}")
@@ -230,9 +220,7 @@ class HintPredictor(Predictor):
         Gaussian of the same ellipse area; argmax = Euclidean-nearest target) or the full
         precision for ``probs="mahalanobis"``.
         """
-        if self.layout is None:
-            raise RuntimeError("HintPredictor: call reset(layout) first")
-        diff = np.asarray(self.layout.targets, dtype=np.float64)[:, :2] - mean
+        diff = self._targets_xy() - mean
         if self.config.probs == "isotropic":
             lam_iso = math.sqrt(max(float(np.linalg.det(precision)), 0.0))
             logp = -0.5 * lam_iso * np.sum(diff * diff, axis=1)
@@ -246,13 +234,17 @@ class HintPredictor(Predictor):
     def nearest_target(self, mean: np.ndarray) -> int:
         """The paper's classification rule: index of the target centre nearest (Euclidean, in the
         (x, y) plane) to the estimate `mean` (metres, world)."""
-        if self.layout is None:
-            raise RuntimeError("HintPredictor: call reset(layout) first")
+        targets_xy = self._targets_xy()
         mean = np.asarray(mean, dtype=np.float64)
         if mean.shape != (2,):
             raise ValueError(f"mean must be (x, y) in metres, shape (2,), got {mean.shape}")
-        d = np.linalg.norm(np.asarray(self.layout.targets)[:, :2] - mean, axis=1)
-        return int(np.argmin(d))
+        return int(np.argmin(np.linalg.norm(targets_xy - mean, axis=1)))
+
+    def _targets_xy(self) -> np.ndarray:
+        """(K, 2) target centres (x, y) of the current reach's layout, metres."""
+        if self.layout is None:
+            raise RuntimeError(f"{self.who}: call reset(layout) first")
+        return np.asarray(self.layout.targets, dtype=np.float64)[:, :2]
 
     # -- checkpoints --------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
