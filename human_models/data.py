@@ -5,20 +5,21 @@ Units everywhere: metres, seconds, radians; world frame z-up (see `human_models.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any, Literal, overload
 
 import numpy as np
 
 from human_models.errors import RecordedDataError
+from human_models.fileio import atomic_open
 from human_models.layouts import Layout
 
-#: Order of the 13 upper-body joints of `ReachTrajectory.joints` (DESIGN.md, FST-Trans's skeleton).
+#: Order of the 13 upper-body joints of `ReachTrajectory.joints` (FST-Trans's skeleton).
 JOINT_NAMES: tuple[str, ...] = (
     "neck",
     "clavicle_l",
@@ -146,26 +147,9 @@ class ReachTrajectory:
             return float(self.meta["rate_hz"])
         return float(1.0 / np.median(np.diff(self.t))) if len(self) > 1 else 0.0
 
-    def path_length_m(self) -> float:
-        """Length of the hand path in metres (NaN frames skipped)."""
-        h = self.hand[np.all(np.isfinite(self.hand), axis=1)]
-        return float(np.linalg.norm(np.diff(h, axis=0), axis=1).sum()) if len(h) > 1 else 0.0
-
     def replace(self, **changes: Any) -> ReachTrajectory:
         """A copy with some fields changed (the record itself is frozen)."""
-        fields = {
-            "t": self.t,
-            "hand": self.hand,
-            "target": self.target,
-            "start": self.start,
-            "subject": self.subject,
-            "layout": self.layout,
-            "joints": self.joints,
-            "arm_angles": self.arm_angles,
-            "meta": self.meta,
-        }
-        fields.update(changes)
-        return ReachTrajectory(**fields)
+        return dataclasses.replace(self, **changes)
 
     def equals(self, other: ReachTrajectory) -> bool:
         """Exact equality of every array (NaN equal to NaN) and every scalar field."""
@@ -216,7 +200,13 @@ class ReachDataset(Sequence[ReachTrajectory]):
     def __len__(self) -> int:
         return len(self._trajs)
 
-    def __getitem__(self, index):  # type: ignore[override]
+    @overload
+    def __getitem__(self, index: int) -> ReachTrajectory: ...
+
+    @overload
+    def __getitem__(self, index: slice) -> ReachDataset: ...
+
+    def __getitem__(self, index: int | slice) -> ReachTrajectory | ReachDataset:
         if isinstance(index, slice):
             return ReachDataset(self._trajs[index], self.layout, self.meta)
         return self._trajs[index]
@@ -233,6 +223,7 @@ class ReachDataset(Sequence[ReachTrajectory]):
     # -- views ---------------------------------------------------------------------------------
     @property
     def trajectories(self) -> tuple[ReachTrajectory, ...]:
+        """All reaches, in order."""
         return self._trajs
 
     @property
@@ -386,97 +377,108 @@ class ReachDataset(Sequence[ReachTrajectory]):
                 [tr.arm_angles for tr in self._trajs if tr.arm_angles is not None], (6,)
             ),
         }
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                np.savez_compressed(fh, **arrays)
-            os.replace(tmp, path)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        with atomic_open(path, "wb") as fh:
+            np.savez_compressed(fh, **arrays)
         return path
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ReachDataset:
         """Read a dataset written by `save`. Raises `RecordedDataError` on a malformed file."""
         path = Path(path)
-        try:
-            with np.load(path, allow_pickle=False) as z:
-                files = set(z.files)
-                need = {"header", "lengths", "has_joints", "has_angles", "t", "hand"}
-                if not need <= files:
-                    raise RecordedDataError(
-                        path,
-                        "arrays",
-                        f"missing {sorted(need - files)}; is this a reach-envs "
-                        "dataset written by ReachDataset.save?",
-                    )
-                arrays = {k: z[k] for k in files}
-        except RecordedDataError:
-            raise
-        except Exception as exc:  # zipfile/pickle/OSError: report the file, keep the cause
-            raise RecordedDataError(path, "file", f"not a readable .npz archive ({exc})") from exc
-        try:
-            header = json.loads(arrays["header"].tobytes().decode("utf-8"))
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-            raise RecordedDataError(path, "header", f"not valid JSON ({exc})") from exc
-        if header.get("format") != DATASET_FORMAT:
-            raise RecordedDataError(
-                path, "header.format", f"expected {DATASET_FORMAT!r}, got {header.get('format')!r}"
-            )
-        if header.get("version") != DATASET_VERSION:
-            raise RecordedDataError(
-                path,
-                "header.version",
-                f"expected {DATASET_VERSION}, got {header.get('version')!r}",
-            )
-        try:
-            layout = Layout.from_dict(header["layout"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise RecordedDataError(path, "header.layout", f"invalid layout ({exc})") from exc
-        lengths = arrays["lengths"].astype(np.int64)
-        records = header.get("records", [])
-        hj, ha = arrays["has_joints"].astype(bool), arrays["has_angles"].astype(bool)
-        n_total = int(lengths.sum())
-        if not (len(records) == lengths.size == hj.size == ha.size):
-            raise RecordedDataError(
-                path, "lengths", f"{lengths.size} lengths for {len(records)} records"
-            )
-        for name, arr, rows in (
-            ("t", arrays["t"], n_total),
-            ("hand", arrays["hand"], n_total),
-            ("joints", arrays.get("joints"), int(lengths[hj].sum())),
-            ("arm_angles", arrays.get("arm_angles"), int(lengths[ha].sum())),
-        ):
-            if arr is not None and arr.shape[:1] != (rows,):
-                raise RecordedDataError(
-                    path, name, f"expected {rows} rows, got array of shape {arr.shape}"
-                )
-        ends = np.cumsum(lengths)
-        starts = ends - lengths
-        jo = np.concatenate([[0], np.cumsum(lengths * hj)])
-        ao = np.concatenate([[0], np.cumsum(lengths * ha)])
-        trajs = []
-        for i, rec in enumerate(records):
-            a, b = int(starts[i]), int(ends[i])
-            try:
-                trajs.append(
-                    ReachTrajectory(
-                        t=arrays["t"][a:b],
-                        hand=arrays["hand"][a:b],
-                        joints=arrays["joints"][jo[i] : jo[i + 1]] if hj[i] else None,
-                        arm_angles=arrays["arm_angles"][ao[i] : ao[i + 1]] if ha[i] else None,
-                        target=rec["target"],
-                        start=rec["start"],
-                        subject=rec["subject"],
-                        layout=rec["layout"],
-                        meta=rec["meta"],
-                    )
-                )
-            except (KeyError, TypeError, ValueError) as exc:
-                raise RecordedDataError(path, f"trajectory {i}", str(exc)) from exc
+        arrays = _read_arrays(path)
+        header, layout = _read_header(path, arrays)
+        trajs = _read_trajectories(path, arrays, header.get("records", []))
         try:
             return cls(trajs, layout, header.get("meta", {}))
         except ValueError as exc:
             raise RecordedDataError(path, "records", str(exc)) from exc
+
+
+def _read_arrays(path: Path) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` file `path` (those `ReachDataset.save` always writes checked)."""
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            files = set(z.files)
+            need = {"header", "lengths", "has_joints", "has_angles", "t", "hand"}
+            if not need <= files:
+                raise RecordedDataError(
+                    path,
+                    "arrays",
+                    f"missing {sorted(need - files)}; is this a reach-envs "
+                    "dataset written by ReachDataset.save?",
+                )
+            return {k: z[k] for k in files}
+    except RecordedDataError:
+        raise
+    except Exception as exc:  # zipfile/pickle/OSError: report the file, keep the cause
+        raise RecordedDataError(path, "file", f"not a readable .npz archive ({exc})") from exc
+
+
+def _read_header(path: Path, arrays: dict[str, np.ndarray]) -> tuple[dict[str, Any], Layout]:
+    """The JSON header (format and version checked) and its layout."""
+    try:
+        header = json.loads(arrays["header"].tobytes().decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RecordedDataError(path, "header", f"not valid JSON ({exc})") from exc
+    if header.get("format") != DATASET_FORMAT:
+        raise RecordedDataError(
+            path, "header.format", f"expected {DATASET_FORMAT!r}, got {header.get('format')!r}"
+        )
+    if header.get("version") != DATASET_VERSION:
+        raise RecordedDataError(
+            path,
+            "header.version",
+            f"expected {DATASET_VERSION}, got {header.get('version')!r}",
+        )
+    try:
+        layout = Layout.from_dict(header["layout"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise RecordedDataError(path, "header.layout", f"invalid layout ({exc})") from exc
+    return header, layout
+
+
+def _read_trajectories(
+    path: Path, arrays: dict[str, np.ndarray], records: list[dict[str, Any]]
+) -> list[ReachTrajectory]:
+    """The reaches: rows of the concatenated arrays cut by ``lengths``, fields from `records`."""
+    lengths = arrays["lengths"].astype(np.int64)
+    hj, ha = arrays["has_joints"].astype(bool), arrays["has_angles"].astype(bool)
+    n_total = int(lengths.sum())
+    if not (len(records) == lengths.size == hj.size == ha.size):
+        raise RecordedDataError(
+            path, "lengths", f"{lengths.size} lengths for {len(records)} records"
+        )
+    for name, arr, rows in (
+        ("t", arrays["t"], n_total),
+        ("hand", arrays["hand"], n_total),
+        ("joints", arrays.get("joints"), int(lengths[hj].sum())),
+        ("arm_angles", arrays.get("arm_angles"), int(lengths[ha].sum())),
+    ):
+        if arr is not None and arr.shape[:1] != (rows,):
+            raise RecordedDataError(
+                path, name, f"expected {rows} rows, got array of shape {arr.shape}"
+            )
+    ends = np.cumsum(lengths)
+    starts = ends - lengths
+    jo = np.concatenate([[0], np.cumsum(lengths * hj)])
+    ao = np.concatenate([[0], np.cumsum(lengths * ha)])
+    trajs = []
+    for i, rec in enumerate(records):
+        a, b = int(starts[i]), int(ends[i])
+        try:
+            trajs.append(
+                ReachTrajectory(
+                    t=arrays["t"][a:b],
+                    hand=arrays["hand"][a:b],
+                    joints=arrays["joints"][jo[i] : jo[i + 1]] if hj[i] else None,
+                    arm_angles=arrays["arm_angles"][ao[i] : ao[i + 1]] if ha[i] else None,
+                    target=rec["target"],
+                    start=rec["start"],
+                    subject=rec["subject"],
+                    layout=rec["layout"],
+                    meta=rec["meta"],
+                )
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise RecordedDataError(path, f"trajectory {i}", str(exc)) from exc
+    return trajs
