@@ -30,6 +30,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import lfilter
 
 from human_models.data import ReachTrajectory
+from human_models.registry import lookup
 
 Interpolation = Literal["cubic", "linear"]
 INTERPOLATIONS: tuple[str, ...] = ("cubic", "linear")
@@ -97,81 +98,46 @@ class SensorPreset:
         )
 
 
-#: The built-in trackers of the source papers.
+# The built-in trackers of the source papers, and where their numbers come from:
+# - vicon120: PFT (Pérez-D'Arpino & Shah 2015, Sec. VI): "the Vicon motion capture system
+#   (120Hz)". Optical marker capture is sub-millimetre: Merriaux et al. 2017 ("A study of Vicon
+#   system positioning performance", Sensors 17(7)) measure ~0.15 mm static and < 2 mm dynamic
+#   error; 0.5 mm white noise per axis. Markers hidden by the arm are gap-filled by the Vicon
+#   pipeline, so no dropouts or outliers.
+# - kinect30: FST-Trans (Sec. 4.1): Azure Kinect DK at 30 FPS, joints from the Kinect body
+#   tracking SDK. Skeleton joints against marker capture are off by ~1–3 cm (Albert et al. 2020,
+#   "Evaluation of the pose tracking performance of the Azure Kinect and Kinect v2", Sensors
+#   20(18)): 1 cm frame-to-frame noise plus a 1 cm slowly varying bias of the skeleton fit; rare
+#   lost frames and joint flips.
+# - depthcam30: HINT (Sec. 3): a bright LED on the hand tracked in the image and the depth point
+#   cloud. Consumer depth cameras have a depth RMS error of a few mm at ~1 m, growing with range:
+#   5 mm white noise, 3 mm drift. The LED turns away or is occluded now and then (dropouts of ~4
+#   frames); "flying pixels" at depth edges give occasional outliers.
+# - mediapipe30: MEDIRL (Mitra et al., Sec. III-C, IV-A): Google MediaPipe hand tracking from one
+#   camera, data at 30 Hz. MEDIRL re-tracks because of "noisy and spurious trajectories tracked
+#   due to fast and quick hand motion" (Sec. V; accuracy drops 25 % without re-tracking): 1.8 cm
+#   noise (monocular depth), 1 cm drift, frequent lost frames during fast motion and frequent
+#   outliers.
+#: Error models: name -> (rate_hz, noise_std_m, drift_std_m, dropout_rate, dropout_mean_frames,
+#: spike_rate, spike_std_m); no latency, drift time constant 1 s.
+_ERROR_MODELS: dict[str, tuple[float, ...]] = {
+    "none": (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
+    "vicon120": (120.0, 0.0005, 0.0, 0.0, 1.0, 0.0, 0.0),
+    "kinect30": (30.0, 0.010, 0.010, 0.002, 3.0, 0.002, 0.05),
+    "depthcam30": (30.0, 0.005, 0.003, 0.01, 4.0, 0.005, 0.03),
+    "mediapipe30": (30.0, 0.018, 0.010, 0.03, 5.0, 0.03, 0.08),
+}
+_DESCRIPTIONS: dict[str, str] = {
+    "none": "ideal tracker: the true motion at the input's (layout's) rate",
+    "vicon120": "Vicon marker capture at 120 Hz (PFT Sec. VI); 0.5 mm noise per axis",
+    "kinect30": "Azure Kinect body tracking at 30 FPS (FST-Trans Sec. 4.1); ~1 cm noise",
+    "depthcam30": "LED + depth camera at 30 Hz (HINT Sec. 3); 5 mm noise, occasional dropouts",
+    "mediapipe30": "MediaPipe hand tracking at 30 Hz (MEDIRL Sec. III-C); noisy, drops, spikes",
+}
+#: The built-in trackers by name.
 SENSORS: dict[str, SensorPreset] = {
-    "none": SensorPreset(
-        name="none",
-        rate_hz=0.0,
-        noise_std_m=0.0,
-        drift_std_m=0.0,
-        dropout_rate=0.0,
-        dropout_mean_frames=1.0,
-        spike_rate=0.0,
-        spike_std_m=0.0,
-        description="ideal tracker: the true motion at the input's (layout's) rate",
-    ),
-    # PFT (Pérez-D'Arpino & Shah 2015, Sec. VI): "the Vicon motion capture system (120Hz)".
-    # Optical marker capture is sub-millimetre: Merriaux et al. 2017 ("A study of Vicon system
-    # positioning performance", Sensors 17(7)) measure ~0.15 mm static and < 2 mm dynamic error;
-    # 0.5 mm white noise per axis. Markers hidden by the arm are gap-filled by the Vicon pipeline,
-    # so no dropouts or outliers.
-    "vicon120": SensorPreset(
-        name="vicon120",
-        rate_hz=120.0,
-        noise_std_m=0.0005,
-        drift_std_m=0.0,
-        dropout_rate=0.0,
-        dropout_mean_frames=1.0,
-        spike_rate=0.0,
-        spike_std_m=0.0,
-        description="Vicon marker capture at 120 Hz (PFT Sec. VI); 0.5 mm noise per axis",
-    ),
-    # FST-Trans (Sec. 4.1): Azure Kinect DK at 30 FPS, joints from the Kinect body tracking SDK.
-    # Skeleton joints against marker capture are off by ~1–3 cm (Albert et al. 2020, "Evaluation of
-    # the pose tracking performance of the Azure Kinect and Kinect v2", Sensors 20(18)): 1 cm
-    # frame-to-frame noise plus a 1 cm slowly varying bias of the skeleton fit; rare lost frames and
-    # joint flips.
-    "kinect30": SensorPreset(
-        name="kinect30",
-        rate_hz=30.0,
-        noise_std_m=0.010,
-        drift_std_m=0.010,
-        dropout_rate=0.002,
-        dropout_mean_frames=3.0,
-        spike_rate=0.002,
-        spike_std_m=0.05,
-        description="Azure Kinect body tracking at 30 FPS (FST-Trans Sec. 4.1); ~1 cm noise",
-    ),
-    # HINT (Sec. 3): a bright LED on the hand tracked in the image and the depth point cloud.
-    # Consumer depth cameras have a depth RMS error of a few mm at ~1 m, growing with range: 5 mm
-    # white noise, 3 mm drift. The LED turns away or is occluded now and then (dropouts of ~4
-    # frames); "flying pixels" at depth edges give occasional outliers.
-    "depthcam30": SensorPreset(
-        name="depthcam30",
-        rate_hz=30.0,
-        noise_std_m=0.005,
-        drift_std_m=0.003,
-        dropout_rate=0.01,
-        dropout_mean_frames=4.0,
-        spike_rate=0.005,
-        spike_std_m=0.03,
-        description="LED + depth camera at 30 Hz (HINT Sec. 3); 5 mm noise, occasional dropouts",
-    ),
-    # MEDIRL (Mitra et al., Sec. III-C, IV-A): Google MediaPipe hand tracking from one camera, data
-    # at 30 Hz. MEDIRL re-tracks because of "noisy and spurious trajectories tracked due to fast and
-    # quick hand motion" (Sec. V; accuracy drops 25 % without re-tracking): 1.8 cm noise (monocular
-    # depth), 1 cm drift, frequent lost frames during fast motion and frequent outliers.
-    "mediapipe30": SensorPreset(
-        name="mediapipe30",
-        rate_hz=30.0,
-        noise_std_m=0.018,
-        drift_std_m=0.010,
-        dropout_rate=0.03,
-        dropout_mean_frames=5.0,
-        spike_rate=0.03,
-        spike_std_m=0.08,
-        description="MediaPipe hand tracking at 30 Hz (MEDIRL Sec. III-C); noisy, drops, spikes",
-    ),
+    name: SensorPreset(name, *numbers, description=_DESCRIPTIONS[name])
+    for name, numbers in _ERROR_MODELS.items()
 }
 SENSOR_NAMES: tuple[str, ...] = tuple(SENSORS)
 
@@ -182,12 +148,7 @@ def get_sensor(name: str | SensorPreset) -> SensorPreset:
     Raises:
         ValueError: for an unknown name, listing `SENSOR_NAMES`.
     """
-    if isinstance(name, SensorPreset):
-        return name
-    try:
-        return SENSORS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown sensor {name!r}; expected one of {SENSOR_NAMES}") from None
+    return lookup(SENSORS, name, SensorPreset, "sensor")
 
 
 # -- resampling ------------------------------------------------------------------------------------
