@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import os
-from abc import ABC
+from abc import ABC, abstractmethod
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -126,7 +126,7 @@ class PredictorConfig:
 C = TypeVar("C", bound=PredictorConfig)
 
 
-class Predictor(ABC):  # noqa: B024 - _fit/_update become abstract once every class has them
+class Predictor(ABC):
     """The contract every predictor follows (see the module docstring).
 
     `fit`, `reset`, `update` and `set_label` are template methods: they check the state once
@@ -276,21 +276,20 @@ class Predictor(ABC):  # noqa: B024 - _fit/_update become abstract once every cl
     def _check_fitted(self) -> None:
         """Raise `RuntimeError` naming the fix when a predictor that `requires_fit` is not
         fitted."""
-        if self.requires_fit and not self.__fitted and type(self).fit is Predictor.fit:
-            # (a class still overriding `fit` checks this itself)
+        if self.requires_fit and not self.__fitted:
             raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
 
     # -- hooks --------------------------------------------------------------------------------
+    @abstractmethod
     def _fit(self, dataset: ReachDataset) -> None:
         """Learn the fitted state from `dataset` (`self.fitted_layout` is its layout)."""
-        raise NotImplementedError(f"{type(self).__name__} implements neither _fit nor fit")
 
     def _reset(self) -> None:  # noqa: B027 - optional hook, no-op
         """Prepare a new reach (`self.layout`, `self._start`, `self._prior` are set)."""
 
+    @abstractmethod
     def _update(self, frame: Frame) -> Belief:
         """The belief after `frame` (reset was called, and the label given if `uses_label`)."""
-        raise NotImplementedError(f"{type(self).__name__} implements neither _update nor update")
 
     # -- checkpoints --------------------------------------------------------------------------
     def save(self, path: str | os.PathLike[str]) -> Path:

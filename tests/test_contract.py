@@ -1,42 +1,32 @@
-"""Every registered predictor follows the contract (DESIGN.md): fit/reset/update on small data,
-valid beliefs on every frame (dropouts included), checkpoints, layout mismatch, and the bounds:
-the oracle scores 100 %, random scores chance.
-
-A predictor may declare a small, fast configuration for this test with a classmethod
-``tiny_config() -> dict`` (default: its defaults).
+"""Every registered predictor follows the contract (docs/ARCHITECTURE.md, "Contracts"): built
+from its ``"tiny"`` preset it fits, resets and updates on small data with valid beliefs on every
+frame (dropouts included), round-trips through a checkpoint and refuses a layout mismatch; the
+template methods check the state once; the registry imports lazily; the bounds: the oracle
+scores 100 %, random scores chance.
 """
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
 import pytest
-from _toy import toy_dataset
 
 import baselines
-import baselines.gmm
-import baselines.pft
-import baselines.reference  # noqa: F401  (registration)
-from baselines.base import Frame, available, frames_of, make, registry
+from baselines.base import Frame, Predictor, frames_of
+from baselines.registry import BUILTINS, available, builtin_modules, get, make, registry
 from human_models import get_layout
+from human_models.synthesis import synthesize
 from leaderboard.offline import evaluate_offline
 
 NAMES = available()
 
 
-def _make(name: str):
-    cls = registry()[name]
-    return make(name, **getattr(cls, "tiny_config", dict)())
-
-
 @pytest.fixture(scope="module")
 def data():
     """Small synthesized data with skeletons (forecasters need joints), 30 Hz to stay fast."""
-    try:
-        from human_models.synthesis import synthesize
-    except ImportError:  # before the synthesis module existed
-        ds = toy_dataset("grid_2x2", n_per_class=5, seed=7)
-    else:
-        ds = synthesize("grid_2x2", n_per_class=5, subjects=2, seed=7, rate_hz=30.0)
+    ds = synthesize("grid_2x2", n_per_class=5, subjects=2, seed=7, rate_hz=30.0)
     return ds.split("random", n_train_per_class=3, seed=0)
 
 
@@ -49,33 +39,61 @@ def _dropout(f: Frame) -> Frame:
     return Frame(t=f.t, hand=np.full(3, np.nan), joints=nan(f.joints), arm_angles=nan(f.arm_angles))
 
 
+def _start_reach(p: Predictor, layout, traj) -> None:
+    p.reset(layout, start=traj.start)
+    if p.uses_label:
+        p.set_label(traj.target)
+
+
 def test_registry_has_the_classical_predictors() -> None:
     for name in ("pft", "gmm", "constant_velocity", "nearest_direction", "random", "oracle"):
         assert name in NAMES
 
 
+def test_every_builtin_registers_its_name_with_a_tiny_preset() -> None:
+    assert set(BUILTINS) <= set(NAMES)
+    assert builtin_modules() == tuple(dict.fromkeys(BUILTINS.values()))
+    for name, cls in registry().items():
+        assert cls.name == name and get(name) is cls
+        assert isinstance(cls.preset("tiny"), dict)
+        assert cls.preset("default") == {}
+    with pytest.raises(ValueError, match="available"):
+        get("no_such_predictor")
+    with pytest.raises(ValueError, match="presets: \\['default', 'tiny'"):
+        get("pft").preset("huge")
+
+
+def test_import_baselines_loads_no_predictor_module_and_no_torch() -> None:
+    code = (
+        "import sys, baselines; "
+        "assert 'torch' not in sys.modules and 'baselines.pft' not in sys.modules; "
+        "baselines.available(); assert 'baselines.pft' not in sys.modules; "
+        "p = baselines.make('pft'); assert 'torch' not in sys.modules; print(p.name)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "pft"
+    assert baselines.make is make and baselines.registry is registry
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_contract(name: str, data, tmp_path) -> None:
     train, test = data
-    p = _make(name)
-    assert p.fit(train) is p
+    p = make(name, preset="tiny")
+    assert p.fit(train) is p and p.is_fitted
     res = evaluate_offline(p, test)  # validates every belief
     assert res.n_reaches == len(test)
     # dropouts: a NaN frame gives a valid belief
     traj = test[0]
-    p.reset(test.layout, start=traj.start)
-    if getattr(p, "uses_label", False):
-        p.set_label(traj.target)
+    _start_reach(p, test.layout, traj)
     frames = frames_of(traj)
     for i, f in enumerate(frames):
         b = p.update(_dropout(f) if i == 3 else f)
         b.validate(test.layout.n_targets)
-    # checkpoint round trip gives the same beliefs
+    # checkpoint round trip gives the same beliefs; the loaded predictor is fitted
     q = type(p).load(p.save(tmp_path / name))
+    assert q.is_fitted
     for pred in (p, q):
-        pred.reset(test.layout, start=traj.start)
-        if getattr(pred, "uses_label", False):
-            pred.set_label(traj.target)
+        _start_reach(pred, test.layout, traj)
     for f in frames[:15]:
         assert np.allclose(p.update(f).probs, q.update(f).probs, atol=1e-6)
     # unknown options and a layout mismatch are errors
@@ -85,9 +103,42 @@ def test_contract(name: str, data, tmp_path) -> None:
         p.reset(get_layout("hint_grid"))
 
 
+@pytest.mark.parametrize("name", NAMES)
+def test_state_is_checked_before_the_hooks_run(name: str, data) -> None:
+    train, test = data
+    frame = frames_of(test[0])[0]
+    p = make(name, preset="tiny")
+    with pytest.raises(RuntimeError, match=r"call reset\(layout\) before update\(\)"):
+        p.update(frame)
+    if p.requires_fit:
+        with pytest.raises(RuntimeError, match=r"call fit\(dataset\) or load\(path\) first"):
+            p.reset(test.layout)
+    with pytest.raises(TypeError, match="ReachDataset"):
+        p.fit(list(train))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_the_label_reaches_upper_bounds_only(name: str, data) -> None:
+    train, test = data
+    p = make(name, preset="tiny")
+    if not p.uses_label:
+        with pytest.raises(TypeError, match="uses_label is False"):
+            p.set_label(0)
+        return
+    if p.requires_fit:
+        p.fit(train)
+    p.reset(test.layout)
+    with pytest.raises(RuntimeError, match=r"set_label\(target\)"):
+        p.update(frames_of(test[0])[0])
+    p.set_label(1)
+    assert p.label == 1 and p.update(frames_of(test[0])[0]).top == 1
+    p.reset(test.layout)  # the label does not leak into the next reach
+    assert p.label is None
+
+
 def test_oracle_scores_100_and_random_scores_chance(data) -> None:
     train, test = data
-    o = evaluate_offline(_make("oracle").fit(train), test)
+    o = evaluate_offline(make("oracle", preset="tiny").fit(train), test)
     assert o.m1 == 100.0 and o.m2 == 100.0 and np.all(o.curve_time == 1.0)
-    r = evaluate_offline(_make("random").fit(train), test)
+    r = evaluate_offline(make("random", preset="tiny").fit(train), test)
     assert r.m2 == pytest.approx(100.0 / 4) and r.nll.mean() == pytest.approx(np.log(4))
