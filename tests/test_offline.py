@@ -25,18 +25,16 @@ class Scripted(Predictor):
 
     name: ClassVar[str] = ""
     uses_label: ClassVar[bool] = True
+    requires_fit: ClassVar[bool] = False
 
     def __init__(self, switch: float = 0.5, bad: str = "") -> None:
         super().__init__(PredictorConfig())
         self.switch, self.bad = switch, bad
 
-    def fit(self, dataset):
-        return self
+    def _fit(self, dataset) -> None:
+        pass
 
-    def set_label(self, target: int) -> None:
-        self.target = target
-
-    def update(self, frame: Frame) -> Belief:
+    def _update(self, frame: Frame) -> Belief:
         k = self.layout.n_targets
         if self.bad == "nan":
             return Belief(np.full(k, np.nan))
@@ -45,7 +43,7 @@ class Scripted(Predictor):
         if self.bad == "raise":
             raise ZeroDivisionError("boom")
         p = np.zeros(k)
-        p[self.target if frame.t >= self.switch * self.duration else (self.target + 1) % k] = 1.0
+        p[self.label if frame.t >= self.switch * self.duration else (self.label + 1) % k] = 1.0
         return Belief(p)
 
 
