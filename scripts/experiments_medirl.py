@@ -13,13 +13,9 @@ scene's geometry at 50 % (`print_halfway_detours`).
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 \
         --config '{"grid_size": 39}'
 
-(the second, 10 folds, 5 min on one core, gave at 50 % of the distance, re-tracking on / off /
-prefix classifier on the tracked / on the re-tracked path: none 74 / 80 / 95 / 94 %, kinect30
-70 / 72 / 78 / 81 %, mediapipe30 64 / 64 / 67 / 61 %; with mediapipe30 re-tracking gains +2.9 %
-[-0.8, +6.6] on average over the reach, +5 to +8 points from 70 % on. The third, 2 cm cells
-as in the paper over our larger grid region, about 7 min: re-tracking on / off, none 79 / 81 %,
-kinect30 72 / 73 %, mediapipe30 64 / 71 %.) Writes docs/figures/medirl_accuracy.png (the
-committed one is the second command's; ``--out`` puts another run's elsewhere).
+(the third: 2 cm cells as in the paper over our larger grid region). What these gave is in
+docs/results_medirl.md. Writes docs/figures/medirl_accuracy.png (the committed one is the second
+command's; ``--out`` puts another run's elsewhere).
 
 ``--ceiling`` adds, per sensor, what the partial path tells at all: a gradient-boosting classifier
 (scikit-learn) trained on causal features of every prefix of the training reaches (8 resampled
@@ -54,6 +50,7 @@ from human_models.sensors import apply_sensor
 from human_models.synthesis import synthesize
 
 FRACTIONS = np.round(np.arange(0.1, 1.01, 0.1), 2)
+HALF = int(np.flatnonzero(FRACTIONS == 0.5)[0])  # index of 50 % of the distance
 
 
 def evaluate(
@@ -155,7 +152,7 @@ def _json_object(text: str) -> dict:
     return value
 
 
-def main() -> None:
+def _parse_args() -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--folds", type=int, default=10, help="k of k-fold CV (1: one 180/20 split)")
     ap.add_argument("--max-folds", type=int, default=None, help="run only the first folds")
@@ -168,24 +165,33 @@ def main() -> None:
     )
     ap.add_argument("--ceiling", action="store_true", help="also score the prefix classifier")
     ap.add_argument("--out", default="docs/figures/medirl_accuracy.png")
-    args = ap.parse_args()
-    torch.set_num_threads(1)
+    return ap.parse_args()
+
+
+def _model_config(args: argparse.Namespace) -> dict:
+    """The MEDIRL options of the run (checked here, before any training)."""
     cfg: dict = {"progress": False, "seed": args.seed}
     if args.irl_iterations is not None:
         cfg["irl_iterations"] = args.irl_iterations
     if args.lstm_epochs is not None:
         cfg["lstm_epochs"] = args.lstm_epochs
     cfg.update(args.config)
-    MedirlPredictor(**cfg)  # an unknown or invalid option fails here, before any training
-    # paper Sec. V: 200 trajectories, 10 users, 5 per target each (here 50 per bowl, 10 subjects)
-    clean = synthesize("handover", n_per_class=50, subjects=10, sensor=None, seed=args.seed)
-    print_halfway_detours(clean.layout)
+    MedirlPredictor(**cfg)  # an unknown or invalid option fails here
+    return cfg
+
+
+Results = dict[tuple[str, bool], dict[str, list[np.ndarray]]]
+Ceiling = dict[tuple[str, str], list[np.ndarray]]
+
+
+def run_folds(
+    args: argparse.Namespace, cfg: dict, clean: ReachDataset, folds: list[np.ndarray]
+) -> tuple[Results, Ceiling]:
+    """Per sensor and fold: fit, evaluate with re-tracking on and off, and (``--ceiling``) score
+    the prefix classifier on the tracked and the re-tracked paths."""
     n = len(clean)
-    order = np.random.default_rng(args.seed).permutation(n)
-    folds = [order[: n // 10]] if args.folds == 1 else np.array_split(order, args.folds)
-    folds = folds[: args.max_folds] if args.max_folds else folds
-    results: dict[tuple[str, bool], dict[str, list[np.ndarray]]] = {}
-    ceiling: dict[tuple[str, str], list[np.ndarray]] = {}
+    results: Results = {}
+    ceiling: Ceiling = {}
     for sensor in args.sensors:
         rng = np.random.default_rng(args.seed + 1)
         noisy = ReachDataset([apply_sensor(t, sensor, rng) for t in clean], clean.layout)
@@ -214,6 +220,14 @@ def main() -> None:
                     ceiling_hits(clean, fused, train_idx, test_idx)
                 )
             print(f"{sensor} fold {fi + 1}/{len(folds)}: fit {fit_s:.1f} s", flush=True)
+    return results, ceiling
+
+
+def print_tables(
+    results: Results, ceiling: Ceiling, folds: list[np.ndarray]
+) -> dict[tuple[str, bool], np.ndarray]:
+    """Accuracy and forecast cost by fraction, the accuracy at 50 % per fold; returns the mean
+    accuracy (F,) per (sensor, re-tracking)."""
     header = "sensor       retrack " + " ".join(f"{f:>5.0%}" for f in FRACTIONS)
     print("\naccuracy by fraction of the distance to the target")
     print(header)
@@ -233,23 +247,29 @@ def main() -> None:
         print(f"{sensor:12s} {rt!s:7s} " + " ".join(f"{x:5.0f}" for x in d))
     n_test = sum(len(f) for f in folds)
     print(f"\n{len(folds)} fold(s), {n_test} test reaches per row")
-    half = int(np.flatnonzero(FRACTIONS == 0.5)[0])
     for (sensor, rt), r in results.items():
-        per_fold = " ".join(f"{h[:, half].mean():.2f}" for h in r["hits"])
+        per_fold = " ".join(f"{h[:, HALF].mean():.2f}" for h in r["hits"])
         print(f"accuracy at 50 % per fold, {sensor} re-track {rt}: {per_fold}")
-    for sensor in args.sensors:
-        on, off = summary[(sensor, True)][half], summary[(sensor, False)][half]
+    return summary
+
+
+def print_targets(
+    results: Results, summary: dict[tuple[str, bool], np.ndarray], sensors: list[str]
+) -> None:
+    """The targets at 50 % and the paired re-tracking gain with its bootstrap interval."""
+    for sensor in sensors:
+        on = summary[(sensor, True)][HALF]
         print(
             f"target: >= 85 % at 50 % with re-tracking ({sensor}): {on:.0%} "
             f"{'MET' if on >= 0.85 else f'MISSED by {0.85 - on:.0%}'}"
         )
-    if "mediapipe30" in args.sensors:
-        on, off = summary[("mediapipe30", True)][half], summary[("mediapipe30", False)][half]
+    if "mediapipe30" in sensors:
+        on, off = summary[("mediapipe30", True)][HALF], summary[("mediapipe30", False)][HALF]
         print(
             f"target: mediapipe30 re-tracking > none at 50 %: {on:.0%} vs {off:.0%} "
             f"{'MET' if on > off else 'MISSED'}"
         )
-    for sensor in args.sensors:
+    for sensor in sensors:
         # paired over the same test reaches: re-tracking on minus off, at 50 % and averaged over
         # the fractions, with a 95 % bootstrap interval (2000 resamples of the reaches)
         diff = np.vstack(results[(sensor, True)]["hits"]) - np.vstack(
@@ -257,12 +277,22 @@ def main() -> None:
         )
         rng = np.random.default_rng(0)
         boot = rng.integers(0, len(diff), (2000, len(diff)))
-        for label, d in (("at 50 %", diff[:, half]), ("mean over 10-100 %", diff.mean(axis=1))):
+        for label, d in (("at 50 %", diff[:, HALF]), ("mean over 10-100 %", diff.mean(axis=1))):
             lo, hi = np.percentile(d[boot].mean(axis=1), [2.5, 97.5])
             print(
                 f"re-tracking gain {label} ({sensor}): {d.mean():+.1%} "
                 f"[95 % CI {lo:+.1%}, {hi:+.1%}]"
             )
+
+
+def plot(
+    results: Results,
+    summary: dict[tuple[str, bool], np.ndarray],
+    ceiling: Ceiling,
+    args: argparse.Namespace,
+    n_folds: int,
+) -> None:
+    """Accuracy and forecast cost by fraction, one colour per sensor, to ``args.out``."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -286,12 +316,29 @@ def main() -> None:
     axes[0].set(xlabel="distance to target covered (%)", ylabel="accuracy (%)", ylim=(0, 102))
     axes[1].set(xlabel="distance to target covered (%)", ylabel="forecast DTW cost (mm)")
     fig.legend(loc="lower center", ncol=3, fontsize=7, frameon=False)
-    fig.suptitle(f"MEDIRL, handover, {len(folds)} fold(s) × 20 test reaches")
+    fig.suptitle(f"MEDIRL, handover, {n_folds} fold(s) × 20 test reaches")
     fig.tight_layout(rect=(0, 0.17 if ceiling else 0.1, 1, 1))
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=120)
     print(f"wrote {out}")
+
+
+def main() -> None:
+    args = _parse_args()
+    torch.set_num_threads(1)
+    cfg = _model_config(args)
+    # paper Sec. V: 200 trajectories, 10 users, 5 per target each (here 50 per bowl, 10 subjects)
+    clean = synthesize("handover", n_per_class=50, subjects=10, sensor=None, seed=args.seed)
+    print_halfway_detours(clean.layout)
+    n = len(clean)
+    order = np.random.default_rng(args.seed).permutation(n)
+    folds = [order[: n // 10]] if args.folds == 1 else np.array_split(order, args.folds)
+    folds = folds[: args.max_folds] if args.max_folds else folds
+    results, ceiling = run_folds(args, cfg, clean, folds)
+    summary = print_tables(results, ceiling, folds)
+    print_targets(results, summary, args.sensors)
+    plot(results, summary, ceiling, args, len(folds))
 
 
 if __name__ == "__main__":
