@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from human_models.body import BodyModel, BodyMotion
+from human_models.data import JOINT_NAMES
 
 #: weight of the physical workload in TI (MEDIRL Eq. 12, after Liu et al.)
 ALPHA_TI = 0.569
@@ -39,6 +40,7 @@ _EMM = np.array([0.5, 1.0, 1.5, 2.0, 3.0])
 _HWM = np.array([1.0, 1.0, 1.5, 2.0, 3.0])
 _SWM = np.array([1.0, 1.0, 1.0, 1.5, 2.0])
 _DDM = 0.5
+_HAND = {"right": JOINT_NAMES.index("hand_r"), "left": JOINT_NAMES.index("hand_l")}
 
 MWL_BASELINE = 20.0
 
@@ -49,13 +51,13 @@ def _rating(x: float, lo: float, hi: float) -> float:
 
 
 def strain_index_ratings(motion: BodyMotion, t: np.ndarray, body: BodyModel) -> dict[str, float]:
-    """The five continuous SI ratings (1–5) of one reach; see the module docstring."""
+    """The five continuous SI ratings (1–5) of one reach at times `t` (s); see the module
+    docstring. The kinematic ranges mapped onto 1–5 are our choices."""
     t = np.asarray(t, dtype=np.float64)
     ratio = np.asarray(motion.reach_ratio)
     lean = np.asarray(motion.trunk_lean_rad)
     dt = np.diff(t, append=t[-1]) if t.size > 1 else np.zeros(1)
-    hand_idx = 10 if body.hand_side == "right" else 9
-    hand = motion.joints[:, hand_idx]
+    hand = motion.joints[:, _HAND[body.hand_side]]
     speed = (
         np.linalg.norm(np.diff(hand, axis=0), axis=1) / np.diff(t) if t.size > 1 else np.zeros(1)
     )

@@ -56,6 +56,7 @@ class TaskPrior:
 
     @property
     def n_targets(self) -> int:
+        """K, the number of targets."""
         return int(self.initial.size)
 
     def probs(self, previous: Sequence[int]) -> np.ndarray:
@@ -97,7 +98,9 @@ class TaskPrior:
         )
 
     @classmethod
-    def from_procedure(cls, procedure: Sequence[int], n_targets: int, *, p_follow: float = 0.8):
+    def from_procedure(
+        cls, procedure: Sequence[int], n_targets: int, *, p_follow: float = 0.8
+    ) -> TaskPrior:
         """The Markov model of following `procedure` with probability `p_follow` (the first-order
         approximation of `procedure_sample`)."""
         steps = [list(procedure)]
@@ -110,23 +113,25 @@ class TaskPrior:
         return cls(tr, init / init.sum())
 
 
-def task_sequences(dataset: ReachDataset) -> dict[int, list[int]]:
-    """Sequence id -> targets in step order, for reaches that carry ``meta['sequence']``."""
+def _steps(dataset: ReachDataset) -> dict[int, list[tuple[int, int]]]:
+    """Sequence id -> (step, target) of the reaches that carry ``meta['sequence']``."""
     steps: dict[int, list[tuple[int, int]]] = defaultdict(list)
     for tr in dataset:
         if "sequence" in tr.meta:
             steps[int(tr.meta["sequence"])].append((int(tr.meta.get("step", 0)), tr.target))
-    return {s: [k for _, k in sorted(v)] for s, v in sorted(steps.items())}
+    return steps
+
+
+def task_sequences(dataset: ReachDataset) -> dict[int, list[int]]:
+    """Sequence id -> targets in step order, for reaches that carry ``meta['sequence']``."""
+    return {s: [k for _, k in sorted(v)] for s, v in sorted(_steps(dataset).items())}
 
 
 def sequence_priors(dataset: ReachDataset, prior: TaskPrior) -> np.ndarray:
     """(N, K) prior of every reach given the earlier targets of its sequence (uniform for reaches
     outside a sequence)."""
     k = dataset.layout.n_targets
-    history: dict[int, list[tuple[int, int]]] = defaultdict(list)
-    for tr in dataset:
-        if "sequence" in tr.meta:
-            history[int(tr.meta["sequence"])].append((int(tr.meta.get("step", 0)), tr.target))
+    history = _steps(dataset)
     out = np.full((len(dataset), k), 1.0 / k)
     for i, tr in enumerate(dataset):
         if "sequence" not in tr.meta:
