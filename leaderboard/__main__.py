@@ -2,6 +2,6 @@
 
 import sys
 
-from leaderboard.board_cli import main
+from leaderboard.cli.board import main
 
 sys.exit(main())

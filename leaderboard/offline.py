@@ -35,7 +35,7 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Belief, Predictor, frames_of
-from human_models import ReachDataset, ReachTrajectory
+from human_models import Layout, ReachDataset, ReachTrajectory
 
 #: fractions of the reach of M4 (PFT Table I uses 20/43/60/80; Sec. V-D defines M4 generally)
 M4_FRACTIONS: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8)
@@ -48,7 +48,16 @@ PriorSource = (
 
 
 class PredictorError(RuntimeError):
-    """A predictor broke the contract during evaluation (the message names it and the problem)."""
+    """A predictor broke the contract during evaluation (the message names it and the problem).
+
+    Attributes:
+        cause: where: ``reset``, ``update`` (it raised) or ``invalid_belief`` (it returned no
+            `Belief`, or one that breaks the contract); a `leaderboard.failures` cause.
+    """
+
+    def __init__(self, message: str, cause: str) -> None:
+        super().__init__(message)
+        self.cause = cause
 
 
 @dataclass
@@ -168,8 +177,9 @@ class OfflineResult:
         )
 
 
-def _correct(p: np.ndarray, target: int) -> float:
-    """Tie-aware correctness of one belief (see the module docstring)."""
+def tie_correct(p: np.ndarray, target: int) -> float:
+    """Tie-aware correctness of one belief `p` (K,) for the true `target`: 1/n when the top
+    probability is shared by n targets including it, else 0."""
     top = p.max()
     ties = p >= top - 1e-12 * max(1.0, top)
     return float(ties[target]) / float(ties.sum())
@@ -200,8 +210,81 @@ def _prior_for(priors: PriorSource, i: int, traj: ReachTrajectory) -> np.ndarray
     return priors[i]
 
 
+#: the per-reach arrays `_score` fills
+_PER_REACH: tuple[str, ...] = (
+    "final_correct", "time_correct", "curve_time", "curve_distance", "nll", "brier", "duration_s",
+)  # fmt: skip
+
+
 def _pname(predictor: Predictor) -> str:
     return predictor.name or type(predictor).__name__
+
+
+def _stream(
+    predictor: Predictor,
+    layout: Layout,
+    traj: ReachTrajectory,
+    i: int,
+    start: int | None,
+    prior: np.ndarray | None,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Reset `predictor` for reach `i` (the oracle also gets the label) and stream its frames:
+    (T, K) probabilities and (T,) update latencies in ms. A contract break is a
+    `PredictorError` naming the predictor, the reach and the frame."""
+    name, k = _pname(predictor), layout.n_targets
+    try:
+        predictor.reset(layout, start=start, prior=prior)
+        if getattr(predictor, "uses_label", False):
+            predictor.set_label(traj.target)  # type: ignore[attr-defined]
+    except Exception as exc:
+        msg = f"predictor {name!r} failed in reset() for reach {i}: {exc!r}"
+        raise PredictorError(msg, "reset") from exc
+    frames = frames_of(traj)
+    probs = np.empty((len(frames), k))
+    lat = np.empty(len(frames))
+    for j, fr in enumerate(frames):
+        t0 = time.perf_counter()
+        try:
+            belief = predictor.update(fr)
+        except Exception as exc:
+            msg = f"predictor {name!r} raised in update() on reach {i}, frame {j}: {exc!r}"
+            raise PredictorError(msg, "update") from exc
+        lat[j] = (time.perf_counter() - t0) * 1e3
+        if not isinstance(belief, Belief):
+            msg = (
+                f"predictor {name!r} returned {type(belief).__name__} from update() on reach "
+                f"{i}, frame {j}; it must return a baselines.Belief"
+            )
+            raise PredictorError(msg, "invalid_belief")
+        try:
+            belief.validate(k)
+        except ValueError as exc:
+            msg = f"predictor {name!r}, reach {i}, frame {j}: {exc}"
+            raise PredictorError(msg, "invalid_belief") from None
+        probs[j] = belief.probs
+    return probs, lat
+
+
+def _score(probs: np.ndarray, traj: ReachTrajectory, grid: np.ndarray) -> dict[str, Any]:
+    """The per-reach metrics of `OfflineResult` for one reach's (T, K) beliefs."""
+    tgt = traj.target
+    correct = np.array([tie_correct(p, tgt) for p in probs])
+    t = traj.t - traj.t[0]
+    tfrac = t / t[-1] if t[-1] > 0 else np.ones_like(t)
+    idx_t = np.clip(np.searchsorted(tfrac, grid, side="right") - 1, 0, len(t) - 1)
+    prog = _progress(traj.hand)
+    idx_d = np.minimum(np.searchsorted(prog, grid - 1e-12, side="left"), len(t) - 1)
+    onehot = np.zeros(probs.shape[1])
+    onehot[tgt] = 1.0
+    return {
+        "final_correct": correct[-1],
+        "time_correct": correct.mean(),
+        "curve_time": correct[idx_t],
+        "curve_distance": correct[idx_d],
+        "nll": float(-np.log(np.maximum(probs[:, tgt], 1e-12)).mean()),
+        "brier": float(((probs - onehot) ** 2).sum(axis=1).mean()),
+        "duration_s": traj.duration_s,
+    }
 
 
 def evaluate_offline(
@@ -232,76 +315,26 @@ def evaluate_offline(
     """
     grid = CURVE_GRID.copy() if grid is None else np.asarray(grid, dtype=np.float64)
     layout = test_dataset.layout
-    k = layout.n_targets
     name = _pname(predictor)
-    uses_label = bool(getattr(predictor, "uses_label", False))
     if priors is not None and not callable(priors) and len(priors) != len(test_dataset):
         raise ValueError(f"{len(priors)} priors for {len(test_dataset)} test reaches")
-    n, g = len(test_dataset), grid.size
-    out = {
-        "final_correct": np.zeros(n),
-        "time_correct": np.zeros(n),
-        "curve_time": np.zeros((n, g)),
-        "curve_distance": np.zeros((n, g)),
-        "nll": np.zeros(n),
-        "brier": np.zeros(n),
-        "duration_s": np.zeros(n),
-    }
-    latencies: list[np.ndarray] = []
+    n = len(test_dataset)
     iterator: Iterable[tuple[int, ReachTrajectory]] = enumerate(test_dataset)
     if progress:
         from tqdm import tqdm
 
         iterator = tqdm(iterator, total=n, desc=f"evaluate {name}")
+    rows, latencies = [], []
     for i, traj in iterator:
         start = traj.start if (pass_start and traj.start >= 0) else None
-        try:
-            predictor.reset(layout, start=start, prior=_prior_for(priors, i, traj))
-            if uses_label:
-                predictor.set_label(traj.target)  # type: ignore[attr-defined]
-        except Exception as exc:
-            raise PredictorError(
-                f"predictor {name!r} failed in reset() for reach {i}: {exc!r}"
-            ) from exc
-        frames = frames_of(traj)
-        probs = np.empty((len(frames), k))
-        lat = np.empty(len(frames))
-        for j, fr in enumerate(frames):
-            t0 = time.perf_counter()
-            try:
-                belief = predictor.update(fr)
-            except Exception as exc:
-                raise PredictorError(
-                    f"predictor {name!r} raised in update() on reach {i}, frame {j}: {exc!r}"
-                ) from exc
-            lat[j] = (time.perf_counter() - t0) * 1e3
-            if not isinstance(belief, Belief):
-                raise PredictorError(
-                    f"predictor {name!r} returned {type(belief).__name__} from update() on reach "
-                    f"{i}, frame {j}; it must return a baselines.Belief"
-                )
-            try:
-                belief.validate(k)
-            except ValueError as exc:
-                raise PredictorError(f"predictor {name!r}, reach {i}, frame {j}: {exc}") from None
-            probs[j] = belief.probs
+        probs, lat = _stream(predictor, layout, traj, i, start, _prior_for(priors, i, traj))
         latencies.append(lat)
-        tgt = traj.target
-        correct = np.array([_correct(p, tgt) for p in probs])
-        t = traj.t - traj.t[0]
-        tfrac = t / t[-1] if t[-1] > 0 else np.ones_like(t)
-        idx_t = np.clip(np.searchsorted(tfrac, grid, side="right") - 1, 0, len(t) - 1)
-        prog = _progress(traj.hand)
-        idx_d = np.minimum(np.searchsorted(prog, grid - 1e-12, side="left"), len(t) - 1)
-        onehot = np.zeros(k)
-        onehot[tgt] = 1.0
-        out["final_correct"][i] = correct[-1]
-        out["time_correct"][i] = correct.mean()
-        out["curve_time"][i] = correct[idx_t]
-        out["curve_distance"][i] = correct[idx_d]
-        out["nll"][i] = float(-np.log(np.maximum(probs[:, tgt], 1e-12)).mean())
-        out["brier"][i] = float(((probs - onehot) ** 2).sum(axis=1).mean())
-        out["duration_s"][i] = traj.duration_s
+        rows.append(_score(probs, traj, grid))
+    shapes = {"curve_time": (n, grid.size), "curve_distance": (n, grid.size)}
+    out = {
+        k: np.array([r[k] for r in rows], dtype=np.float64).reshape(shapes.get(k, (n,)))
+        for k in _PER_REACH
+    }
     return OfflineResult(
         predictor=name,
         layout=layout.name,

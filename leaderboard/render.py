@@ -1,4 +1,5 @@
-"""Render the board: ``leaderboard/LEADERBOARD.md`` and ``leaderboard/index.html``.
+"""Render the board: ``LEADERBOARD.md`` and ``index.html`` (by default in the leaderboard's home,
+`leaderboard.store.default_home`; the committed board is ``docs/board/``).
 
 Results are grouped by suite (name, version, content hash): scores of different suite versions
 are never mixed in one table. Within a group the newest result of each name is shown. Each group
@@ -20,10 +21,8 @@ from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
-from leaderboard.store import DEFAULT_RESULTS_DIR, load_results
-
-DEFAULT_MD = Path(__file__).resolve().parent / "LEADERBOARD.md"
-DEFAULT_HTML = Path(__file__).resolve().parent / "index.html"
+from human_models.fileio import atomic_write
+from leaderboard.store import default_home, load_results
 
 
 def _f(x: Any, nd: int = 1) -> str:
@@ -316,19 +315,6 @@ def render_html(records: list[dict[str, Any]], skipped: list[str], *, plots: boo
     return "\n".join(parts)
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    import tempfile
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-
-
 def render(
     results_dir: str | os.PathLike[str] | None = None,
     md_path: str | os.PathLike[str] | None = None,
@@ -336,11 +322,12 @@ def render(
     *,
     plots: bool = True,
 ) -> tuple[Path, Path, list[str]]:
-    """Write LEADERBOARD.md and index.html from the store; returns both paths and the warnings
-    of skipped files."""
-    records, skipped = load_results(results_dir or DEFAULT_RESULTS_DIR)
-    md = Path(md_path) if md_path is not None else DEFAULT_MD
-    ht = Path(html_path) if html_path is not None else DEFAULT_HTML
-    _atomic_write(md, render_markdown(records, skipped))
-    _atomic_write(ht, render_html(records, skipped, plots=plots))
+    """Write LEADERBOARD.md and index.html from the store (each path defaults to the
+    leaderboard's home, `default_home`); returns both paths and the warnings of skipped files."""
+    records, skipped = load_results(results_dir)
+    home = default_home()
+    md = Path(md_path) if md_path is not None else home / "LEADERBOARD.md"
+    ht = Path(html_path) if html_path is not None else home / "index.html"
+    atomic_write(md, render_markdown(records, skipped))
+    atomic_write(ht, render_html(records, skipped, plots=plots))
     return md, ht, skipped

@@ -12,8 +12,9 @@ policies of `baselines.wrappers` run unchanged on it while the predictor itself 
 
 Anything that goes wrong — the module does not import, the factory or ``fit``/``update`` raises,
 probabilities are NaN, unnormalized or of the wrong length, the time budget runs out, memory runs
-out, the child dies — raises `SubmissionFailure` with a ``cause`` (one of `FAILURE_CAUSES`) and a
+out, the child dies — raises `leaderboard.failures.SubmissionFailure` with a ``cause`` and a
 message that names the cause and the fix. The child is then killed; nothing else is affected.
+The child's side is `leaderboard.child`.
 
 Factory specs: ``package.module:factory`` (importable module) or ``path/to/file.py:factory``; the
 factory is called with no arguments and returns an unfitted predictor. Built-in predictors are
@@ -22,85 +23,22 @@ factory is called with no arguments and returns an unfitted predictor. Built-in 
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 import multiprocessing as mp
-import os
-import sys
 import time
-import traceback
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
-from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
 
-from baselines.base import Belief, Frame
+from baselines.base import Belief, Frame, frames_of
 from human_models import Layout, ReachDataset
-
-FailureCause = Literal[
-    "import", "factory", "fit", "reset", "update", "invalid_belief", "timeout", "memory", "crash"
-]
-FAILURE_CAUSES: tuple[str, ...] = (
-    "import",
-    "factory",
-    "fit",
-    "reset",
-    "update",
-    "invalid_belief",
-    "timeout",
-    "memory",
-    "crash",
-)
+from leaderboard.child import child_main
+from leaderboard.failures import FAILURE_CAUSES, SubmissionFailure
 
 #: default limits of one (submission, task) run
 DEFAULT_WALL_S = 600.0
 DEFAULT_MEMORY_MB = 3072
-
-_FIXES: dict[str, str] = {
-    "import": "check the module path (package.module:factory or path/to/file.py:factory) and that "
-    "the module and its dependencies import in this environment",
-    "factory": "the factory must take no arguments and return an unfitted predictor with fit(), "
-    "reset() and update() (see baselines.base.Predictor)",
-    "fit": "fit(dataset) must accept a human_models.ReachDataset of the task's training split and "
-    "return self; run `reach-leaderboard validate` to reproduce it",
-    "reset": "reset(layout, *, start=None, prior=None) must accept every layout of the suite",
-    "update": "update(frame) must return a baselines.Belief for every frame, including dropout "
-    "frames whose hand is all-NaN (keep the previous belief then)",
-    "invalid_belief": "return Belief(probs) with one finite, non-negative entry per target that "
-    "sums to 1 (e.g. baselines.base.normalize_log(logp))",
-    "timeout": "make fit/update faster or use a smaller configuration; the budget covers import, "
-    "fit and scoring of one task",
-    "memory": "reduce the memory the predictor allocates (smaller model, fewer stored frames)",
-    "crash": "the child process died without a Python error (segfault or killed); run "
-    "`reach-leaderboard validate` locally to reproduce it",
-}
-
-
-class SubmissionFailure(RuntimeError):
-    """A submission broke the contract or a limit.
-
-    Attributes:
-        cause: one of `FAILURE_CAUSES`.
-        detail: what happened (exception text, the offending value...).
-        fix: what to change.
-    """
-
-    def __init__(self, cause: str, detail: str, fix: str | None = None) -> None:
-        if cause not in FAILURE_CAUSES:
-            raise ValueError(f"unknown failure cause {cause!r}; expected one of {FAILURE_CAUSES}")
-        self.cause = cause
-        self.detail = detail
-        self.fix = fix or _FIXES[cause]
-        super().__init__(self.message)
-
-    @property
-    def message(self) -> str:
-        return f"[{self.cause}] {self.detail}. Fix: {self.fix}"
-
-    def to_dict(self) -> dict[str, str]:
-        return {"cause": self.cause, "detail": self.detail, "fix": self.fix}
 
 
 @dataclass(frozen=True)
@@ -164,255 +102,6 @@ class Limits:
             raise ValueError(f"memory_mb must be >= 0 MiB (0 = no limit), got {self.memory_mb}")
 
 
-# -- the child -------------------------------------------------------------------------------------
-
-
-def _load_factory(target: str) -> Any:
-    mod, _, attr = target.rpartition(":")
-    if mod.endswith(".py") or os.sep in mod or "/" in mod:
-        path = Path(mod)
-        if not path.is_file():
-            raise ModuleNotFoundError(f"no such file {str(path)!r}")
-        name = f"_submission_{path.stem}"
-        spec = importlib.util.spec_from_file_location(name, path)
-        if spec is None or spec.loader is None:
-            raise ImportError(f"cannot import {str(path)!r}")
-        module = importlib.util.module_from_spec(spec)
-        sys.modules[name] = module
-        spec.loader.exec_module(module)
-    else:
-        module = importlib.import_module(mod)
-    try:
-        return getattr(module, attr)
-    except AttributeError:
-        raise ImportError(f"module {mod!r} has no attribute {attr!r}") from None
-
-
-def _seed_globals() -> None:
-    """Fixed global RNG states before every build, so that a predictor drawing from numpy's,
-    Python's or torch's global generator gets the same numbers in a fresh or a warm child."""
-    import random
-
-    random.seed(0)
-    np.random.seed(0)  # noqa: NPY002 - seeds the legacy global state a submission may use
-    if "torch" in sys.modules:
-        sys.modules["torch"].manual_seed(0)
-
-
-def _build(spec: dict[str, Any]) -> Any:
-    """Import the submission (cause ``import``) and call its factory (cause ``factory``)."""
-    target = spec["target"]
-    _seed_globals()
-    if target.startswith("builtin:"):
-        import baselines.base as base
-
-        name = target.split(":", 1)[1]
-        _import_builtins(name)
-        try:
-            cls = base.registry()[name]
-            tiny = spec.get("tiny") and hasattr(cls, "tiny_config")
-            opts = dict(cls.tiny_config()) if tiny else {}
-            opts.update(spec["options"])
-            return "ok", base.make(name, **opts)
-        except Exception as exc:
-            return "factory", f"building built-in {target!r} failed: {exc!r}"
-    try:
-        factory = _load_factory(target)
-    except BaseException as exc:  # ImportError, SyntaxError, errors at import time
-        return "import", f"importing {target!r} failed: {exc!r}"
-    if not callable(factory):
-        return "factory", f"{target!r} is a {type(factory).__name__}, not a callable factory"
-    try:
-        pred = factory()
-    except ImportError as exc:
-        return "import", f"the factory {target!r} failed to import a dependency: {exc!r}"
-    except Exception as exc:
-        return "factory", f"calling the factory {target!r} raised {exc!r}"
-    missing = [m for m in ("fit", "reset", "update") if not callable(getattr(pred, m, None))]
-    if missing:
-        return "factory", f"{target!r} returned a {type(pred).__name__} without {missing}"
-    return "ok", pred
-
-
-#: built-in name -> the module that registers it (the others are not imported: start-up time)
-_BUILTIN_MODULES: dict[str, str] = {
-    "constant_velocity": "baselines.reference",
-    "nearest_direction": "baselines.reference",
-    "random": "baselines.reference",
-    "oracle": "baselines.reference",
-    "pft": "baselines.pft",
-    "gmm": "baselines.gmm",
-    "hint": "baselines.hint",
-    "medirl": "baselines.medirl",
-    "fst_trans": "baselines.fst_trans",
-    "zero_velocity": "baselines.forecast_baselines",
-    "ltd_gcn": "baselines.forecast_baselines",
-}
-
-
-def _import_builtins(name: str | None = None) -> None:
-    """Import the baseline module registering `name` (None: every baseline module)."""
-    import baselines.base as base
-
-    mods = [_BUILTIN_MODULES[name]] if name in _BUILTIN_MODULES else []
-    for mod in mods:
-        importlib.import_module(mod)
-    if name is not None and name in base.registry():
-        return
-    for mod in dict.fromkeys(_BUILTIN_MODULES.values()):
-        try:
-            importlib.import_module(mod)
-        except ImportError:
-            pass
-
-
-def _describe(pred: Any) -> dict[str, Any]:
-    cfg = getattr(pred, "config", None)
-    try:
-        config = cfg.to_dict() if cfg is not None and hasattr(cfg, "to_dict") else None
-    except Exception:
-        config = None
-    return {
-        "name": str(getattr(pred, "name", "") or type(pred).__name__),
-        "class": f"{type(pred).__module__}.{type(pred).__qualname__}",
-        "config": config,
-        "uses_label": bool(getattr(pred, "uses_label", False)),
-    }
-
-
-def _opt(a: Any) -> np.ndarray | None:
-    return None if a is None else np.asarray(a, dtype=np.float64)
-
-
-def _one_update(pred: Any, frame: Frame) -> tuple[Any, ...] | str:
-    """(probs, mean, precision, forecast, ms) of one update, or an error text."""
-    t0 = time.perf_counter()
-    b = pred.update(frame)
-    ms = (time.perf_counter() - t0) * 1e3
-    if not isinstance(b, Belief):
-        return f"update() returned a {type(b).__name__}, not a baselines.Belief"
-    return (np.asarray(b.probs), _opt(b.mean), _opt(b.precision), _opt(b.forecast), ms)
-
-
-def die_with_parent() -> None:
-    """Linux: have the kernel send this process SIGTERM when its parent dies
-    (``prctl(PR_SET_PDEATHSIG)``), so killing a leaderboard run leaves no worker or sandbox
-    process behind blocked on its pipe. Elsewhere (or without libc) a no-op."""
-    if not sys.platform.startswith("linux"):
-        return
-    try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1: PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def _child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
-    """Entry point of the child: set limits, build, then serve calls until ``close``."""
-    die_with_parent()
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("MKL_NUM_THREADS", "1")
-    if memory_mb > 0:
-        import resource
-
-        lim = int(memory_mb) << 20
-        resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
-    pred: Any = None
-    try:
-        status, value = _build(spec)
-    except MemoryError:
-        status, value = "memory", "importing/building the predictor ran out of memory"
-    if "torch" in sys.modules:  # one thread per submission (the machine is shared)
-        try:
-            sys.modules["torch"].set_num_threads(1)
-        except Exception:
-            pass
-    _seed_globals()
-    if status != "ok":
-        conn.send(("error", status, value))
-        return
-    pred = value
-    conn.send(("ok", _describe(pred)))
-    while True:
-        try:
-            msg = conn.recv()
-        except EOFError:
-            return
-        op = msg[0]
-        if op == "close":
-            return
-        if op == "build":  # a warm child: a new predictor (built-ins only, see `rebuild`)
-            try:
-                status, value = _build(msg[1])
-            except MemoryError:
-                status, value = "memory", "building the predictor ran out of memory"
-            if status != "ok":
-                conn.send(("error", status, value))
-                continue
-            pred = value
-            _seed_globals()
-            conn.send(("ok", _describe(pred)))
-            continue
-        try:
-            if op == "fit":
-                t0 = time.perf_counter()
-                out = pred.fit(msg[1])
-                if out is not None and out is not pred:
-                    pred = out
-                conn.send(("ok", time.perf_counter() - t0))
-            elif op == "reset":
-                _, layout, start, prior, label = msg
-                pred.reset(layout, start=start, prior=prior)
-                if label is not None:
-                    pred.set_label(label)
-                conn.send(("ok", None))
-            elif op == "update":
-                _, t, hand, joints, angles = msg
-                out = _one_update(pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles))
-                if isinstance(out, str):
-                    conn.send(("error", "invalid_belief", out))
-                    continue
-                conn.send(("ok", out))
-            elif op == "stream":
-                # trusted built-ins only: reset, then every frame of one reach, one at a time
-                _, layout, start, prior, label, frames = msg
-                try:
-                    pred.reset(layout, start=start, prior=prior)
-                    if label is not None:
-                        pred.set_label(label)
-                except MemoryError:
-                    raise
-                except Exception as exc:
-                    conn.send(("error", "reset", f"reset() raised {exc!r}"))
-                    continue
-                outs: list[Any] = []
-                err = None
-                for j, (t, hand, joints, angles) in enumerate(frames):
-                    try:
-                        out = _one_update(
-                            pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles)
-                        )
-                    except MemoryError:
-                        raise
-                    except Exception as exc:
-                        err = ("error", "update", f"update() raised {exc!r} on frame {j}")
-                        break
-                    if isinstance(out, str):
-                        err = ("error", "invalid_belief", f"{out} on frame {j}")
-                        break
-                    outs.append(out)
-                conn.send(err or ("ok", outs))
-            else:
-                conn.send(("error", "crash", f"unknown sandbox call {op!r}"))
-        except MemoryError:
-            conn.send(("error", "memory", f"{op}() raised MemoryError"))
-        except Exception as exc:
-            tb = traceback.format_exc(limit=-3)
-            conn.send(("error", op, f"{op}() raised {exc!r}\n{tb}"))
-
-
 # -- the parent ------------------------------------------------------------------------------------
 
 
@@ -468,7 +157,7 @@ class SandboxedPredictor:
         parent, child = ctx.Pipe(duplex=True)
         self._deadline = time.monotonic() + self.limits.wall_s
         self._proc = ctx.Process(
-            target=_child_main,
+            target=child_main,
             args=(child, self.spec.to_dict(), self.limits.memory_mb),
             daemon=True,
             name=f"sandbox:{self.spec.target}",
@@ -479,6 +168,11 @@ class SandboxedPredictor:
         self._phase = "import"
         self.info = self._recv("import")
         return self
+
+    @property
+    def pid(self) -> int | None:
+        """The child's process id (None before `start` and after `close`)."""
+        return None if self._proc is None else self._proc.pid
 
     @property
     def alive(self) -> bool:
@@ -686,8 +380,6 @@ def validate_factory(
     hand = np.array(picks[1].hand)
     hand[len(hand) // 2] = np.nan  # a dropout frame, as sensors produce
     picks[1] = picks[1].replace(hand=hand)
-    from baselines.base import frames_of
-
     with SandboxedPredictor(spec, Limits(timeout_s, DEFAULT_MEMORY_MB)) as sb:
         sb.fit(train)
         n = 0

@@ -1,14 +1,15 @@
-"""The results store: one JSON file per result under ``leaderboard/results/``.
+"""The results store: one JSON file per result under ``<home>/results/``.
 
-- Each file holds one result record (`leaderboard.runner.make_result`) with ``schema`` =
-  `RESULT_SCHEMA` and ``schema_version`` = `RESULT_SCHEMA_VERSION`.
+- The home is `default_home()` unless a folder is given: ``$REACH_LEADERBOARD_HOME`` if set,
+  else ``./reach-leaderboard`` in the current directory (never the install folder). The board
+  (`leaderboard.render`) is written there too. The committed board lives in ``docs/board/``.
+- Each file holds one result record (`leaderboard.results.SuiteResult.to_record`) with
+  ``schema`` = `RESULT_SCHEMA` and ``schema_version`` = `RESULT_SCHEMA_VERSION`.
 - Its name is ``<suite>-<slug of the name>-<content hash>.json``, the hash being the first 16 hex
   digits of the SHA-256 of the canonical JSON, so two different results never share a name.
-- Writes are atomic and never overwrite: the JSON goes to a temporary file in the same directory
-  (flushed and fsynced), which is then hard-linked to its final name (`os.link` fails if the name
-  exists, where `os.replace` would overwrite) and unlinked; on file systems without hard links
-  `os.replace` is used after an existence check. An existing file of the same name has the same
-  content (same hash) and is left untouched. Two submissions at once therefore both land.
+- Writes are atomic, fsynced and never overwrite (`human_models.fileio.atomic_write` with
+  ``overwrite=False``): an existing file of the same name has the same content (same hash) and
+  is left untouched, and two submissions at once both land.
 - `load_results` skips unreadable, foreign or wrong-version files with a warning.
 """
 
@@ -18,15 +19,27 @@ import hashlib
 import json
 import os
 import re
-import tempfile
 import warnings
 from pathlib import Path
 from typing import Any
 
-from leaderboard.runner import RESULT_SCHEMA, RESULT_SCHEMA_VERSION
+from human_models.fileio import atomic_write
+from leaderboard.results import RESULT_SCHEMA, RESULT_SCHEMA_VERSION
 
-#: the default store, next to this module
-DEFAULT_RESULTS_DIR = Path(__file__).resolve().parent / "results"
+#: the environment variable naming the leaderboard's home folder
+HOME_ENV = "REACH_LEADERBOARD_HOME"
+
+
+def default_home() -> Path:
+    """The leaderboard's home: ``$REACH_LEADERBOARD_HOME``, else ``./reach-leaderboard``.
+
+    It holds ``results/`` (the store), ``LEADERBOARD.md`` and ``index.html``."""
+    return Path(os.environ.get(HOME_ENV) or Path.cwd() / "reach-leaderboard")
+
+
+def results_folder(results_dir: str | os.PathLike[str] | None = None) -> Path:
+    """`results_dir`, or ``results/`` under `default_home`."""
+    return Path(results_dir) if results_dir is not None else default_home() / "results"
 
 
 class StoreWarning(UserWarning):
@@ -68,32 +81,16 @@ def check_record(record: Any) -> None:
 
 
 def result_filename(record: dict[str, Any]) -> str:
+    """``<suite>-<slug of the name>-<content hash>.json``."""
     return f"{_slug(record['suite']['name'])}-{_slug(record['name'])}-{content_hash(record)}.json"
 
 
 def save_result(record: dict[str, Any], results_dir: str | os.PathLike[str] | None = None) -> Path:
     """Write `record` atomically to the store; returns its path (never overwrites a file)."""
     check_record(record)
-    folder = Path(results_dir) if results_dir is not None else DEFAULT_RESULTS_DIR
-    folder.mkdir(parents=True, exist_ok=True)
     text = json.dumps(record, sort_keys=True, indent=1, allow_nan=False) + "\n"
-    final = folder / result_filename(record)
-    fd, tmp = tempfile.mkstemp(prefix=".tmp-", suffix=".json", dir=folder)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-            fh.flush()
-            os.fsync(fh.fileno())
-        try:
-            os.link(tmp, final)
-        except FileExistsError:
-            pass  # same name = same content hash: the result is already stored
-        except OSError:  # no hard links on this file system
-            if not final.exists():
-                os.replace(tmp, final)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
-    return final
+    final = results_folder(results_dir) / result_filename(record)
+    return atomic_write(final, text, overwrite=False, fsync=True)
 
 
 def load_result(path: str | os.PathLike[str]) -> dict[str, Any]:
@@ -111,7 +108,7 @@ def load_results(
 ) -> tuple[list[dict[str, Any]], list[str]]:
     """Every valid result in the store (sorted by file name) and one warning per skipped file
     (also issued as a `StoreWarning`)."""
-    folder = Path(results_dir) if results_dir is not None else DEFAULT_RESULTS_DIR
+    folder = results_folder(results_dir)
     records: list[dict[str, Any]] = []
     skipped: list[str] = []
     if not folder.is_dir():

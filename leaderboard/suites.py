@@ -169,10 +169,18 @@ class Task:
         return dict(self.predictor_options.get(builtin, {}))
 
     def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types (what the suite hash and the pool workers get)."""
         d = asdict(self)
         d["seeds"] = list(self.seeds)
         d["online"]["thresholds"] = list(self.online.thresholds)
         return d
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> Task:
+        """Inverse of `to_dict`."""
+        on = {**d["online"], "thresholds": tuple(d["online"]["thresholds"])}
+        return cls(**{**d, "seeds": tuple(d["seeds"]), "split": SplitSpec(**d["split"]),
+                      "online": OnlineSpec(**on)})  # fmt: skip
 
 
 @dataclass(frozen=True)

@@ -13,9 +13,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from leaderboard.board_cli import main
+from human_models.stats import bootstrap_ci
+from leaderboard.cli.board import main
+from leaderboard.data import prepare_task
+from leaderboard.entries import Entry, builtin_entries
 from leaderboard.render import render, render_markdown
-from leaderboard.runner import Entry, bootstrap_ci, builtin_entries, prepare_task, run_suite
+from leaderboard.runner import close_warm, run_suite, run_task
 from leaderboard.sandbox import FactorySpec
 from leaderboard.store import (
     StoreWarning,
@@ -129,7 +132,7 @@ def _submit_script(name: str, store: Path) -> str:
         "import importlib.util, sys\n"
         f"s = importlib.util.spec_from_file_location('bp', {str(FIX)!r})\n"
         "m = importlib.util.module_from_spec(s); s.loader.exec_module(m)\n"
-        "from leaderboard.board_cli import submit\n"
+        "from leaderboard.cli.board import submit\n"
         f"sys.exit(submit({str(FIX) + ':good'!r}, {name!r}, m.tiny_suite(),"
         f" results_dir={str(store)!r}, md_path={str(store.parent / (name + '.md'))!r},"
         f" html_path={str(store.parent / (name + '.html'))!r}, online=False, progress=False))\n"
@@ -180,10 +183,10 @@ def test_bootstrap_ci_is_seeded_and_covers_mean() -> None:
     rng = np.random.default_rng(0)
     v = rng.normal(5.0, 1.0, 200)
     g = np.repeat([0, 1], 100)
-    lo, hi = bootstrap_ci(v, g)
-    assert (lo, hi) == bootstrap_ci(v, g)
-    assert lo < v.mean() < hi and hi - lo < 1.0
-    assert bootstrap_ci(np.ones(10)) == (1.0, 1.0)
+    ci = bootstrap_ci(v, g)
+    assert ci == bootstrap_ci(v, g)
+    assert ci.lo < v.mean() < ci.hi and ci.hi - ci.lo < 1.0
+    assert (bootstrap_ci(np.ones(10)).lo, bootstrap_ci(np.ones(10)).hi) == (1.0, 1.0)
 
 
 def test_cli_render_and_validate(tmp_path: Path, capsys) -> None:
@@ -207,18 +210,19 @@ def test_unknown_builtin_is_a_value_error() -> None:
 
 
 def test_warm_sandbox_reuse_gives_the_same_scores() -> None:
-    from leaderboard.runner import _WARM, close_warm, run_task
+    from leaderboard.runner import _WARM
 
     task = bad.tiny_suite().tasks[0]
     (entry,) = builtin_entries(["nearest_direction"])
     try:
         a = run_task(entry, task, online=False)
-        pid = _WARM["builtin"]._proc.pid
+        pid = _WARM["builtin"].pid
         b = run_task(entry, task, online=False)
-        assert _WARM["builtin"]._proc.pid == pid  # the same child served both
+        assert _WARM["builtin"].pid == pid  # the same child served both
     finally:
         close_warm()
-    assert a["per_reach"] == b["per_reach"] and a["primary"] == b["primary"]
+    assert a.status == b.status == "ok"
+    assert a.per_reach == b.per_reach and a.primary == b.primary
 
 
 def test_data_option_adds_a_recorded_task(tmp_path: Path, capsys) -> None:
@@ -228,7 +232,7 @@ def test_data_option_adds_a_recorded_task(tmp_path: Path, capsys) -> None:
     import argparse
 
     from human_models.synthesis import synthesize
-    from leaderboard.board_cli import _suite
+    from leaderboard.cli.board import _suite
     from leaderboard.suites import Suite
 
     path = synthesize("grid_2x2", n_per_class=4, subjects=2, seed=3).save(tmp_path / "rec.npz")

@@ -9,9 +9,11 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard.board_cli import submit
-from leaderboard.runner import Entry, run_suite
-from leaderboard.sandbox import FactorySpec, SubmissionFailure, validate_factory
+from leaderboard.cli.board import submit
+from leaderboard.entries import Entry
+from leaderboard.failures import SubmissionFailure
+from leaderboard.runner import run_suite
+from leaderboard.sandbox import FactorySpec, validate_factory
 from leaderboard.store import save_result
 
 FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
@@ -129,7 +131,8 @@ def _descendants(pid: int) -> set[int]:
 #: fixtures loaded as ``bad``
 _SUITE_SCRIPT_HEAD = (
     "import importlib.util\n"
-    "from leaderboard.runner import Entry, run_suite\n"
+    "from leaderboard.entries import Entry\n"
+    "from leaderboard.runner import run_suite\n"
     "from leaderboard.sandbox import FactorySpec\n"
     f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
     "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"

@@ -1,0 +1,443 @@
+"""Typed results of the leaderboard, and the one place they become the stored JSON record.
+
+A run produces, per (predictor, task), a `TaskResult` (scored), a `FailedTask` (the submission
+broke the contract or a limit) or a `SkippedTask` (an earlier task of a fail-fast submission
+failed); per predictor and suite a `SuiteResult`. `SuiteResult.to_record` turns them into the
+record of the results store (`leaderboard.store`): plain JSON, floats rounded to
+`RECORD_DIGITS` decimals, NaN written as null.
+
+Means carry 95 % percentile-bootstrap CIs over reaches and seeds (`human_models.stats.
+bootstrap_ci`: seeds resampled, then reaches within each seed), written ``{"mean", "ci": [lo,
+hi]}``.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import platform
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from human_models.fileio import to_jsonable
+from human_models.stats import MeanCI, bootstrap_ci, bootstrap_replicates
+from leaderboard.failures import SubmissionFailure
+from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, OnlineSpec, Suite
+
+if TYPE_CHECKING:
+    from leaderboard.entries import Entry
+
+RESULT_SCHEMA = "reach-envs/leaderboard-result"
+RESULT_SCHEMA_VERSION = 1
+#: decimals of the floats in a stored record
+RECORD_DIGITS = 5
+#: one frame at 120 Hz (the Vicon rate of PFT), milliseconds
+LATENCY_BUDGET_MS = 1000.0 / 120.0
+
+
+def mean_ci(values: ArrayLike, groups: ArrayLike | None, scale: float = 1.0) -> MeanCI:
+    """`bootstrap_ci` of ``values × scale`` (NaN values ignored), resampling `groups` (seeds)."""
+    return bootstrap_ci(np.asarray(values, dtype=np.float64) * scale, groups)
+
+
+def ci_json(ci: MeanCI) -> dict[str, Any]:
+    """``{"mean", "ci": [lo, hi]}`` of a record."""
+    return {"mean": ci.mean, "ci": [ci.lo, ci.hi]}
+
+
+@dataclass(frozen=True)
+class FrontPoint:
+    """One point of an offline accuracy–decision-time front: a commit at the first frame whose
+    top probability reaches `threshold`.
+
+    Attributes:
+        threshold: top probability needed to commit.
+        accuracy: % of reaches whose commit is correct (no commit counts wrong).
+        decision_fraction: mean fraction of the reach (by time) at the commit (1: no commit).
+        decision_time_s: mean seconds from the reach start to the commit.
+    """
+
+    threshold: float
+    accuracy: float
+    decision_fraction: float
+    decision_time_s: float
+
+    def as_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass(frozen=True)
+class Latency:
+    """Per-update latency measured in the predictor's process, milliseconds.
+
+    Attributes:
+        median, p95, p99, max: statistics of the latencies (0 when there are none).
+        n_updates: number of updates measured.
+        budget_ms: the budget (one frame at 120 Hz).
+    """
+
+    median: float
+    p95: float
+    p99: float
+    max: float
+    n_updates: int
+    budget_ms: float = LATENCY_BUDGET_MS
+
+    @property
+    def flag(self) -> bool:
+        """The 95th percentile exceeds the budget."""
+        return bool(self.p95 > self.budget_ms)
+
+    @classmethod
+    def of(cls, update_ms: Sequence[float]) -> Latency:
+        ms = np.asarray(update_ms) if len(update_ms) else np.zeros(1)
+        return cls(
+            median=float(np.median(ms)),
+            p95=float(np.percentile(ms, 95)),
+            p99=float(np.percentile(ms, 99)),
+            max=float(ms.max()),
+            n_updates=len(update_ms),
+        )
+
+    def as_dict(self) -> dict[str, Any]:
+        return {**asdict(self), "flag": self.flag}
+
+
+@dataclass(frozen=True)
+class Episode:
+    """One online episode (a replayed test reach under `ThresholdCommit`).
+
+    Attributes:
+        threshold: the commit threshold.
+        reach: index of the test reach.
+        seed: the task seed.
+        correct, conflict, committed: 1.0 or 0.0.
+        decision_time_s: seconds to the commit (NaN: no commit).
+        decision_fraction: fraction of the reach at the commit (NaN: no commit).
+        reward: the episode's return.
+        ti: the env's tolerance index (TI).
+    """
+
+    threshold: float
+    reach: int
+    seed: int
+    correct: float
+    conflict: float
+    committed: float
+    decision_time_s: float
+    decision_fraction: float
+    reward: float
+    ti: float
+
+
+#: the `Episode` fields aggregated into an `OnlinePoint`, and their scale (100: in %)
+_ONLINE_COLUMNS: dict[str, float] = {
+    "correct": 100.0, "conflict": 100.0, "committed": 100.0, "decision_time_s": 1.0,
+    "decision_fraction": 1.0, "reward": 1.0, "ti": 1.0,
+}  # fmt: skip
+
+
+@dataclass(frozen=True)
+class OnlinePoint:
+    """The episodes of one threshold: n and a `MeanCI` per `_ONLINE_COLUMNS` field (correct,
+    conflict and committed in %; decision times over committed episodes only)."""
+
+    threshold: float
+    n_episodes: int
+    stats: dict[str, MeanCI]
+
+    @classmethod
+    def of(cls, threshold: float, episodes: Sequence[Episode]) -> OnlinePoint:
+        g = np.array([e.seed for e in episodes])
+        stats = {
+            k: mean_ci(np.array([getattr(e, k) for e in episodes], dtype=np.float64), g, scale)
+            for k, scale in _ONLINE_COLUMNS.items()
+        }
+        return cls(threshold, len(episodes), stats)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "threshold": self.threshold,
+            "n_episodes": self.n_episodes,
+            **{k: ci_json(v) for k, v in self.stats.items()},
+        }
+
+
+@dataclass(frozen=True)
+class OnlineResult:
+    """The online part of a task: one `OnlinePoint` per threshold and the operating point."""
+
+    front: tuple[OnlinePoint, ...]
+    operating_threshold: float
+    policy: str
+
+    @classmethod
+    def of(cls, episodes: Sequence[Episode], spec: OnlineSpec, policy: str) -> OnlineResult:
+        front = tuple(
+            OnlinePoint.of(thr, [e for e in episodes if e.threshold == thr])
+            for thr in spec.thresholds
+        )
+        return cls(front, spec.operating_threshold, policy)
+
+    @property
+    def operating_point(self) -> OnlinePoint:
+        return next(p for p in self.front if p.threshold == self.operating_threshold)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "front": [p.as_dict() for p in self.front],
+            "operating_point": self.operating_point.as_dict(),
+            "policy": self.policy,
+        }
+
+
+@dataclass(frozen=True)
+class PerReach:
+    """Per test reach (seeds concatenated, test order): what the overall CI resamples.
+
+    Attributes:
+        seed: task seed of the reach.
+        primary: primary score, %.
+        m1: correct at the last frame, %.
+        seen: its target has training reaches.
+        target: its true target.
+    """
+
+    seed: tuple[int, ...]
+    primary: tuple[float, ...]
+    m1: tuple[float, ...]
+    seen: tuple[bool, ...]
+    target: tuple[int, ...]
+
+    def as_dict(self) -> dict[str, list[Any]]:
+        return {k: list(v) for k, v in asdict(self).items()}
+
+
+@dataclass(frozen=True)
+class TaskResult:
+    """A predictor scored on every seed of one task.
+
+    Attributes:
+        task, layout: task name and the data's layout name.
+        n_targets: targets of the layout (K).
+        seeds: the task seeds.
+        predictor_info: what the sandbox reported (name, class, config, uses_label).
+        fit_s: seconds of ``fit`` per seed (measured in the sandbox).
+        wall_s: seconds of the whole task; phases_s: per phase (prepare, start, fit, offline,
+            online).
+        primary, m1, m2, nll, brier: per-reach means with CIs (%, except NLL and Brier).
+        m4: accuracy at 20/40/60/80 % of the reach (keys ``"20%"``...), %.
+        latency: update latency.
+        curve_grid, curve_time, curve_distance: every 5th point of the accuracy curves (%).
+        front_offline: the offline accuracy–decision-time front.
+        per_reach: per-reach values.
+        primary_seen, primary_unseen: primary score on reaches to targets with / without
+            training reaches (only when the test has both).
+        forecast: mean MPJPE and FDE (metres) of the forecasts, when the predictor makes any.
+        online: the online part (None when not run).
+        online_note: why the online part is missing or partial.
+    """
+
+    status: ClassVar[str] = "ok"
+
+    task: str
+    layout: str
+    n_targets: int
+    seeds: tuple[int, ...]
+    predictor_info: dict[str, Any]
+    fit_s: tuple[float, ...]
+    wall_s: float
+    phases_s: dict[str, float]
+    primary: MeanCI
+    m1: MeanCI
+    m2: MeanCI
+    m4: dict[str, MeanCI]
+    nll: MeanCI
+    brier: MeanCI
+    latency: Latency
+    curve_grid: np.ndarray
+    curve_time: np.ndarray
+    curve_distance: np.ndarray
+    front_offline: tuple[FrontPoint, ...]
+    per_reach: PerReach
+    primary_seen: MeanCI | None = None
+    primary_unseen: MeanCI | None = None
+    forecast: dict[str, float] | None = None
+    online: OnlineResult | None = None
+    online_note: str | None = None
+
+    @property
+    def n_reaches(self) -> int:
+        return len(self.per_reach.seed)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The task block of a record (before rounding)."""
+        d: dict[str, Any] = {
+            "status": self.status,
+            "task": self.task,
+            "layout": self.layout,
+            "n_targets": self.n_targets,
+            "n_reaches": self.n_reaches,
+            "seeds": list(self.seeds),
+            "predictor_info": self.predictor_info,
+            "fit_s": list(self.fit_s),
+            "wall_s": self.wall_s,
+            "phases_s": self.phases_s,
+            "primary": {"name": PRIMARY_SCORE, "doc": PRIMARY_DOC, **ci_json(self.primary)},
+            "m1": ci_json(self.m1),
+            "m2": ci_json(self.m2),
+            "m4": {k: ci_json(v) for k, v in self.m4.items()},
+            "nll": ci_json(self.nll),
+            "brier": ci_json(self.brier),
+            "latency_ms": self.latency.as_dict(),
+            "curve_grid": self.curve_grid,
+            "curve_time": self.curve_time,
+            "curve_distance": self.curve_distance,
+            "front_offline": [p.as_dict() for p in self.front_offline],
+            "per_reach": self.per_reach.as_dict(),
+        }
+        if self.primary_seen is not None and self.primary_unseen is not None:
+            d["primary_seen"] = ci_json(self.primary_seen)
+            d["primary_unseen"] = ci_json(self.primary_unseen)
+        if self.forecast is not None:
+            d["forecast"] = dict(self.forecast)
+        if self.online is not None:
+            d["online"] = self.online.as_dict()
+        if self.online_note:
+            d["online_note"] = self.online_note
+        return d
+
+
+@dataclass(frozen=True)
+class FailedTask:
+    """A task the predictor failed (`failure` says why and what to fix)."""
+
+    status: ClassVar[str] = "failed"
+
+    task: str
+    layout: str
+    seed: int
+    failure: SubmissionFailure
+    predictor_info: dict[str, Any] = field(default_factory=dict)
+    wall_s: float = 0.0
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "task": self.task,
+            "layout": self.layout,
+            "seed": self.seed,
+            "failure": self.failure.to_dict(),
+            "message": self.failure.message,
+            "predictor_info": self.predictor_info,
+            "wall_s": round(self.wall_s, 3),
+        }
+
+
+@dataclass(frozen=True)
+class SkippedTask:
+    """A task not run because an earlier task of the same fail-fast submission failed."""
+
+    status: ClassVar[str] = "skipped"
+    _WHY: ClassVar[str] = "not run: an earlier task of this submission failed"
+
+    task: str
+    layout: str
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "status": self.status,
+            "task": self.task,
+            "layout": self.layout,
+            "failure": {"cause": "skipped", "detail": self._WHY, "fix": "fix the earlier failure"},
+            "message": self._WHY,
+        }
+
+
+TaskOutcome = TaskResult | FailedTask | SkippedTask
+
+
+def _now_utc() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+@dataclass(frozen=True)
+class SuiteResult:
+    """One predictor on every task of a suite.
+
+    Attributes:
+        entry: the board row (name and factory).
+        suite: the suite.
+        tasks: task name → outcome, in the suite's order.
+        command: the command line that produced it.
+        created_utc: ISO time of the result.
+    """
+
+    entry: Entry
+    suite: Suite
+    tasks: dict[str, TaskOutcome]
+    command: str = ""
+    created_utc: str = field(default_factory=_now_utc)
+
+    @property
+    def status(self) -> str:
+        """``ok`` (every task scored), ``partial`` or ``failed`` (none scored)."""
+        n_ok = sum(t.status == "ok" for t in self.tasks.values())
+        return "ok" if n_ok == len(self.tasks) else ("failed" if not n_ok else "partial")
+
+    def to_record(self) -> dict[str, Any]:
+        """The stored record (`leaderboard.store`): JSON types, floats rounded to
+        `RECORD_DIGITS`. The overall score is computed from the rounded per-reach values, so
+        it can be recomputed from the record alone."""
+        from baselines.io import package_versions
+
+        tasks = to_jsonable({n: t.as_dict() for n, t in self.tasks.items()}, digits=RECORD_DIGITS)
+        ok = [b for b in tasks.values() if b["status"] == "ok"]
+        overall: dict[str, Any] = {"n_tasks": len(ok), "complete": len(ok) == len(tasks)}
+        if ok:
+            overall.update(overall_score(ok))
+        record = {
+            "schema": RESULT_SCHEMA,
+            "schema_version": RESULT_SCHEMA_VERSION,
+            "name": self.entry.name,
+            "predictor": self.entry.to_dict(),
+            "suite": {
+                "name": self.suite.name,
+                "version": self.suite.version,
+                "hash": self.suite.content_hash(),
+            },
+            "status": self.status,
+            "failures": [
+                {"task": name, **b["failure"], "seed": b.get("seed")}
+                for name, b in tasks.items()
+                if b["status"] == "failed"
+            ],
+            "created_utc": self.created_utc,
+            "command": self.command,
+            "environment": {
+                "python": platform.python_version(),
+                "platform": platform.platform(),
+                "packages": package_versions(),
+            },
+            "primary_score": PRIMARY_DOC,
+            "task_order": list(tasks),
+            "tasks": tasks,
+            "overall": overall,
+        }
+        return to_jsonable(record, digits=RECORD_DIGITS)
+
+
+def overall_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """Mean primary score over the task blocks of a record, with a 95 % CI from independent
+    per-task bootstraps of the per-reach primary scores (task i uses bootstrap seed i)."""
+    reps = []
+    for i, b in enumerate(blocks):
+        pr = b["per_reach"]
+        values = np.array(pr["primary"], dtype=np.float64)
+        reps.append(bootstrap_replicates(values, np.array(pr["seed"]), seed=i))
+    score = float(np.mean([b["primary"]["mean"] for b in blocks]))
+    lo, hi = np.quantile(np.mean(reps, axis=0), [0.025, 0.975])
+    return {"score": round(score, RECORD_DIGITS), "ci": [float(lo), float(hi)]}
