@@ -1,6 +1,7 @@
-"""Predictors inside the environments: an observation wrapper and a threshold commit policy.
+"""Predictors inside the environments: observation wrappers, a threshold commit policy, action
+wrappers, and the same for the robot of the PettingZoo parallel env.
 
-Env contract used (`reach_envs`, issue 3): ``reset()`` and every ``step()`` return
+Env contract used (`reach_envs`): ``reset()`` and every ``step()`` return
 ``info["sensor_frames"]``, a dict with ``t`` (n,) seconds since the reach start, ``hand`` (n, 3)
 observed hand positions in metres, world frame (NaN on dropouts) and optionally ``joints``
 (n, 13, 3); the reset info has ``layout`` (name), ``start`` (index or -1), ``task_prior`` ((K,) or
@@ -11,12 +12,14 @@ or, with ``flatten=True``, a ``Box``.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any, SupportsFloat
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
+from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from baselines.base import Belief, Frame, Predictor
 from human_models import Layout, get_layout
@@ -287,3 +290,111 @@ class BeliefRankActions(gym.Wrapper, RecordConstructorArgs):
         obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         self._commitment = int(info.get("commitment", self._commitment))
         return self._augment(obs), reward, terminated, truncated, info
+
+
+class ActionRepeat(gym.Wrapper, RecordConstructorArgs):
+    """Each action is applied for `repeat` env steps (one decision every `repeat` sensor
+    frames); rewards are summed and the last info is returned, with the ``sensor_frames`` of
+    every sub-step concatenated (so a `PredictorObservation` outside still sees every frame)."""
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        if int(repeat) < 1:
+            raise ValueError(f"action repeat must be >= 1 step, got {repeat}")
+        RecordConstructorArgs.__init__(self, repeat=int(repeat))
+        gym.Wrapper.__init__(self, env)
+        self.repeat = int(repeat)
+
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
+        total, frames = 0.0, []
+        for _ in range(self.repeat):
+            obs, r, term, trunc, info = self.env.step(action)
+            total += float(r)
+            if info.get("sensor_frames"):
+                frames.append(info["sensor_frames"])
+            if term or trunc:
+                break
+        if len(frames) > 1:
+            info = dict(info)
+            info["sensor_frames"] = {k: np.concatenate([f[k] for f in frames]) for k in frames[-1]}
+        return obs, total, term, trunc, info
+
+
+class RobotBelief(BaseParallelWrapper):
+    """A PettingZoo ``ParallelEnv`` wrapper giving the robot a predictor's belief and
+    belief-ranked actions, as `PredictorObservation` + `BeliefRankActions` do in the
+    single-agent stack: the robot's (1-D ``Box``) observation gains the belief (K,), its top
+    probability and its entropy (nats); its action is ``Discrete(2)``: 0 waits, 1 commits to the
+    belief's top target. The predictor is fed the robot's ``info["sensor_frames"]``, so a robot
+    policy acting on this observation is the same whichever agent is learning
+    (`baselines.rl.marl.AgentView`).
+
+    Args:
+        par: a reach-envs parallel env (``reach_envs.parallel_env``).
+        predictor: a fitted predictor for its layout (e.g. ``NearestDirection()``, which needs no
+            training data and so does not favour the synthesized reaches of the scripted human).
+    """
+
+    def __init__(self, par: Any, predictor: Predictor) -> None:
+        inner = getattr(par, "env", None)
+        layout = getattr(getattr(inner, "unwrapped", None), "layout", None)
+        if layout is None:
+            raise ValueError("RobotBelief needs a reach-envs parallel env (it has no .env.layout)")
+        base = par.observation_space("robot")
+        if not isinstance(base, spaces.Box) or len(base.shape) != 1:
+            raise ValueError(
+                f"the robot's observation must be a 1-D Box (flatten=True), got {base}"
+            )
+        super().__init__(par)
+        self.par, self.predictor, self.layout = par, predictor, layout
+        k = layout.n_targets
+        self._obs_space = belief_box(base, k)
+        self._act_space = spaces.Discrete(2)
+        self.possible_agents = list(par.possible_agents)
+        self.metadata = getattr(par, "metadata", {})
+        self.render_mode = getattr(par, "render_mode", None)
+        self.probs = np.full(k, 1.0 / k)
+
+    @property
+    def agents(self) -> list[str]:
+        return self.par.agents
+
+    def observation_space(self, agent: str) -> spaces.Space:
+        return self._obs_space if agent == "robot" else self.par.observation_space(agent)
+
+    def action_space(self, agent: str) -> spaces.Space:
+        return self._act_space if agent == "robot" else self.par.action_space(agent)
+
+    def _feed(self, infos: Mapping[str, Any]) -> None:
+        for f in frames_from_info(dict(infos.get("robot", {}))):
+            self.probs = np.asarray(self.predictor.update(f).probs, dtype=np.float64)
+
+    def _augment(self, obs: dict[str, Any]) -> dict[str, Any]:
+        if "robot" in obs:
+            extra = belief_features(self.probs)
+            obs = {**obs, "robot": np.concatenate([obs["robot"], extra]).astype(np.float32)}
+        return obs
+
+    def reset(
+        self, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[dict[str, Any], dict[str, Any]]:
+        obs, infos = self.par.reset(seed=seed, options=options)
+        self.probs = _reset_predictor(self.predictor, self.layout, dict(infos["robot"])).probs
+        self._feed(infos)
+        return self._augment(obs), infos
+
+    def step(self, actions: Mapping[str, Any]) -> tuple[dict[str, Any], ...]:
+        actions = dict(actions)
+        if "robot" in actions:
+            a = int(actions["robot"])
+            if a not in (0, 1):
+                raise ValueError(f"robot action {a!r} not in {self._act_space} (0 = wait)")
+            actions["robot"] = 0 if a == 0 else int(np.argmax(self.probs)) + 1
+        obs, rew, term, trunc, infos = self.par.step(actions)
+        self._feed(infos)
+        return self._augment(obs), rew, term, trunc, infos
+
+    def render(self) -> Any:
+        return self.par.render()
+
+    def close(self) -> None:
+        self.par.close()

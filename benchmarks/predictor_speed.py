@@ -8,15 +8,14 @@ reaches; the table gives the median and p99 of ``update`` in milliseconds. The l
 (HINT, MEDIRL, FST-Trans, LTD-GCN) have their default sizes, the sizes the leaderboard runs, but
 train for a step or two (`SHORT_TRAINING`): the cost of an update depends on the size of the
 model, not on how long it trained. Any other predictor without a default here uses its
-``tiny_config``. PFT is then
-compared with `LoopPFT`, a straightforward implementation of the same maths with a Python loop
-over the classes (numpy within a class), measured in the same run on the same frames; the two are
-checked to give the same posterior.
+``"tiny"`` preset. PFT is then compared with `LoopPFT`, a straightforward implementation of the
+same maths with a Python loop over the classes (numpy within a class), measured in the same run
+on the same frames; the two are checked to give the same posterior.
 
-Aim (issue 4): PFT <= 0.1 ms/update for 12 classes and <= 1 ms for 176 on one core (the paper
-needed 4.96 ms multithreaded for 12 classes, Table I). Aim (issue 5): <= 1 ms per update for
-HINT and MEDIRL, <= 10 ms per forecast for FST-Trans (by default it forecasts at every update),
-one core.
+Aims, one core: PFT <= 0.1 ms/update for 12 classes and <= 1 ms for 176 (the PFT paper needed
+4.96 ms multithreaded for 12 classes, Pérez-D'Arpino & Shah 2015, Table I); <= 1 ms per update
+for HINT and MEDIRL, <= 10 ms per forecast for FST-Trans (by default it forecasts at every
+update).
 """
 
 from __future__ import annotations
@@ -26,12 +25,10 @@ import time
 
 import numpy as np
 
-import baselines
-import baselines.gmm
-import baselines.pft
-import baselines.reference  # noqa: F401  (registration)
-from baselines.base import available, frames_of, make, registry
+from baselines.base import Predictor, frames_of
+from baselines.features import FeatureStream
 from baselines.pft import PFT
+from baselines.registry import available, make
 from human_models import ReachDataset
 from human_models.synthesis import synthesize
 
@@ -65,14 +62,16 @@ class LoopPFT:
         d = self.mu[0].shape[1]
         self.g = [0.5 * (d * np.log(2 * np.pi) + np.linalg.slogdet(s)[1]) for s in cov]
         self.max_step = pft.config.max_step
-        self.stream = pft._stream
-        self.log_prior = getattr(pft, "_log_prior", None)
+        assert pft.fitted_layout is not None
+        self.stream = FeatureStream(pft.fitted_layout, pft.config.features)
 
-    def reset(self) -> None:
+    def reset(self, log_prior: np.ndarray) -> None:
+        """Start a reach with the (C,) class log prior `log_prior`."""
+        self.log_prior = log_prior
         self.cols: list[np.ndarray | None] = [None] * len(self.mu)
         self.k = 0
         self.stream.reset()
-        self.last = self.log_prior
+        self.last = log_prior
 
     def update(self, frame) -> np.ndarray:
         f = self.stream(frame)
@@ -98,12 +97,11 @@ class LoopPFT:
         return out
 
 
-def _latency(pred, test: ReachDataset, reaches: int) -> np.ndarray:
-    uses_label = getattr(pred, "uses_label", False)
+def _latency(pred: Predictor, test: ReachDataset, reaches: int) -> np.ndarray:
     out = []
     for traj in list(test)[:reaches]:
         pred.reset(test.layout, start=traj.start if traj.start >= 0 else None)
-        if uses_label:
+        if pred.uses_label:
             pred.set_label(traj.target)
         for f in frames_of(traj):
             t0 = time.perf_counter()
@@ -112,16 +110,45 @@ def _latency(pred, test: ReachDataset, reaches: int) -> np.ndarray:
     return 1e3 * np.array(out)
 
 
+def _predictor(name: str, scene: str) -> tuple[Predictor, str]:
+    """The predictor `name` as benchmarked in `scene`, and its tag in the table."""
+    if name == "gmm" and scene == "hint_grid":
+        return make(name, max_components=2), ""
+    if name in FULL_CONFIG:
+        return make(name), ""
+    if name in SHORT_TRAINING:
+        return make(name, **SHORT_TRAINING[name]), " (default size, short training)"
+    return make(name, preset="tiny"), " (tiny preset)"
+
+
+def _against_loop(pred: PFT, test: ReachDataset, reaches: int) -> tuple[float, float]:
+    """Median ms per update of `pred` and of `LoopPFT` on the same frames (checked equal)."""
+    loop = LoopPFT(pred)
+    fast_t, loop_t = [], []
+    for traj in list(test)[:reaches]:
+        pred.reset(test.layout, start=None)
+        loop.reset(pred.class_log_posterior())
+        for f in frames_of(traj):
+            t0 = time.perf_counter()
+            pred.update(f)
+            t1 = time.perf_counter()
+            ref = loop.update(f)
+            t2 = time.perf_counter()
+            fast_t.append(t1 - t0)
+            loop_t.append(t2 - t1)
+        got = pred.class_log_posterior()
+        ok = np.isfinite(ref)
+        assert np.allclose(got[ok], ref[ok], rtol=1e-7, atol=1e-7), "loop differs"
+    return float(np.median(fast_t)) * 1e3, float(np.median(loop_t)) * 1e3
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reaches", type=int, default=20, help="test reaches per scene")
     args = ap.parse_args()
-    try:
-        import torch
+    import torch
 
-        torch.set_num_threads(1)
-    except ImportError:
-        pass
+    torch.set_num_threads(1)
     scenes = {
         "sort_bins": (synthesize("sort_bins", 15, sensor="vicon120", seed=0), 10),
         "hint_grid": (synthesize("hint_grid", 4, sensor="depthcam30", seed=0), 3),
@@ -133,19 +160,10 @@ def main() -> None:
         train, test = data.split("random", n_train_per_class=n_train, seed=0)
         n_classes = data.layout.n_motion_classes
         for name in available():
-            cls = registry()[name]
-            kwargs: dict[str, object]
-            if name in FULL_CONFIG:
-                kwargs, tag = {}, ""
-            elif name in SHORT_TRAINING:
-                kwargs, tag = dict(SHORT_TRAINING[name]), " (default size, short training)"
-            else:
-                kwargs, tag = getattr(cls, "tiny_config", dict)(), " (tiny config)"
-            if name == "gmm" and scene == "hint_grid":
-                kwargs = {"max_components": 2}
             t0 = time.perf_counter()
             try:
-                pred = make(name, **kwargs).fit(train)
+                pred, tag = _predictor(name, scene)
+                pred.fit(train)
             except Exception as exc:  # report, keep benchmarking the others
                 print(f"| {scene} | {n_classes} | {name} | skipped: {exc!r:.60} | | |")
                 continue
@@ -155,27 +173,8 @@ def main() -> None:
                 f"| {scene} | {n_classes} | {name}{tag} | {np.median(lat):.4f} | "
                 f"{np.percentile(lat, 99):.4f} | {fit_s:.1f} |"
             )
-            if name == "pft":
-                loop = LoopPFT(pred)
-                fast_t, loop_t = [], []
-                for traj in list(test)[: args.reaches]:
-                    pred.reset(test.layout, start=None)
-                    loop.log_prior = pred._log_prior
-                    loop.reset()
-                    for f in frames_of(traj):
-                        t0 = time.perf_counter()
-                        pred.update(f)
-                        t1 = time.perf_counter()
-                        ref = loop.update(f)
-                        t2 = time.perf_counter()
-                        fast_t.append(t1 - t0)
-                        loop_t.append(t2 - t1)
-                    got = pred.class_log_posterior()
-                    ok = np.isfinite(ref)
-                    assert np.allclose(got[ok], ref[ok], rtol=1e-7, atol=1e-7), "loop differs"
-                pft_speedups.append(
-                    (scene, n_classes, np.median(fast_t) * 1e3, np.median(loop_t) * 1e3)
-                )
+            if isinstance(pred, PFT):
+                pft_speedups.append((scene, n_classes, *_against_loop(pred, test, args.reaches)))
     print("\n| scene | classes | PFT vectorized median ms | per-class loop median ms | speed-up |")
     print("|---|---|---|---|---|")
     for scene, n, fast, loop in pft_speedups:

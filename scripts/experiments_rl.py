@@ -1,5 +1,6 @@
-"""Issue 7 "Done means" experiment: PPO with the PFT belief in its observation against the best
-threshold rule (tuned on training seeds) and the oracle, >= 500 test episodes, 95 % bootstrap CIs.
+"""RL robot policies: PPO with the PFT belief in its observation against the best threshold rule
+(tuned on training seeds) and the oracle, >= 500 test episodes, 95 % bootstrap CIs; or the
+multi-agent legibility experiment.
 
     python scripts/experiments_rl.py --env ReachEnvs/Handover-v0 --max-wall-s 600 --n-envs 1
     python scripts/experiments_rl.py --env ReachEnvs/SortBins-v0 --action-repeat 4 \
@@ -16,6 +17,7 @@ import argparse
 import json
 import time
 from pathlib import Path
+from typing import Any
 
 import torch
 
@@ -66,13 +68,12 @@ def run_env(args: argparse.Namespace) -> dict:
 
 def run_marl(args: argparse.Namespace) -> dict:
     import reach_envs
-    from baselines.base import make
-    from baselines.marl import RobotBelief, legibility_experiment
-    from baselines.rl import register_predictors
+    from baselines import make
+    from baselines.rl.marl import legibility_experiment
+    from baselines.wrappers import RobotBelief
+    from human_models.fileio import atomic_write
 
-    register_predictors()
-
-    def scene(human: str):
+    def scene(human: str) -> Any:
         par = reach_envs.parallel_env(scene="handover", human=human)
         if args.marl_predictor == "none":
             return par
@@ -92,7 +93,7 @@ def run_marl(args: argparse.Namespace) -> dict:
     rep["wall_s"] = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     path = args.out / "marl_handover.json"
-    path.write_text(json.dumps(rep, indent=2))
+    atomic_write(path, json.dumps(rep, indent=2))
     for cond in ("robot_vs_scripted", "robot_vs_learned_human"):
         m = rep[cond]
         print(

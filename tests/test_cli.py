@@ -1,11 +1,64 @@
-"""The `reach-envs` command."""
+"""The command-line programs: `reach-envs` and what both commands share (`reach-leaderboard`'s
+commands are tested in test_leaderboard.py, `reach-envs train`/`evaluate` in test_rl.py)."""
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import numpy as np
+import pytest
 
 import human_models as hm
-from leaderboard.cli import main
+from leaderboard.cli.envs import main
+
+#: Modules building a parser must not import.
+HEAVY = (
+    "torch",
+    "pybullet",
+    "stable_baselines3",
+    "gymnasium",
+    "leaderboard.runner",
+    "human_models",
+)
+
+
+def test_building_the_parsers_imports_nothing_heavy() -> None:
+    """``--help`` stays fast: the parsers are built without torch, PyBullet, SB3, Gymnasium,
+    the leaderboard runner or the human models (each command imports them when it runs)."""
+    code = (
+        "import sys\n"
+        "from leaderboard.cli import board, envs\n"
+        "envs.build_parser(); board.build_parser()\n"
+        f"print(sorted(m for m in {HEAVY!r} if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"
+
+
+def test_version_and_python_m_leaderboard(capsys) -> None:
+    from importlib.metadata import version
+
+    with pytest.raises(SystemExit) as exit_:
+        main(["--version"])
+    assert exit_.value.code == 0
+    assert capsys.readouterr().out.strip() == f"reach-envs {version('reach-envs')}"
+    out = subprocess.run(
+        [sys.executable, "-m", "leaderboard", "--help"], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.startswith("usage: reach-leaderboard")
+
+
+def test_help_shows_defaults_and_choices(capsys) -> None:
+    from leaderboard.cli.board import main as board
+
+    with pytest.raises(SystemExit):
+        board(["run", "--help"])
+    text = " ".join(capsys.readouterr().out.split())
+    assert "one of quick, standard (default: quick)" in text
+    with pytest.raises(SystemExit):
+        board(["run", "--workers", "0"])
+    assert "must be >= 1" in capsys.readouterr().err
 
 
 def test_synth_figure_writes_a_png(tmp_path, capsys):
@@ -31,8 +84,6 @@ def test_bad_layout_is_a_clear_error(tmp_path, capsys):
 
 def test_train_predictor_writes_a_checkpoint_that_loads(tmp_path):
     import json
-
-    import pytest
 
     import baselines
     from baselines.io import CheckpointError, load_predictor

@@ -1,4 +1,4 @@
-"""Tests of `baselines.marl` on a tiny deterministic PettingZoo parallel env (no PyBullet)."""
+"""Tests of `baselines.rl.marl` on a tiny deterministic PettingZoo parallel env (no PyBullet)."""
 
 from __future__ import annotations
 
@@ -13,7 +13,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from pettingzoo.test import parallel_api_test
 
-from baselines.marl import (
+from baselines.rl.marl import (
     AgentView,
     frozen,
     legibility_experiment,
@@ -169,35 +169,3 @@ def test_train_alternating_returns_models() -> None:
     assert frozen(human)(np.zeros(4, np.float32)).shape == (1,)
     with pytest.raises(ValueError, match="rounds"):
         train_alternating(lambda: LineReach("velocity"), rounds=0)
-
-
-def test_robot_belief_wrapper_on_the_real_parallel_env() -> None:
-    """`RobotBelief` passes PettingZoo's parallel API test on the handover scene; the robot's
-    observation ends with the belief, its top probability and entropy; action 1 commits to the
-    belief's top target (the env's commitment is its argmax); a non-reach-envs env is refused."""
-    reach_envs = pytest.importorskip("reach_envs")
-    from baselines.marl import RobotBelief
-    from baselines.reference import NearestDirection
-
-    def make() -> RobotBelief:
-        return RobotBelief(reach_envs.parallel_env(scene="handover"), NearestDirection())
-
-    parallel_api_test(make(), num_cycles=40)
-    env = make()
-    k = env.layout.n_targets
-    assert env.action_space("robot") == spaces.Discrete(2)
-    obs, _ = env.reset(seed=4)
-    assert env.observation_space("robot").contains(obs["robot"])
-    zero = np.zeros(env.action_space("human").shape, np.float32)
-    for _ in range(12):
-        obs, *_ = env.step({"human": zero, "robot": 0})
-    belief = obs["robot"][-(k + 2) : -2]
-    assert belief.sum() == pytest.approx(1.0, abs=1e-5) and belief.max() == obs["robot"][-2]
-    top = int(np.argmax(env.probs))
-    _, _, _, _, infos = env.step({"human": zero, "robot": 1})
-    assert infos["robot"]["commitment"] == top
-    with pytest.raises(ValueError, match="not in"):
-        env.step({"human": zero, "robot": 3})
-    env.close()
-    with pytest.raises(ValueError, match="reach-envs parallel env"):
-        RobotBelief(LineReach(), NearestDirection())

@@ -1,4 +1,4 @@
-"""Tests of `baselines.rl` (train / evaluate run folders).
+"""Tests of `baselines.rl` (train / evaluate run folders) and its `reach-envs` commands.
 
 Most tests use `RevealEnv`, a tiny deterministic env without PyBullet whose observation reveals
 the target gradually; one smoke test trains PPO with the PFT belief on ``Handover-v0``.
@@ -20,7 +20,6 @@ from gymnasium import spaces
 from baselines.rl import (
     RunFolderError,
     algos_for,
-    bootstrap_ci,
     check_algo_fits,
     evaluate,
     rebuild_env,
@@ -244,16 +243,37 @@ def test_other_algorithms_train(algo: str, tmp_path: Path) -> None:
     assert s["algo"] == algo and s["policy"]["reward"]["n"] == 5
 
 
-def test_bootstrap_ci_known_answer() -> None:
-    x = np.random.default_rng(0).normal(2.0, 1.0, 400)
-    ci = bootstrap_ci(x, seed=0)
-    se = x.std(ddof=1) / np.sqrt(x.size)
-    assert ci["mean"] == pytest.approx(x.mean())
-    # percentile bootstrap of a mean ≈ the normal interval ±1.96 SE
-    assert ci["lo"] == pytest.approx(x.mean() - 1.96 * se, abs=0.3 * se)
-    assert ci["hi"] == pytest.approx(x.mean() + 1.96 * se, abs=0.3 * se)
-    assert bootstrap_ci([math.nan, 1.0, 1.0])["n"] == 2
-    assert bootstrap_ci([])["n"] == 0
+def test_summary_cis_are_the_shared_bootstrap() -> None:
+    """`summarize` gives every metric `human_models.stats.bootstrap_ci` as a record."""
+    from baselines.rl import summarize
+    from human_models.stats import bootstrap_ci
+
+    x = np.random.default_rng(0).normal(2.0, 1.0, 50)
+    rows = {"reward": x, "decision_time_s": np.array([math.nan, 1.0, 1.0])}
+    s = summarize(rows, seed=3)
+    assert s["reward"] == bootstrap_ci(x, seed=3).as_dict()
+    assert s["decision_time_s"]["n"] == 2
+
+
+def test_cli_train_and_evaluate(tmp_path: Path, capsys) -> None:
+    """``reach-envs train`` writes a run folder that ``reach-envs evaluate`` scores; an
+    algorithm that cannot act in the scenes' ``Discrete`` actions is not offered."""
+    from leaderboard.cli.envs import main
+
+    out = tmp_path / "cli"
+    argv = ["train", "--env", REVEAL_ID, "--predictor", "none", "--steps", "64", "--out",
+            str(out), "--hp", "n_steps=32", "--hp", "batch_size=32", "--eval-freq", "0",
+            "--checkpoint-freq", "0", "--no-progress"]  # fmt: skip
+    assert main(argv) == 0
+    assert json.loads((out / "config.json").read_text())["hyperparams"]["n_steps"] == 32
+    assert main(["evaluate", str(out), "--episodes", "3"]) == 0
+    printed = capsys.readouterr().out
+    assert "3 test episodes" in printed and "oracle" in printed
+    with pytest.raises(SystemExit):
+        main([*argv[:-1], "--algo", "sac"])
+    assert "invalid choice: 'sac'" in capsys.readouterr().err
+    assert main(["evaluate", str(tmp_path / "nope")]) == 2
+    assert "no such run folder" in capsys.readouterr().err
 
 
 def test_handover_smoke_pft_stack(tmp_path: Path) -> None:

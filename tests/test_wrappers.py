@@ -1,18 +1,24 @@
-"""PredictorObservation and ThresholdCommit on a tiny fake env (no PyBullet), plus one real env."""
+"""The wrappers on a tiny fake env (no PyBullet), plus the real single- and multi-agent envs."""
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from _toy import toy_dataset
 from gymnasium import spaces
+from pettingzoo.test import parallel_api_test
 
+import reach_envs
 from baselines.pft import PFT
 from baselines.reference import NearestDirection
 from baselines.wrappers import (
+    ActionRepeat,
     BeliefRankActions,
     PredictorObservation,
+    RobotBelief,
     ThresholdCommit,
     frames_from_info,
 )
@@ -188,10 +194,23 @@ def test_bad_arguments(pft) -> None:
     assert frames_from_info({}) == []
 
 
-def test_real_env_if_available() -> None:
-    reach_envs = pytest.importorskip("reach_envs")
-    if not getattr(reach_envs, "ENV_IDS", None):
-        pytest.skip("reach_envs has no ENV_IDS yet")
+def test_action_repeat_keeps_every_frame(pft) -> None:
+    """Two env steps per action: the frames of both reach the belief, as without the repeat."""
+    plain = PredictorObservation(FakeReachEnv(), pft)  # one predictor: one env at a time
+    plain.reset(seed=3)
+    for _ in range(6):
+        plain.step(0)
+    rep = PredictorObservation(ActionRepeat(FakeReachEnv(), 2), pft)
+    rep.reset(seed=3)
+    for _ in range(3):
+        rep.step(0)
+    assert np.allclose(rep.belief.probs, plain.belief.probs)
+    assert rep.unwrapped.k == plain.unwrapped.k == 6
+    with pytest.raises(ValueError, match="repeat"):
+        ActionRepeat(FakeReachEnv(), 0)
+
+
+def test_real_env() -> None:
     env = gym.make("ReachEnvs/Grid2x2-v0")
     try:
         layout = env.unwrapped.layout
@@ -211,3 +230,32 @@ def test_real_env_if_available() -> None:
                 break
     finally:
         env.close()
+
+
+def test_robot_belief_wrapper_on_the_real_parallel_env() -> None:
+    """`RobotBelief` passes PettingZoo's parallel API test on the handover scene; the robot's
+    observation ends with the belief, its top probability and entropy; action 1 commits to the
+    belief's top target (the env's commitment is its argmax); a non-reach-envs env is refused."""
+
+    def make() -> RobotBelief:
+        return RobotBelief(reach_envs.parallel_env(scene="handover"), NearestDirection())
+
+    parallel_api_test(make(), num_cycles=40)
+    env = make()
+    k = env.layout.n_targets
+    assert env.action_space("robot") == spaces.Discrete(2)
+    obs, _ = env.reset(seed=4)
+    assert env.observation_space("robot").contains(obs["robot"])
+    zero = np.zeros(env.action_space("human").shape, np.float32)
+    for _ in range(12):
+        obs, *_ = env.step({"human": zero, "robot": 0})
+    belief = obs["robot"][-(k + 2) : -2]
+    assert belief.sum() == pytest.approx(1.0, abs=1e-5) and belief.max() == obs["robot"][-2]
+    top = int(np.argmax(env.probs))
+    _, _, _, _, infos = env.step({"human": zero, "robot": 1})
+    assert infos["robot"]["commitment"] == top
+    with pytest.raises(ValueError, match="not in"):
+        env.step({"human": zero, "robot": 3})
+    env.close()
+    with pytest.raises(ValueError, match="reach-envs parallel env"):
+        RobotBelief(SimpleNamespace(possible_agents=["human", "robot"]), NearestDirection())

@@ -18,10 +18,13 @@ The experiment (`legibility_experiment`): robot A is trained against scripted hu
 human and robot B are co-trained; the report compares the robot's decision time (s and fraction
 of the reach) and accuracy against scripted humans and against the learned, legible human.
 
+The robot can be given a predictor's belief and wait / commit-to-top actions with
+`baselines.wrappers.RobotBelief` around the parallel env.
+
 Example::
 
     import reach_envs
-    from baselines.marl import legibility_experiment
+    from baselines.rl.marl import legibility_experiment
     report = legibility_experiment(
         lambda human: reach_envs.parallel_env(scene="handover", human=human),
         rounds=3, steps_per_round=20_000, episodes=200)
@@ -35,7 +38,9 @@ from typing import Any
 
 import gymnasium as gym
 import numpy as np
-from pettingzoo.utils.wrappers import BaseParallelWrapper
+
+from baselines.rl.algos import DEFAULT_HYPERPARAMS
+from human_models.stats import bootstrap_ci
 
 Policy = Callable[[Any], Any]
 """A frozen policy: observation -> action (an SB3 model is wrapped by `frozen`)."""
@@ -109,7 +114,9 @@ class AgentView(gym.Env):
             raise ValueError(f"can only set the policy of {others}, not {agent!r}")
         self.others[agent] = policy
 
-    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+    def reset(
+        self, *, seed: int | None = None, options: dict[str, Any] | None = None
+    ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
         self._obs, infos = self.par.reset(seed=seed, options=options)
         missing = [a for a in self.par.agents if a != self.agent and a not in self.others]
@@ -118,7 +125,7 @@ class AgentView(gym.Env):
         self.last_infos = infos
         return self._obs[self.agent], dict(infos.get(self.agent, {}))
 
-    def step(self, action: Any):
+    def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         actions = {self.agent: action}
         for a in self.par.agents:
             if a != self.agent:
@@ -140,98 +147,11 @@ class AgentView(gym.Env):
         self.par.close()
 
 
-class RobotBelief(BaseParallelWrapper):
-    """A PettingZoo ``ParallelEnv`` wrapper giving the robot a predictor's belief and
-    belief-ranked actions, as `PredictorObservation` + `BeliefRankActions` do in the
-    single-agent stack: the robot's (1-D ``Box``) observation gains the belief (K,), its top
-    probability and its entropy (nats); its action is ``Discrete(2)``: 0 waits, 1 commits to the
-    belief's top target. The predictor is fed the robot's ``info["sensor_frames"]``, so a robot
-    policy acting on this observation is the same whichever agent is learning (`AgentView`).
-
-    Args:
-        par: a reach-envs parallel env (``reach_envs.parallel_env``).
-        predictor: a fitted predictor for its layout (e.g. ``NearestDirection()``, which needs no
-            training data and so does not favour the synthesized reaches of the scripted human).
-    """
-
-    def __init__(self, par: Any, predictor: Any) -> None:
-        from gymnasium import spaces
-
-        inner = getattr(par, "env", None)
-        layout = getattr(getattr(inner, "unwrapped", None), "layout", None)
-        if layout is None:
-            raise ValueError("RobotBelief needs a reach-envs parallel env (it has no .env.layout)")
-        base = par.observation_space("robot")
-        if not isinstance(base, spaces.Box) or len(base.shape) != 1:
-            raise ValueError(
-                f"the robot's observation must be a 1-D Box (flatten=True), got {base}"
-            )
-        super().__init__(par)
-        from baselines.wrappers import belief_box
-
-        self.par, self.predictor, self.layout = par, predictor, layout
-        k = layout.n_targets
-        self._obs_space = belief_box(base, k)
-        self._act_space = spaces.Discrete(2)
-        self.possible_agents = list(par.possible_agents)
-        self.metadata = getattr(par, "metadata", {})
-        self.render_mode = getattr(par, "render_mode", None)
-        self.probs = np.full(k, 1.0 / k)
-
-    @property
-    def agents(self) -> list[str]:
-        return self.par.agents
-
-    def observation_space(self, agent: str) -> Any:
-        return self._obs_space if agent == "robot" else self.par.observation_space(agent)
-
-    def action_space(self, agent: str) -> Any:
-        return self._act_space if agent == "robot" else self.par.action_space(agent)
-
-    def _feed(self, infos: Mapping[str, Any]) -> None:
-        from baselines.wrappers import frames_from_info
-
-        for f in frames_from_info(dict(infos.get("robot", {}))):
-            self.probs = np.asarray(self.predictor.update(f).probs, dtype=np.float64)
-
-    def _augment(self, obs: dict[str, Any]) -> dict[str, Any]:
-        from baselines.wrappers import belief_features
-
-        if "robot" in obs:
-            extra = belief_features(self.probs)
-            obs = {**obs, "robot": np.concatenate([obs["robot"], extra]).astype(np.float32)}
-        return obs
-
-    def reset(self, seed: int | None = None, options: dict[str, Any] | None = None):
-        from baselines.wrappers import _reset_predictor
-
-        obs, infos = self.par.reset(seed=seed, options=options)
-        self.probs = _reset_predictor(self.predictor, self.layout, dict(infos["robot"])).probs
-        self._feed(infos)
-        return self._augment(obs), infos
-
-    def step(self, actions: Mapping[str, Any]):
-        actions = dict(actions)
-        if "robot" in actions:
-            a = int(actions["robot"])
-            if a not in (0, 1):
-                raise ValueError(f"robot action {a!r} not in {self._act_space} (0 = wait)")
-            actions["robot"] = 0 if a == 0 else int(np.argmax(self.probs)) + 1
-        obs, rew, term, trunc, infos = self.par.step(actions)
-        self._feed(infos)
-        return self._augment(obs), rew, term, trunc, infos
-
-    def render(self) -> Any:
-        return self.par.render()
-
-    def close(self) -> None:
-        self.par.close()
-
-
 def _ppo(env: gym.Env, seed: int, hyperparams: Mapping[str, Any] | None) -> Any:
+    """A fresh PPO learner on `env` with `train`'s PPO defaults updated by `hyperparams`."""
     from stable_baselines3 import PPO
 
-    hp = {"n_steps": 512, "batch_size": 128, "ent_coef": 0.01, **dict(hyperparams or {})}
+    hp = {**DEFAULT_HYPERPARAMS["ppo"], **dict(hyperparams or {})}
     return PPO("MlpPolicy", env, seed=seed, device="cpu", verbose=0, **hp)
 
 
@@ -273,10 +193,9 @@ def robot_metrics(
     seeds: Sequence[int],
 ) -> dict[str, dict[str, float]]:
     """The robot's accuracy, decision time (s), decision fraction and return over one episode
-    per seed, with 95 % bootstrap CIs (`baselines.rl.bootstrap_ci`). `human`: a frozen human
-    policy, or None for a scripted-human env (the human's action is ignored; 0 is sent)."""
-    from baselines.rl import bootstrap_ci
-
+    per seed, with 95 % bootstrap CIs (`human_models.stats.bootstrap_ci`, as ``{"mean", "lo",
+    "hi", "n"}`` records). `human`: a frozen human policy, or None for a scripted-human env (the
+    human's action is ignored; 0 is sent)."""
     view = AgentView(make_parallel, "robot", {"human": human or _null_action(make_parallel)})
     rows: dict[str, list[float]] = {"accuracy": [], "decision_time_s": [], "decision_fraction": []}
     rows["reward"] = []
@@ -298,7 +217,7 @@ def robot_metrics(
             rows["reward"].append(ret)
     finally:
         view.close()
-    return {k: bootstrap_ci(v) for k, v in rows.items()}
+    return {k: bootstrap_ci(v).as_dict() for k, v in rows.items()}
 
 
 def _null_action(make_parallel: ParallelFactory) -> Policy:
@@ -345,7 +264,7 @@ def legibility_experiment(
     )
     seeds = [1_000_000 + i for i in range(episodes)]
     return {
-        "method": "independent PPO, alternating best responses (baselines.marl)",
+        "method": "independent PPO, alternating best responses (baselines.rl.marl)",
         "rounds": rounds,
         "steps_per_round": steps_per_round,
         "episodes": episodes,
@@ -359,7 +278,6 @@ __all__ = [
     "AgentView",
     "HumanReward",
     "Policy",
-    "RobotBelief",
     "frozen",
     "legibility_experiment",
     "legibility_reward",

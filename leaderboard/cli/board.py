@@ -25,46 +25,59 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from leaderboard.cli.common import LazyChoices, add_command, make_parser, positive_int, run
+
 
 def _add_store_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--results", type=Path, default=None, help="results folder")
-    p.add_argument("--md", type=Path, default=None, help="LEADERBOARD.md path")
-    p.add_argument("--html", type=Path, default=None, help="index.html path")
+    p.add_argument(
+        "--results", type=Path, default=None, help="results folder (default: the store's)"
+    )
+    p.add_argument(
+        "--md", type=Path, default=None, help="LEADERBOARD.md path (default: the board's)"
+    )
+    p.add_argument("--html", type=Path, default=None, help="index.html path (default: the board's)")
+
+
+def _suite_names() -> tuple[str, ...]:
+    from leaderboard.suites import SUITE_NAMES
+
+    return tuple(SUITE_NAMES)
+
+
+def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
+    """The suite, the tasks run in parallel, an extra recorded dataset and the online switch."""
+    p.add_argument("--suite", choices=LazyChoices(_suite_names), default=default,
+                   metavar="SUITE", help="one of %(choices)s")  # fmt: skip
+    p.add_argument("--workers", type=positive_int, default=1, help="tasks scored in parallel")
+    p.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
+    p.add_argument("--data-layout", default=None, help="layout of --data (default: fitted)")
+    p.add_argument("--no-online", action="store_true", help="skip the env rollouts")
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from leaderboard.suites import SUITE_NAMES
-
-    p = argparse.ArgumentParser(prog="reach-leaderboard", description=__doc__.split("::")[0])
-    sub = p.add_subparsers(dest="command", required=True)
-
-    r = sub.add_parser("run", help="score built-in predictors on a suite")
-    r.add_argument("--suite", choices=SUITE_NAMES, default="quick")
+    """The ``reach-leaderboard`` parser (imports none of the commands' modules)."""
+    p, commands = make_parser("reach-leaderboard", __doc__.split("::")[0])
+    r = add_command(commands, "run", _cmd_run, "score built-in predictors on a suite")
+    _add_suite_args(r, "quick")
     r.add_argument("--predictors", nargs="+", default=None, help="built-in names (default: all)")
-    r.add_argument("--workers", type=int, default=1, help="tasks evaluated in parallel")
-    r.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
-    r.add_argument("--data-layout", default=None, help="layout of --data (default: fitted)")
-    r.add_argument("--no-online", action="store_true", help="skip the env rollouts")
     r.add_argument("--no-store", action="store_true", help="do not write results")
     _add_store_args(r)
 
-    s = sub.add_parser("submit", help="score one predictor factory on a suite")
+    s = add_command(commands, "submit", _cmd_submit, "score one predictor factory on a suite")
     s.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
     s.add_argument("--name", required=True, help="display name on the board")
-    s.add_argument("--suite", choices=SUITE_NAMES, default="standard")
-    s.add_argument("--workers", type=int, default=1)
-    s.add_argument("--data", type=Path, default=None)
-    s.add_argument("--data-layout", default=None)
-    s.add_argument("--no-online", action="store_true")
+    _add_suite_args(s, "standard")
     _add_store_args(s)
 
-    d = sub.add_parser("render", help="write LEADERBOARD.md and index.html from the results")
-    d.add_argument("--no-plots", action="store_true")
+    d = add_command(commands, "render", _cmd_render,
+                    "write LEADERBOARD.md and index.html from the results")  # fmt: skip
+    d.add_argument("--no-plots", action="store_true", help="tables only, no figures")
     _add_store_args(d)
 
-    v = sub.add_parser("validate", help="fast contract check of a factory (no scoring)")
-    v.add_argument("factory")
-    v.add_argument("--layout", default="sort_bins")
+    v = add_command(commands, "validate", _cmd_validate,
+                    "fast contract check of a factory (no scoring)")  # fmt: skip
+    v.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
+    v.add_argument("--layout", default="sort_bins", help="layout of the check's reaches")
     v.add_argument("--timeout", type=float, default=120.0, help="wall-clock limit, seconds")
     return p
 
@@ -104,8 +117,7 @@ def _report_failures(results: list[dict[str, Any]]) -> int:
 
 
 def _store_and_render(results: list[dict], args: argparse.Namespace) -> list[Path]:
-    from leaderboard.render import render
-    from leaderboard.store import save_result
+    from leaderboard import render, save_result
 
     paths = [save_result(r, args.results) for r in results]
     md, ht, skipped = render(args.results, args.md, args.html)
@@ -116,7 +128,7 @@ def _store_and_render(results: list[dict], args: argparse.Namespace) -> list[Pat
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from leaderboard.runner import builtin_entries, pft_surface, run_suite
+    from leaderboard import builtin_entries, pft_surface, run_suite
 
     suite = _suite(args)
     entries = builtin_entries(args.predictors)
@@ -160,9 +172,7 @@ def submit(
     """Score `factory` on `suite` (a `Suite` or its name); store and render only when every task
     succeeded. Returns the exit status (0 stored, 1 failed: the failure record is printed and the
     store is not touched)."""
-    from leaderboard.runner import Entry, run_suite
-    from leaderboard.sandbox import FactorySpec
-    from leaderboard.suites import get_suite
+    from leaderboard import Entry, FactorySpec, get_suite, run_suite
 
     entry = Entry(name, FactorySpec(factory), "submission")
     results = run_suite(
@@ -202,7 +212,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from leaderboard.render import render
+    from leaderboard import render
 
     md, ht, skipped = render(args.results, args.md, args.html, plots=not args.no_plots)
     for s in skipped:
@@ -212,7 +222,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_validate(args: argparse.Namespace) -> int:
-    from leaderboard.sandbox import FactorySpec, SubmissionFailure, validate_factory
+    from leaderboard import FactorySpec, SubmissionFailure, validate_factory
 
     try:
         report = validate_factory(FactorySpec(args.factory), args.layout, timeout_s=args.timeout)
@@ -225,20 +235,6 @@ def _cmd_validate(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    argv = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(argv)
-    args.argv = argv
-    if getattr(args, "workers", 1) < 1:
-        parser.error("--workers must be >= 1")
-    funcs = {"run": _cmd_run, "submit": _cmd_submit, "render": _cmd_render,
-             "validate": _cmd_validate}  # fmt: skip
-    try:
-        return int(funcs[args.command](args))
-    except ValueError as exc:
-        print(f"reach-leaderboard {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    """Run ``reach-leaderboard`` with `argv` (default: the command line); returns the exit
+    status."""
+    return run(build_parser(), argv)

@@ -1,12 +1,20 @@
-"""The `reach-envs` command. Lives in `leaderboard` because it is the one package allowed to
-import all the others (DESIGN.md: dependencies point one way)."""
+"""The ``reach-envs`` command: synthesize reaches, draw and render the scenes, train predictors
+and RL policies (`leaderboard.cli.rl`), and run the main job (the quick leaderboard)."""
 
 from __future__ import annotations
 
 import argparse
-import sys
 from collections.abc import Sequence
 from pathlib import Path
+
+from leaderboard.cli import rl
+from leaderboard.cli.common import add_command, make_parser, parse_key_value, positive_int, run
+
+
+def _cmd_main(args: argparse.Namespace) -> int:
+    from leaderboard.cli.board import main as board
+
+    return board(["run", "--suite", "quick", "--workers", str(args.workers)])
 
 
 def _cmd_synth_figure(args: argparse.Namespace) -> int:
@@ -18,12 +26,6 @@ def _cmd_synth_figure(args: argparse.Namespace) -> int:
     path = plot_layouts({k: v[0] for k, v in results.items()}, args.out)
     print(f"wrote {path}")
     return 0
-
-
-def _cmd_main(args: argparse.Namespace) -> int:
-    from leaderboard.board_cli import main as board
-
-    return board(["run", "--suite", "quick", "--workers", str(args.workers)])
 
 
 def _cmd_synth(args: argparse.Namespace) -> int:
@@ -64,12 +66,13 @@ def _cmd_train_predictor(args: argparse.Namespace) -> int:
 
     import baselines
     from human_models import get_layout
+    from human_models.fileio import atomic_write
     from human_models.synthesis import synthesize
 
     layout = get_layout(args.layout)
     if args.name not in baselines.available():
         raise ValueError(f"unknown predictor {args.name!r}; available: {baselines.available()}")
-    fields = {f.name for f in dataclasses.fields(baselines.registry()[args.name].config_cls)}
+    fields = {f.name for f in dataclasses.fields(baselines.get(args.name).config_cls)}
     config = dict(args.set or [])
     if args.epochs is not None:
         key = next((k for k in ("epochs", "irl_iterations") if k in fields), None)
@@ -96,83 +99,69 @@ def _cmd_train_predictor(args: argparse.Namespace) -> int:
         "data": data.meta,
         "fit_seconds": seconds,
     }
-    (args.out / "train.json").write_text(json.dumps(record, indent=2))
+    atomic_write(args.out / "train.json", json.dumps(record, indent=2))
     print(f"fitted in {seconds:.1f} s; wrote {path}")
     return 0
 
 
 def build_parser() -> argparse.ArgumentParser:
-    from baselines import rl  # light: SB3 and torch load inside its functions
+    """The ``reach-envs`` parser (imports none of the commands' modules)."""
+    p, commands = make_parser("reach-envs", __doc__)
+    m = add_command(commands, "main", _cmd_main,
+                    "the main job: the quick leaderboard of every baseline")  # fmt: skip
+    m.add_argument("--workers", type=positive_int, default=2, help="tasks scored in parallel")
 
-    p = argparse.ArgumentParser(prog="reach-envs", description=__doc__)
-    sub = p.add_subparsers(dest="command", required=True)
+    f = add_command(commands, "synth-figure", _cmd_synth_figure,
+                    "synthesize every layout and draw the hand paths")  # fmt: skip
+    f.add_argument("--out", type=Path, default=Path("out/layouts.png"), help="figure path")
+    f.add_argument("--n-per-class", type=int, default=5, help="reaches per target")
+    f.add_argument("--seed", type=int, default=0, help="synthesis seed")
 
-    m = sub.add_parser("main", help="the main job: the quick leaderboard of every baseline")
-    m.add_argument("--workers", type=int, default=2)
-    m.set_defaults(func=_cmd_main)
+    s = add_command(commands, "synth", _cmd_synth,
+                    "synthesize one layout's reaches to a .npz dataset")  # fmt: skip
+    s.add_argument("--layout", required=True, help="layout name (human_models.LAYOUT_NAMES)")
+    s.add_argument("--out", type=Path, required=True, help="dataset path (.npz)")
+    _add_synthesis_arguments(s, sensor_help="sensor preset (default: none, clean motion)")
 
-    f = sub.add_parser("synth-figure", help="synthesize every layout and draw the hand paths")
-    f.add_argument("--out", type=Path, default=Path("out/layouts.png"))
-    f.add_argument("--n-per-class", type=int, default=5)
-    f.add_argument("--seed", type=int, default=0)
-    f.set_defaults(func=_cmd_synth_figure)
-
-    s = sub.add_parser("synth", help="synthesize one layout's reaches to a .npz dataset")
-    s.add_argument("--layout", required=True)
-    s.add_argument("--out", type=Path, required=True)
-    s.add_argument("--n-per-class", type=int, default=20)
-    s.add_argument("--subjects", type=int, default=4)
-    s.add_argument("--sensor", default=None)
-    s.add_argument("--seed", type=int, default=0)
-    s.set_defaults(func=_cmd_synth)
-
-    r = sub.add_parser("render", help="write an animation (GIF) of one episode")
+    r = add_command(commands, "render", _cmd_render, "write an animation (GIF) of one episode")
     r.add_argument("env_id", help="e.g. ReachEnvs/Handover-v0")
-    r.add_argument("--out", type=Path, default=Path("episode.gif"))
-    r.add_argument("--seed", type=int, default=0)
+    r.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
+    r.add_argument("--seed", type=int, default=0, help="env seed")
     r.add_argument("--policy", default="oracle", help="oracle, wait or random")
-    r.add_argument("--fps", type=float, default=None)
-    r.set_defaults(func=_cmd_render)
-
-    sf = sub.add_parser("scene-frames", help="write one PNG frame of every scene")
-    sf.add_argument("--out-dir", type=Path, default=Path("docs/scenes"))
-    sf.set_defaults(func=_cmd_scene_frames)
-
-    tp = sub.add_parser("train-predictor", help="train a predictor on a layout's reaches")
-    tp.add_argument("name", help="a registered predictor (baselines.available())")
-    tp.add_argument("--layout", required=True)
-    tp.add_argument("--out", type=Path, required=True, help="folder for the checkpoint")
-    tp.add_argument("--epochs", type=int, default=None)
-    tp.add_argument("--n-per-class", type=int, default=20)
-    tp.add_argument("--subjects", type=int, default=4)
-    tp.add_argument("--sensor", default=None, help="default: the layout's sensor")
-    tp.add_argument("--seed", type=int, default=0)
-    tp.add_argument(
-        "--set",
-        action="append",
-        type=rl.parse_key_value,
-        metavar="KEY=VALUE",
-        help="a config option (JSON value)",
+    r.add_argument(
+        "--fps", type=float, default=None, help="GIF frame rate (default: ~15 per simulated second)"
     )
-    tp.set_defaults(func=_cmd_train_predictor)
 
-    t = sub.add_parser("train", help="train an SB3 robot policy (run folder: model, config, logs)")
-    rl.add_train_arguments(t)
-    t.set_defaults(func=rl.run_train)
-    e = sub.add_parser("evaluate", help="score a run folder against threshold rules and the oracle")
-    rl.add_evaluate_arguments(e)
-    e.set_defaults(func=rl.run_evaluate)
+    sf = add_command(commands, "scene-frames", _cmd_scene_frames,
+                     "write one PNG frame of every scene")  # fmt: skip
+    sf.add_argument("--out-dir", type=Path, default=Path("docs/scenes"), help="output folder")
+
+    tp = add_command(commands, "train-predictor", _cmd_train_predictor,
+                     "train a predictor on a layout's reaches")  # fmt: skip
+    tp.add_argument("name", help="a registered predictor (baselines.available())")
+    tp.add_argument("--layout", required=True, help="layout name")
+    tp.add_argument("--out", type=Path, required=True, help="folder for the checkpoint")
+    tp.add_argument(
+        "--epochs",
+        type=int,
+        default=None,
+        help="training epochs or iterations (default: the config's)",
+    )
+    _add_synthesis_arguments(tp, sensor_help="sensor preset (default: the layout's)")
+    tp.add_argument("--set", action="append", type=parse_key_value, metavar="KEY=VALUE",
+                    help="a config option (JSON value), repeatable")  # fmt: skip
+    rl.add_commands(commands)
     return p
 
 
+def _add_synthesis_arguments(p: argparse.ArgumentParser, sensor_help: str) -> None:
+    """The synthesized data's options (`human_models.synthesis.synthesize`)."""
+    p.add_argument("--n-per-class", type=int, default=20, help="reaches per motion class")
+    p.add_argument("--subjects", type=int, default=4, help="synthetic subjects")
+    p.add_argument("--sensor", default=None, help=sensor_help)
+    p.add_argument("--seed", type=int, default=0, help="synthesis seed")
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
-    try:
-        return int(args.func(args))
-    except ValueError as exc:
-        print(f"reach-envs {args.command}: error: {exc}", file=sys.stderr)
-        return 2
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+    """Run ``reach-envs`` with `argv` (default: the command line); returns the exit status."""
+    return run(build_parser(), argv)

@@ -1,0 +1,266 @@
+"""Scoring a run folder: the policy (argmax and sampled actions) against the best threshold rule
+for the same predictor and the oracle, on the same test episodes, with bootstrap CIs."""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Callable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+from baselines.rl.plots import plot_summary
+from baselines.rl.runs import (
+    METRICS,
+    PLOT_FILE,
+    SUMMARY_FILE,
+    SUMMARY_ROWS,
+    TEST_SEED_BASE,
+    TUNE_SEED_BASE,
+    load_model,
+    read_run_config,
+    rebuild_env,
+    write_record,
+)
+from human_models.stats import bootstrap_ci
+
+#: Threshold-rule grid swept on training episodes (top-probability threshold, earliest fraction).
+THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
+#: min_fraction is `ThresholdCommit`'s elapsed fraction: time since the reach start over the
+#: env's time limit (reach + ``max_hold_s``), so a 1 s reach ends near 0.25.
+MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.1, 0.2, 0.25, 0.3, 0.4)
+
+Policy = Callable[[Any, dict[str, Any]], int]
+"""A commit policy: (observation, info) -> action."""
+
+
+def run_episodes(
+    env: gym.Env,
+    policy: Policy,
+    seeds: Sequence[int],
+    reset_policy: Callable[[dict[str, Any]], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Roll out `policy(obs, info) -> action` for one episode per env seed; per-episode arrays of
+    return, correctness, decision time (s; NaN without a commit), decision fraction, conflict,
+    tolerance-index proxy and whether any commit was made (the keys of `METRICS`)."""
+    rows: dict[str, list[float]] = {k: [] for k in METRICS}
+    for s in seeds:
+        obs, info = env.reset(seed=int(s))
+        if reset_policy is not None:
+            reset_policy(info)
+        ret, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, info = env.step(policy(obs, info))
+            ret += float(r)
+            done = term or trunc
+        dt = float(info["decision_time_s"])  # reach-envs: -1.0 = no commit (older: NaN)
+        if "commitment" in info:
+            committed = int(info["commitment"]) >= 0
+        else:
+            committed = bool(np.isfinite(dt) and dt >= 0)
+        rows["reward"].append(ret)
+        rows["accuracy"].append(float(bool(info["correct"])))
+        rows["decision_time_s"].append(dt if committed else math.nan)
+        rows["decision_fraction"].append(
+            float(info["decision_fraction"]) if committed else math.nan
+        )
+        rows["conflict_rate"].append(float(bool(info["conflict"])))
+        rows["ti"].append(float(info["ti"]))
+        rows["commit_rate"].append(float(committed))
+    return {k: np.asarray(v) for k, v in rows.items()}
+
+
+def summarize(rows: Mapping[str, np.ndarray], seed: int = 0) -> dict[str, dict[str, float]]:
+    """Mean and 95 % bootstrap CI (`human_models.stats.bootstrap_ci`) of every metric in
+    `rows`, as ``{"mean", "lo", "hi", "n"}`` records."""
+    return {k: bootstrap_ci(v, seed=seed).as_dict() for k, v in rows.items()}
+
+
+def tune_threshold_rule(
+    env: gym.Env,
+    predictor_path: str | os.PathLike[str],
+    seeds: Sequence[int],
+    thresholds: Sequence[float] = THRESHOLDS,
+    min_fractions: Sequence[float] = MIN_FRACTIONS,
+) -> tuple[dict[str, float], list[dict[str, float]]]:
+    """The `ThresholdCommit` rule (threshold, min_fraction) with the highest mean return over the
+    training-seed episodes `seeds`; returns (best, every grid point's mean return)."""
+    grid = []
+    for th in thresholds:
+        for mf in min_fractions:
+            rows = threshold_rows(env, predictor_path, seeds, th, mf)
+            grid.append(
+                {"threshold": th, "min_fraction": mf, "reward": float(rows["reward"].mean())}
+            )
+    best = max(grid, key=lambda g: g["reward"])
+    return best, grid
+
+
+def threshold_rows(
+    env: gym.Env,
+    predictor_path: str | os.PathLike[str],
+    seeds: Sequence[int],
+    threshold: float,
+    min_fraction: float,
+) -> dict[str, np.ndarray]:
+    """`run_episodes` of the `ThresholdCommit` rule on the predictor saved at `predictor_path`."""
+    from baselines.io import load_predictor
+    from baselines.wrappers import ThresholdCommit
+
+    rule = ThresholdCommit(
+        load_predictor(Path(predictor_path)), threshold=threshold, min_fraction=min_fraction
+    )
+    return run_episodes(env, rule, seeds, reset_policy=rule.reset)
+
+
+def evaluate(
+    run_dir: str | os.PathLike[str],
+    episodes: int = 500,
+    seed: int = 0,
+    *,
+    tune_episodes: int = 100,
+    thresholds: Sequence[float] = THRESHOLDS,
+    min_fractions: Sequence[float] = MIN_FRACTIONS,
+    plot: bool = True,
+) -> dict[str, Any]:
+    """Score the run's policy on `episodes` test episodes next to the best threshold rule for the
+    same predictor (tuned on `tune_episodes` training-seed episodes) and the oracle; writes
+    ``summary.json`` (and ``summary.png``) into the run folder and returns the summary.
+
+    The policy is scored twice on the same episodes (rows of `SUMMARY_ROWS`): ``policy`` takes
+    its most probable action (SB3's ``deterministic=True``), ``policy_sampled`` samples its
+    actions (seeded by `seed`) as during training. ``<row>_beats_rule`` /
+    ``rule_beats_<row>`` say whether the reward CIs are apart.
+
+    Every metric comes with a 95 % bootstrap CI: ``reward`` (mean return), ``accuracy``,
+    ``decision_time_s`` and ``decision_fraction`` (episodes with a commitment), ``conflict_rate``,
+    ``ti`` (tolerance-index proxy, MEDIRL Eq. 12) and ``commit_rate``.
+    """
+    import torch
+
+    run_dir = Path(run_dir)
+    if episodes < 1:
+        raise ValueError(f"episodes must be >= 1, got {episodes}")
+    cfg = read_run_config(run_dir)
+    model = load_model(run_dir, cfg)
+    torch.set_num_threads(1)
+    env = rebuild_env(run_dir)
+    test_seeds = [TEST_SEED_BASE + seed * 100_000 + i for i in range(episodes)]
+    tune_seeds = [TUNE_SEED_BASE + i for i in range(tune_episodes)]
+    t0 = time.perf_counter()
+    policy_rows, sampled_rows = _policy_rows(model, env, test_seeds, seed)
+    out: dict[str, Any] = {
+        "run_dir": str(run_dir),
+        "env_id": cfg["env_id"],
+        "algo": cfg["algo"],
+        "predictor": cfg["predictor"]["name"],
+        "episodes": episodes,
+        "test_seeds": f"{test_seeds[0]}..{test_seeds[-1]}",
+        "policy": summarize(policy_rows, seed),
+        "policy_sampled": summarize(sampled_rows, seed),
+    }
+    out.update(_baselines(run_dir, cfg, test_seeds, tune_seeds, thresholds, min_fractions, seed))
+    out["eval_wall_s"] = time.perf_counter() - t0
+    if "threshold_rule" in out:
+        r = out["threshold_rule"]["reward"]
+        for name in ("policy", "policy_sampled"):
+            p = out[name]["reward"]
+            out[f"{name}_beats_rule"] = bool(p["lo"] > r["hi"])
+            out[f"rule_beats_{name}"] = bool(r["lo"] > p["hi"])
+    write_record(run_dir / SUMMARY_FILE, out)
+    if plot:
+        out["plot"] = str(plot_summary(out, run_dir / PLOT_FILE))
+    return out
+
+
+def _policy_rows(
+    model: Any, env: gym.Env, test_seeds: Sequence[int], seed: int
+) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
+    """`run_episodes` of the SB3 `model` in `env` (closed at the end) on `test_seeds`: by its
+    most probable actions, then sampling its actions (torch seeded by `seed`)."""
+    import torch
+
+    def act(obs: Any, info: dict[str, Any]) -> int:
+        a, _ = model.predict(obs, deterministic=True)
+        return int(a)
+
+    def sample(obs: Any, info: dict[str, Any]) -> int:
+        a, _ = model.predict(obs, deterministic=False)
+        return int(a)
+
+    try:
+        policy_rows = run_episodes(env, act, test_seeds)
+        torch.manual_seed(seed)  # the sampled actions are reproducible
+        sampled_rows = run_episodes(env, sample, test_seeds)
+    finally:
+        env.close()
+    return policy_rows, sampled_rows
+
+
+def _baselines(
+    run_dir: Path,
+    cfg: Mapping[str, Any],
+    test_seeds: Sequence[int],
+    tune_seeds: Sequence[int],
+    thresholds: Sequence[float],
+    min_fractions: Sequence[float],
+    seed: int,
+) -> dict[str, Any]:
+    """The summary rows ``threshold_rule`` (with a predictor: tuned on `tune_seeds`) and
+    ``oracle`` on `test_seeds`."""
+    base = gym.make(cfg["env_id"], **cfg["env_kwargs"])
+    ckpt = cfg["predictor"]["checkpoint"]
+    # the threshold rule reads obs["elapsed"] (min_fraction): the same env with Dict observations
+    rule_env = (
+        gym.make(cfg["env_id"], **{**cfg["env_kwargs"], "flatten": False})
+        if ckpt is not None
+        else None
+    )
+    out: dict[str, Any] = {}
+    try:
+        if rule_env is not None:
+            best, grid = tune_threshold_rule(
+                rule_env, run_dir / ckpt, tune_seeds, thresholds, min_fractions
+            )
+            rule_rows = threshold_rows(
+                rule_env, run_dir / ckpt, test_seeds, best["threshold"], best["min_fraction"]
+            )
+            out["threshold_rule"] = {
+                **summarize(rule_rows, seed),
+                "threshold": best["threshold"],
+                "min_fraction": best["min_fraction"],
+                "tuned_on": f"env seeds {tune_seeds[0]}..{tune_seeds[-1]} (training seeds)",
+                "grid": grid,
+            }
+        oracle = base.unwrapped
+        out["oracle"] = summarize(
+            run_episodes(base, lambda o, i: oracle.oracle_action(), test_seeds), seed
+        )
+    finally:
+        base.close()
+        if rule_env is not None:
+            rule_env.close()
+    return out
+
+
+def format_summary(s: Mapping[str, Any]) -> str:
+    """A plain-text table of an `evaluate` summary: every metric's mean [95 % CI] per row."""
+    names = [n for n in SUMMARY_ROWS if n in s]
+    lines = [f"{s['env_id']}  {s['episodes']} test episodes  (mean [95 % CI])"]
+    lines.append(f"{'metric':18s}" + "".join(f"{n:>28s}" for n in names))
+    for m in METRICS:
+        cells = "".join(
+            f"{s[n][m]['mean']:>10.3f} [{s[n][m]['lo']:.3f}, {s[n][m]['hi']:.3f}]".rjust(28)
+            for n in names
+        )
+        lines.append(f"{m:18s}{cells}")
+    if "threshold_rule" in s:
+        tr = s["threshold_rule"]
+        lines.append(
+            f"threshold rule: threshold {tr['threshold']}, min_fraction {tr['min_fraction']}"
+        )
+    return "\n".join(lines)

@@ -1,0 +1,173 @@
+"""Run folders: what `train` writes, what `evaluate` reads, and their records.
+
+A *run folder* holds everything `evaluate` needs to rebuild the exact env stack and score the
+policy:
+
+- ``model.zip`` — the trained SB3 model (``best/``, ``checkpoints/``, ``eval/`` and ``tb/`` hold
+  the periodic evaluation, checkpoints and TensorBoard logs);
+- ``config.json`` — env id and kwargs, predictor name/config/checkpoint, algorithm and
+  hyperparameters, seeds, package versions, and the env spec with its wrapper stack
+  (`spec_record`);
+- ``predictor.npz`` — the fitted predictor (`baselines.io`), when one is used;
+- ``summary.json`` and ``summary.png`` — written by `evaluate`.
+
+Episodes and seeds: RL training uses env seeds ``seed .. seed + n_envs - 1`` (every later reach
+comes from those RNG streams); the predictor is fitted on ``synthesize(layout, seed=
+predictor_seed)``; the threshold rule is tuned on env seeds ``TUNE_SEED_BASE + i``; test episodes
+use env seeds ``TEST_SEED_BASE + 100_000 * seed + i``. The three ranges never overlap.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+from baselines.rl.algos import algo_class
+from baselines.rl.stack import stack_factory
+from human_models.fileio import atomic_write, to_jsonable
+
+CONFIG_FILE = "config.json"
+MODEL_FILE = "model.zip"
+PREDICTOR_FILE = "predictor.npz"
+SUMMARY_FILE = "summary.json"
+PLOT_FILE = "summary.png"
+RUN_FORMAT = "reach-envs/rl-run"
+RUN_VERSION = 1
+#: Env-seed offsets of threshold tuning and test episodes (far from the training seeds).
+TUNE_SEED_BASE = 500_000
+TEST_SEED_BASE = 1_000_000
+#: Rows of an `evaluate` summary: the policy acting by its most probable action (SB3's
+#: ``deterministic=True``), the same policy sampling its actions (a stochastic policy is what PPO
+#: trains; seeded), the tuned threshold rule and the oracle.
+SUMMARY_ROWS: tuple[str, ...] = ("policy", "policy_sampled", "threshold_rule", "oracle")
+#: Metrics reported by `evaluate` (per-episode values; decision metrics over committed episodes).
+METRICS: tuple[str, ...] = (
+    "reward",
+    "accuracy",
+    "decision_time_s",
+    "decision_fraction",
+    "conflict_rate",
+    "ti",
+    "commit_rate",
+)
+_REQUIRED_KEYS = ("env_id", "env_kwargs", "predictor", "algo", "seed", "env_spec")
+
+
+class RunFolderError(ValueError):
+    """A run folder is missing, incomplete or corrupted."""
+
+
+def _predictor_or_repr(value: Any) -> Any:
+    from baselines.base import Predictor
+
+    if isinstance(value, Predictor):
+        return {"predictor": value.name, "config": value.config.to_dict()}
+    return repr(value)
+
+
+def jsonable(value: Any) -> Any:
+    """`value` as plain JSON types; a predictor becomes its name and config, any other object
+    its ``repr``."""
+    return to_jsonable(value, fallback=_predictor_or_repr)
+
+
+def write_record(path: Path, record: Mapping[str, Any]) -> None:
+    """Write `record` as indented, key-sorted JSON to `path`, atomically."""
+    atomic_write(path, json.dumps(jsonable(record), indent=2, sort_keys=True))
+
+
+def spec_record(env: Any) -> dict[str, Any]:
+    """A JSON-safe record of ``env.spec`` with its wrapper stack: id, entry point, kwargs and
+    every wrapper that records its constructor arguments (name, entry point, kwargs; a predictor
+    argument is recorded as its name and config). ``to_json`` holds ``env.spec.to_json()`` when
+    the spec serializes (no predictor in the stack), else None."""
+    spec = env.spec
+    if spec is None:
+        raise ValueError("the env has no spec; build it with gym.make (see make_env_stack)")
+    try:
+        as_json: str | None = spec.to_json()
+    except (ValueError, TypeError):
+        as_json = None
+    return {
+        "id": spec.id,
+        "entry_point": spec.entry_point if isinstance(spec.entry_point, str) else None,
+        "kwargs": jsonable(spec.kwargs),
+        "max_episode_steps": spec.max_episode_steps,
+        "additional_wrappers": [
+            {"name": w.name, "entry_point": w.entry_point, "kwargs": jsonable(w.kwargs or {})}
+            for w in spec.additional_wrappers
+        ],
+        "to_json": as_json,
+    }
+
+
+def read_run_config(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
+    """The run folder's ``config.json``; `RunFolderError` naming the file and the fix."""
+    run_dir = Path(run_dir)
+    fix = f"re-create it with `reach-envs train ... --out {run_dir}`"
+    if not run_dir.is_dir():
+        raise RunFolderError(f"{run_dir}: no such run folder; {fix}")
+    path = run_dir / CONFIG_FILE
+    if not path.is_file():
+        raise RunFolderError(f"{path}: missing; this is not a complete run folder ({fix})")
+    try:
+        cfg = json.loads(path.read_text())
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise RunFolderError(f"{path}: corrupted JSON ({exc}); {fix}") from exc
+    if not isinstance(cfg, dict) or cfg.get("format") != RUN_FORMAT:
+        raise RunFolderError(
+            f"{path}: not a reach-envs RL run config (format {RUN_FORMAT!r}); {fix}"
+        )
+    missing = [k for k in _REQUIRED_KEYS if k not in cfg]
+    if missing:
+        raise RunFolderError(f"{path}: missing keys {missing}; {fix}")
+    if cfg.get("version") != RUN_VERSION:
+        raise RunFolderError(
+            f"{path}: run format v{cfg.get('version')!r}, this package reads v{RUN_VERSION}; {fix}"
+        )
+    ckpt = cfg["predictor"].get("checkpoint")
+    if ckpt is not None and not (run_dir / ckpt).is_file():
+        raise RunFolderError(f"{run_dir / ckpt}: predictor checkpoint missing; {fix}")
+    return cfg
+
+
+def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> Any:
+    """The run folder's env stack, rebuilt; with `check`, its `spec_record` must equal the one
+    stored at training time (else `RunFolderError` naming what differs)."""
+    run_dir = Path(run_dir)
+    cfg = read_run_config(run_dir)
+    env = stack_factory(cfg, run_dir)()
+    if check:
+        now, then = spec_record(env), cfg["env_spec"]
+        if now != then:
+            env.close()
+            diff = sorted(k for k in set(now) | set(then) if now.get(k) != then.get(k))
+            raise RunFolderError(
+                f"{run_dir / CONFIG_FILE}: the rebuilt env stack differs from the recorded one in "
+                f"{diff} (recorded {[then.get(k) for k in diff]}, "
+                f"rebuilt {[now.get(k) for k in diff]}); "
+                "the package changed since training: retrain or install the recorded versions "
+                f"{cfg.get('versions')}"
+            )
+    return env
+
+
+def load_model(run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None) -> Any:
+    """The run folder's ``model.zip`` as an SB3 model; `RunFolderError` when it is missing or
+    unreadable. `cfg`: the run config when already read."""
+    run_dir = Path(run_dir)
+    cfg = cfg or read_run_config(run_dir)
+    path = run_dir / MODEL_FILE
+    fix = f"re-run `reach-envs train ... --out {run_dir}` (or copy a checkpoint to {path})"
+    if not path.is_file():
+        raise RunFolderError(f"{path}: missing (training did not finish?); {fix}")
+    try:
+        return algo_class(cfg["algo"]).load(path, device="cpu")
+    except (zipfile.BadZipFile, EOFError, KeyError, ValueError, RuntimeError, OSError) as exc:
+        raise RunFolderError(
+            f"{path}: corrupted or not an SB3 {cfg['algo']} model ({exc}); {fix}"
+        ) from exc

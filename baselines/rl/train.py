@@ -1,0 +1,381 @@
+"""Training: fit the predictor, build the env stack, train an SB3 policy, write the run folder."""
+
+from __future__ import annotations
+
+import os
+import time
+import warnings
+from collections.abc import Callable, Mapping
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+
+from baselines.rl.algos import DEFAULT_HYPERPARAMS, TOP_HYPERPARAMS, algo_class, check_algo_fits
+from baselines.rl.runs import (
+    CONFIG_FILE,
+    MODEL_FILE,
+    PREDICTOR_FILE,
+    RUN_FORMAT,
+    RUN_VERSION,
+    TUNE_SEED_BASE,
+    spec_record,
+    write_record,
+)
+from baselines.rl.stack import ACTIONS_AUTO, PREDICTOR_NONE, check_actions, stack_factory
+
+
+def fit_predictor(
+    env_id: str,
+    name: str,
+    config: Mapping[str, Any] | None = None,
+    *,
+    n_per_class: int = 10,
+    seed: int = 0,
+    sensor: str | None = None,
+) -> Any:
+    """Predictor `name` fitted on the scene's training reaches: ``synthesize(layout,
+    n_per_class, sensor=<the env's sensor>, seed=seed)``."""
+    from baselines import make
+    from human_models.layouts import get_layout
+    from human_models.synthesis import synthesize
+    from reach_envs.registration import ENV_LAYOUTS
+
+    if env_id not in ENV_LAYOUTS:
+        raise ValueError(
+            f"cannot fit a predictor for {env_id!r}: not a reach-envs scene "
+            f"({sorted(ENV_LAYOUTS)}); use predictor='none'"
+        )
+    layout = get_layout(ENV_LAYOUTS[env_id])
+    data = synthesize(
+        layout, n_per_class=n_per_class, sensor=sensor or layout.default_sensor, seed=seed
+    )
+    return make(name, **dict(config or {})).fit(data)
+
+
+def train(
+    env_id: str,
+    *,
+    algo: str = "ppo",
+    predictor: str = "pft",
+    steps: int = 200_000,
+    out: str | os.PathLike[str] = "runs/run",
+    n_envs: int = 1,
+    seed: int = 0,
+    env_kwargs: Mapping[str, Any] | None = None,
+    predictor_config: Mapping[str, Any] | None = None,
+    predictor_n_per_class: int = 10,
+    predictor_seed: int = 0,
+    hyperparams: Mapping[str, Any] | None = None,
+    eval_freq: int = 10_000,
+    eval_episodes: int = 20,
+    checkpoint_freq: int = 50_000,
+    vec_env: str = "auto",
+    max_wall_s: float | None = None,
+    action_repeat: int = 1,
+    actions: str = ACTIONS_AUTO,
+    progress_bar: bool = True,
+    verbose: int = 0,
+) -> Path:
+    """Train an SB3 robot policy and write a run folder (`baselines.rl.runs`); returns its path.
+
+    Args:
+        env_id: a registered Gymnasium id (``ReachEnvs/...``).
+        algo: a key of `ALGOS` that supports the env's action space (else `ValueError`).
+        predictor: a registered predictor name (`baselines.available()`) fitted on the scene's
+            synthesized training reaches (`fit_predictor`) and put in the observation with
+            `PredictorObservation`, or ``"none"`` for raw observations.
+        steps: total env steps of training (summed over the parallel envs).
+        out: the run folder (created; an existing ``model.zip`` in it is overwritten).
+        n_envs: parallel envs (``SubprocVecEnv`` when > 1 and ``vec_env="auto"``).
+        seed: seed of the algorithm and of the training envs (seeds ``seed .. seed+n_envs-1``).
+        env_kwargs: ``gym.make`` kwargs (default ``{"flatten": True}`` for reach-envs ids).
+        predictor_config: predictor config options (`baselines.make`).
+        predictor_n_per_class, predictor_seed: the predictor's training set.
+        hyperparams: algorithm kwargs overriding `DEFAULT_HYPERPARAMS`.
+        eval_freq, eval_episodes: periodic evaluation (``EvalCallback``) every `eval_freq`
+            total env steps over `eval_episodes` episodes (0 disables it).
+        checkpoint_freq: a checkpoint every `checkpoint_freq` total steps (0 disables it).
+        vec_env: ``"auto"``, ``"dummy"`` or ``"subproc"``.
+        max_wall_s: stop training after this many seconds of wall time (None: no cap); the
+            steps done are ``trained_steps`` in ``config.json``.
+        action_repeat: one decision every `action_repeat` env steps (sensor frames).
+        actions: ``"targets"`` (the env's actions), ``"top"`` (`BeliefRankActions`; needs a
+            predictor; PPO/A2C then default to `TOP_HYPERPARAMS`) or ``"auto"``: ``top`` with a
+            predictor, else ``targets``.
+        progress_bar: SB3's progress bar.
+    """
+    if actions == ACTIONS_AUTO:
+        actions = "targets" if predictor == PREDICTOR_NONE else "top"
+    _check_options(env_id, predictor, actions, steps, n_envs, action_repeat, vec_env)
+    key = algo.lower()
+    if env_kwargs is None:  # reach-envs scenes: the flat Box observation (same values)
+        env_kwargs = {"flatten": True} if env_id in _reach_ids() else {}
+    env_kwargs = dict(env_kwargs)
+    sensor = _probe_sensor(env_id, env_kwargs, key)
+    run_dir = Path(out)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    pred_info = _fit_and_save_predictor(
+        run_dir, env_id, predictor, predictor_config, predictor_n_per_class, predictor_seed, sensor
+    )
+    cfg = _run_config(env_id, env_kwargs, pred_info, key, steps, n_envs, seed, action_repeat)
+    cfg.update(hyperparams=_hyperparams(key, actions, hyperparams), actions=actions)
+    factory = stack_factory(cfg, run_dir)
+    cfg.update(_stack_record(factory))
+    write_record(run_dir / CONFIG_FILE, cfg)
+    cfg.update(
+        _learn(
+            cfg, factory, run_dir, vec_env, eval_freq, eval_episodes, checkpoint_freq,
+            max_wall_s, progress_bar, verbose,
+        )
+    )  # fmt: skip
+    write_record(run_dir / CONFIG_FILE, cfg)
+    return run_dir
+
+
+def _check_options(
+    env_id: str,
+    predictor: str,
+    actions: str,
+    steps: int,
+    n_envs: int,
+    action_repeat: int,
+    vec_env: str,
+) -> None:
+    """`ValueError` for the first of `train`'s arguments that cannot work."""
+    import reach_envs  # noqa: F401 - registers the ids
+    from baselines import available
+
+    if steps < 1:
+        raise ValueError(f"steps must be >= 1, got {steps}")
+    if n_envs < 1:
+        raise ValueError(f"n_envs must be >= 1, got {n_envs}")
+    if action_repeat < 1:
+        raise ValueError(f"action_repeat must be >= 1 step, got {action_repeat}")
+    check_actions(actions, predictor != PREDICTOR_NONE)
+    if vec_env not in ("auto", "dummy", "subproc"):
+        raise ValueError(f"unknown vec_env {vec_env!r}; expected 'auto', 'dummy' or 'subproc'")
+    if predictor != PREDICTOR_NONE and predictor not in available():
+        raise ValueError(
+            f"unknown predictor {predictor!r}; expected {PREDICTOR_NONE!r} or one of {available()}"
+        )
+    if env_id not in gym.registry:
+        raise ValueError(f"unknown env id {env_id!r}; registered reach-envs ids: {_reach_ids()}")
+
+
+def _hyperparams(algo: str, actions: str, hyperparams: Mapping[str, Any] | None) -> dict[str, Any]:
+    """`DEFAULT_HYPERPARAMS` of `algo`, then `TOP_HYPERPARAMS` (with ``actions="top"``), then the
+    user's `hyperparams`."""
+    top = TOP_HYPERPARAMS.get(algo, {}) if actions == "top" else {}
+    return {**DEFAULT_HYPERPARAMS[algo], **top, **dict(hyperparams or {})}
+
+
+def _probe_sensor(env_id: str, env_kwargs: Mapping[str, Any], algo: str) -> str | None:
+    """The env's sensor name (None when it has none), after checking that `algo` is known and
+    fits its action space."""
+    probe = gym.make(env_id, **env_kwargs)
+    try:
+        check_algo_fits(algo, probe.action_space)
+        return getattr(getattr(probe.unwrapped, "sensor", None), "name", None)
+    finally:
+        probe.close()
+
+
+def _fit_and_save_predictor(
+    run_dir: Path,
+    env_id: str,
+    predictor: str,
+    config: Mapping[str, Any] | None,
+    n_per_class: int,
+    seed: int,
+    sensor: str | None,
+) -> dict[str, Any]:
+    """Fit `predictor` (unless ``"none"``), save it into the run folder; its config record."""
+    if predictor == PREDICTOR_NONE:
+        return {"name": PREDICTOR_NONE, "config": None, "checkpoint": None}
+    pred = fit_predictor(
+        env_id, predictor, config, n_per_class=n_per_class, seed=seed, sensor=sensor
+    )
+    pred.save(run_dir / PREDICTOR_FILE)
+    return {
+        "name": predictor,
+        "config": pred.config.to_dict(),
+        "checkpoint": PREDICTOR_FILE,
+        "train_data": {"n_per_class": n_per_class, "seed": seed},
+        "sensor": sensor,
+    }
+
+
+def _stack_record(factory: Callable[[], gym.Env]) -> dict[str, Any]:
+    """``env_spec`` (`spec_record`) and ``observation_shape`` of the stack `factory` builds."""
+    reference = factory()
+    try:
+        return {
+            "env_spec": spec_record(reference),
+            "observation_shape": list(reference.observation_space.shape or ()),
+        }
+    finally:
+        reference.close()
+
+
+def _run_config(
+    env_id: str,
+    env_kwargs: dict[str, Any],
+    pred_info: dict[str, Any],
+    algo: str,
+    steps: int,
+    n_envs: int,
+    seed: int,
+    action_repeat: int,
+) -> dict[str, Any]:
+    """The ``config.json`` record before the hyperparameters, actions and env spec join it."""
+    from baselines.io import package_versions
+
+    return {
+        "format": RUN_FORMAT,
+        "version": RUN_VERSION,
+        "env_id": env_id,
+        "env_kwargs": env_kwargs,
+        "predictor": pred_info,
+        "algo": algo,
+        "steps": int(steps),
+        "n_envs": int(n_envs),
+        "seed": int(seed),
+        "action_repeat": int(action_repeat),
+        "versions": {**package_versions(), **_rl_versions()},
+    }
+
+
+def _learn(
+    cfg: Mapping[str, Any],
+    factory: Callable[[], gym.Env],
+    run_dir: Path,
+    vec_env: str,
+    eval_freq: int,
+    eval_episodes: int,
+    checkpoint_freq: int,
+    max_wall_s: float | None,
+    progress_bar: bool,
+    verbose: int,
+) -> dict[str, Any]:
+    """Train the run's algorithm on `n_envs` copies of the stack and save ``model.zip``; returns
+    the training record (``train_wall_s``, ``trained_steps``, ``max_wall_s``,
+    ``train_steps_per_s``)."""
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    torch.set_num_threads(1)
+    n_envs, seed = cfg["n_envs"], cfg["seed"]
+    use_subproc = vec_env == "subproc" or (vec_env == "auto" and n_envs > 1)
+    venv = make_vec_env(
+        factory,
+        n_envs=n_envs,
+        seed=seed,
+        vec_env_cls=SubprocVecEnv if use_subproc else DummyVecEnv,
+        monitor_dir=str(run_dir / "monitor"),
+    )
+    eval_venv = None
+    if eval_freq > 0:
+        eval_venv = make_vec_env(factory, n_envs=1, seed=TUNE_SEED_BASE - 1000 + seed)
+    callbacks = _callbacks(run_dir, n_envs, eval_venv, eval_freq, eval_episodes,
+                           checkpoint_freq, max_wall_s, verbose)  # fmt: skip
+    try:
+        model = algo_class(cfg["algo"])(
+            "MlpPolicy", venv, seed=seed, verbose=verbose, tensorboard_log=str(run_dir / "tb"),
+            device="cpu", **cfg["hyperparams"],
+        )  # fmt: skip
+        t0 = time.perf_counter()
+        with warnings.catch_warnings():
+            # SubprocVecEnv for training, one in-process env for evaluation: intended
+            warnings.filterwarnings("ignore", "Training and eval env are not of the same type")
+            model.learn(
+                total_timesteps=int(cfg["steps"]),
+                callback=CallbackList(callbacks),
+                progress_bar=progress_bar,
+                tb_log_name=cfg["algo"],
+            )
+        wall_s = time.perf_counter() - t0
+        model.save(run_dir / MODEL_FILE)
+    finally:
+        venv.close()
+        if eval_venv is not None:
+            eval_venv.close()
+    return {
+        "train_wall_s": wall_s,
+        "trained_steps": int(model.num_timesteps),
+        "max_wall_s": max_wall_s,
+        "train_steps_per_s": model.num_timesteps / max(wall_s, 1e-9),
+    }
+
+
+def _callbacks(
+    run_dir: Path,
+    n_envs: int,
+    eval_venv: Any,
+    eval_freq: int,
+    eval_episodes: int,
+    checkpoint_freq: int,
+    max_wall_s: float | None,
+    verbose: int,
+) -> list[Any]:
+    """SB3 callbacks: periodic evaluation (with `eval_venv`), the wall-clock stop, checkpoints."""
+    from stable_baselines3.common.callbacks import CheckpointCallback, EvalCallback
+
+    callbacks: list[Any] = []
+    if eval_venv is not None:
+        callbacks.append(
+            EvalCallback(
+                eval_venv,
+                n_eval_episodes=eval_episodes,
+                eval_freq=max(1, eval_freq // n_envs),
+                best_model_save_path=str(run_dir / "best"),
+                log_path=str(run_dir / "eval"),
+                deterministic=True,
+                verbose=verbose,
+            )
+        )
+    if max_wall_s is not None:
+        callbacks.append(_wall_clock_stop(float(max_wall_s)))
+    if checkpoint_freq > 0:
+        callbacks.append(
+            CheckpointCallback(
+                save_freq=max(1, checkpoint_freq // n_envs),
+                save_path=str(run_dir / "checkpoints"),
+                name_prefix="model",
+            )
+        )
+    return callbacks
+
+
+def _wall_clock_stop(max_wall_s: float) -> Any:
+    """An SB3 callback ending training after `max_wall_s` seconds."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class WallClockStop(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.t0 = time.perf_counter()
+
+        def _on_step(self) -> bool:
+            return time.perf_counter() - self.t0 < max_wall_s
+
+    return WallClockStop()
+
+
+def _reach_ids() -> list[str]:
+    from reach_envs.registration import ENV_IDS
+
+    return list(ENV_IDS)
+
+
+def _rl_versions() -> dict[str, str]:
+    from importlib import metadata
+
+    out = {}
+    for dist in ("stable-baselines3", "pettingzoo"):
+        try:
+            out[dist] = metadata.version(dist)
+        except metadata.PackageNotFoundError:
+            out[dist] = "not installed"
+    return out

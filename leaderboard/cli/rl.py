@@ -1,0 +1,109 @@
+"""``reach-envs train`` and ``reach-envs evaluate``: RL robot policies (`baselines.rl`)."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+from typing import Any
+
+from leaderboard.cli.common import LazyChoices, add_command, parse_key_value
+
+
+def _discrete_algos() -> list[str]:
+    """The algorithms that fit the scenes' ``Discrete`` action spaces."""
+    from gymnasium import spaces
+
+    from baselines.rl import algos_for
+
+    return algos_for(spaces.Discrete(2))
+
+
+def _action_modes() -> tuple[str, ...]:
+    from baselines.rl import ACTION_MODES, ACTIONS_AUTO
+
+    return (ACTIONS_AUTO, *ACTION_MODES)
+
+
+def add_commands(commands: Any) -> None:
+    """Add ``train`` and ``evaluate`` to the ``reach-envs`` subcommands `commands`."""
+    t = add_command(commands, "train", run_train,
+                    "train an SB3 robot policy (run folder: model, config, logs)")  # fmt: skip
+    _train_arguments(t)
+    e = add_command(commands, "evaluate", run_evaluate,
+                    "score a run folder against threshold rules and the oracle")  # fmt: skip
+    e.add_argument("run_dir", type=Path, help="a run folder written by `reach-envs train`")
+    e.add_argument("--episodes", type=int, default=500, help="test episodes")
+    e.add_argument("--seed", type=int, default=0, help="test-seed block and bootstrap seed")
+    e.add_argument("--tune-episodes", type=int, default=100, help="threshold-tuning episodes")
+
+
+def _train_arguments(p: argparse.ArgumentParser) -> None:
+    """Arguments of ``reach-envs train`` (see `baselines.rl.train`)."""
+    p.add_argument("--env", required=True, help="env id, e.g. ReachEnvs/Handover-v0")
+    p.add_argument("--algo", default="ppo", choices=LazyChoices(_discrete_algos),
+                   metavar="ALGO", help="SB3 algorithm, one of %(choices)s")  # fmt: skip
+    p.add_argument("--predictor", default="pft", help="registered predictor name or 'none'")
+    p.add_argument("--steps", type=int, default=200_000, help="total env steps")
+    p.add_argument("--out", type=Path, required=True, help="run folder")
+    p.add_argument("--n-envs", type=int, default=1, help="parallel envs (processes)")
+    p.add_argument("--seed", type=int, default=0, help="algorithm and training-env seed")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
+    p.add_argument("--checkpoint-freq", type=int, default=50_000,
+                   help="env steps between checkpoints")  # fmt: skip
+    p.add_argument("--predictor-n-per-class", type=int, default=10,
+                   help="synthesized training reaches per target for the predictor")  # fmt: skip
+    p.add_argument(
+        "--max-wall-s", type=float, default=None, help="stop training after N s (default: no cap)"
+    )
+    p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
+    p.add_argument(
+        "--actions", choices=LazyChoices(_action_modes), default="auto", metavar="ACTIONS",
+        help="one of %(choices)s; targets: the env's wait/commit-to-k; top: wait/commit to the "
+        "belief's top target; auto: top with a predictor, else targets",
+    )  # fmt: skip
+    p.add_argument(
+        "--hp", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
+        help="algorithm hyperparameter (JSON value), repeatable",
+    )  # fmt: skip
+    p.add_argument(
+        "--env-kwarg", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
+        help="gym.make kwarg (JSON value), repeatable",
+    )  # fmt: skip
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run_train(args: argparse.Namespace) -> int:
+    """``reach-envs train``: train and print the run folder."""
+    from baselines.rl import train
+
+    run = train(
+        args.env,
+        algo=args.algo,
+        predictor=args.predictor,
+        steps=args.steps,
+        out=args.out,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        env_kwargs=dict(args.env_kwarg) or None,
+        hyperparams=dict(args.hp) or None,
+        predictor_n_per_class=args.predictor_n_per_class,
+        eval_freq=args.eval_freq,
+        checkpoint_freq=args.checkpoint_freq,
+        max_wall_s=args.max_wall_s,
+        action_repeat=args.action_repeat,
+        actions=args.actions,
+        progress_bar=not args.no_progress,
+    )
+    print(f"wrote {run}")
+    return 0
+
+
+def run_evaluate(args: argparse.Namespace) -> int:
+    """``reach-envs evaluate``: print the summary table."""
+    from baselines.rl import evaluate, format_summary
+
+    s = evaluate(
+        args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes
+    )
+    print(format_summary(s))
+    return 0
