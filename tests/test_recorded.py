@@ -13,6 +13,7 @@ from human_models.data import ARM_ANGLE_NAMES, JOINT_NAMES, N_JOINTS, ReachDatas
 from human_models.errors import RecordedDataError
 from human_models.layouts import get_layout
 from human_models.recorded import fit_layout, load_recorded
+from tests._reaches import rigid_body_reach
 
 SORT_BINS = get_layout("sort_bins")
 
@@ -27,18 +28,14 @@ def reach(
     n: int = 25,
 ) -> ReachTrajectory:
     t = np.arange(n) / 120.0
-    x = np.linspace(0, 1, n)
-    prof = 10 * x**3 - 15 * x**4 + 6 * x**5
-    hand = start + prof[:, None] * (end - start)
-    joints = (
-        hand[:, None, :]
-        + np.linspace(-0.3, 0.3, N_JOINTS)[None, :, None] * (1 + 0.1 * x)[:, None, None]
-    )
+    offsets = np.repeat(np.linspace(-0.3, 0.3, N_JOINTS)[:, None], 3, axis=1)
     angles = np.stack([np.cos(j * t) * 0.1 * j for j in range(6)], axis=1)
-    return ReachTrajectory(
-        t=t,
-        hand=hand,
-        joints=joints,
+    return rigid_body_reach(
+        t,
+        start,
+        end,
+        offsets=offsets,
+        stretch=0.1,
         arm_angles=angles,
         target=target,
         start=s,

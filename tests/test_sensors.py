@@ -7,15 +7,18 @@ import math
 import numpy as np
 import pytest
 
-from human_models.data import JOINT_NAMES, N_JOINTS, ReachTrajectory
-from human_models.sensors import (
+from human_models import (
+    JOINT_NAMES,
+    N_JOINTS,
     SENSOR_NAMES,
     SENSORS,
+    ReachTrajectory,
     SensorPreset,
     apply_sensor,
     get_sensor,
     resample,
 )
+from tests._reaches import rigid_body_reach
 
 HAND_R = JOINT_NAMES.index("hand_r")
 
@@ -29,17 +32,15 @@ def min_jerk_reach(
 ) -> ReachTrajectory:
     """A min-jerk reach with a rigid 13-joint body following the hand (hand_r == hand)."""
     t = np.arange(round(duration_s * rate_hz) + 1) / rate_hz
-    s = t / t[-1]
-    prof = 10 * s**3 - 15 * s**4 + 6 * s**5
-    hand = np.asarray(start) + prof[:, None] * (np.asarray(end) - np.asarray(start))
     offsets = np.linspace([-0.4, 0.3, 0.5], [0.05, -0.05, 0.0], N_JOINTS)
-    joints = hand[:, None, :] + offsets[None] * (1.0 - 0.3 * prof[:, None, None])
-    joints[:, HAND_R] = hand
+    offsets[HAND_R] = 0.0
     angles = np.stack([np.sin(k * t + 0.3 * k) for k in range(1, 7)], axis=1)
-    return ReachTrajectory(
-        t=t,
-        hand=hand,
-        joints=joints,
+    return rigid_body_reach(
+        t,
+        start,
+        end,
+        offsets=offsets,
+        stretch=-0.3,
         arm_angles=angles,
         target=target,
         meta={"rate_hz": rate_hz, "source": "test"},
