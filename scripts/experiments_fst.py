@@ -7,8 +7,10 @@ Protocol: synthesized assembly task sequences (continuous motion of the 13-joint
 Test windows: H = 25 observed frames, F future frames, every `--test-stride` frames of each test
 sequence. Writes the table to stdout and docs/figures/fst_trans.png (error over the horizon).
 
-    python scripts/experiments_fst.py              # CPU defaults (24 epochs; ~10 min on 1 core)
+    python scripts/experiments_fst.py              # CPU defaults (24 epochs)
     python scripts/experiments_fst.py --jobs 2     # train the models in two processes
+
+(what it gave is in docs/results_fst.md)
 """
 
 from __future__ import annotations
@@ -60,9 +62,8 @@ def _run(job: tuple[str, str, dict[str, Any], argparse.Namespace]) -> dict[str, 
     import torch
 
     torch.set_num_threads(1)
-    import baselines.fst_trans  # noqa: F401  (registers fst_trans)
-    from baselines.base import make
     from baselines.forecast_baselines import motion_windows, sequence_motions
+    from baselines.registry import make
 
     label, name, cfg, args = job
     train, test, _ = _data(args)
@@ -82,7 +83,7 @@ def _run(job: tuple[str, str, dict[str, Any], argparse.Namespace]) -> dict[str, 
             "train_loss": list(getattr(pred, "train_loss", []))}  # fmt: skip
 
 
-def main(argv: list[str] | None = None) -> int:
+def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--epochs", type=int, default=24)
     ap.add_argument("--history", type=int, default=25, help="H frames (paper: 25)")
@@ -98,17 +99,12 @@ def main(argv: list[str] | None = None) -> int:
         "--only", default="", help="comma-separated model labels to run, exactly (default: all)"
     )
     ap.add_argument("--out", type=Path, default=ROOT / "docs" / "figures" / "fst_trans.png")
-    args = ap.parse_args(argv)
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    return ap.parse_args(argv)
 
-    t_start = time.perf_counter()
-    train, test, test_subjects = _data(args)
-    print(
-        f"assembly: {len(train)} training reaches ({len(train.subjects)} subjects), "
-        f"{len(test)} test reaches (held-out subjects {test_subjects}); H={args.history}, "
-        f"F={args.horizon} at 30 Hz, {args.epochs} epochs, seed {args.seed}",
-        flush=True,
-    )
+
+def run_jobs(args: argparse.Namespace) -> list[dict[str, Any]]:
+    """Fit and score the models (``--only``: those labels), in ``--jobs`` processes; results in
+    the order of `_models`."""
     jobs = [(label, name, cfg, args) for label, (name, cfg) in _models(args).items()]
     if args.only:
         keys = [k.strip() for k in args.only.split(",") if k.strip()]
@@ -126,9 +122,12 @@ def main(argv: list[str] | None = None) -> int:
                 f"  {r['label']}: trained in {r['fit_s']:.0f} s wall, {r['fit_cpu_s']:.0f} s CPU",
                 flush=True,
             )
-    results = [done[i] for i in range(len(jobs))]
+    return [done[i] for i in range(len(jobs))]
 
-    from baselines.forecast_baselines import HAND_JOINT, fde, mpjpe, mpjpe_per_frame
+
+def print_table(results: list[dict[str, Any]]) -> None:
+    """MPJPE and FDE (all joints and the right hand), fit time and forecast latency."""
+    from baselines.forecast_baselines import HAND_JOINT, fde, mpjpe
 
     hand = HAND_JOINT["right"]
     n_win = len(results[0]["truth"])
@@ -144,7 +143,12 @@ def main(argv: list[str] | None = None) -> int:
             f"{fde(ph, th):9.4f} {r['fit_s']:6.0f} {r['forecast_ms']:11.2f}"
         )
 
+
+def plot(results: list[dict[str, Any]], args: argparse.Namespace) -> None:
+    """MPJPE over the forecast horizon, one line per model, to ``args.out``."""
     import matplotlib
+
+    from baselines.forecast_baselines import mpjpe_per_frame
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -155,6 +159,7 @@ def main(argv: list[str] | None = None) -> int:
         ax.plot(t_s, mpjpe_per_frame(r["pred"], r["truth"]), label=r["label"])
     ax.set_xlabel("forecast horizon (s)")
     ax.set_ylabel("MPJPE (m), 13 joints")
+    n_win = len(results[0]["truth"])
     ax.set_title(f"assembly, held-out subjects ({n_win} windows, H={args.history})")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
@@ -162,6 +167,22 @@ def main(argv: list[str] | None = None) -> int:
     args.out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(args.out, dpi=120)
     print(f"\nwrote {args.out}")
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = _parse_args(argv)
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    t_start = time.perf_counter()
+    train, test, test_subjects = _data(args)
+    print(
+        f"assembly: {len(train)} training reaches ({len(train.subjects)} subjects), "
+        f"{len(test)} test reaches (held-out subjects {test_subjects}); H={args.history}, "
+        f"F={args.horizon} at 30 Hz, {args.epochs} epochs, seed {args.seed}",
+        flush=True,
+    )
+    results = run_jobs(args)
+    print_table(results)
+    plot(results, args)
     cpu = sum(r["fit_cpu_s"] for r in results)
     print(
         f"total runtime {time.perf_counter() - t_start:.0f} s wall (--jobs {args.jobs}); "

@@ -10,15 +10,14 @@ training and are scored separately.
 Metric: top-1 accuracy over the fraction of the reach by time, every test reach streamed frame by
 frame through `Predictor.update` by `leaderboard.offline.evaluate_offline` (tie-aware: a uniform
 belief scores 1/K), with 95 % bootstrap intervals over test reaches. PFT
-(`baselines.make("pft")`) is run when it is registered. The paper reports a plateau near 80 % for
+(`baselines.make("pft")`) runs too unless ``--no-pft``. The paper reports a plateau near 80 % for
 HINT against about 30 % for PFT.
 
 Run (2 cores, one thread):
 
     python scripts/experiments_hint.py --seed 0
 
-(seed 0, defaults: HINT 88.7 % at the end of the reach, 91.0 % on unseen targets, 83.5 % on
-average over the last 20 %; PFT 10.5 % / 0 % / 9.2 %; 2.5 min)
+(what it gave, and the runs of the options, are in docs/results_hint.md)
 
 writes ``docs/figures/hint_vs_pft.png`` and prints the curves and the per-update latency.
 """
@@ -26,7 +25,6 @@ writes ``docs/figures/hint_vs_pft.png`` and prints the curves and the per-update
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import time
 from dataclasses import dataclass
@@ -35,8 +33,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
-import baselines.hint  # noqa: F401  (registers "hint")
-from baselines.base import Predictor, available, make
+from baselines.base import Predictor
+from baselines.registry import make
 from human_models import ReachDataset
 from human_models.synthesis import synthesize
 from leaderboard.offline import evaluate_offline
@@ -88,16 +86,6 @@ def bootstrap_ci(
     return np.percentile(boots, 2.5, axis=0), np.percentile(boots, 97.5, axis=0)
 
 
-def _pft_available() -> bool:
-    if "pft" in available():
-        return True
-    try:
-        importlib.import_module("baselines.pft")
-    except ImportError:
-        return False
-    return "pft" in available()
-
-
 def plot(curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]], k: int, path: Path) -> Path:
     """Accuracy over the fraction of the reach, with 95 % bootstrap bands."""
     import matplotlib
@@ -145,7 +133,7 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="HINT outputs the target itself (the paper's Fig. 2), not its offset from the hand",
     )
-    ap.add_argument("--no-pft", action="store_true", help="skip PFT even if registered")
+    ap.add_argument("--no-pft", action="store_true", help="skip PFT")
     ap.add_argument("--out", type=Path, default=Path("docs/figures/hint_vs_pft.png"))
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
@@ -165,12 +153,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.no_hand_residual:
         opts["hand_residual"] = False
     predictors: dict[str, Predictor] = {"hint": make("hint", **opts)}
-    if not args.no_pft and _pft_available():
+    if not args.no_pft:
         # 0-4 reaches per class: PFT pools the covariance of 1-reach classes and leaves classes
         # with no reach out (probability 0) -- it cannot name a target it never saw.
         predictors["pft"] = make("pft", small_classes="pool")
-    elif not args.no_pft:
-        print("PFT is not registered yet: reporting HINT only")
 
     curves: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
     for name, pred in predictors.items():
