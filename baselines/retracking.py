@@ -11,9 +11,8 @@ combined"):
 - a spike (measurement farther than ``spike_threshold_m`` from ``p̂``) is replaced by ``p̂``, at
   most ``max_rejections`` frames in a row, dropouts included (after that the tracker is trusted
   again, so a real fast motion cannot be rejected for ever, and a prediction that has drifted
-  through a long dropout does not reject the measurements that follow it: on `handover` with
-  `mediapipe30` this took the mean re-tracking error from 30 to 27 mm, the raw tracker's being
-  30 mm);
+  through a long dropout does not reject the measurements that follow it; measured in
+  ``docs/results_medirl.md``);
 - otherwise the output is the blend ``blend · z + (1 - blend) · p̂``.
 
 The network predicts the *residual* of the next step against a linear least-squares

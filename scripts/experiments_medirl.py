@@ -5,8 +5,8 @@ test per fold; ``--folds 1`` = one 180/20 split, ``--max-folds`` runs only the f
 For each sensor (``kinect30``, ``mediapipe30``) one model is trained per fold (the reward is
 learned from re-tracked motion in all cases, paper Sec. V) and evaluated with re-tracking on and
 off. Reported: accuracy by the fraction of the straight start→end distance covered (on the
-clean truth), the DTW forecast cost by the same fraction, and the issue's targets; first, the
-scene's geometry at 50 % (`print_halfway_detours`).
+clean truth), the DTW forecast cost by the same fraction, and the paper's headline targets;
+first, the scene's geometry at 50 % (`print_halfway_detours`).
 
     python scripts/experiments_medirl.py --max-folds 2
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling

@@ -1,6 +1,6 @@
 """MEDIRL: maximum-entropy deep inverse RL for target prediction in handovers (Mitra et al.,
 "Enhanced Human-Robot Collaboration with Intent Prediction using Deep Inverse Reinforcement
-Learning"; the seed paper ``003``), with LSTM re-tracking (`baselines.retracking`).
+Learning"), with LSTM re-tracking (`baselines.retracking`).
 
 The model, equation by equation:
 
