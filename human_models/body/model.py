@@ -131,11 +131,9 @@ class BodyModel:
     def shoulder_height_m(self, posture: Posture) -> float:
         """Floor -> shoulder midpoint (m) for ``standing`` or ``seated``, trunk upright."""
         check_posture(posture)
-        return (
-            self.shoulder_height_standing_m
-            if posture == "standing"
-            else (self.shoulder_height_seated_m)
-        )
+        if posture == "standing":
+            return self.shoulder_height_standing_m
+        return self.shoulder_height_seated_m
 
     def hip_height_m(self, posture: Posture) -> float:
         """Floor -> hip midpoint (m), the pivot of the trunk lean."""

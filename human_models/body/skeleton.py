@@ -46,7 +46,7 @@ class BodyMotion:
     trunk_lean_rad: np.ndarray
     reach_ratio: np.ndarray
     shoulder_elevation_rad: np.ndarray
-    trunk_twist_rad: np.ndarray | None = None
+    trunk_twist_rad: np.ndarray
 
     def __repr__(self) -> str:
         return (
@@ -78,7 +78,7 @@ def skeleton_from_hand(
         elbow_habit_rad: per-subject offset of the elbow swivel about the shoulder-wrist line
             (positive = elbow further outward).
         max_reach_ratio: largest |shoulder -> hand| / arm length, in (0, 1]; the trunk leans (and,
-            beyond `MAX_LEAN_RAD`, translates) so that the reach ratio stays at or below it.
+            beyond `trunk.MAX_LEAN_RAD`, translates) so that the reach ratio stays at or below it.
 
     Returns:
         `BodyMotion`; ``joints[:, hand index of body.hand_side]`` equals `hand` exactly and every
@@ -86,7 +86,7 @@ def skeleton_from_hand(
 
     Posture choices: the hand segment continues the shoulder -> hand direction pitched toward the
     table (a blend with "down" fading out as the arm stretches); the elbow lies on the circle of
-    the two-link solution, swivelled `ELBOW_SWIVEL_OUT_RAD` (+ `elbow_habit_rad`) outward from
+    the two-link solution, swivelled `arm.ELBOW_SWIVEL_OUT_RAD` (+ `elbow_habit_rad`) outward from
     "below" the shoulder-wrist line; the non-reaching arm rests rigidly with the trunk.
     """
     hand_w, base_w = _checked(hand, body, base, posture, yaw_rad, elbow_habit_rad, max_reach_ratio)
