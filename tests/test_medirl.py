@@ -128,13 +128,20 @@ def brute_force_values(
     return out
 
 
-def test_soft_value_iteration_matches_brute_force_on_3x3() -> None:
-    grid = Grid((0.0, 0.0), (0.3, 0.3), 3)
-    succ = grid.successors()
-    rng = np.random.default_rng(3)
-    reward = -rng.uniform(0.2, 2.0, grid.n_states)
+def random_mdp(
+    n: int, seed: int, reward_range: tuple[float, float], goals: list[int]
+) -> tuple[Grid, np.ndarray, np.ndarray, np.ndarray]:
+    """An n × n grid over the unit square's corner, its successors, uniform random negative
+    rewards in -`reward_range` and the goal cells `goals`."""
+    grid = Grid((0.0, 0.0), (0.1 * n, 0.1 * n), n)
+    reward = -np.random.default_rng(seed).uniform(*reward_range, grid.n_states)
     goal = np.zeros(grid.n_states, dtype=bool)
-    goal[2 * 3 + 1] = True  # top row, middle column
+    goal[goals] = True
+    return grid, grid.successors(), reward, goal
+
+
+def test_soft_value_iteration_matches_brute_force_on_3x3() -> None:
+    _, succ, reward, goal = random_mdp(3, 3, (0.2, 2.0), [2 * 3 + 1])  # top row, middle
     for horizon in (2, 4, 6):
         v = soft_value_iteration(reward, succ, goal, horizon, tol=0.0)
         ref = brute_force_values(reward, succ, goal, horizon)
@@ -155,12 +162,7 @@ def test_successors_are_the_five_forward_actions() -> None:
 
 
 def test_policy_rows_sum_to_one_and_svf_conserves_mass() -> None:
-    grid = Grid((0.0, 0.0), (1.0, 1.0), 6)
-    succ = grid.successors()
-    rng = np.random.default_rng(0)
-    reward = -rng.uniform(0.5, 3.0, grid.n_states)
-    goal = np.zeros(grid.n_states, dtype=bool)
-    goal[[5 * 6 + 2, 5 * 6 + 3]] = True
+    grid, succ, reward, goal = random_mdp(6, 0, (0.5, 3.0), [5 * 6 + 2, 5 * 6 + 3])
     v = soft_value_iteration(reward, succ, goal, 20)
     pi = soft_policy(reward, v, succ)
     np.testing.assert_allclose(pi.sum(axis=1), 1.0, atol=1e-12)

@@ -6,7 +6,7 @@ Measured effects of the options are in ``docs/results_medirl.md``.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Literal, get_args
+from typing import Any, Literal, get_args
 
 from baselines.base import PredictorConfig
 
@@ -165,6 +165,15 @@ class MedirlConfig(PredictorConfig):
         if self.lstm_hidden < 1 or self.lstm_layers < 1 or self.lstm_encoder < 1:
             raise ValueError("lstm_hidden, lstm_layers and lstm_encoder must be >= 1")
 
+    def lstm_options(self) -> dict[str, Any]:
+        """The keyword options of `baselines.retracking.train_lstm` (the ``lstm_*`` options, the
+        seed, the progress bar and `retrack_base_window`)."""
+        names = ("hidden", "layers", "encoder", "epochs", "lr", "noise_m")
+        opts: dict[str, Any] = {name: getattr(self, f"lstm_{name}") for name in names}
+        return {**opts, "seed": self.seed, "progress": self.progress,
+                "base_window": self.retrack_base_window}  # fmt: skip
+
     @property
     def n_sweeps(self) -> int:
+        """Soft value iteration sweeps and propagation steps (`horizon`; None: 2 · grid_size)."""
         return self.horizon if self.horizon is not None else 2 * self.grid_size

@@ -54,18 +54,7 @@ def expert_paths(
     one-step prediction from smoothed copies, then re-tracks every path (paper Sec. III, Fig. 1
     and Sec. V). Returns the re-tracked (x, y) paths, the LSTM weights and its loss history."""
     refs = [offline_clean(h) for h in hands]
-    lstm_w, lstm_loss = train_lstm(
-        refs,
-        hidden=cfg.lstm_hidden,
-        layers=cfg.lstm_layers,
-        encoder=cfg.lstm_encoder,
-        epochs=cfg.lstm_epochs,
-        lr=cfg.lstm_lr,
-        noise_m=cfg.lstm_noise_m,
-        seed=cfg.seed,
-        progress=cfg.progress,
-        base_window=cfg.retrack_base_window,
-    )
+    lstm_w, lstm_loss = train_lstm(refs, **cfg.lstm_options())
     rt = make_retracker(cfg, lstm_w, enabled=True)
     expert = [fill_gaps(rt.run(h), min_valid=1)[:, :2] for h in hands]
     if cfg.expert_smoothing_frames > 0:  # offline, training only (not in the paper)
