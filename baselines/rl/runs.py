@@ -24,11 +24,16 @@ import os
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+import gymnasium as gym
 
 from baselines.rl.algos import algo_class
 from baselines.rl.stack import stack_factory
 from human_models.fileio import atomic_write, to_jsonable
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 CONFIG_FILE = "config.json"
 MODEL_FILE = "model.zip"
@@ -80,7 +85,7 @@ def write_record(path: Path, record: Mapping[str, Any]) -> None:
     atomic_write(path, json.dumps(jsonable(record), indent=2, sort_keys=True))
 
 
-def spec_record(env: Any) -> dict[str, Any]:
+def spec_record(env: gym.Env) -> dict[str, Any]:
     """A JSON-safe record of ``env.spec`` with its wrapper stack: id, entry point, kwargs and
     every wrapper that records its constructor arguments (name, entry point, kwargs; a predictor
     argument is recorded as its name and config). ``to_json`` holds ``env.spec.to_json()`` when
@@ -135,7 +140,7 @@ def read_run_config(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     return cfg
 
 
-def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> Any:
+def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> gym.Env:
     """The run folder's env stack, rebuilt; with `check`, its `spec_record` must equal the one
     stored at training time (else `RunFolderError` naming what differs)."""
     run_dir = Path(run_dir)
@@ -156,7 +161,9 @@ def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> Any:
     return env
 
 
-def load_model(run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None) -> Any:
+def load_model(
+    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None
+) -> BaseAlgorithm:
     """The run folder's ``model.zip`` as an SB3 model; `RunFolderError` when it is missing or
     unreadable. `cfg`: the run config when already read."""
     run_dir = Path(run_dir)

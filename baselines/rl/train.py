@@ -7,7 +7,7 @@ import time
 import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
@@ -24,6 +24,9 @@ from baselines.rl.runs import (
 )
 from baselines.rl.stack import ACTIONS_AUTO, PREDICTOR_NONE, check_actions, stack_factory
 
+if TYPE_CHECKING:
+    from baselines.base import Predictor
+
 
 def fit_predictor(
     env_id: str,
@@ -33,7 +36,7 @@ def fit_predictor(
     n_per_class: int = 10,
     seed: int = 0,
     sensor: str | None = None,
-) -> Any:
+) -> Predictor:
     """Predictor `name` fitted on the scene's training reaches: ``synthesize(layout,
     n_per_class, sensor=<the env's sensor>, seed=seed)``."""
     from baselines import make

@@ -72,27 +72,33 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+#: `baselines.rl.train` options passed on as parsed (same names).
+_TRAIN_OPTIONS = (
+    "algo",
+    "predictor",
+    "steps",
+    "out",
+    "n_envs",
+    "seed",
+    "predictor_n_per_class",
+    "eval_freq",
+    "checkpoint_freq",
+    "max_wall_s",
+    "action_repeat",
+    "actions",
+)
+
+
 def run_train(args: argparse.Namespace) -> int:
     """``reach-envs train``: train and print the run folder."""
     from baselines.rl import train
 
     run = train(
         args.env,
-        algo=args.algo,
-        predictor=args.predictor,
-        steps=args.steps,
-        out=args.out,
-        n_envs=args.n_envs,
-        seed=args.seed,
         env_kwargs=dict(args.env_kwarg) or None,
         hyperparams=dict(args.hp) or None,
-        predictor_n_per_class=args.predictor_n_per_class,
-        eval_freq=args.eval_freq,
-        checkpoint_freq=args.checkpoint_freq,
-        max_wall_s=args.max_wall_s,
-        action_repeat=args.action_repeat,
-        actions=args.actions,
         progress_bar=not args.no_progress,
+        **{k: getattr(args, k) for k in _TRAIN_OPTIONS},
     )
     print(f"wrote {run}")
     return 0
