@@ -34,13 +34,13 @@ THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
 #: env's time limit (reach + ``max_hold_s``), so a 1 s reach ends near 0.25.
 MIN_FRACTIONS: tuple[float, ...] = (0.0, 0.1, 0.2, 0.25, 0.3, 0.4)
 
-Policy = Callable[[Any, dict[str, Any]], int]
+EpisodePolicy = Callable[[Any, dict[str, Any]], int]
 """A commit policy: (observation, info) -> action."""
 
 
 def run_episodes(
     env: gym.Env,
-    policy: Policy,
+    policy: EpisodePolicy,
     seeds: Sequence[int],
     reset_policy: Callable[[dict[str, Any]], None] | None = None,
 ) -> dict[str, np.ndarray]:
