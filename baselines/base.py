@@ -11,7 +11,7 @@ from __future__ import annotations
 import dataclasses
 import os
 from abc import ABC, abstractmethod
-from collections.abc import Callable, Mapping
+from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
@@ -19,7 +19,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 import numpy as np
 
 from baselines import io
-from baselines.registry import available, make, register, registry
+from baselines.registry import available, make, register, registry  # also offered here
 from human_models import Layout, ReachDataset, ReachTrajectory
 
 if TYPE_CHECKING:
@@ -153,7 +153,7 @@ class Predictor(ABC):
 
     def __init__(self, config: PredictorConfig | None = None, **kwargs: Any) -> None:
         if config is None:
-            config = make_config(self.config_cls, kwargs)
+            config = _make_config(self.config_cls, kwargs)
         elif kwargs:
             raise TypeError("pass either a config object or keyword arguments, not both")
         self.config = config
@@ -320,7 +320,7 @@ class Predictor(ABC):
         """Inverse of `get_state`."""
 
 
-def make_config(config_cls: type[C], kwargs: Mapping[str, Any]) -> C:
+def _make_config(config_cls: type[C], kwargs: Mapping[str, Any]) -> C:
     """Build a config from keyword arguments; an unknown name raises `ValueError` listing the
     allowed ones."""
     allowed = [f.name for f in dataclasses.fields(config_cls)]
@@ -332,18 +332,14 @@ def make_config(config_cls: type[C], kwargs: Mapping[str, Any]) -> C:
     return config_cls(**kwargs)
 
 
-PredictorFactory = Callable[[], Predictor]
-
 __all__ = [
     "Belief",
     "Frame",
     "Predictor",
     "PredictorConfig",
-    "PredictorFactory",
     "available",
     "frames_of",
     "make",
-    "make_config",
     "normalize_log",
     "register",
     "registry",

@@ -8,16 +8,15 @@ library step, and all motion classes are processed together as rows of one (C, L
 padded to a common length with +inf cost), so one update is a few numpy operations whatever the
 number of classes.
 
-Two step patterns are provided (names as in Giorgino's dtw package):
+Step patterns (names as in Giorgino's dtw package):
 
-- ``symmetric``: steps (1, 0), (0, 1), (1, 1), every step adding the local cost of the cell it
-  enters — the classic DTW of `dtw_accumulated`, equal to `dtaidistance`'s with squared local
-  costs.
-- ``asymmetric``: every query frame advances by exactly one and the library by 0, 1, …, `max_step`
-  steps, so a path over K query frames sums exactly K local costs. PFT's Eq. 7 is a time average
-  over the K observed frames of a log-likelihood evaluated at the library step matched to each
-  frame; with the asymmetric pattern the open-end DTW cost divided by K *is* that average
-  (negative costs are no problem: all paths have K terms).
+- full DTW (`dtw_accumulated`) is ``symmetric``: steps (1, 0), (0, 1), (1, 1), every step adding
+  the local cost of the cell it enters — equal to `dtaidistance`'s with squared local costs.
+- online DTW (`OnlineDTW`) is ``asymmetric``: every query frame advances by exactly one and the
+  library by 0, 1, …, `max_step` steps, so a path over K query frames sums exactly K local costs.
+  PFT's Eq. 7 is a time average over the K observed frames of a log-likelihood evaluated at the
+  library step matched to each frame; with this pattern the open-end DTW cost divided by K *is*
+  that average (negative costs are no problem: all paths have K terms).
 
 Index convention: the query (observed reach) is the first axis ``i``, the reference (library) the
 second ``j``; ``D[i, j]`` is the cost of the best path from (0, 0) to (i, j).
@@ -25,19 +24,7 @@ second ``j``; ``D[i, j]`` is the cost of the best path from (0, 0) to (i, j).
 
 from __future__ import annotations
 
-from typing import Literal
-
 import numpy as np
-
-StepPattern = Literal["symmetric", "asymmetric"]
-STEP_PATTERNS: tuple[str, ...] = ("symmetric", "asymmetric")
-
-
-def _check_pattern(step: str, max_step: int) -> None:
-    if step not in STEP_PATTERNS:
-        raise ValueError(f"unknown step pattern {step!r}; expected one of {STEP_PATTERNS}")
-    if int(max_step) < 1:
-        raise ValueError(f"max_step must be >= 1, got {max_step}")
 
 
 def sqeuclidean_cost(x: np.ndarray, y: np.ndarray) -> np.ndarray:
@@ -91,15 +78,14 @@ def dtw_accumulated(cost: np.ndarray) -> np.ndarray:
     return out
 
 
-def dtw_distance(x: np.ndarray, y: np.ndarray) -> float:
-    """Full DTW distance: the minimum over warping paths of the summed squared Euclidean
-    distances (``dtaidistance.dtw.distance(x, y) ** 2``, which reports the square root)."""
-    return float(dtw_accumulated(sqeuclidean_cost(x, y))[-1, -1])
-
-
 def dtw_path(x: np.ndarray, y: np.ndarray) -> tuple[float, np.ndarray]:
-    """Full DTW distance (as `dtw_distance`) and the optimal path as a (P, 2) array of index
-    pairs (i into x, j into y), from (0, 0) to (n-1, m-1)."""
+    """Full DTW distance and the optimal path.
+
+    Returns:
+        distance: the minimum over warping paths of the summed squared Euclidean distances
+            (``dtaidistance.dtw.distance(x, y) ** 2``, which reports the square root).
+        path: (P, 2) index pairs (i into x, j into y), from (0, 0) to (n-1, m-1).
+    """
     d = dtw_accumulated(sqeuclidean_cost(x, y))
     return float(d[-1, -1]), backtrack(d)
 
@@ -122,36 +108,9 @@ def backtrack(d: np.ndarray) -> np.ndarray:
     return np.array(path[::-1], dtype=np.int64)
 
 
-def open_end_accumulated(
-    cost: np.ndarray, step: StepPattern = "symmetric", max_step: int = 2
-) -> np.ndarray:
-    """The whole accumulated matrix (n, m) computed from scratch (reference for `OnlineDTW`).
-
-    Open-end DTW of the query prefix ``0..i`` is ``min_j D[i, j]``: the prefix may end anywhere
-    in the reference. Both patterns start at (0, 0).
-    """
-    _check_pattern(step, max_step)
-    cost = np.asarray(cost, dtype=np.float64)
-    n, m = cost.shape
-    d = np.full((n, m), np.inf)
-    d[0, 0] = cost[0, 0]
-    if step == "symmetric":
-        for j in range(1, m):
-            d[0, j] = d[0, j - 1] + cost[0, j]
-    for i in range(1, n):
-        for j in range(m):
-            if step == "symmetric":
-                best = d[i - 1, j]
-                if j > 0:
-                    best = min(best, d[i - 1, j - 1], d[i, j - 1])
-            else:
-                best = min(d[i - 1, j - s] for s in range(max_step + 1) if j - s >= 0)
-            d[i, j] = cost[i, j] + best
-    return d
-
-
 class OnlineDTW:
-    """Incremental open-end DTW of one growing query against C references at once.
+    """Incremental open-end DTW (asymmetric pattern) of one growing query against C references
+    at once.
 
     The state is the newest column of the accumulated-cost matrix of every reference, a (C, L)
     array (L the longest reference; steps past a reference's length hold +inf). `step` takes
@@ -160,25 +119,19 @@ class OnlineDTW:
 
     Args:
         lengths: (C,) number of steps of each reference.
-        step: ``asymmetric`` (default, PFT's Eq. 7: one local cost per query frame) or
-            ``symmetric``.
-        max_step: largest advance along a reference per query frame (``asymmetric`` only); a
-            reference may then be followed up to `max_step` times faster than it was recorded.
+        max_step: largest advance along a reference per query frame; a reference may then be
+            followed up to `max_step` times faster than it was recorded.
     """
 
-    def __init__(
-        self, lengths: np.ndarray, step: StepPattern = "asymmetric", max_step: int = 2
-    ) -> None:
-        _check_pattern(step, max_step)
+    def __init__(self, lengths: np.ndarray, max_step: int = 2) -> None:
+        if int(max_step) < 1:
+            raise ValueError(f"max_step must be >= 1, got {max_step}")
         lengths = np.asarray(lengths, dtype=np.int64)
         if lengths.ndim != 1 or lengths.size == 0 or np.any(lengths < 1):
             raise ValueError("lengths must be a non-empty 1-D array of positive step counts")
         self.lengths = lengths
-        self.step_pattern = step
         self.max_step = int(max_step)
-        self.n_refs = int(lengths.size)
-        self.max_len = int(lengths.max())
-        self.valid = np.arange(self.max_len)[None, :] < lengths[:, None]
+        self.valid = np.arange(int(lengths.max()))[None, :] < lengths[:, None]
         self.reset()
 
     def reset(self) -> None:
@@ -199,9 +152,7 @@ class OnlineDTW:
         """
         cost = np.where(self.valid, cost, np.inf)
         prev = self.column
-        if self.step_pattern == "symmetric":
-            new = _symmetric_row(prev, cost)
-        elif prev is None:
+        if prev is None:
             new = np.full_like(cost, np.inf)
             new[:, 0] = cost[:, 0]
         else:
@@ -212,12 +163,6 @@ class OnlineDTW:
         self.column = new
         self.n_steps += 1
         return new.min(axis=1)
-
-    def best_steps(self) -> np.ndarray:
-        """(C,) reference step at which the best open-end path of each reference ends."""
-        if self.column is None:
-            return np.zeros(self.n_refs, dtype=np.int64)
-        return np.argmin(self.column, axis=1)
 
 
 def medoid_index(series: list[np.ndarray]) -> int:

@@ -119,8 +119,3 @@ def fill_gaps(x: np.ndarray, min_valid: int = 2) -> np.ndarray:
         )
     idx = np.arange(len(x))
     return np.column_stack([np.interp(idx, idx[ok], x[ok, i]) for i in range(x.shape[1])])
-
-
-def arm_angles_available(traj: ReachTrajectory) -> bool:
-    """Whether `trajectory_features(traj, kind='arm')` can work."""
-    return traj.arm_angles is not None

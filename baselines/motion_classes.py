@@ -125,7 +125,7 @@ class MotionClassPredictor(Predictor):
         layout = self.fitted_layout
         if layout is None:
             raise ValueError(f"{self.who} state needs the fitted layout")
-        self._dtw = OnlineDTW(np.maximum(lengths, 1), "asymmetric", self.config.max_step)
+        self._dtw = OnlineDTW(np.maximum(lengths, 1), self.config.max_step)
         self._classes = ClassSet(layout, lengths > 0)
         self._stream = FeatureStream(layout, self.config.features)
 

@@ -12,12 +12,32 @@ from baselines.dtw import (
     align_to_reference,
     backtrack,
     dtw_accumulated,
-    dtw_distance,
     dtw_path,
     medoid_index,
-    open_end_accumulated,
     sqeuclidean_cost,
 )
+
+
+def open_end_accumulated(cost: np.ndarray, step: str, max_step: int = 2) -> np.ndarray:
+    """The whole accumulated matrix (n, m) computed from scratch with plain loops, for the
+    ``symmetric`` or ``asymmetric`` pattern (the reference for `OnlineDTW` and
+    `dtw_accumulated`). Open-end DTW of the query prefix ``0..i`` is ``min_j D[i, j]``."""
+    n, m = cost.shape
+    d = np.full((n, m), np.inf)
+    d[0, 0] = cost[0, 0]
+    if step == "symmetric":
+        for j in range(1, m):
+            d[0, j] = d[0, j - 1] + cost[0, j]
+    for i in range(1, n):
+        for j in range(m):
+            if step == "symmetric":
+                best = d[i - 1, j]
+                if j > 0:
+                    best = min(best, d[i - 1, j - 1], d[i, j - 1])
+            else:
+                best = min(d[i - 1, j - s] for s in range(max_step + 1) if j - s >= 0)
+            d[i, j] = cost[i, j] + best
+    return d
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -26,7 +46,7 @@ def test_full_dtw_matches_dtaidistance(seed: int) -> None:
     x = rng.normal(size=(int(rng.integers(1, 40)), 3))
     y = rng.normal(size=(int(rng.integers(1, 40)), 3))
     # dtaidistance reports sqrt(sum of squared distances along the path)
-    assert dtw_distance(x, y) == pytest.approx(dtw_ndim.distance(x, y) ** 2, rel=1e-10)
+    assert dtw_path(x, y)[0] == pytest.approx(dtw_ndim.distance(x, y) ** 2, rel=1e-10)
 
 
 def test_path_cost_equals_distance_and_is_monotone() -> None:
@@ -47,14 +67,13 @@ def test_identical_series_have_zero_distance_and_diagonal_path() -> None:
     assert np.array_equal(path[:, 0], path[:, 1])
 
 
-@pytest.mark.parametrize("step", ["symmetric", "asymmetric"])
 @pytest.mark.parametrize("seed", range(3))
-def test_online_equals_open_end_from_scratch_on_every_prefix(step: str, seed: int) -> None:
+def test_online_equals_open_end_from_scratch_on_every_prefix(seed: int) -> None:
     rng = np.random.default_rng(seed)
     lengths = np.array([9, 25, 14])
     q = rng.normal(size=(20, 2))
     refs = [rng.normal(size=(n, 2)) for n in lengths]
-    online = OnlineDTW(lengths, step, max_step=2)
+    online = OnlineDTW(lengths, max_step=2)
     pad = np.full((len(refs), lengths.max()), 123.0)  # garbage beyond a reference's length
     for i in range(len(q)):
         cost = pad.copy()
@@ -62,31 +81,21 @@ def test_online_equals_open_end_from_scratch_on_every_prefix(step: str, seed: in
             cost[c, : len(r)] = sqeuclidean_cost(q[i : i + 1], r)[0]
         got = online.step(cost)
         for c, r in enumerate(refs):
-            want = open_end_accumulated(sqeuclidean_cost(q[: i + 1], r), step)[i].min()
+            want = open_end_accumulated(sqeuclidean_cost(q[: i + 1], r), "asymmetric")[i].min()
             if np.isinf(want):
                 assert np.isinf(got[c])
             else:
                 assert got[c] == pytest.approx(want, rel=1e-9)
 
 
-def test_symmetric_open_end_is_min_over_reference_prefixes_of_dtaidistance() -> None:
-    rng = np.random.default_rng(4)
-    q, r = rng.normal(size=(11, 3)), rng.normal(size=(16, 3))
-    online = OnlineDTW(np.array([16]), "symmetric")
-    for i in range(len(q)):
-        got = online.step(sqeuclidean_cost(q[i : i + 1], r))[0]
-    want = min(dtw_ndim.distance(q, r[: j + 1]) ** 2 for j in range(len(r)))
-    assert got == pytest.approx(want, rel=1e-9)
-
-
 def test_asymmetric_cost_sums_one_term_per_query_frame() -> None:
     # constant cost 1 everywhere: every path over K frames costs exactly K
-    online = OnlineDTW(np.array([5, 30]), "asymmetric", max_step=2)
+    online = OnlineDTW(np.array([5, 30]), max_step=2)
     for _ in range(1, 12):
         out = online.step(np.ones((2, 30)))
     assert np.allclose(out, 11.0)
-    # a length-5 reference can be reached after 3 frames with max_step 2, never beyond index 4
-    assert online.best_steps()[0] <= 4
+    # a length-5 reference is never followed beyond its index 4
+    assert online.column is not None and np.all(np.isinf(online.column[0, 5:]))
 
 
 def test_batched_accumulated_matches_single() -> None:
@@ -109,8 +118,6 @@ def test_medoid_and_alignment() -> None:
 
 
 def test_bad_arguments() -> None:
-    with pytest.raises(ValueError, match="step pattern"):
-        OnlineDTW(np.array([3]), "itakura")  # type: ignore[arg-type]
     with pytest.raises(ValueError, match="lengths"):
         OnlineDTW(np.array([0]))
     with pytest.raises(ValueError, match="max_step"):
