@@ -89,29 +89,21 @@ def paper_row(name: str, p: dict) -> str:
     )
 
 
-def main() -> None:
-    ap = argparse.ArgumentParser(
-        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
-    )
-    ap.add_argument("--libraries", type=int, default=25)
-    ap.add_argument("--gmm-libraries", type=int, default=10)
-    ap.add_argument("--quick", action="store_true", help="skip the performance surface")
-    ap.add_argument("--out", type=Path, default=Path("docs/figures"))
-    ap.add_argument("--seed", type=int, default=0)
-    args = ap.parse_args()
-    t0 = time.time()
-    header = "| method | M1 % | M2 % | M3 ms | M4@20 % | M4@43 % | M4@60 % | M4@80 % |"
-    sep = "|---|---|---|---|---|---|---|---|"
+HEADER = (
+    "| method | M1 % | M2 % | M3 ms | M4@20 % | M4@43 % | M4@60 % | M4@80 % |\n"
+    "|---|---|---|---|---|---|---|---|"
+)
 
-    # 1. realism check -------------------------------------------------------------------
-    sort = synthesize("sort_bins", n_per_class=15, sensor="vicon120", seed=args.seed)
+
+def realism_check(sort, args: argparse.Namespace) -> None:
+    """1. PFT against Table I's row "PFT 1-axis ML"; accuracy curve."""
     pft = rrsv(PFT, sort, 10, args.libraries)
     pft_s = rrsv(lambda: PFT(features="hand_start"), sort, 10, args.libraries)
     print(
         f"\n## 1. Realism check: sort_bins, vicon120, 10 train/class, {args.libraries} libraries "
         f"x 5 test/class ({pft.n_reaches} tests)\n"
     )
-    print(header + "\n" + sep)
+    print(HEADER)
     print(paper_row("paper: PFT 1-axis ML (Table I)", PAPER_PFT_1AXIS))
     print(table_row("ours: PFT, hand in targets' frame (paper's features)", pft))
     print(table_row("ours: PFT, hand relative to reach start", pft_s))
@@ -125,7 +117,9 @@ def main() -> None:
         title="PFT, sort_bins, vicon120, 10 train/class",
     )
 
-    # 2. PFT vs GMM at comparable runtime -------------------------------------------------
+
+def pft_vs_gmm(sort, args: argparse.Namespace) -> None:
+    """2. PFT against GMM with 1, 2, 5 components and the runtime-matched difference (Fig. 8)."""
     gmm_rows = {}
     for m in (1, 2, 5):
         gmm_rows[m] = rrsv(lambda m=m: GMM(max_components=m), sort, 10, args.gmm_libraries)
@@ -133,7 +127,7 @@ def main() -> None:
     print(
         f"\n## 2. PFT vs GMM, sort_bins, vicon120, 10 train/class, {args.gmm_libraries} libraries\n"
     )
-    print(header + "\n" + sep)
+    print(HEADER)
     print(paper_row("paper: GMM 1-axis ML (Table I)", PAPER_GMM_1AXIS))
     print(table_row("ours: PFT", pft_g))
     for m, r in gmm_rows.items():
@@ -159,14 +153,16 @@ def main() -> None:
         title=f"PFT − GMM (≤{comparable} components, similar runtime)",
     )
 
-    # the same comparison with start-relative hand features (cancels the start jitter)
+
+def pft_vs_gmm_hand_start(sort, args: argparse.Namespace) -> None:
+    """2b. The same comparison with start-relative hand features (cancels the start jitter)."""
     hs = {"PFT": rrsv(lambda: PFT(features="hand_start"), sort, 10, args.gmm_libraries)}
     for m in (1, 2):
         hs[f"GMM ≤{m} comp."] = rrsv(
             lambda m=m: GMM(features="hand_start", max_components=m), sort, 10, args.gmm_libraries
         )
     print("\nwith features='hand_start' (hand relative to the reach start):\n")
-    print(header + "\n" + sep)
+    print(HEADER)
     for name, r in hs.items():
         print(table_row(f"ours: {name}, hand_start", r) + f" median {r.m3['median']:.3f} ms")
     plot_curves(hs, args.out / "pft_vs_gmm_hand_start.png", title="PFT vs GMM, hand_start")
@@ -177,7 +173,9 @@ def main() -> None:
         title="PFT − GMM (≤1 component), hand_start features",
     )
 
-    # 3. task-prior hit-rate sweep on grid_3x3 ----------------------------------------------
+
+def prior_sweep(args: argparse.Namespace) -> None:
+    """3. Task-prior hit rate 10–90 % on grid_3x3 (Fig. 7b)."""
     grid = synthesize("grid_3x3", n_per_class=20, sensor="vicon120", seed=args.seed)
     k = grid.layout.n_targets
     sweep = {"motion only": rrsv(PFT, grid, 10, args.libraries)}
@@ -208,21 +206,42 @@ def main() -> None:
         sweep, args.out / "prior_sweep_grid_3x3.png", title="PFT + task prior (hit rate), grid_3x3"
     )
 
-    # 4. performance surface -------------------------------------------------------------
+
+def surface(sort, args: argparse.Namespace) -> None:
+    """4. Accuracy at one third of the reach over 4–14 training reaches (Fig. 5a)."""
+    surf = performance_surface(
+        PFT,
+        sort,
+        train_sizes=range(4, 15),
+        n_libraries=min(args.libraries, 10),
+        n_test_per_class=5,
+        seed=args.seed,
+    )
+    plot_surface(surf, args.out / "pft_surface.png", title="PFT performance surface, sort_bins")
+    print("\n## 4. Performance surface: accuracy at one third of the reach by training size\n")
+    print("| train/class | " + " | ".join(str(n) for n in surf.train_sizes) + " |")
+    print("|---|" + "---|" * len(surf.train_sizes))
+    print("| acc@33 % | " + " | ".join(f"{v:.1f}" for v in surf.at(1 / 3)) + " |")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    ap.add_argument("--libraries", type=int, default=25)
+    ap.add_argument("--gmm-libraries", type=int, default=10)
+    ap.add_argument("--quick", action="store_true", help="skip the performance surface")
+    ap.add_argument("--out", type=Path, default=Path("docs/figures"))
+    ap.add_argument("--seed", type=int, default=0)
+    args = ap.parse_args()
+    t0 = time.time()
+    sort = synthesize("sort_bins", n_per_class=15, sensor="vicon120", seed=args.seed)
+    realism_check(sort, args)
+    pft_vs_gmm(sort, args)
+    pft_vs_gmm_hand_start(sort, args)
+    prior_sweep(args)
     if not args.quick:
-        surf = performance_surface(
-            PFT,
-            sort,
-            train_sizes=range(4, 15),
-            n_libraries=min(args.libraries, 10),
-            n_test_per_class=5,
-            seed=args.seed,
-        )
-        plot_surface(surf, args.out / "pft_surface.png", title="PFT performance surface, sort_bins")
-        print("\n## 4. Performance surface: accuracy at one third of the reach by training size\n")
-        print("| train/class | " + " | ".join(str(n) for n in surf.train_sizes) + " |")
-        print("|---|" + "---|" * len(surf.train_sizes))
-        print("| acc@33 % | " + " | ".join(f"{v:.1f}" for v in surf.at(1 / 3)) + " |")
+        surface(sort, args)
     print(f"\nfigures in {args.out}/; total {time.time() - t0:.0f} s")
 
 
