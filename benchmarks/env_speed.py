@@ -1,31 +1,38 @@
-"""Env steps per second of every scene, against bare `stepSimulation` of the same scene.
+"""Env steps per second of every scene; with ``--compare`` side by side with another checkout.
 
-Usage: ``taskset -c 1 python benchmarks/env_speed.py [--steps 3000] [--repeats 3] [--ids ID ...]``
+Usage::
+
+    taskset -c 1 python benchmarks/env_speed.py [--steps 3000] [--repeats 3] [--ids ID ...]
+    taskset -c 1 python benchmarks/env_speed.py --compare /tmp/env_old [--repeats 5]
 
 For each id: the median over repeats of env steps/s (policy: wait, except a commit to a random
-target at a random step of each episode; resets included, as an agent sees them), and the median
-steps/s of ``p.stepSimulation`` on the same PyBullet scene (robot, human capsules, table) measured
-in the same run; the ratio env / bare is printed. Both are given by wall clock and by the
-process's CPU time: on a shared machine the wall-clock rate also counts time spent waiting for
-the core, the CPU-time rate only the work done (the ratio is comparable either way). ``reset %``
-is the share of the env's CPU time spent in ``reset`` (sampling the reach and its skeleton).
+target at a random step of each episode; resets included, as an agent sees them), by wall clock
+and by the process's CPU time (on a shared machine the wall-clock rate also counts time spent
+waiting for the core, the CPU-time rate only the work done), and ``reset %``, the share of the
+CPU time spent in ``reset`` (sampling the reach and its skeleton).
+
+``--compare ROOT`` times the env of another checkout of the project (e.g. a ``git worktree`` of an
+older commit) against this one: each repeat runs one subprocess per checkout (``PYTHONPATH`` set
+to its root), alternating which goes first, with the same seeds; it prints the median CPU steps/s
+and the best of both (the least disturbed run on a shared machine) and the ratios this / other.
 Pin one core with ``taskset``.
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import statistics
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-import reach_envs
-
-
-def _clocks() -> tuple[float, float]:
-    return time.perf_counter(), time.process_time()
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def env_rate(env: gym.Env, steps: int, seed: int) -> tuple[float, float, float]:
@@ -34,7 +41,7 @@ def env_rate(env: gym.Env, steps: int, seed: int) -> tuple[float, float, float]:
     env.reset(seed=seed)
     commit_at, k = int(rng.integers(0, 20)), 0
     reset_cpu = 0.0
-    w0, c0 = _clocks()
+    w0, c0 = time.perf_counter(), time.process_time()
     for _ in range(steps):
         a = int(rng.integers(1, env.action_space.n)) if k == commit_at else 0
         _, _, te, tr, _ = env.step(a)
@@ -44,42 +51,76 @@ def env_rate(env: gym.Env, steps: int, seed: int) -> tuple[float, float, float]:
             env.reset()
             reset_cpu += time.process_time() - r0
             commit_at, k = int(rng.integers(0, 20)), 0
-    w1, c1 = _clocks()
+    w1, c1 = time.perf_counter(), time.process_time()
     return steps / (w1 - w0), steps / (c1 - c0), reset_cpu / (c1 - c0)
 
 
-def bare_rate(env: gym.Env, steps: int) -> tuple[float, float]:
-    """(wall, CPU) steps/s of `p.stepSimulation` on the env's scene."""
-    sim = env.unwrapped.sim
-    w0, c0 = _clocks()
-    for _ in range(steps):
-        sim.step()
-    w1, c1 = _clocks()
-    return steps / (w1 - w0), steps / (c1 - c0)
+def _worker(env_id: str, steps: int, seed: int) -> None:
+    """One timing in this process (the checkout on ``PYTHONPATH``), printed as JSON."""
+    import reach_envs  # noqa: F401 - registers the ids
+
+    env = gym.make(env_id)
+    wall, cpu, reset = env_rate(env, steps, seed)
+    env.close()
+    print(json.dumps({"wall": wall, "cpu": cpu, "reset": reset}))
+
+
+def _run(root: Path, env_id: str, steps: int, seed: int) -> dict[str, float]:
+    """`_worker` in a subprocess that imports the project from `root`."""
+    script = str(Path(__file__).resolve())
+    cmd = [sys.executable, script, "--worker", "--ids", env_id, "--steps", str(steps)]
+    cmd += ["--seed", str(seed)]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, cwd=root)
+    return json.loads(out.stdout.strip().splitlines()[-1])
+
+
+def compare(other: Path, ids: list[str], steps: int, repeats: int) -> None:
+    """Median and best CPU steps/s of this checkout and of `other`, alternating, per id."""
+    med = statistics.median
+    print(
+        f"{'env id':26s} {'this cpu/s':>10s} {'other cpu/s':>11s} {'this/other':>10s}"
+        f" {'best this':>10s} {'best other':>11s} {'this/other':>10s}"
+    )
+    for env_id in ids:
+        runs: dict[str, list[float]] = {"this": [], "other": []}
+        for r in range(repeats):
+            order = [("this", ROOT), ("other", other)]
+            for name, root in order if r % 2 == 0 else order[::-1]:
+                runs[name].append(_run(root, env_id, steps, seed=r)["cpu"])
+        new, old = med(runs["this"]), med(runs["other"])
+        best_new, best_old = max(runs["this"]), max(runs["other"])
+        print(
+            f"{env_id:26s} {new:10.0f} {old:11.0f} {new / old:10.3f}"
+            f" {best_new:10.0f} {best_old:11.0f} {best_new / best_old:10.3f}"
+        )
 
 
 def main() -> None:
+    import reach_envs
+
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", type=int, default=3000)
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ids", nargs="*", default=list(reach_envs.ENV_IDS))
+    ap.add_argument("--compare", type=Path, help="root of another checkout to time against")
+    ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
+    if args.worker:
+        _worker(args.ids[0], args.steps, args.seed)
+        return
+    if args.compare is not None:
+        compare(args.compare.resolve(), args.ids, args.steps, args.repeats)
+        return
     med = statistics.median
-    print(
-        f"{'env id':26s} {'env/s wall':>10s} {'bare/s wall':>11s} {'ratio':>6s}"
-        f" {'env/s cpu':>10s} {'bare/s cpu':>11s} {'ratio':>6s} {'reset %':>8s}"
-    )
+    print(f"{'env id':26s} {'env/s wall':>10s} {'env/s cpu':>10s} {'reset %':>8s}")
     for env_id in args.ids:
         env = gym.make(env_id)
-        envs = [env_rate(env, args.steps, seed=r) for r in range(args.repeats)]
-        bare = [bare_rate(env, args.steps) for _ in range(args.repeats)]
+        rates = [env_rate(env, args.steps, seed=r) for r in range(args.repeats)]
         env.close()
-        ew, ec, rs = (med(x[i] for x in envs) for i in range(3))
-        bw, bc = (med(x[i] for x in bare) for i in range(2))
-        print(
-            f"{env_id:26s} {ew:10.0f} {bw:11.0f} {ew / bw:6.2f}"
-            f" {ec:10.0f} {bc:11.0f} {ec / bc:6.2f} {100 * rs:8.0f}"
-        )
+        wall, cpu, reset = (med(x[i] for x in rates) for i in range(3))
+        print(f"{env_id:26s} {wall:10.0f} {cpu:10.0f} {100 * reset:8.0f}")
 
 
 if __name__ == "__main__":

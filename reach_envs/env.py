@@ -189,7 +189,7 @@ class ReachEnv(gym.Env):
         self.goals = solve_goals(self.robot, lay)
         self.ik_error_m = self.goals.ik_error_m
         self.robot.set_joints(self.goals.ready_q)
-        self.behaviour = scene_behaviour(lay)
+        self.behaviour = scene_behaviour(lay, self.human, self.robot)
         self._query_m = max(MIN_QUERY_RANGE_M, 2.0 * self.task.safety_margin_m)
         self.observations = ObservationBuilder(
             lay.n_targets, self.window, self.has_skeleton, self.robot, self.flatten
@@ -252,10 +252,7 @@ class ReachEnv(gym.Env):
             self._apply(int(action))
         self.robot.advance()
         self._k += 1
-        commitment = self.task.state.commitment
-        self.behaviour.react(
-            self.human, self.robot, commitment, self._true_target, self._k, self.dt_s
-        )
+        self.behaviour.react(self.task.state.commitment, self._true_target, self._k, self.dt_s)
         self.human.show(self._k)
         self._measure_separation()
         terminated, truncated = self._episode_end()

@@ -7,7 +7,6 @@ World frame, metres, radians; robot poses are (x, y, z, qx, qy, qz, qw).
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import Protocol
 
 import numpy as np
 
@@ -83,61 +82,30 @@ def solve_goals(robot: PandaRobot, layout: Layout) -> RobotGoals:
     return RobotGoals(ready_q, goal_q, float(max(errs)))
 
 
-class SceneBehaviour(Protocol):
-    """How the person reacts to the robot in a scene."""
+class OpenLoop:
+    """The scene behaviour where the person reaches all the way whatever the robot does, and no
+    contact is intended (the base of every scene behaviour)."""
 
-    def react(
-        self,
-        human: HumanAgent,
-        robot: PandaRobot,
-        commitment: int,
-        target: int,
-        k: int,
-        dt_s: float,
-    ) -> None:
+    def react(self, commitment: int, target: int, k: int, dt_s: float) -> None:
         """After the robot's move at step `k`: change the human's motion if the scene says so
-        (`commitment`: the robot's target, -1 = none; `target`: the human's)."""
+        (`commitment`: the robot's target, -1 = none; `target`: the human's; `dt_s`: the step)."""
 
     def intended_contact(self, commitment: int, target: int) -> bool:
         """Whether the reaching arm is meant to meet the robot (not a conflict)."""
-
-
-class OpenLoop:
-    """The person reaches all the way whatever the robot does; no contact is intended."""
-
-    def react(
-        self,
-        human: HumanAgent,
-        robot: PandaRobot,
-        commitment: int,
-        target: int,
-        k: int,
-        dt_s: float,
-    ) -> None:
-        return None
-
-    def intended_contact(self, commitment: int, target: int) -> bool:
         return False
 
 
-class HandoverLoop:
+class HandoverLoop(OpenLoop):
     """The closed handover loop (MEDIRL): once the robot heads for (or waits at) the *correct*
     handover point ``layout.robot_goals[target, :3]`` before the hand has passed it, the hand
     re-targets to that point, arriving no earlier than the gripper. While the commitment is
     correct the reaching arm's contact with the robot is intended."""
 
-    def __init__(self, layout: Layout) -> None:
-        self.layout = layout
+    def __init__(self, layout: Layout, human: HumanAgent, robot: PandaRobot) -> None:
+        self.layout, self.human, self.robot = layout, human, robot
 
-    def react(
-        self,
-        human: HumanAgent,
-        robot: PandaRobot,
-        commitment: int,
-        target: int,
-        k: int,
-        dt_s: float,
-    ) -> None:
+    def react(self, commitment: int, target: int, k: int, dt_s: float) -> None:
+        human = self.human
         if human.retargeted or commitment != target or k >= human.n_frames - 2:
             return
         lay = self.layout
@@ -146,12 +114,14 @@ class HandoverLoop:
         if np.linalg.norm(human.hand[k] - bowl) <= np.linalg.norm(meet - bowl):
             return  # the hand has already passed the handover point: it reaches all the way
         width_m = 2.0 * float(lay.target_radius_m[0])
-        human.retarget(k, meet, dt_s, robot.time_to_go_s + dt_s, width_m)
+        human.retarget(k, meet, dt_s, self.robot.time_to_go_s + dt_s, width_m)
 
     def intended_contact(self, commitment: int, target: int) -> bool:
         return commitment == target
 
 
-def scene_behaviour(layout: Layout) -> SceneBehaviour:
+def scene_behaviour(layout: Layout, human: HumanAgent, robot: PandaRobot) -> OpenLoop:
     """The behaviour of `layout`'s scene (`SceneRules.closed_loop_handover`)."""
-    return HandoverLoop(layout) if scene_rules(layout).closed_loop_handover else OpenLoop()
+    if scene_rules(layout).closed_loop_handover:
+        return HandoverLoop(layout, human, robot)
+    return OpenLoop()

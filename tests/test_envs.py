@@ -15,10 +15,12 @@ from gymnasium import spaces
 from gymnasium.utils.env_checker import check_env
 
 import reach_envs
+from human_models.data import JOINT_NAMES
 from human_models.sensors import get_sensor
 from human_models.synthesis import synthesize
 
 IDS = reach_envs.ENV_IDS
+HAND_R = JOINT_NAMES.index("hand_r")
 STEP_KEYS = {
     "true_target", "decision_time_s", "decision_fraction", "correct", "conflict",
     "min_separation_m", "pwl", "mwl", "ti", "reward_terms", "r_correct", "r_early",
@@ -177,7 +179,7 @@ def test_early_correct_handover_shortens_reach_and_lowers_pwl():
         for seed in range(4):
             env._test_seed = seed
             early = _run_episode(env, lambda k, u: u.oracle_action() if k == 0 else 0)
-            late = _run_episode(env, lambda k, u: u.oracle_action() if k == u._n - 2 else 0)
+            late = _run_episode(env, lambda k, u: u.oracle_action() if k == u.n_frames - 2 else 0)
             assert early["correct"] and late["correct"]
             assert early["hand_path_m"] < late["hand_path_m"] - 0.05, seed
             assert early["pwl"] < late["pwl"], seed
@@ -319,5 +321,33 @@ def test_rgb_render_shows_the_scene():
         img = env.render()
         assert img.shape == (120, 160, 3) and img.dtype == np.uint8
         assert img.std() > 10  # not a blank frame
+    finally:
+        env.close()
+
+
+def test_human_retarget_and_steer_keep_the_past_and_the_sensor_error():
+    env = gym.make("ReachEnvs/Handover-v0")
+    u = env.unwrapped
+    try:
+        env.reset(seed=2)
+        for _ in range(6):
+            env.step(0)
+        human, k = u.human, u.frame
+        past_hand = human.hand[: k + 1].copy()
+        past_obs = human.observed_hand[: k + 1].copy()
+        goal = u.layout.robot_goals[u.true_target, :3]
+        human.retarget(k, goal, u.dt_s, not_before_s=0.8, width_m=0.14)
+        assert human.retargeted
+        np.testing.assert_array_equal(human.hand[: k + 1], past_hand)
+        np.testing.assert_allclose(human.observed_hand[: k + 1], past_obs, atol=1e-12)
+        np.testing.assert_allclose(human.hand[-1], goal, atol=1e-9)  # at rest at the goal
+        assert np.linalg.norm(human.hand[-1] - human.hand[-2]) < 1e-3  # coming to rest
+        assert human.t[-1] >= human.t[k] + 0.8 - 1e-9  # not before the gripper
+        assert human.joints.shape == (human.n_frames, 13, 3)
+        np.testing.assert_array_equal(human.joints[:, HAND_R], human.hand)
+        human.steer(k, np.array([0.0, 0.0, 0.5]), u.dt_s)
+        moved = np.broadcast_to(past_hand[k] + [0.0, 0.0, 0.5 * u.dt_s], human.hand[k + 1 :].shape)
+        np.testing.assert_allclose(human.hand[k + 1 :], moved)
+        np.testing.assert_array_equal(human.hand[: k + 1], past_hand)
     finally:
         env.close()

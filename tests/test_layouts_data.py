@@ -147,3 +147,20 @@ def test_importing_human_models_imports_no_pybullet_or_torch():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == ""
+
+
+def test_scene_rules_come_from_the_table_or_the_layout_kind():
+    import dataclasses
+
+    from human_models.layouts import HANDOVER_RULES, KIND_RULES, scene_rules
+
+    for spec in hm.SCENES:
+        assert scene_rules(hm.get_layout(spec.layout)) is spec.rules
+    assert scene_rules(hm.get_layout("sort_bins")).work_height_m == 0.10
+    assert scene_rules(hm.get_layout("handover")).closed_loop_handover
+    assert scene_rules(hm.get_layout("assembly")).chained_starts
+    # a layout outside the table (e.g. fitted to recorded data) runs with its kind's rules
+    mine = dataclasses.replace(hm.get_layout("handover"), name="my_handover")
+    assert scene_rules(mine) is HANDOVER_RULES
+    mine = dataclasses.replace(hm.get_layout("sort_bins"), name="my_bins")
+    assert scene_rules(mine) is KIND_RULES["bins"] and scene_rules(mine).work_height_m is None
