@@ -43,34 +43,48 @@ def _robot_side_places(targets: np.ndarray, dx: float, ys: tuple[float, ...]) ->
     return np.array([[x, y, z] for y in ys])
 
 
+#: Table top height (m) of the standing scenes (standing work height, PFT Sec. V-A).
+STANDING_TABLE_M = 0.95
+
+
+def _standing_scene(**fields: Any) -> Layout:
+    """A `Layout` of a standing scene: table top at `STANDING_TABLE_M`, the person's base 5 cm
+    behind the origin, the robot across the table facing -x; `fields` set the rest (and may
+    override these)."""
+    defaults = {
+        "kind": "bins",
+        "posture": "standing",
+        "table_height_m": STANDING_TABLE_M,
+        "human_bases": [[-0.05, 0.0, 0.0]],
+        "robot_yaw_rad": np.pi,
+    }
+    return Layout(**{**defaults, **fields})
+
+
 def sort_bins_layout() -> Layout:
     """PFT's 1-axis task: four bins on a line, three starts."""
     # PFT (Pérez-D'Arpino & Shah 2015, Sec. V-A): four targets on a line, 25–30 cm apart; the
     # subject stands 30 cm from the bin axis; three initial hand positions on a parallel axis
     # 35 cm from the objects (our reading of "separated from the objects by 35 cm along a parallel
     # axis") -> 3 × 4 = 12 motion classes. Standing work height 0.95 m.
-    table_z = 0.95
+    table_z = STANDING_TABLE_M
     bins_y = np.array([-0.39, -0.13, 0.13, 0.39])  # 26 cm apart
     targets = np.column_stack([np.full(4, 0.42), bins_y, np.full(4, table_z + 0.04)])
     start_y = np.array([-0.22, 0.0, 0.22])
     starts = np.column_stack([np.full(3, 0.42 - 0.35), start_y, np.full(3, table_z + 0.04)])
     bases = np.tile([-0.12, 0.02, 0.0], (3, 1))  # the chest 30 cm from the bin axis
     robot_base = np.array([1.02, 0.0, table_z])
-    return Layout(
+    return _standing_scene(
         name="sort_bins",
-        kind="bins",
         targets=targets,
         target_names=("bin_1", "bin_2", "bin_3", "bin_4"),
         target_radius_m=np.full(4, 0.04),
         starts=starts,
         start_radius_m=0.015,
         human_bases=bases,
-        posture="standing",
-        table_height_m=table_z,
         table_center=[0.50, 0.0, table_z],
         table_size_m=(0.90, 1.40),
         robot_base=robot_base,
-        robot_yaw_rad=np.pi,
         robot_goals=clear_goals(targets, starts, targets, 0.25),
         workspace_low=[0.0, -0.60, table_z],
         workspace_high=[0.65, 0.60, table_z + 0.45],
@@ -92,24 +106,19 @@ def _pft_grid(
     """A PFT grid scene: targets at the (x, y) grid points 4 cm above a standing-height table,
     one start, the robot across the table working beside the grid (`extra`: more `Layout`
     fields)."""
-    table_z = 0.95
+    table_z = STANDING_TABLE_M
     targets = np.array([[x, y, table_z + 0.04] for x in xs for y in ys])
     starts = np.array([[0.12, -0.18, table_z + 0.04]])
-    return Layout(
+    return _standing_scene(
         name=name,
-        kind="bins",
         targets=targets,
         target_names=names,
         target_radius_m=np.full(len(targets), radius_m),
         starts=starts,
         start_radius_m=0.03,
-        human_bases=[[-0.05, 0.0, 0.0]],
-        posture="standing",
-        table_height_m=table_z,
         table_center=[0.60, 0.0, table_z],
         table_size_m=(1.00, 1.20),
         robot_base=[1.25, 0.0, table_z],
-        robot_yaw_rad=np.pi,
         robot_goals=clear_goals(
             targets,
             starts,
@@ -151,7 +160,7 @@ def hint_grid_layout() -> Layout:
     # HINT (Sec. 3): a 16 × 11 grid of 5 × 5 cm cells fixed on the table = 176 targets; the subject
     # starts wherever comfortable and moves freely (free starts), standing at the table; depth
     # camera + LED at the hand.
-    table_z = 0.95
+    table_z = STANDING_TABLE_M
     cols, rows = 16, 11
     ys = (np.arange(cols) - (cols - 1) / 2) * 0.05  # 80 cm wide
     xs = 0.25 + np.arange(rows) * 0.05  # 55 cm deep, first row 25 cm ahead
@@ -166,21 +175,16 @@ def hint_grid_layout() -> Layout:
         ]
     )
     goals = clear_goals(targets, starts, places, 0.25)
-    return Layout(
+    return _standing_scene(
         name="hint_grid",
-        kind="bins",
         targets=targets,
         target_names=names,
         target_radius_m=np.full(rows * cols, 0.02),
         starts=starts,
         start_radius_m=0.10,
-        human_bases=[[-0.05, 0.0, 0.0]],
-        posture="standing",
-        table_height_m=table_z,
         table_center=[0.55, 0.0, table_z],
         table_size_m=(0.90, 1.10),
         robot_base=[1.12, 0.0, table_z],
-        robot_yaw_rad=np.pi,
         robot_goals=goals,
         workspace_low=[0.05, -0.45, table_z],
         workspace_high=[0.85, 0.45, table_z + 0.40],
@@ -251,7 +255,7 @@ def assembly_layout() -> Layout:
     # FST-Trans (Sec. 4.1): (1) take and install an interface; (2) take the wrench, tighten, put it
     # back; (3) take a bolt and install it; (4) take a nut and install it; (5) take the
     # screwdriver, screw, put it back. Parts and tools at fixed places around a fixture.
-    table_z = 0.95
+    table_z = STANDING_TABLE_M
     targets = np.array(
         [
             [0.40, -0.02, table_z + 0.05],  # fixture (the work place)
@@ -272,7 +276,7 @@ def assembly_layout() -> Layout:
         _robot_side_places(targets, 0.22, (-0.35, 0.0, 0.35)),
         0.25,
     )
-    return Layout(
+    return _standing_scene(
         name="assembly",
         kind="assembly",
         targets=targets,
@@ -280,13 +284,9 @@ def assembly_layout() -> Layout:
         target_radius_m=np.full(6, 0.03),
         starts=[start],
         start_radius_m=0.03,
-        human_bases=[[-0.05, 0.0, 0.0]],
-        posture="standing",
-        table_height_m=table_z,
         table_center=[0.60, 0.0, table_z],
         table_size_m=(0.90, 1.20),
         robot_base=[1.15, 0.0, table_z],
-        robot_yaw_rad=np.pi,
         robot_goals=goals,
         workspace_low=[0.05, -0.50, table_z],
         workspace_high=[0.80, 0.50, table_z + 0.45],
