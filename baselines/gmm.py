@@ -33,9 +33,7 @@ from baselines.features import FeatureKind, check_feature_kind
 from baselines.motion_classes import (
     MotionClassPredictor,
     SmallClasses,
-    check_class_counts,
     check_small_classes,
-    class_series,
     quad_features,
 )
 from baselines.registry import register
@@ -128,9 +126,8 @@ class GMM(MotionClassPredictor):
 
     def _fit(self, dataset: ReachDataset) -> None:
         cfg = self.config
-        n_classes, series = class_series(dataset, cfg.features)
-        counts = np.array([len(s) for s in series])
-        check_class_counts(counts, dataset.layout, 2, cfg.small_classes, "GMM")
+        series, counts = self._training_series(dataset, 2)
+        n_classes = len(series)
         d = series[int(np.argmax(counts))][0].shape[1] + 1
         m = cfg.max_components
         lengths = np.zeros(n_classes, dtype=np.int64)

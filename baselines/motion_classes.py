@@ -119,6 +119,19 @@ class MotionClassPredictor(Predictor):
     ``max_step`` (library steps the alignment may advance per frame).
     """
 
+    def _training_series(
+        self, dataset: ReachDataset, minimum: int
+    ) -> tuple[list[list[np.ndarray]], np.ndarray]:
+        """The gap-filled (T, d) feature series of the reaches of each motion class and their
+        (C,) counts; `ValueError` when a class has fewer than `minimum` reaches (unless
+        ``small_classes='pool'``)."""
+        _, series = class_series(dataset, self.config.features)
+        counts = np.array([len(s) for s in series])
+        check_class_counts(
+            counts, dataset.layout, minimum, self.config.small_classes, type(self).__name__
+        )
+        return series, counts
+
     def _start_alignment(self, lengths: np.ndarray) -> None:
         """Set up the online alignment to libraries of `lengths` (C,) steps (0: a class
         without training reaches, never predicted)."""

@@ -29,9 +29,7 @@ from baselines.features import FEATURE_DIMS, FeatureKind, check_feature_kind
 from baselines.motion_classes import (
     MotionClassPredictor,
     SmallClasses,
-    check_class_counts,
     check_small_classes,
-    class_series,
     quad_features,
 )
 from baselines.registry import register
@@ -134,11 +132,8 @@ class PFT(MotionClassPredictor):
     def _fit(self, dataset: ReachDataset) -> None:
         """Build the library of motions (Eqs. 3–4) from the training reaches."""
         cfg = self.config
-        n_classes, series = class_series(dataset, cfg.features)
-        counts = np.array([len(s) for s in series])
-        check_class_counts(
-            counts, dataset.layout, cfg.min_reaches_per_class, cfg.small_classes, "PFT"
-        )
+        series, counts = self._training_series(dataset, cfg.min_reaches_per_class)
+        n_classes = len(series)
         d = FEATURE_DIMS[cfg.features]
         refs: list[np.ndarray | None] = [None] * n_classes
         covs: list[np.ndarray | None] = [None] * n_classes
