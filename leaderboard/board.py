@@ -75,10 +75,17 @@ def _task_names(recs: list[dict]) -> list[str]:
     return names
 
 
-def _tables(recs: list[dict]) -> list[tuple[str, list[str], list[list[str]]]]:
-    """(title, header, rows) of the overall table and each task table."""
-    tasks = _task_names(recs)
-    out = []
+Table = tuple[str, list[str], list[list[str]]]
+
+#: columns of a task table
+_TASK_HEADER: list[str] = [
+    "predictor", "early acc. % (95 % CI)", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL",
+    "Brier", "update ms (median / p95)", "online @op: correct %", "conflict %",
+    "decision s", "reward", "TI", "extra",
+]  # fmt: skip
+
+
+def _overall_table(recs: list[dict], tasks: list[str]) -> Table:
     header = ["#", "predictor", "overall (95 % CI)", *tasks, "latency flag", "status"]
     rows = []
     rank = 0
@@ -100,58 +107,66 @@ def _tables(recs: list[dict]) -> list[tuple[str, list[str], list[list[str]]]]:
         cells.append(", ".join(flags) if flags else "no")
         cells.append(str(r.get("status", "?")))
         rows.append(cells)
-    out.append(("Overall", header, rows))
+    return ("Overall", header, rows)
+
+
+def _extra(b: dict[str, Any]) -> str:
+    """Seen/unseen split and forecast errors of a task block, when it has them."""
+    extra = []
+    if "primary_unseen" in b:
+        extra.append(
+            f"seen {_f(b['primary_seen']['mean'])} / unseen {_f(b['primary_unseen']['mean'])}"
+        )
+    if "forecast" in b:
+        fc = b["forecast"]
+        extra.append(f"MPJPE {_f(fc['mpjpe_m'] * 100)} cm, FDE {_f(fc['fde_m'] * 100)} cm")
+    return "; ".join(extra)
+
+
+def _task_row(r: dict[str, Any], b: dict[str, Any]) -> list[str]:
+    if b.get("status") != "ok":
+        msg = b.get("message", "failed")
+        return [_label(r), "failed: " + msg.splitlines()[0][:160]] + [""] * 12
+    lat = b.get("latency_ms", {})
+    flag = " ⚠ >8.3 ms" if lat.get("flag") else ""
+    m4 = "/".join(_f((b["m4"].get(k) or {}).get("mean"), 0) for k in b["m4"])
+    op = (b.get("online") or {}).get("operating_point") or {}
+
+    def online(key: str, nd: int) -> str:
+        return _f((op.get(key) or {}).get("mean"), nd) if op else "–"
+
+    return [
+        _label(r),
+        _ci(b["primary"]),
+        _f(b["m1"]["mean"]),
+        _f(b["m2"]["mean"]),
+        m4,
+        _f(b["nll"]["mean"], 2),
+        _f(b["brier"]["mean"], 3),
+        f"{_f(lat.get('median'), 3)} / {_f(lat.get('p95'), 3)}{flag}",
+        _ci(op.get("correct"), 0) if op else "–",
+        online("conflict", 0),
+        online("decision_time_s", 2),
+        online("reward", 2),
+        online("ti", 1),
+        _extra(b),
+    ]
+
+
+def tables(recs: list[dict[str, Any]]) -> list[Table]:
+    """(title, header, rows) of the overall table and of each task table of one suite group
+    (`group_results`)."""
+    tasks = _task_names(recs)
+    out = [_overall_table(recs, tasks)]
     for t in tasks:
-        header = [
-            "predictor", "early acc. % (95 % CI)", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL",
-            "Brier", "update ms (median / p95)", "online @op: correct %", "conflict %",
-            "decision s", "reward", "TI", "extra",
-        ]  # fmt: skip
-        rows = []
-        for r in recs:
-            b = r["tasks"].get(t)
-            if not b:
-                continue
-            if b.get("status") != "ok":
-                msg = b.get("message", "failed")
-                rows.append([_label(r), "failed: " + msg.splitlines()[0][:160]] + [""] * 12)
-                continue
-            lat = b.get("latency_ms", {})
-            flag = " ⚠ >8.3 ms" if lat.get("flag") else ""
-            m4 = "/".join(_f((b["m4"].get(k) or {}).get("mean"), 0) for k in b["m4"])
-            op = (b.get("online") or {}).get("operating_point") or {}
-            extra = []
-            if "primary_unseen" in b:
-                extra.append(
-                    f"seen {_f(b['primary_seen']['mean'])} / unseen "
-                    f"{_f(b['primary_unseen']['mean'])}"
-                )
-            if "forecast" in b:
-                fc = b["forecast"]
-                extra.append(f"MPJPE {_f(fc['mpjpe_m'] * 100)} cm, FDE {_f(fc['fde_m'] * 100)} cm")
-            rows.append(
-                [
-                    _label(r),
-                    _ci(b["primary"]),
-                    _f(b["m1"]["mean"]),
-                    _f(b["m2"]["mean"]),
-                    m4,
-                    _f(b["nll"]["mean"], 2),
-                    _f(b["brier"]["mean"], 3),
-                    f"{_f(lat.get('median'), 3)} / {_f(lat.get('p95'), 3)}{flag}",
-                    _ci(op.get("correct"), 0) if op else "–",
-                    _f((op.get("conflict") or {}).get("mean"), 0) if op else "–",
-                    _f((op.get("decision_time_s") or {}).get("mean"), 2) if op else "–",
-                    _f((op.get("reward") or {}).get("mean"), 2) if op else "–",
-                    _f((op.get("ti") or {}).get("mean"), 1) if op else "–",
-                    "; ".join(extra),
-                ]
-            )
-        out.append((f"Task `{t}`", header, rows))
+        rows = [_task_row(r, r["tasks"][t]) for r in recs if r["tasks"].get(t)]
+        out.append((f"Task `{t}`", list(_TASK_HEADER), rows))
     return out
 
 
-def _md_table(header: list[str], rows: list[list[str]]) -> str:
+def md_table(header: list[str], rows: list[list[str]]) -> str:
+    """A Markdown table (``|`` in cells escaped)."""
+
     def esc(c: str) -> str:
         return c.replace("|", "\\|")
 
@@ -183,8 +198,8 @@ def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
         lines += ["No results yet. Run `reach-leaderboard run --suite quick`.", ""]
     for key, recs in groups.items():
         lines += _group_intro(key, recs)
-        for title, header, rows in _tables(recs):
-            lines += [f"### {title}", "", _md_table(header, rows), ""]
+        for title, header, rows in tables(recs):
+            lines += [f"### {title}", "", md_table(header, rows), ""]
         cmds = sorted({r.get("command", "") for r in recs if r.get("command")})
         if cmds:
             lines += ["Produced by: " + "; ".join(f"`{c}`" for c in cmds), ""]
@@ -298,7 +313,7 @@ def render_html(records: list[dict[str, Any]], skipped: list[str], *, plots: boo
         intro = _group_intro(key, recs)
         parts.append(f"<h2>{html.escape(intro[0].lstrip('# '))}</h2>")
         parts.append(f"<p>{html.escape(intro[2])}</p>")
-        for title, header, rows in _tables(recs):
+        for title, header, rows in tables(recs):
             parts.append(f"<h3>{html.escape(title)}</h3>")
             parts.append(_html_table(header, rows))
         if plots:

@@ -58,50 +58,17 @@ def _seed_globals() -> None:
         sys.modules["torch"].manual_seed(0)
 
 
-#: built-in name -> the module that registers it (the others are not imported: start-up time)
-_BUILTIN_MODULES: dict[str, str] = {
-    "constant_velocity": "baselines.reference",
-    "nearest_direction": "baselines.reference",
-    "random": "baselines.reference",
-    "oracle": "baselines.reference",
-    "pft": "baselines.pft",
-    "gmm": "baselines.gmm",
-    "hint": "baselines.hint",
-    "medirl": "baselines.medirl",
-    "fst_trans": "baselines.fst_trans",
-    "zero_velocity": "baselines.forecast_baselines",
-    "ltd_gcn": "baselines.forecast_baselines",
-}
-
-
-def import_builtins(name: str | None = None) -> None:
-    """Import the baseline module registering `name` (None: every baseline module)."""
-    import baselines.base as base
-
-    mods = [_BUILTIN_MODULES[name]] if name in _BUILTIN_MODULES else []
-    for mod in mods:
-        importlib.import_module(mod)
-    if name is not None and name in base.registry():
-        return
-    for mod in dict.fromkeys(_BUILTIN_MODULES.values()):
-        try:
-            importlib.import_module(mod)
-        except ImportError:
-            pass
-
-
 def _build_builtin(spec: dict[str, Any]) -> tuple[str, Any]:
-    import baselines.base as base
+    """A registered predictor (`baselines.registry`): its ``tiny`` preset when the spec asks
+    for it and the class has one, updated with the spec's options."""
+    from baselines.registry import get, make
 
     target = spec["target"]
     name = target.split(":", 1)[1]
-    import_builtins(name)
     try:
-        cls = base.registry()[name]
-        tiny = spec.get("tiny") and hasattr(cls, "tiny_config")
-        opts = dict(cls.tiny_config()) if tiny else {}
-        opts.update(spec["options"])
-        return "ok", base.make(name, **opts)
+        cls = get(name)
+        preset = "tiny" if spec.get("tiny") and "tiny" in cls.presets else None
+        return "ok", make(name, preset=preset, **spec["options"])
     except Exception as exc:
         return "factory", f"building built-in {target!r} failed: {exc!r}"
 

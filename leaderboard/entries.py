@@ -76,11 +76,9 @@ def builtin_entries(names: Sequence[str] | None = None) -> list[Entry]:
     Raises:
         ValueError: a name is not a registered predictor.
     """
-    import baselines.base as base
-    from leaderboard.child import import_builtins
+    from baselines.registry import available
 
-    import_builtins()
-    avail = set(base.available())
+    avail = set(available())
     if names is None:
         names = [n for n in BUILTIN_PREDICTORS if n in avail]
     unknown = [n for n in names if n not in avail]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 from pathlib import Path
+from typing import Any
 
 import matplotlib
 
@@ -15,6 +16,15 @@ import numpy as np
 from leaderboard.offline import OfflineResult, PerformanceSurface
 
 Results = Mapping[str, OfflineResult] | Sequence[OfflineResult]
+
+
+def _save(fig: Any, path: Path) -> Path:
+    """Write `fig` as a PNG to `path` (its folder created) and close it."""
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
 
 
 def _named(results: Results) -> dict[str, OfflineResult]:
@@ -43,11 +53,7 @@ def plot_curves(
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     ax.set_title(title or f"accuracy over the reach ({what})")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_surface(
@@ -70,11 +76,7 @@ def plot_surface(
     ax.set_xlabel("fraction of the reach by time [%]")
     ax.set_ylabel("training reaches per class")
     ax.set_title(title or "performance surface (RRSV)")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_difference(
@@ -89,11 +91,7 @@ def plot_difference(
     ax.set_ylabel(f"{a.predictor} − {b.predictor} [points]")
     ax.grid(alpha=0.3)
     ax.set_title(title or f"{a.predictor} over {b.predictor}")
-    fig.tight_layout()
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)
 
 
 def plot_offline(results: Results, out_dir: str | os.PathLike[str]) -> list[Path]:

@@ -6,9 +6,10 @@ answers ``reset``/``update`` calls with beliefs. The parent checks every belief 
 contract (`Belief.validate`), so a broken submission cannot report a valid-looking score.
 
 A `SandboxedPredictor` is a stand-in for the real predictor in the parent: it has the
-`Predictor` methods the evaluation calls (``reset``, ``update``; ``set_label`` only for the
-built-in ``oracle`` reference row), so `leaderboard.offline.evaluate_offline` and the commit
-policies of `baselines.wrappers` run unchanged on it while the predictor itself lives in the child.
+`Predictor` methods the evaluation calls (``reset``, ``update``; ``set_label`` only for a
+built-in upper bound, the ``oracle`` reference row), so `leaderboard.offline.evaluate_offline`
+and the commit policies of `baselines.wrappers` run unchanged on it while the predictor itself
+lives in the child.
 
 Anything that goes wrong — the module does not import, the factory or ``fit``/``update`` raises,
 probabilities are NaN, unnormalized or of the wrong length, the time budget runs out, memory runs
@@ -48,7 +49,7 @@ class FactorySpec:
     Attributes:
         target: ``module:attr``, ``path/to/file.py:attr`` or ``builtin:NAME``.
         options: keyword options of a built-in predictor (`baselines.make`).
-        tiny: built-ins only: start from the predictor class's ``tiny_config()`` (small CPU
+        tiny: built-ins only: start from the predictor class's ``"tiny"`` preset (small CPU
             configuration), then apply ``options``.
     """
 
@@ -135,8 +136,7 @@ class SandboxedPredictor:
     ) -> None:
         self.spec = spec
         self.limits = limits or Limits()
-        self._allow_label_req = allow_label
-        self._allow_label = allow_label and spec.builtin_name == "oracle"
+        self._allow_label = allow_label and spec.is_builtin
         self._proc: Any = None
         self._conn: Connection | None = None
         self._deadline = 0.0
@@ -185,7 +185,6 @@ class SandboxedPredictor:
         if not (spec.is_builtin and self.spec.is_builtin):
             raise PermissionError("only built-in predictors share a warm sandbox")
         self.spec, self.limits = spec, limits
-        self._allow_label = self._allow_label_req and spec.builtin_name == "oracle"
         self._deadline = time.monotonic() + limits.wall_s
         self.update_ms, self.traces, self.forecasts = [], [], []
         self._prefetch, self.layout, self.fit_s = None, None, float("nan")
@@ -278,7 +277,8 @@ class SandboxedPredictor:
 
     @property
     def uses_label(self) -> bool:
-        """True only for the built-in oracle reference row, when the runner allows it."""
+        """True only for a built-in upper bound (its class's ``uses_label``: the oracle
+        reference row), when the runner allows it."""
         return self._allow_label and bool(self.info.get("uses_label"))
 
     def fit(self, dataset: ReachDataset) -> SandboxedPredictor:
@@ -295,9 +295,9 @@ class SandboxedPredictor:
             self._flush_reset()
 
     def set_label(self, target: int) -> None:
-        """Hand the label to the built-in oracle (refused for any other predictor)."""
+        """Hand the label to a built-in upper bound (refused for any other predictor)."""
         if not self.uses_label:
-            raise PermissionError("only the built-in oracle reference row may receive labels")
+            raise PermissionError("only a built-in upper bound (the oracle) may receive labels")
         self._label = int(target)
         self._flush_reset()
 

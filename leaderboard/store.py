@@ -2,7 +2,7 @@
 
 - The home is `default_home()` unless a folder is given: ``$REACH_LEADERBOARD_HOME`` if set,
   else ``./reach-leaderboard`` in the current directory (never the install folder). The board
-  (`leaderboard.render`) is written there too. The committed board lives in ``docs/board/``.
+  (`leaderboard.board`) is written there too. The committed board lives in ``docs/board/``.
 - Each file holds one result record (`leaderboard.results.SuiteResult.to_record`) with
   ``schema`` = `RESULT_SCHEMA` and ``schema_version`` = `RESULT_SCHEMA_VERSION`.
 - Its name is ``<suite>-<slug of the name>-<content hash>.json``, the hash being the first 16 hex

@@ -14,8 +14,9 @@ accuracy at 20, 40, 60 and 80 % of the reach by time (PFT's M4 fractions, Pérez
 2015, Sec. V-D), in %. Random scores 100/K, the oracle 100. The overall score is the mean of the
 task scores; predictors are ranked by it.
 
-- ``quick`` — all six scenes, small: a few minutes for every built-in baseline on 2 cores; the
-  learned baselines use their ``tiny_config()`` (recorded in the result).
+- ``quick`` — all six scenes, small enough to score every built-in baseline on a laptop (timings
+  in ``docs/results_leaderboard.md``); the learned baselines use their ``"tiny"`` preset
+  (recorded in the result).
 - ``standard`` — the papers' protocols: PFT's 1-axis and 2-axes tasks with 10 training reaches per
   class and repeated random sub-sampling, PFT's task-prior sequences, HINT's 176-target grid with
   held-out targets, MEDIRL's handover with MediaPipe-like tracking, FST-Trans's assembly.
@@ -121,7 +122,7 @@ class Task:
             (`TaskPrior` fitted on the training sequences, PFT Eq. 5), else none.
         time_budget_s: wall-clock limit of one predictor on this task (build, fit, scoring).
         memory_mb: memory limit of the predictor's process (MiB).
-        config: ``tiny``: built-in baselines use their ``tiny_config()``; ``default``: their
+        config: ``tiny``: built-in baselines use their ``"tiny"`` preset; ``default``: their
             defaults.
         predictor_options: built-in name → extra options for this task (e.g. PFT's
             ``small_classes='pool'`` where classes have a single reach).
@@ -228,171 +229,81 @@ class Suite:
 # Options the class-based baselines need where a motion class can have a single training reach.
 _POOL = {"pft": {"small_classes": "pool"}, "gmm": {"small_classes": "pool"}}
 
+
+def _quick(name: str, layout: str, sensor: str, n_per_class: int, n_train: int, description: str,
+           **kw: Any) -> Task:  # fmt: skip
+    """A task of the quick suite: seed 0, a random split with `n_train` training reaches per
+    class, a 240 s budget (unless `kw` says otherwise)."""
+    split = kw.pop("split", None) or SplitSpec("random", n_train_per_class=n_train)
+    return Task(name, layout, sensor, seeds=(0,), n_per_class=n_per_class, split=split,
+                description=description, **{"time_budget_s": 240.0, **kw})  # fmt: skip
+
+
+def _standard(name: str, layout: str, sensor: str, seeds: tuple[int, ...], n_per_class: int,
+              split: SplitSpec, description: str, **kw: Any) -> Task:  # fmt: skip
+    """A task of the standard suite: default configs, 12 online episodes per threshold."""
+    return Task(name, layout, sensor, seeds=seeds, n_per_class=n_per_class, split=split,
+                config="default", online=OnlineSpec(n_episodes=12), description=description,
+                **kw)  # fmt: skip
+
+
 QUICK = Suite(
     name="quick",
     version="2",
     description="all six scenes, small sizes, tiny configs of the learned baselines",
     tasks=(
-        Task(
-            "sort_bins",
-            "sort_bins",
-            "vicon120",
-            seeds=(0,),
-            n_per_class=4,
-            split=SplitSpec("random", n_train_per_class=2),
-            time_budget_s=240.0,
-            description="PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz",
-        ),
-        Task(
-            "grid_2x2",
-            "grid_2x2",
-            "vicon120",
-            seeds=(0,),
-            n_per_class=7,
-            split=SplitSpec("random", n_train_per_class=4),
-            time_budget_s=240.0,
-            description="PFT 2-axes: 2×2 grid, Vicon 120 Hz",
-        ),
-        Task(
-            "grid_3x3_prior",
-            "grid_3x3",
-            "vicon120",
-            seeds=(0,),
-            n_per_class=6,
-            split=SplitSpec("random", n_train_per_class=2),
-            prior="sequence",
-            predictor_options=_POOL,
-            max_test=24,
-            time_budget_s=240.0,
-            description="PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
-        ),
-        Task(
-            "hint_grid",
-            "hint_grid",
-            "depthcam30",
-            seeds=(0,),
-            n_per_class=3,
-            split=SplitSpec("target+random", n_train_per_class=2, test_fraction=0.15),
-            predictor_options=_POOL,
-            max_test=40,
-            time_budget_s=300.0,
-            online=OnlineSpec(n_episodes=4),
-            description="HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
-        ),
-        Task(
-            "handover",
-            "handover",
-            "mediapipe30",
-            seeds=(0,),
-            n_per_class=6,
-            split=SplitSpec("random", n_train_per_class=3),
-            time_budget_s=240.0,
-            description="MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz",
-        ),
-        Task(
-            "assembly",
-            "assembly",
-            "kinect30",
-            seeds=(0,),
-            n_per_class=8,
-            split=SplitSpec("random", n_train_per_class=2),
-            predictor_options=_POOL,
-            max_test=20,
-            time_budget_s=300.0,
-            description="FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
-        ),
+        _quick("sort_bins", "sort_bins", "vicon120", 4, 2,
+               "PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz"),
+        _quick("grid_2x2", "grid_2x2", "vicon120", 7, 4, "PFT 2-axes: 2×2 grid, Vicon 120 Hz"),
+        _quick("grid_3x3_prior", "grid_3x3", "vicon120", 6, 2,
+               "PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
+               prior="sequence", predictor_options=_POOL, max_test=24),
+        _quick("hint_grid", "hint_grid", "depthcam30", 3, 2,
+               "HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
+               split=SplitSpec("target+random", n_train_per_class=2, test_fraction=0.15),
+               predictor_options=_POOL, max_test=40, time_budget_s=300.0),
+        _quick("handover", "handover", "mediapipe30", 6, 3,
+               "MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz"),
+        _quick("assembly", "assembly", "kinect30", 8, 2,
+               "FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
+               predictor_options=_POOL, max_test=20, time_budget_s=300.0),
     ),
-)
+)  # fmt: skip
 
 STANDARD = Suite(
     name="standard",
     version="2",
     description="the papers' protocols (PFT, HINT, MEDIRL, FST-Trans), default configs",
     tasks=(
-        Task(
-            # PFT Sec. V-A: 10 training reaches per class, repeated random sub-sampling
-            "pft_1axis",
-            "sort_bins",
-            "vicon120",
-            seeds=(0, 1, 2),
-            n_per_class=15,
-            subjects=4,
-            split=SplitSpec("random", n_train_per_class=10),
-            config="default",
-            time_budget_s=1800.0,
-            online=OnlineSpec(n_episodes=12),
-            description="PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
-        ),
-        Task(
-            "pft_2axes",
-            "grid_2x2",
-            "vicon120",
-            seeds=(0, 1, 2),
-            n_per_class=15,
-            split=SplitSpec("random", n_train_per_class=10),
-            config="default",
-            time_budget_s=1800.0,
-            online=OnlineSpec(n_episodes=12),
-            description="PFT 2-axes (Sec. V-B): 2×2 grid, 10 training reaches per class",
-        ),
-        Task(
-            "pft_task_prior",
-            "grid_3x3",
-            "vicon120",
-            seeds=(0, 1, 2),
-            n_per_class=14,
-            split=SplitSpec("random", test_fraction=0.3),
-            prior="sequence",
-            config="default",
-            predictor_options=_POOL,
-            time_budget_s=1800.0,
-            online=OnlineSpec(n_episodes=12),
-            description="PFT task-prior study (Sec. V-C): overlapping 3×3 grid, task sequences",
-        ),
-        Task(
-            # HINT Sec. 4: 0–4 training reaches per target, some targets never seen in training
-            "hint_176",
-            "hint_grid",
-            "depthcam30",
-            seeds=(0, 1),
-            n_per_class=5,
-            split=SplitSpec("target+random", n_train_per_class=4, test_fraction=0.2),
-            config="default",
-            predictor_options=_POOL,
-            time_budget_s=3600.0,
-            online=OnlineSpec(n_episodes=12),
-            description="HINT (Sec. 4): 176 targets, held-out targets, depth camera",
-        ),
-        Task(
-            # MEDIRL Sec. IV-A: four bowls, MediaPipe hand tracking at 30 Hz
-            "medirl_handover",
-            "handover",
-            "mediapipe30",
-            seeds=(0, 1, 2),
-            n_per_class=20,
-            split=SplitSpec("random", test_fraction=0.3),
-            config="default",
-            time_budget_s=3600.0,
-            online=OnlineSpec(n_episodes=12),
-            description="MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz",
-        ),
-        Task(
-            # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS
-            "fst_assembly",
-            "assembly",
-            "kinect30",
-            seeds=(0, 1),
-            n_per_class=12,
-            split=SplitSpec("subject", test_fraction=0.25),
-            subjects=4,
-            config="default",
-            predictor_options=_POOL,
-            time_budget_s=3600.0,
-            online=OnlineSpec(n_episodes=12),
-            description="FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out subject",
-        ),
+        # PFT Sec. V-A: 10 training reaches per class, repeated random sub-sampling
+        _standard("pft_1axis", "sort_bins", "vicon120", (0, 1, 2), 15,
+                  SplitSpec("random", n_train_per_class=10),
+                  "PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
+                  time_budget_s=1800.0),
+        _standard("pft_2axes", "grid_2x2", "vicon120", (0, 1, 2), 15,
+                  SplitSpec("random", n_train_per_class=10),
+                  "PFT 2-axes (Sec. V-B): 2×2 grid, 10 training reaches per class",
+                  time_budget_s=1800.0),
+        _standard("pft_task_prior", "grid_3x3", "vicon120", (0, 1, 2), 14,
+                  SplitSpec("random", test_fraction=0.3),
+                  "PFT task-prior study (Sec. V-C): overlapping 3×3 grid, task sequences",
+                  prior="sequence", predictor_options=_POOL, time_budget_s=1800.0),
+        # HINT Sec. 4: 0–4 training reaches per target, some targets never seen in training
+        _standard("hint_176", "hint_grid", "depthcam30", (0, 1), 5,
+                  SplitSpec("target+random", n_train_per_class=4, test_fraction=0.2),
+                  "HINT (Sec. 4): 176 targets, held-out targets, depth camera",
+                  predictor_options=_POOL, time_budget_s=3600.0),
+        # MEDIRL Sec. IV-A: four bowls, MediaPipe hand tracking at 30 Hz
+        _standard("medirl_handover", "handover", "mediapipe30", (0, 1, 2), 20,
+                  SplitSpec("random", test_fraction=0.3),
+                  "MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz", time_budget_s=3600.0),
+        # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS
+        _standard("fst_assembly", "assembly", "kinect30", (0, 1), 12,
+                  SplitSpec("subject", test_fraction=0.25),
+                  "FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out subject",
+                  predictor_options=_POOL, time_budget_s=3600.0),
     ),
-)
+)  # fmt: skip
 
 SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD}
 

@@ -18,12 +18,10 @@ def pft_surface(suite: Suite, *, pft_options: dict[str, Any] | None = None) -> d
     repeated random sub-sampling (`leaderboard.offline.performance_surface`), rounded to 3
     decimals for the record. The built-in PFT is trusted code and runs in this process. Quick:
     sizes 2–6, 3 libraries; standard: 4–14, 5."""
-    import baselines.base as base
+    from baselines.registry import make
     from human_models.synthesis import synthesize
-    from leaderboard.child import import_builtins
     from leaderboard.offline import performance_surface
 
-    import_builtins("pft")
     quick = suite.name == "quick"
     sizes = _QUICK_SIZES if quick else _STANDARD_SIZES
     n_lib = _QUICK_LIBRARIES if quick else _STANDARD_LIBRARIES
@@ -31,7 +29,7 @@ def pft_surface(suite: Suite, *, pft_options: dict[str, Any] | None = None) -> d
     ds = synthesize("sort_bins", max(sizes) + 2, task.subjects, task.sensor, task.seeds[0])
     opts = pft_options or {}
     surf = performance_surface(
-        lambda: base.make("pft", **opts), ds, sizes, n_libraries=n_lib, n_test_per_class=2
+        lambda: make("pft", **opts), ds, sizes, n_libraries=n_lib, n_test_per_class=2
     )
     record = {
         "layout": "sort_bins",

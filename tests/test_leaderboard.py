@@ -17,7 +17,7 @@ from human_models.stats import bootstrap_ci
 from leaderboard.cli.board import main
 from leaderboard.data import prepare_task
 from leaderboard.entries import Entry, builtin_entries
-from leaderboard.render import render, render_markdown
+from leaderboard.board import render, render_markdown
 from leaderboard.runner import close_warm, run_suite, run_task
 from leaderboard.sandbox import FactorySpec
 from leaderboard.store import (
