@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Set up (or reuse) .venv, then run the main job: the quick leaderboard of every built-in
-# baseline (progress bar, then the table; results in leaderboard/results, board rendered).
+# baseline (progress bar, then the table; results in ./reach-leaderboard, board rendered).
 # Extra arguments go to `reach-leaderboard run`.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
