@@ -27,8 +27,8 @@ from human_models.synthesis import synthesize
 from leaderboard.offline import OfflineResult, evaluate_offline, performance_surface
 from leaderboard.plots import plot_curves, plot_difference, plot_surface
 
-#: PFT Table I, row "PFT 1-axis ML" (12 classes, 7 demos/class in the table header... the M4
-#: pairs are {% correct / % of the trajectory}).
+#: Pérez-D'Arpino & Shah 2015, Table I, row "PFT 1-axis ML" (12 classes): M1 and M2 in %, M3 in
+#: ms, and M4 as % correct (value) at % of the trajectory observed (key)
 PAPER_PFT_1AXIS = {
     "M1": 97.16,
     "M2": 92.03,
@@ -38,6 +38,7 @@ PAPER_PFT_1AXIS = {
     60: 95.76,
     80: 98.06,
 }
+#: the same table, row "GMM 1-axis ML"
 PAPER_GMM_1AXIS = {
     "M1": 99.44,
     "M2": 84.58,
