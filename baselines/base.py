@@ -19,7 +19,6 @@ from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
 import numpy as np
 
 from baselines import io
-from baselines.registry import available, make, register, registry  # also offered here
 from human_models import Layout, ReachDataset, ReachTrajectory
 
 if TYPE_CHECKING:
@@ -337,10 +336,6 @@ __all__ = [
     "Frame",
     "Predictor",
     "PredictorConfig",
-    "available",
     "frames_of",
-    "make",
     "normalize_log",
-    "register",
-    "registry",
 ]
