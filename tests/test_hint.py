@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-from baselines.base import Frame, Predictor, frames_of, make
+from baselines.base import Frame, Predictor, frames_of
 from baselines.hint import (
     HintConfig,
     HintNet,
@@ -22,6 +22,7 @@ from baselines.hint import (
     precision_from_outputs,
 )
 from baselines.io import CheckpointError, load_predictor, read_header
+from baselines.registry import make
 from human_models import ReachDataset, ReachTrajectory, get_layout
 
 torch.set_num_threads(1)
