@@ -95,12 +95,12 @@ def _suite(args: argparse.Namespace) -> Any:
 
 
 def _print_table(results: list[dict[str, Any]]) -> None:
-    from leaderboard.render import _md_table, _tables, group_results
+    from leaderboard.board import group_results, md_table, tables
 
     for key, recs in group_results(results).items():
         print(f"\nSuite {key[0]} v{key[1]} (hash {key[2]})")
-        for _title, header, rows in _tables(recs)[:1]:
-            print(_md_table(header, rows))
+        for _title, header, rows in tables(recs)[:1]:
+            print(md_table(header, rows))
 
 
 def _report_failures(results: list[dict[str, Any]]) -> int:
