@@ -13,9 +13,9 @@ CPU time spent in ``reset`` (sampling the reach and its skeleton).
 
 ``--compare ROOT`` times the env of another checkout of the project (e.g. a ``git worktree`` of an
 older commit) against this one: each repeat runs one subprocess per checkout (``PYTHONPATH`` set
-to its root), alternating which goes first, with the same seeds; it prints the median CPU steps/s
-and the best of both (the least disturbed run on a shared machine) and the ratios this / other.
-Pin one core with ``taskset``.
+to its root) at the same time, with the same seed, so that on one pinned core both share the
+same load; it prints the median and the best CPU steps/s of both and the ratios this / other.
+Pin one core with ``taskset`` (both processes then share it).
 """
 
 from __future__ import annotations
@@ -65,18 +65,26 @@ def _worker(env_id: str, steps: int, seed: int) -> None:
     print(json.dumps({"wall": wall, "cpu": cpu, "reset": reset}))
 
 
-def _run(root: Path, env_id: str, steps: int, seed: int) -> dict[str, float]:
+def _start(root: Path, env_id: str, steps: int, seed: int) -> subprocess.Popen:
     """`_worker` in a subprocess that imports the project from `root`."""
     script = str(Path(__file__).resolve())
     cmd = [sys.executable, script, "--worker", "--ids", env_id, "--steps", str(steps)]
     cmd += ["--seed", str(seed)]
     env = {**os.environ, "PYTHONPATH": str(root)}
-    out = subprocess.run(cmd, env=env, check=True, capture_output=True, text=True, cwd=root)
-    return json.loads(out.stdout.strip().splitlines()[-1])
+    pipe = subprocess.PIPE
+    return subprocess.Popen(cmd, env=env, stdout=pipe, stderr=pipe, text=True, cwd=root)
+
+
+def _result(proc: subprocess.Popen) -> dict[str, float]:
+    out, err = proc.communicate()
+    if proc.returncode:
+        raise RuntimeError(f"benchmark worker {proc.args} failed ({proc.returncode}):\n{err}")
+    return json.loads(out.strip().splitlines()[-1])
 
 
 def compare(other: Path, ids: list[str], steps: int, repeats: int) -> None:
-    """Median and best CPU steps/s of this checkout and of `other`, alternating, per id."""
+    """Median and best CPU steps/s of this checkout and of `other`, per id; each repeat runs
+    both at the same time (on the cores this process may use), so that both see the same load."""
     med = statistics.median
     print(
         f"{'env id':26s} {'this cpu/s':>10s} {'other cpu/s':>11s} {'this/other':>10s}"
@@ -85,9 +93,12 @@ def compare(other: Path, ids: list[str], steps: int, repeats: int) -> None:
     for env_id in ids:
         runs: dict[str, list[float]] = {"this": [], "other": []}
         for r in range(repeats):
-            order = [("this", ROOT), ("other", other)]
-            for name, root in order if r % 2 == 0 else order[::-1]:
-                runs[name].append(_run(root, env_id, steps, seed=r)["cpu"])
+            procs = {
+                name: _start(root, env_id, steps, r)
+                for name, root in (("this", ROOT), ("other", other))
+            }
+            for name, proc in procs.items():
+                runs[name].append(_result(proc)["cpu"])
         new, old = med(runs["this"]), med(runs["other"])
         best_new, best_old = max(runs["this"]), max(runs["other"])
         print(

@@ -205,15 +205,13 @@ class CapsuleHuman:
         frame = min(frame, len(self._poses) - 1)
         if frame == self._shown:
             return
-        set_poses = self.sim.set_poses
+        sim = self.sim
         if self._shown >= 0 and frame == self._shown + 1:  # only the bodies that moved
-            changed = self._changed[frame]
-            moved = [i for i, c in enumerate(changed[:-1]) if c]
-            poses = self._poses[frame]
-            set_poses([self._uids[i] for i in moved], [poses[i] for i in moved])
+            changed = self._changed[frame]  # segments, then the head (one more than `_uids`)
+            sim.set_poses(self._uids, self._poses[frame], only=changed)
             if changed[-1]:
-                set_poses((self._head_uid,), ((self._head_pos[frame], _NO_ROTATION),))
+                sim.set_pose(self._head_uid, self._head_pos[frame], _NO_ROTATION)
         else:
-            set_poses(self._uids, self._poses[frame])
-            set_poses((self._head_uid,), ((self._head_pos[frame], _NO_ROTATION),))
+            sim.set_poses(self._uids, self._poses[frame])
+            sim.set_pose(self._head_uid, self._head_pos[frame], _NO_ROTATION)
         self._shown = frame

@@ -157,11 +157,23 @@ class PyBulletSim:
         return self._register(name, uid)
 
     # -- kinematic state -------------------------------------------------------------------------
-    def set_poses(self, uids: Sequence[int], poses: Sequence[Pose]) -> None:
-        """Teleport bodies `uids[i]` to `poses[i]` = (position m, quaternion), world frame."""
+    def set_pose(self, uid: int, position: Sequence[float], orientation: Sequence[float]) -> None:
+        """Teleport body `uid` to `position` (m) and `orientation` (quaternion), world frame."""
+        p.resetBasePositionAndOrientation(uid, position, orientation, physicsClientId=self._cid)
+
+    def set_poses(
+        self, uids: Sequence[int], poses: Sequence[Pose], only: Sequence[bool] | None = None
+    ) -> None:
+        """Teleport bodies `uids[i]` to `poses[i]` = (position m, quaternion), world frame;
+        with `only`, just the bodies where ``only[i]`` is true."""
         reset, cid = p.resetBasePositionAndOrientation, self._cid
-        for uid, (pos, orn) in zip(uids, poses, strict=True):
-            reset(uid, pos, orn, physicsClientId=cid)
+        if only is None:
+            for uid, (pos, orn) in zip(uids, poses, strict=True):
+                reset(uid, pos, orn, physicsClientId=cid)
+            return
+        for uid, (pos, orn), write in zip(uids, poses, only, strict=False):
+            if write:
+                reset(uid, pos, orn, physicsClientId=cid)
 
     def set_joint_states(self, uid: int, joints: list[int], positions: Sequence[float]) -> None:
         """Set joint positions (rad) of body `uid` at rest, in one `resetJointStatesMultiDof`
