@@ -181,11 +181,6 @@ class CapsuleHuman:
         self.other_arm_uids = tuple(u for u in self.arm_uids if u not in self.reaching_uids)
 
     @property
-    def n_frames(self) -> int:
-        """Frames of the current motion (`set_motion`)."""
-        return len(self._poses)
-
-    @property
     def body_uids(self) -> tuple[int, ...]:
         """Unique ids of the active set's segment bodies (in `SEGMENTS` order), then the head."""
         return (*self._uids, self._head_uid)

@@ -180,26 +180,27 @@ class ReachEnv(gym.Env):
         self.metadata = {**self.metadata, "render_fps": round(self.rate_hz)}
         self.action_space = spaces.Discrete(self.layout.n_targets + 1)
         self._n_actions = self.layout.n_targets + 1
-        # the scene, the robot at its ready pose, the human
-        self.sim = PyBulletSim(gui=render_mode == "human")
-        build_scene(self.sim, self.layout)
-        lay = self.layout
-        self.robot = PandaRobot(self.sim, lay.robot_base, lay.robot_yaw_rad, self.dt_s)
-        self.human = HumanAgent(self.sim, lay)
-        self.goals = solve_goals(self.robot, lay)
-        self.ik_error_m = self.goals.ik_error_m
-        self.robot.set_joints(self.goals.ready_q)
-        self.behaviour = scene_behaviour(lay, self.human, self.robot)
+        self._build_world(gui=render_mode == "human")
         self._query_m = max(MIN_QUERY_RANGE_M, 2.0 * self.task.safety_margin_m)
         self.observations = ObservationBuilder(
-            lay.n_targets, self.window, self.has_skeleton, self.robot, self.flatten
+            self.layout.n_targets, self.window, self.has_skeleton, self.robot, self.flatten
         )
         self.dict_observation_space = self.observations.dict_space
         self.observation_space = self.observations.space
-        self._k = 0
-        self._ready = False
-        self._true_target = 0
-        self._time_limit_s = 1.0
+        self._k, self._ready, self._true_target = 0, False, 0
+        self._reach_end_s = self._time_limit_s = 1.0
+
+    def _build_world(self, gui: bool) -> None:
+        """The simulation with the scene, the robot at its ready pose, the human and the scene's
+        behaviour (`goals`: the robot's joint goals, with their IK error)."""
+        lay = self.layout
+        self.sim = PyBulletSim(gui=gui)
+        build_scene(self.sim, lay)
+        self.robot = PandaRobot(self.sim, lay.robot_base, lay.robot_yaw_rad, self.dt_s)
+        self.human = HumanAgent(self.sim, lay)
+        self.goals = solve_goals(self.robot, lay)
+        self.robot.set_joints(self.goals.ready_q)
+        self.behaviour = scene_behaviour(lay, self.human, self.robot)
 
     # -- gym API ---------------------------------------------------------------------------------
     def reset(

@@ -214,7 +214,3 @@ class PandaRobot:
             self.qdd[:] = qdd
         self._write()
         return True
-
-    def state(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Copies of (q rad, qd rad/s, qdd rad/s²)."""
-        return self.q.copy(), self.qd.copy(), self.qdd.copy()

@@ -31,7 +31,7 @@ def _run(rob: PandaRobot, n: int) -> np.ndarray:
     out = []
     for _ in range(n):
         rob.advance()
-        out.append(np.concatenate(rob.state()))
+        out.append(np.concatenate([rob.q, rob.qd, rob.qdd]))
     return np.array(out)
 
 
@@ -54,7 +54,7 @@ def test_ruckig_respects_panda_limits_and_reaches_goal(robot):
 def test_recommit_is_continuous_in_velocity_and_acceleration(robot):
     robot.plan_to(PANDA_READY_Q + 0.8)
     before = _run(robot, 60)
-    q0, qd0, qdd0 = robot.state()
+    q0, qd0, qdd0 = robot.q.copy(), robot.qd.copy(), robot.qdd.copy()
     assert np.linalg.norm(qd0) > 0.5  # mid-motion
     robot.plan_to(PANDA_READY_Q - 0.6)
     after = _run(robot, 1)
