@@ -54,7 +54,7 @@ class ReachParallelEnv(ParallelEnv):
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
         k = self.env.layout.n_targets
-        self._k = k
+        self._n_targets = k
         big = np.float32(10.0)
         self._spaces_obs = {
             "human": spaces.Box(-big, big, (3 + 3 + k + 7 + 1,), np.float32),
@@ -76,7 +76,7 @@ class ReachParallelEnv(ParallelEnv):
         """The human's observation: its true hand (3,) m, its target's centre (3,) m, the
         target's one-hot (K,), the robot's joints (7,) rad and the elapsed fraction (1,)."""
         u = self.env
-        onehot = np.zeros(self._k, np.float32)
+        onehot = np.zeros(self._n_targets, np.float32)
         onehot[u.true_target] = 1.0
         return np.concatenate(
             [

@@ -104,7 +104,9 @@ class PyBulletSim:
         )
         return self._register(name, uid)
 
-    def _shapes(self, kind: str, dims: tuple[float, ...], rgba: Sequence[float], ghost: bool):
+    def _shapes(
+        self, kind: str, dims: tuple[float, ...], rgba: Sequence[float], ghost: bool
+    ) -> tuple[int, int]:
         """(collision, visual) shape ids of one primitive, created once per distinct shape."""
         key = (kind, tuple(round(d, 4) for d in dims), tuple(rgba), ghost)
         if key in self._shape_cache:
