@@ -47,6 +47,18 @@ def _robot_side_places(targets: np.ndarray, dx: float, ys: tuple[float, ...]) ->
 STANDING_TABLE_M = 0.95
 
 
+def _across_table(
+    table_x: float, size_m: tuple[float, float], robot_x: float, table_z: float = STANDING_TABLE_M
+) -> dict[str, Any]:
+    """`Layout` fields of a table of (x, y) extent `size_m` centred at (`table_x`, 0) and of the
+    robot's base across it at (`robot_x`, 0), both at the table top `table_z` (m)."""
+    return {
+        "table_center": [table_x, 0.0, table_z],
+        "table_size_m": size_m,
+        "robot_base": [robot_x, 0.0, table_z],
+    }
+
+
 def _standing_scene(**fields: Any) -> Layout:
     """A `Layout` of a standing scene: table top at `STANDING_TABLE_M`, the person's base 5 cm
     behind the origin, the robot across the table facing -x; `fields` set the rest (and may
@@ -73,7 +85,6 @@ def sort_bins_layout() -> Layout:
     start_y = np.array([-0.22, 0.0, 0.22])
     starts = np.column_stack([np.full(3, 0.42 - 0.35), start_y, np.full(3, table_z + 0.04)])
     bases = np.tile([-0.12, 0.02, 0.0], (3, 1))  # the chest 30 cm from the bin axis
-    robot_base = np.array([1.02, 0.0, table_z])
     return _standing_scene(
         name="sort_bins",
         targets=targets,
@@ -82,9 +93,7 @@ def sort_bins_layout() -> Layout:
         starts=starts,
         start_radius_m=0.015,
         human_bases=bases,
-        table_center=[0.50, 0.0, table_z],
-        table_size_m=(0.90, 1.40),
-        robot_base=robot_base,
+        **_across_table(0.50, (0.90, 1.40), 1.02),
         robot_goals=clear_goals(targets, starts, targets, 0.25),
         workspace_low=[0.0, -0.60, table_z],
         workspace_high=[0.65, 0.60, table_z + 0.45],
@@ -116,9 +125,7 @@ def _pft_grid(
         target_radius_m=np.full(len(targets), radius_m),
         starts=starts,
         start_radius_m=0.03,
-        table_center=[0.60, 0.0, table_z],
-        table_size_m=(1.00, 1.20),
-        robot_base=[1.25, 0.0, table_z],
+        **_across_table(0.60, (1.00, 1.20), 1.25),
         robot_goals=clear_goals(
             targets,
             starts,
@@ -182,9 +189,7 @@ def hint_grid_layout() -> Layout:
         target_radius_m=np.full(rows * cols, 0.02),
         starts=starts,
         start_radius_m=0.10,
-        table_center=[0.55, 0.0, table_z],
-        table_size_m=(0.90, 1.10),
-        robot_base=[1.12, 0.0, table_z],
+        **_across_table(0.55, (0.90, 1.10), 1.12),
         robot_goals=goals,
         workspace_low=[0.05, -0.45, table_z],
         workspace_high=[0.85, 0.45, table_z + 0.40],
@@ -237,9 +242,7 @@ def handover_layout() -> Layout:
         human_bases=[[0.0, 0.0, 0.0]],
         posture="seated",
         table_height_m=table_z,
-        table_center=[0.75, 0.0, table_z],
-        table_size_m=(0.90, 0.90),
-        robot_base=[1.32, 0.0, table_z],
+        **_across_table(0.75, (0.90, 0.90), 1.32, table_z),
         robot_yaw_rad=np.pi,
         robot_goals=goals,
         workspace_low=[0.40, -0.30, table_z],  # the 60 × 60 cm workspace
@@ -284,9 +287,7 @@ def assembly_layout() -> Layout:
         target_radius_m=np.full(6, 0.03),
         starts=[start],
         start_radius_m=0.03,
-        table_center=[0.60, 0.0, table_z],
-        table_size_m=(0.90, 1.20),
-        robot_base=[1.15, 0.0, table_z],
+        **_across_table(0.60, (0.90, 1.20), 1.15),
         robot_goals=goals,
         workspace_low=[0.05, -0.50, table_z],
         workspace_high=[0.80, 0.50, table_z + 0.45],
