@@ -33,10 +33,6 @@ class ReplayOrLive:
     streamed: their recorded beliefs are served without calling the predictor again. The moment a
     frame differs (a handover re-targets the hand to the waiting gripper) the live sandboxed
     predictor is reset, fed the frames seen so far, and answers from then on.
-
-    Attributes:
-        replayed: frames answered from the offline beliefs.
-        live_updates: frames sent to the live predictor.
     """
 
     def __init__(self, sb: SandboxedPredictor, traces: list[np.ndarray], test: ReachDataset):
@@ -45,8 +41,6 @@ class ReplayOrLive:
         self.sb = sb
         self.traces = traces
         self.frames = [frames_of(tr) for tr in test]
-        self.replayed = 0
-        self.live_updates = 0
         self._i = 0
         self._label: int | None = None
 
@@ -88,12 +82,10 @@ class ReplayOrLive:
             and np.array_equal(ref[j].hand, np.asarray(frame.hand, float), equal_nan=True)
         ):
             self._hist.append(frame)
-            self.replayed += 1
             return Belief(self.traces[self._i][j])
         if not self._live:
             self._go_live()
         self._hist.append(frame)
-        self.live_updates += 1
         return self.sb.update(frame)
 
 

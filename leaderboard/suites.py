@@ -27,7 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 from dataclasses import asdict, dataclass, field
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 from human_models.layouts import LAYOUT_NAMES
 from human_models.sensors import SENSOR_NAMES
@@ -40,11 +40,11 @@ PRIMARY_DOC = (
 SUITE_NAMES: tuple[str, ...] = ("quick", "standard")
 
 SplitName = Literal["random", "subject", "target", "target+random"]
-SPLITS: tuple[str, ...] = ("random", "subject", "target", "target+random")
+SPLITS: tuple[str, ...] = get_args(SplitName)
 PriorName = Literal["none", "sequence"]
-PRIORS: tuple[str, ...] = ("none", "sequence")
+PRIORS: tuple[str, ...] = get_args(PriorName)
 ConfigName = Literal["tiny", "default"]
-CONFIGS: tuple[str, ...] = ("tiny", "default")
+CONFIGS: tuple[str, ...] = get_args(ConfigName)
 
 
 @dataclass(frozen=True)

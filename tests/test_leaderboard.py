@@ -14,10 +14,10 @@ import numpy as np
 import pytest
 
 from human_models.stats import bootstrap_ci
+from leaderboard.board import render, render_markdown
 from leaderboard.cli.board import main
 from leaderboard.data import prepare_task
 from leaderboard.entries import Entry, builtin_entries
-from leaderboard.board import render, render_markdown
 from leaderboard.runner import close_warm, run_suite, run_task
 from leaderboard.sandbox import FactorySpec
 from leaderboard.store import (
@@ -253,3 +253,29 @@ def test_data_option_adds_a_recorded_task(tmp_path: Path, capsys) -> None:
                  "--results", str(store)])  # fmt: skip
     assert code == 2 and "no such file" in capsys.readouterr().err
     assert not store.exists()
+
+
+def test_default_home_is_the_env_folder_or_the_working_directory(
+    results: list[dict], tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """Results and the board go under ``$REACH_LEADERBOARD_HOME`` when set, else under
+    ``./reach-leaderboard`` of the working directory, never into the package."""
+    from leaderboard.store import default_home
+
+    monkeypatch.delenv("REACH_LEADERBOARD_HOME", raising=False)
+    monkeypatch.chdir(tmp_path)
+    assert default_home() == tmp_path / "reach-leaderboard"
+    monkeypatch.setenv("REACH_LEADERBOARD_HOME", str(tmp_path / "home"))
+    assert default_home() == tmp_path / "home"
+    path = save_result(results[0])
+    assert path.parent == tmp_path / "home" / "results"
+    md, ht, skipped = render(plots=False)
+    assert (md, ht) == (tmp_path / "home" / "LEADERBOARD.md", tmp_path / "home" / "index.html")
+    assert "random" in md.read_text() and skipped == []
+    assert oct(path.stat().st_mode & 0o777) == oct(0o666 & ~_umask())
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask

@@ -212,3 +212,15 @@ def _live(pids: set[int]) -> set[int]:
         if state != "Z":
             out.add(p)
     return out
+
+
+def test_failures_cross_the_process_pool() -> None:
+    """A failed task comes back from a pool worker whole (the failure is pickled there)."""
+    import pickle
+
+    from leaderboard.results import FailedTask
+
+    f = SubmissionFailure("fit", "fit() raised ValueError('x')")
+    back = pickle.loads(pickle.dumps(FailedTask("t", "sort_bins", 0, f, {"name": "p"}, 1.5)))
+    assert back.as_dict() == FailedTask("t", "sort_bins", 0, f, {"name": "p"}, 1.5).as_dict()
+    assert back.failure.cause == "fit" and back.failure.fix == f.fix

@@ -77,13 +77,18 @@ def test_metrics_of_a_known_switch(test_set) -> None:
     assert s["n_reaches"] == len(test_set) and set(s["M3_ms"]) == {"mean", "median", "p99"}
 
 
-@pytest.mark.parametrize(("bad", "match"), [("nan", "NaN"), ("length", "shape"), ("raise", "boom")])
-def test_misbehaving_predictor_is_named(test_set, bad: str, match: str) -> None:
+@pytest.mark.parametrize(
+    ("bad", "match", "cause"),
+    [("nan", "NaN", "invalid_belief"), ("length", "shape", "invalid_belief"),
+     ("raise", "boom", "update")],
+)  # fmt: skip
+def test_misbehaving_predictor_is_named(test_set, bad: str, match: str, cause: str) -> None:
     p = _scripted(test_set, bad=bad)
     p.duration = 1.0
     with pytest.raises(PredictorError, match=match) as ei:
         evaluate_offline(p, test_set)
     assert "Scripted" in str(ei.value) and "reach 0" in str(ei.value)
+    assert ei.value.cause == cause  # the failure kind is set where it is raised
 
 
 def test_priors_and_tie_aware_accuracy(test_set) -> None:
