@@ -66,6 +66,7 @@ class FrontPoint:
     decision_time_s: float
 
     def as_dict(self) -> dict[str, float]:
+        """The point as a record's dict."""
         return asdict(self)
 
 
@@ -93,6 +94,7 @@ class Latency:
 
     @classmethod
     def of(cls, update_ms: Sequence[float]) -> Latency:
+        """The statistics of the latencies `update_ms` (ms)."""
         ms = np.asarray(update_ms) if len(update_ms) else np.zeros(1)
         return cls(
             median=float(np.median(ms)),
@@ -103,6 +105,7 @@ class Latency:
         )
 
     def as_dict(self) -> dict[str, Any]:
+        """The ``latency_ms`` block of a record."""
         return {**asdict(self), "flag": self.flag}
 
 
@@ -151,6 +154,7 @@ class OnlinePoint:
 
     @classmethod
     def of(cls, threshold: float, episodes: Sequence[Episode]) -> OnlinePoint:
+        """Pool the `episodes` of `threshold` (CIs resample seeds, then episodes)."""
         g = np.array([e.seed for e in episodes])
         stats = {
             k: mean_ci(np.array([getattr(e, k) for e in episodes], dtype=np.float64), g, scale)
@@ -159,6 +163,7 @@ class OnlinePoint:
         return cls(threshold, len(episodes), stats)
 
     def as_dict(self) -> dict[str, Any]:
+        """One row of the ``online.front`` block of a record."""
         return {
             "threshold": self.threshold,
             "n_episodes": self.n_episodes,
@@ -176,6 +181,7 @@ class OnlineResult:
 
     @classmethod
     def of(cls, episodes: Sequence[Episode], spec: OnlineSpec, policy: str) -> OnlineResult:
+        """One point per threshold of `spec` from all `episodes` of a task."""
         front = tuple(
             OnlinePoint.of(thr, [e for e in episodes if e.threshold == thr])
             for thr in spec.thresholds
@@ -184,9 +190,11 @@ class OnlineResult:
 
     @property
     def operating_point(self) -> OnlinePoint:
+        """The point at the suite's operating threshold."""
         return next(p for p in self.front if p.threshold == self.operating_threshold)
 
     def as_dict(self) -> dict[str, Any]:
+        """The ``online`` block of a task in a record."""
         return {
             "front": [p.as_dict() for p in self.front],
             "operating_point": self.operating_point.as_dict(),
@@ -213,6 +221,7 @@ class PerReach:
     target: tuple[int, ...]
 
     def as_dict(self) -> dict[str, list[Any]]:
+        """The ``per_reach`` block of a record."""
         return {k: list(v) for k, v in asdict(self).items()}
 
 
@@ -271,6 +280,7 @@ class TaskResult:
 
     @property
     def n_reaches(self) -> int:
+        """Test reaches over all seeds."""
         return len(self.per_reach.seed)
 
     def as_dict(self) -> dict[str, Any]:
@@ -325,6 +335,7 @@ class FailedTask:
     wall_s: float = 0.0
 
     def as_dict(self) -> dict[str, Any]:
+        """The task block of a record (``wall_s`` in seconds, 3 decimals)."""
         return {
             "status": self.status,
             "task": self.task,
@@ -348,6 +359,7 @@ class SkippedTask:
     layout: str
 
     def as_dict(self) -> dict[str, Any]:
+        """The task block of a record."""
         return {
             "status": self.status,
             "task": self.task,

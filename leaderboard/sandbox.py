@@ -74,13 +74,16 @@ class FactorySpec:
 
     @property
     def is_builtin(self) -> bool:
+        """A ``builtin:NAME`` factory (trusted code)."""
         return self.target.startswith("builtin:")
 
     @property
     def builtin_name(self) -> str | None:
+        """NAME of a ``builtin:NAME`` factory, else None."""
         return self.target.split(":", 1)[1] if self.is_builtin else None
 
     def to_dict(self) -> dict[str, Any]:
+        """``{target, options, tiny}`` (part of a record's ``predictor`` field)."""
         return {"target": self.target, "options": dict(self.options), "tiny": self.tiny}
 
 
@@ -153,6 +156,7 @@ class SandboxedPredictor:
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> SandboxedPredictor:
+        """Spawn the child, which imports and builds the predictor; returns self."""
         ctx = mp.get_context("spawn")
         parent, child = ctx.Pipe(duplex=True)
         self._deadline = time.monotonic() + self.limits.wall_s
@@ -176,6 +180,7 @@ class SandboxedPredictor:
 
     @property
     def alive(self) -> bool:
+        """The child is running and its pipe open."""
         return self._proc is not None and self._proc.is_alive() and self._conn is not None
 
     def rebuild(self, spec: FactorySpec, limits: Limits) -> SandboxedPredictor:
@@ -216,6 +221,7 @@ class SandboxedPredictor:
 
     @property
     def time_left_s(self) -> float:
+        """Seconds left of the wall-clock limit."""
         return self._deadline - time.monotonic()
 
     # -- calls --------------------------------------------------------------------------------
@@ -282,12 +288,14 @@ class SandboxedPredictor:
         return self._allow_label and bool(self.info.get("uses_label"))
 
     def fit(self, dataset: ReachDataset) -> SandboxedPredictor:
+        """Fit the child's predictor on `dataset` (sent through the pipe); seconds in ``fit_s``."""
         self.fit_s = float(self._call("fit", dataset))
         return self
 
     def reset(
         self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
     ) -> None:
+        """Start a reach (sent with the label for an upper bound, see `set_label`)."""
         self.layout = layout
         self._label: int | None = None
         self._pending_reset = (layout, start, None if prior is None else np.asarray(prior))
@@ -327,6 +335,8 @@ class SandboxedPredictor:
         self._call("reset", layout, start, prior, self._label)
 
     def update(self, frame: Frame) -> Belief:
+        """The child's belief after `frame`, checked against the contract (a broken one is an
+        ``invalid_belief`` failure); its latency (ms, measured in the child) is recorded."""
         if self.layout is None:
             raise RuntimeError("call reset(layout) before update()")
         if self._prefetch is not None:

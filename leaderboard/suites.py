@@ -212,6 +212,7 @@ class Suite:
         return hashlib.sha256(blob.encode("utf-8")).hexdigest()[:16]
 
     def task(self, name: str) -> Task:
+        """The task called `name` (`ValueError` if the suite has none)."""
         for t in self.tasks:
             if t.name == name:
                 return t
@@ -219,6 +220,7 @@ class Suite:
 
     @property
     def task_names(self) -> tuple[str, ...]:
+        """The task names, in order."""
         return tuple(t.name for t in self.tasks)
 
     def with_tasks(self, tasks: tuple[Task, ...], suffix: str) -> Suite:
