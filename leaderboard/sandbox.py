@@ -143,7 +143,6 @@ class SandboxedPredictor:
         self._proc: Any = None
         self._conn: Connection | None = None
         self._deadline = 0.0
-        self._phase = "start"
         self.info: dict[str, Any] = {}
         self.update_ms: list[float] = []
         self.traces: list[list[np.ndarray]] = []
@@ -169,7 +168,6 @@ class SandboxedPredictor:
         self._proc.start()
         child.close()
         self._conn = parent
-        self._phase = "import"
         self.info = self._recv("import")
         return self
 
