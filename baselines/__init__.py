@@ -11,10 +11,8 @@ function `registry()`; import the module's table as ``from baselines.registry im
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
-
 from baselines.registry import available, builtin_modules, get, make, register, registry
+from human_models.names import lazy_exports
 
 _EXPORTS = {
     "Belief": "baselines.base",
@@ -51,11 +49,4 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'baselines' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_exports(__name__, _EXPORTS)

@@ -30,7 +30,7 @@ from scipy.interpolate import CubicSpline
 from scipy.signal import lfilter
 
 from human_models.data import ReachTrajectory
-from human_models.registry import lookup
+from human_models.names import lookup
 
 Interpolation = Literal["cubic", "linear"]
 INTERPOLATIONS: tuple[str, ...] = ("cubic", "linear")

@@ -6,7 +6,6 @@ Names are imported lazily, so `reach-envs synth` does not pay for torch or PyBul
 
 from __future__ import annotations
 
-import importlib
 from typing import Any
 
 _EXPORTS = {
@@ -54,10 +53,7 @@ __all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str) -> Any:
-    try:
-        module = _EXPORTS[name]
-    except KeyError:
-        raise AttributeError(f"module 'leaderboard' has no attribute {name!r}") from None
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value
-    return value
+    # imported here, so that `import leaderboard` (the CLI's parsers) loads no human_models
+    from human_models.names import lazy_exports
+
+    return lazy_exports(__name__, _EXPORTS)(name)

@@ -30,6 +30,7 @@ from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, get_args
 
 from human_models.layouts import LAYOUT_NAMES
+from human_models.names import lookup
 from human_models.sensors import SENSOR_NAMES
 
 PRIMARY_SCORE = "early_accuracy"
@@ -312,12 +313,7 @@ SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD}
 
 def get_suite(name: str | Suite) -> Suite:
     """The suite called `name` (a `Suite` is returned as is); unknown → `ValueError`."""
-    if isinstance(name, Suite):
-        return name
-    try:
-        return SUITES[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown suite {name!r}; expected one of {SUITE_NAMES}") from None
+    return lookup(SUITES, name, Suite, "suite")
 
 
 def recorded_task(path: str, *, layout: str | None = None, seed: int = 0) -> Task:

@@ -26,6 +26,7 @@ from human_models.layouts.spec import (
     SceneSpec,
     scene_rules,
 )
+from human_models.names import lookup
 
 _BUILDERS = {
     "sort_bins": sort_bins_layout,
@@ -49,12 +50,7 @@ def get_layout(name: str | Layout) -> Layout:
     Raises:
         ValueError: for an unknown name, listing the known ones.
     """
-    if isinstance(name, Layout):
-        return name
-    try:
-        return LAYOUTS[name]
-    except (KeyError, TypeError):
-        raise ValueError(f"unknown layout {name!r}; expected one of {LAYOUT_NAMES}") from None
+    return lookup(LAYOUTS, name, Layout, "layout")
 
 
 __all__ = [
