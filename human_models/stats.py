@@ -7,7 +7,7 @@ items within each drawn group, as rliable recommends for scores over runs.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -17,7 +17,8 @@ N_BOOT = 1000  # bootstrap replicates (the leaderboard's CIs)
 
 @dataclass(frozen=True)
 class MeanCI:
-    """Mean of the finite values with a percentile-bootstrap interval.
+    """Mean of the finite values with a percentile-bootstrap interval
+    (``dataclasses.asdict`` gives the record's ``{"mean", "lo", "hi", "n"}``).
 
     Attributes:
         mean: mean of the finite values (NaN when there are none).
@@ -30,10 +31,6 @@ class MeanCI:
     lo: float
     hi: float
     n: int
-
-    def as_dict(self) -> dict[str, float]:
-        """``{"mean", "lo", "hi", "n"}`` (for JSON records)."""
-        return asdict(self)
 
 
 def _members(values: ArrayLike, groups: ArrayLike | None) -> tuple[np.ndarray, list[np.ndarray]]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any, ClassVar
 
@@ -251,7 +252,7 @@ def test_summary_cis_are_the_shared_bootstrap() -> None:
     x = np.random.default_rng(0).normal(2.0, 1.0, 50)
     rows = {"reward": x, "decision_time_s": np.array([math.nan, 1.0, 1.0])}
     s = summarize(rows, seed=3)
-    assert s["reward"] == bootstrap_ci(x, seed=3).as_dict()
+    assert s["reward"] == asdict(bootstrap_ci(x, seed=3))
     assert s["decision_time_s"]["n"] == 2
 
 

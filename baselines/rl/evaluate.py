@@ -7,6 +7,7 @@ import math
 import os
 import time
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
@@ -77,7 +78,7 @@ def run_episodes(
 def summarize(rows: Mapping[str, np.ndarray], seed: int = 0) -> dict[str, dict[str, float]]:
     """Mean and 95 % bootstrap CI (`human_models.stats.bootstrap_ci`) of every metric in
     `rows`, as ``{"mean", "lo", "hi", "n"}`` records."""
-    return {k: bootstrap_ci(v, seed=seed).as_dict() for k, v in rows.items()}
+    return {k: asdict(bootstrap_ci(v, seed=seed)) for k, v in rows.items()}
 
 
 def tune_threshold_rule(

@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable, Mapping, Sequence
+from dataclasses import asdict
 from typing import Any
 
 import gymnasium as gym
@@ -217,7 +218,7 @@ def robot_metrics(
             rows["reward"].append(ret)
     finally:
         view.close()
-    return {k: bootstrap_ci(v).as_dict() for k, v in rows.items()}
+    return {k: asdict(bootstrap_ci(v)) for k, v in rows.items()}
 
 
 def _null_action(make_parallel: ParallelFactory) -> Policy:
