@@ -69,11 +69,12 @@ def sequence_motions(dataset: ReachDataset) -> list[np.ndarray]:
     """The continuous joint motions of a dataset, each (T, 13, 3) in metres, world frame.
 
     Reaches sharing ``meta["sequence"]`` (and subject) are concatenated in ``meta["step"]``
-    order (the task sequences of `human_models.synthesis`); a reach without ``meta["sequence"]`` is a motion of its
-    own. Where a reach starts exactly where the previous one ended (the same instant, hand
-    within 1 mm), its first frame is dropped so the seam is not a standstill frame. Missing
-    values are filled forward (`fill_missing`). Order: by (subject, sequence), then reaches
-    without a sequence in dataset order — deterministic.
+    order (the task sequences of `human_models.synthesis`); a reach without
+    ``meta["sequence"]`` is a motion of its own. Where a reach starts exactly where the
+    previous one ended (the same instant, hand within 1 mm), its first frame is dropped so the
+    seam is not a standstill frame. Missing values are filled forward (`fill_missing`).
+    Order: by (subject, sequence), then reaches without a sequence in dataset order —
+    deterministic.
 
     Raises:
         ValueError: when a reach has no joints (forecasters need the 13-joint skeleton).
