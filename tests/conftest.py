@@ -1,4 +1,4 @@
-"""Shared fixtures: small datasets built once per session (read-only: do not mutate them)."""
+"""Shared fixtures: small datasets built once per test run (read-only: do not mutate them)."""
 
 from __future__ import annotations
 

@@ -1,8 +1,10 @@
-"""The README's Python examples run (docs that run, STYLE.md §10)."""
+"""The README's Python examples run (docs that run)."""
 
 from __future__ import annotations
 
 import re
+import sys
+import types
 from pathlib import Path
 
 import pytest
@@ -22,7 +24,9 @@ def test_readme_has_python_examples():
 def test_readme_python_block_runs(index, tmp_path, monkeypatch):
     monkeypatch.chdir(tmp_path)
     code = _python_blocks()[index]
-    exec(compile(code, f"README.md block {index}", "exec"), {"__name__": "__readme__"})
+    module = types.ModuleType("__readme__")  # a real module, as a user's script would be
+    monkeypatch.setitem(sys.modules, module.__name__, module)
+    exec(compile(code, f"README.md block {index}", "exec", dont_inherit=True), module.__dict__)
 
 
 def test_readme_names_the_two_setup_commands():
