@@ -76,10 +76,12 @@ def hint_protocol(seed: int = 0, *, reaches_per_target: int = 4) -> HintProtocol
     )
 
 
-def bootstrap_ci(
+def accuracy_band(
     correct: np.ndarray, seed: int = 0, n_boot: int = 2000
 ) -> tuple[np.ndarray, np.ndarray]:
-    """95 % percentile-bootstrap interval of the accuracy over reaches, per fraction."""
+    """95 % percentile-bootstrap band of an accuracy curve: whole reaches (rows of `correct`,
+    one column per fraction) are resampled jointly, so the band belongs to the curve (the
+    scalar `human_models.stats.bootstrap_ci` gives one mean's interval)."""
     rng = np.random.default_rng(seed)
     n = correct.shape[0]
     boots = correct[rng.integers(0, n, size=(n_boot, n))].mean(axis=1)
@@ -176,7 +178,7 @@ def main(argv: list[str] | None = None) -> int:
             c = correct[rows]
             if c.shape[0] == 0:
                 continue
-            lo, hi = bootstrap_ci(c, seed=args.seed)
+            lo, hi = accuracy_band(c, seed=args.seed)
             curves[f"{name}/{subset}"] = (c.mean(axis=0), lo, hi)
 
     header = "fraction  " + "  ".join(f"{label:>12s}" for label in curves)
