@@ -383,15 +383,22 @@ class ReachDataset(Sequence[ReachTrajectory]):
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> ReachDataset:
-        """Read a dataset written by `save`. Raises `RecordedDataError` on a malformed file."""
+        """Read a dataset written by `save`. Raises `RecordedDataError` on a malformed file, one
+        that would inflate beyond `MAX_NPZ_BYTES` or a coordinate beyond `MAX_COORDINATE_M`
+        (`human_models.recorded.npz`)."""
+        from human_models.recorded.npz import check_npz_size, check_physical_bounds
+
         path = Path(path)
+        check_npz_size(path)
         arrays = _read_arrays(path)
         header, layout = _read_header(path, arrays)
         trajs = _read_trajectories(path, arrays, header.get("records", []))
         try:
-            return cls(trajs, layout, header.get("meta", {}))
+            ds = cls(trajs, layout, header.get("meta", {}))
         except ValueError as exc:
             raise RecordedDataError(path, "records", str(exc)) from exc
+        check_physical_bounds(ds, path)
+        return ds
 
 
 def _read_arrays(path: Path) -> dict[str, np.ndarray]:

@@ -2,7 +2,11 @@
 `leaderboard.store.default_home`; the committed board is ``docs/board/``).
 
 Results are grouped by suite (name, version, content hash): scores of different suite versions
-are never mixed in one table. Within a group the newest result of each name is shown. Each group
+are never mixed in one table. Within a group the newest result of each row (display name and
+factory target) is shown; a submission's record under a built-in's name is left off
+(`admissible`). Every row says how far it can be trusted (the overall table's ``provenance``):
+sealed (hidden test sets) or "public seeds, self-reported", its signature (`leaderboard.store`;
+a row that is not signed is marked in every table) and a missing network isolation. Each group
 has an overall table (rank by the mean primary score, with its 95 % CI) and one table per task
 (primary score with CI, M1, M2, M4, calibration, latency with the 120 Hz flag, the online
 operating point). The HTML page adds PNG plots embedded as base64: accuracy over the reach per
@@ -22,7 +26,7 @@ from pathlib import Path
 from typing import Any
 
 from human_models.fileio import atomic_write
-from leaderboard.store import default_home, load_results
+from leaderboard.store import SIGNED, default_home, load_results
 
 
 def _f(x: Any, nd: int = 1) -> str:
@@ -42,18 +46,58 @@ def _ci(block: dict[str, Any] | None, nd: int = 1) -> str:
 
 def _label(rec: dict[str, Any]) -> str:
     ref = (rec.get("predictor") or {}).get("reference")
-    return f"{rec['name']} *({ref})*" if ref else str(rec["name"])
+    label = f"{rec['name']} *({ref})*" if ref else str(rec["name"])
+    sig = rec.get("_signature", SIGNED)
+    return label if sig == SIGNED else f"{label} ⚠ {sig}"
+
+
+def provenance(rec: dict[str, Any]) -> str:
+    """How far a row can be trusted: sealed or public seeds, its signature, network isolation."""
+    fp = str(rec.get("secret_sha256") or "")
+    parts = [f"sealed (secret {fp[:8]})" if rec.get("sealed") else "public seeds, self-reported"]
+    parts.append(str(rec.get("_signature", SIGNED)))
+    if not (rec.get("isolation") or {}).get("netns"):
+        parts.append("no network isolation")
+    return "; ".join(parts)
+
+
+def admissible(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[str]]:
+    """The records the board may show, and one note per record left off: a submission under a
+    built-in's name (`leaderboard.entries.reserved_names`), or a built-in row whose factory is
+    not a built-in."""
+    from leaderboard.entries import name_key, reserved_names
+
+    reserved = reserved_names()
+    keep, notes = [], []
+    for rec in records:
+        pred = rec.get("predictor") or {}
+        builtin = str(pred.get("target", "")).startswith("builtin:")
+        if (pred.get("kind") == "builtin") != builtin or (
+            not builtin and name_key(str(rec["name"])) in reserved
+        ):
+            notes.append(
+                f"left off {rec.get('_file', rec['name'])}: the name {rec['name']!r} is reserved "
+                f"for the built-in predictor, not {pred.get('target')!r}"
+            )
+        else:
+            keep.append(rec)
+    return keep, notes
+
+
+def _row_key(rec: dict[str, Any]) -> tuple[str, str]:
+    return str(rec["name"]), str((rec.get("predictor") or {}).get("target", ""))
 
 
 def group_results(records: list[dict[str, Any]]) -> dict[tuple[str, str, str], list[dict]]:
-    """(suite, version, hash) -> newest result per name, best overall score first."""
-    groups: dict[tuple[str, str, str], dict[str, dict]] = defaultdict(dict)
+    """(suite, version, hash) -> newest result per row (name, factory target), best overall
+    score first."""
+    groups: dict[tuple[str, str, str], dict[tuple[str, str], dict]] = defaultdict(dict)
     for rec in records:
         s = rec["suite"]
         key = (str(s["name"]), str(s["version"]), str(s["hash"]))
-        old = groups[key].get(rec["name"])
+        old = groups[key].get(_row_key(rec))
         if old is None or str(rec.get("created_utc", "")) >= str(old.get("created_utc", "")):
-            groups[key][rec["name"]] = rec
+            groups[key][_row_key(rec)] = rec
 
     def score(r: dict) -> float:
         v = (r.get("overall") or {}).get("score")
@@ -86,7 +130,8 @@ _TASK_HEADER: list[str] = [
 
 
 def _overall_table(recs: list[dict], tasks: list[str]) -> Table:
-    header = ["#", "predictor", "overall (95 % CI)", *tasks, "latency flag", "status"]
+    header = ["#", "predictor", "overall (95 % CI)", *tasks, "latency flag", "status",
+              "provenance"]  # fmt: skip
     rows = []
     rank = 0
     for r in recs:
@@ -106,6 +151,7 @@ def _overall_table(recs: list[dict], tasks: list[str]) -> Table:
                 cells.append(f"failed ({(b.get('failure') or {}).get('cause', '?')})")
         cells.append(", ".join(flags) if flags else "no")
         cells.append(str(r.get("status", "?")))
+        cells.append(provenance(r))
         rows.append(cells)
     return ("Overall", header, rows)
 
@@ -184,7 +230,10 @@ def _group_intro(key: tuple[str, str, str], recs: list[dict]) -> list[str]:
         f"Primary score: {doc}. Overall = mean over tasks; 95 % CIs are percentile bootstraps "
         "over reaches and seeds. Latency flag: the 95th percentile of the per-update latency "
         "(measured in the predictor's process) exceeds one frame at 120 Hz (8.3 ms). Online: "
-        "`ThresholdCommit` at the suite's operating threshold in the task's env. "
+        "`ThresholdCommit` at the suite's operating threshold in the task's env. Provenance: "
+        "*sealed* rows ran on hidden test sets (an official run); *public seeds, "
+        "self-reported* rows ran on the published seeds, which anyone can regenerate; a row "
+        "that is not *signed* by this leaderboard's key is marked ⚠ in every table. "
         f"Results: {len(recs)}.",
         "",
     ]
@@ -340,6 +389,8 @@ def render(
     """Write LEADERBOARD.md and index.html from the store (each path defaults to the
     leaderboard's home, `default_home`); returns both paths and the warnings of skipped files."""
     records, skipped = load_results(results_dir)
+    records, left_off = admissible(records)
+    skipped = [*skipped, *left_off]
     home = default_home()
     md = Path(md_path) if md_path is not None else home / "LEADERBOARD.md"
     ht = Path(html_path) if html_path is not None else home / "index.html"

@@ -1,8 +1,14 @@
-"""The rows of the board: a display name and how to build the predictor (`Entry`)."""
+"""The rows of the board: a display name and how to build the predictor (`Entry`).
+
+A row's key is its display name *and* its factory target: the names of the built-ins
+(`reserved_names`: ``oracle``, ``random`` and every registered baseline) belong to the built-ins,
+and a submission cannot take a name another target already holds (`check_submission_name`).
+"""
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import re
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -85,3 +91,45 @@ def builtin_entries(names: Sequence[str] | None = None) -> list[Entry]:
     if unknown:
         raise ValueError(f"unknown predictor(s) {unknown}; available: {sorted(avail)}")
     return [Entry(n, FactorySpec.builtin(n), "builtin") for n in names]
+
+
+def name_key(name: str) -> str:
+    """`name` as compared for collisions: lower case, letters and digits only (``PFT``,
+    ``p-f-t`` and ``pft`` are one name)."""
+    return re.sub(r"[^a-z0-9]+", "", name.lower())
+
+
+def reserved_names() -> frozenset[str]:
+    """The `name_key` of every built-in row: the reference rows, `BUILTIN_PREDICTORS` and every
+    registered predictor."""
+    from baselines.registry import available
+
+    names = {*REFERENCE_ROWS, *BUILTIN_PREDICTORS, *available()}
+    return frozenset(name_key(n) for n in names)
+
+
+def check_submission_name(
+    name: str, target: str, records: Iterable[Mapping[str, Any]] = ()
+) -> None:
+    """Refuse a submission `name` that is a built-in's, or that stored `records` hold for
+    another factory target (a row's key is name plus target).
+
+    Raises:
+        ValueError: naming the clash and the fix.
+    """
+    key = name_key(name)
+    if not key:
+        raise ValueError(f"submission name {name!r} needs at least one letter or digit")
+    if key in reserved_names() or target.startswith("builtin:"):
+        raise ValueError(
+            f"the name {name!r} is reserved for the built-in predictor of that name; submit "
+            "under a name of your own (e.g. 'my-pft')"
+        )
+    for rec in records:
+        other = str((rec.get("predictor") or {}).get("target", ""))
+        if name_key(str(rec.get("name", ""))) == name_key(name) and other != target:
+            raise ValueError(
+                f"the name {name!r} is already on the board for the factory {other!r} "
+                f"(stored in {rec.get('_file', 'the store')}); a name keeps its factory: submit "
+                f"{target!r} under another name"
+            )

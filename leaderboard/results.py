@@ -15,7 +15,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import platform
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
 
@@ -25,7 +25,7 @@ from numpy.typing import ArrayLike
 from human_models.fileio import to_jsonable
 from human_models.stats import MeanCI, bootstrap_ci, bootstrap_replicates
 from leaderboard.failures import SubmissionFailure
-from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, OnlineSpec, Suite
+from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, OnlineSpec, Seal, Suite
 
 if TYPE_CHECKING:
     from leaderboard.entries import Entry
@@ -385,7 +385,8 @@ class SuiteResult:
         suite: the suite.
         tasks: task name → outcome, in the suite's order.
         command: the command line that produced it.
-        created_utc: ISO time of the result.
+        created_utc: ISO time of the result (set here, in the parent).
+        seal: the seal of an official run (hidden test sets), or None (public seeds).
     """
 
     entry: Entry
@@ -393,6 +394,7 @@ class SuiteResult:
     tasks: dict[str, TaskOutcome]
     command: str = ""
     created_utc: str = field(default_factory=_now_utc)
+    seal: Seal | None = None
 
     @property
     def status(self) -> str:
@@ -429,6 +431,9 @@ class SuiteResult:
             ],
             "created_utc": self.created_utc,
             "command": self.command,
+            "sealed": self.seal is not None,
+            "secret_sha256": None if self.seal is None else self.seal.fingerprint,
+            "isolation": isolation_held(tasks.values()),
             "environment": {
                 "python": platform.python_version(),
                 "platform": platform.platform(),
@@ -440,6 +445,16 @@ class SuiteResult:
             "overall": overall,
         }
         return to_jsonable(record, digits=RECORD_DIGITS)
+
+
+def isolation_held(blocks: Iterable[Mapping[str, Any]]) -> dict[str, bool]:
+    """Per part of the sandbox's jail (``predictor_info.isolation`` of each task block), whether
+    it held on every task that reported it."""
+    held: dict[str, bool] = {}
+    for b in blocks:
+        for k, v in ((b.get("predictor_info") or {}).get("isolation") or {}).items():
+            held[k] = held.get(k, True) and bool(v)
+    return dict(sorted(held.items()))
 
 
 def overall_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -12,7 +12,9 @@ For every (predictor, task, seed) `run_task`
 4. runs it online in the task's env (`leaderboard.online`);
 
 then pools the seeds into a `TaskResult` (`leaderboard.scoring.task_result`), or returns a
-`FailedTask` when the submission breaks the contract or a limit. `run_suite` runs every (entry,
+`FailedTask` when the submission breaks the contract or a limit. With a `Seal` (an official run)
+the data of every seed comes from hidden seeds (`leaderboard.data`); the seal stays in this
+process and its pool workers, never in a sandbox. `run_suite` runs every (entry,
 task) unit, in a process pool when ``workers > 1``, and returns one record per entry
 (`leaderboard.results.SuiteResult.to_record`).
 """
@@ -38,7 +40,7 @@ from leaderboard.online import POLICY, run_episodes
 from leaderboard.results import FailedTask, SkippedTask, SuiteResult, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
 from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, front, task_result
-from leaderboard.suites import Suite, Task
+from leaderboard.suites import Seal, Suite, Task
 
 #: the phases of a task whose seconds a result records
 PHASES: tuple[str, ...] = ("prepare", "start", "fit", "offline", "online")
@@ -110,10 +112,11 @@ def _add_online(
 
 
 def _run_seed(
-    sb: SandboxedPredictor, entry: Entry, task: Task, seed: int, clock: _Stopwatch, online: bool
-) -> SeedScores:
+    sb: SandboxedPredictor, entry: Entry, task: Task, seed: int, clock: _Stopwatch, online: bool,
+    seal: Seal | None,
+) -> SeedScores:  # fmt: skip
     """Fit and score the predictor of `sb` on one seed of `task`."""
-    data = prepare_task(task, seed)  # cached: prepared (and timed) by `run_task`
+    data = prepare_task(task, seed, seal)  # cached: prepared (and timed) by `run_task`
     if entry.kind == "builtin":  # trusted code: one message per reach (see prefetch)
         sb.prefetch([frames_of(tr) for tr in data.test])
     clock.lap("start")
@@ -139,9 +142,17 @@ def _run_seed(
     return scores
 
 
-def run_task(entry: Entry, task: Task, *, online: bool = True) -> TaskOutcome:
-    """Fit and score `entry` on every seed of `task`: a `TaskResult`, or a `FailedTask` with
-    the failure record (the time budget covers every seed)."""
+def _sandbox_info(sb: SandboxedPredictor) -> dict[str, Any]:
+    """What the sandbox reported, plus which parts of its jail held (``isolation``)."""
+    return {**sb.info, "isolation": dict(getattr(sb, "isolation", None) or {})}
+
+
+def run_task(
+    entry: Entry, task: Task, *, online: bool = True, seal: Seal | None = None
+) -> TaskOutcome:
+    """Fit and score `entry` on every seed of `task` (hidden seeds with `seal`): a
+    `TaskResult`, or a `FailedTask` with the failure record (the time budget covers every
+    seed)."""
     t_start = time.monotonic()
     spec = entry.spec_for(task)
     clock = _Stopwatch()
@@ -149,7 +160,7 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> TaskOutcome:
     info: dict[str, Any] = {}
     for seed in task.seeds:
         clock.restart()
-        prepare_task(task, seed)
+        prepare_task(task, seed, seal)
         clock.lap("prepare")
         left = task.time_budget_s - (time.monotonic() - t_start)
         if left <= 0:
@@ -162,8 +173,8 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> TaskOutcome:
         sb: SandboxedPredictor | None = None
         try:
             sb = _sandbox_for(entry, spec, Limits(left, task.memory_mb))
-            info = dict(sb.info)
-            runs.append(_run_seed(sb, entry, task, seed, clock, online))
+            info = _sandbox_info(sb)
+            runs.append(_run_seed(sb, entry, task, seed, clock, online, seal))
         except Exception as exc:
             f = exc if isinstance(exc, SubmissionFailure) else _harness_failure(exc)
             return FailedTask(task.name, task.layout, seed, f, info, time.monotonic() - t_start)
@@ -173,7 +184,7 @@ def run_task(entry: Entry, task: Task, *, online: bool = True) -> TaskOutcome:
     return task_result(
         task,
         runs,
-        layout=prepare_task(task, task.seeds[0]).test.layout,
+        layout=prepare_task(task, task.seeds[0], seal).test.layout,
         predictor_info=info,
         wall_s=time.monotonic() - t_start,
         phases_s=clock.phases,
@@ -200,10 +211,10 @@ def _worker_init() -> None:
     util.Finalize(None, close_warm, exitpriority=10)
 
 
-def _unit(args: tuple[dict[str, Any], dict[str, Any], bool]) -> TaskOutcome:
+def _unit(args: tuple[dict[str, Any], dict[str, Any], bool, Seal | None]) -> TaskOutcome:
     """Process-pool entry: one (entry, task)."""
-    e, t, online = args
-    return run_task(Entry.from_dict(e), Task.from_dict(t), online=online)
+    e, t, online, seal = args
+    return run_task(Entry.from_dict(e), Task.from_dict(t), online=online, seal=seal)
 
 
 Units = list[tuple[Entry, Task]]
@@ -211,27 +222,33 @@ Outcomes = dict[tuple[str, str], TaskOutcome]
 Tick = Callable[[Entry, Task], None]
 
 
-def _run_serial(units: Units, online: bool, fail_fast: bool, tick: Tick) -> Outcomes:
+def _run_serial(
+    units: Units, online: bool, fail_fast: bool, tick: Tick, seal: Seal | None
+) -> Outcomes:
     out: Outcomes = {}
     dead: set[str] = set()
     for e, t in units:
         if e.name in dead:
             out[(e.name, t.name)] = SkippedTask(t.name, t.layout)
         else:
-            out[(e.name, t.name)] = run_task(e, t, online=online)
+            out[(e.name, t.name)] = run_task(e, t, online=online, seal=seal)
             if fail_fast and out[(e.name, t.name)].status != "ok":
                 dead.add(e.name)
         tick(e, t)
     return out
 
 
-def _run_pool(units: Units, workers: int, online: bool, fail_fast: bool, tick: Tick) -> Outcomes:
+def _run_pool(
+    units: Units, workers: int, online: bool, fail_fast: bool, tick: Tick, seal: Seal | None
+) -> Outcomes:
     """The units in a spawn-context process pool; with `fail_fast`, an entry's first failure
     cancels its units that have not started (recorded as skipped)."""
     out: Outcomes = {}
     ctx = mp.get_context("spawn")
     with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init) as ex:
-        futs = {ex.submit(_unit, (e.to_dict(), t.to_dict(), online)): (e, t) for e, t in units}
+        futs = {
+            ex.submit(_unit, (e.to_dict(), t.to_dict(), online, seal)): (e, t) for e, t in units
+        }
         for fut in cf.as_completed(futs):
             e, t = futs[fut]
             try:
@@ -260,11 +277,13 @@ def run_suite(
     online: bool = True,
     command: str = "",
     fail_fast: bool = False,
+    seal: Seal | None = None,
 ) -> list[dict[str, Any]]:
     """Score every entry on every task of `suite`; one result record per entry (the format of
     `leaderboard.store`). ``workers > 1`` runs (entry, task) units in a spawn-context process
     pool. With `fail_fast`, an entry's first failed task ends it (its remaining tasks are
-    recorded as skipped)."""
+    recorded as skipped). With `seal` (`leaderboard.suites.load_seal`) every task runs on its
+    hidden test set and the records say ``sealed: true``."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     units = [(e, t) for e in entries for t in suite.tasks]
@@ -281,16 +300,16 @@ def run_suite(
 
     try:
         if workers == 1:
-            outcomes = _run_serial(units, online, fail_fast, tick)
+            outcomes = _run_serial(units, online, fail_fast, tick, seal)
         else:
-            outcomes = _run_pool(units, workers, online, fail_fast, tick)
+            outcomes = _run_pool(units, workers, online, fail_fast, tick, seal)
     finally:
         close_warm()
         if bar is not None:
             bar.close()
     return [
         SuiteResult(
-            e, suite, {t.name: outcomes[(e.name, t.name)] for t in suite.tasks}, command
+            e, suite, {t.name: outcomes[(e.name, t.name)] for t in suite.tasks}, command, seal=seal
         ).to_record()
         for e in entries
     ]

@@ -27,6 +27,7 @@ from leaderboard.store import (
     load_result,
     load_results,
     save_result,
+    unsigned,
 )
 from leaderboard.suites import QUICK, STANDARD, SUITES, get_suite
 
@@ -35,6 +36,14 @@ _spec = importlib.util.spec_from_file_location("bad_predictors_lb", FIX)
 bad = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(bad)  # type: ignore[union-attr]
 ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _own_key(tmp_path_factory: pytest.TempPathFactory):
+    """The module signs results with its own key file, never the user's."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("REACH_LEADERBOARD_KEY", str(tmp_path_factory.mktemp("key") / "k"))
+        yield
 
 
 @pytest.fixture(scope="module")
@@ -77,7 +86,7 @@ def test_result_round_trip_and_no_overwrite(results: list[dict], tmp_path: Path)
     assert len(set(paths)) == len(results)
     for r, p in zip(results, paths, strict=True):
         back = load_result(p)
-        assert canonical_json(back) == canonical_json(r)
+        assert canonical_json(unsigned(back)) == canonical_json(r) and "signature" in back
         assert content_hash(r) in p.name
     before = paths[0].read_bytes()
     assert save_result(results[0], tmp_path) == paths[0]  # same content: same file, untouched

@@ -11,6 +11,13 @@ policy:
 - ``predictor.npz`` — the fitted predictor (`baselines.io`), when one is used;
 - ``summary.json`` and ``summary.png`` — written by `evaluate`.
 
+A run folder is code: SB3's ``model.zip`` holds cloudpickled objects that run when SB3 loads it.
+`load_model` therefore takes the safe path by default (`load_policy`): the model is rebuilt from
+``config.json`` (algorithm, hyperparameters, the rebuilt env stack) and only the weights are
+read, ``policy.pth`` (the run folder's, else the member of ``model.zip``) through
+``torch.load(weights_only=True)``; SB3's full load (``safe=False``) warns
+(`RunFolderCodeWarning`). Load the full model only from run folders you trust.
+
 Episodes and seeds: RL training uses env seeds ``seed .. seed + n_envs - 1`` (every later reach
 comes from those RNG streams); the predictor is fitted on ``synthesize(layout, seed=
 predictor_seed)``; the threshold rule is tuned on env seeds ``TUNE_SEED_BASE + i``; test episodes
@@ -19,8 +26,10 @@ use env seeds ``TEST_SEED_BASE + 100_000 * seed + i``. The three ranges never ov
 
 from __future__ import annotations
 
+import io
 import json
 import os
+import warnings
 import zipfile
 from collections.abc import Mapping
 from pathlib import Path
@@ -40,6 +49,8 @@ MODEL_FILE = "model.zip"
 PREDICTOR_FILE = "predictor.npz"
 SUMMARY_FILE = "summary.json"
 PLOT_FILE = "summary.png"
+#: the policy weights (a torch state dict); also a member of SB3's ``model.zip``
+POLICY_FILE = "policy.pth"
 RUN_FORMAT = "reach-envs/rl-run"
 RUN_VERSION = 1
 #: Env-seed offsets of threshold tuning and test episodes (far from the training seeds).
@@ -64,6 +75,18 @@ _REQUIRED_KEYS = ("env_id", "env_kwargs", "predictor", "algo", "seed", "env_spec
 
 class RunFolderError(ValueError):
     """A run folder is missing, incomplete or corrupted."""
+
+
+class RunFolderCodeWarning(UserWarning):
+    """A run folder's ``model.zip`` is being unpickled: it runs whatever code it holds."""
+
+
+#: what every full load of a ``model.zip`` says
+CODE_WARNING = (
+    "{path}: loading an SB3 model.zip unpickles (cloudpickle) and so runs the code it holds; "
+    "a run folder is code: load it only if you trust where it came from, else use the safe path "
+    "(load_model(..., safe=True) / load_policy: weights only)"
+)
 
 
 def _predictor_or_repr(value: Any) -> Any:
@@ -162,19 +185,76 @@ def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> gym.E
 
 
 def load_model(
-    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None
+    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None, *, safe: bool = True
 ) -> BaseAlgorithm:
-    """The run folder's ``model.zip`` as an SB3 model; `RunFolderError` when it is missing or
-    unreadable. `cfg`: the run config when already read."""
+    """The run folder's policy as an SB3 model: with `safe`, weights only (`load_policy`), else
+    SB3's full load of ``model.zip`` (runs its pickled code; warns `RunFolderCodeWarning`).
+    `RunFolderError` when it is missing or unreadable. `cfg`: the run config when already
+    read."""
     run_dir = Path(run_dir)
     cfg = cfg or read_run_config(run_dir)
+    if safe:
+        return load_policy(run_dir, cfg)
     path = run_dir / MODEL_FILE
     fix = f"re-run `reach-envs train ... --out {run_dir}` (or copy a checkpoint to {path})"
     if not path.is_file():
         raise RunFolderError(f"{path}: missing (training did not finish?); {fix}")
+    warnings.warn(CODE_WARNING.format(path=path), RunFolderCodeWarning, stacklevel=2)
     try:
         return algo_class(cfg["algo"]).load(path, device="cpu")
     except (zipfile.BadZipFile, EOFError, KeyError, ValueError, RuntimeError, OSError) as exc:
         raise RunFolderError(
             f"{path}: corrupted or not an SB3 {cfg['algo']} model ({exc}); {fix}"
         ) from exc
+
+
+def _policy_bytes(run_dir: Path) -> tuple[bytes, dict[str, Any]]:
+    """The bytes of ``policy.pth`` (the run folder's, else ``model.zip``'s) and the plain JSON
+    values of ``model.zip``'s ``data`` (nothing pickled is read)."""
+    fix = f"re-run `reach-envs train ... --out {run_dir}`"
+    data: dict[str, Any] = {}
+    zpath = run_dir / MODEL_FILE
+    try:
+        if zpath.is_file():
+            with zipfile.ZipFile(zpath) as zf:
+                names = set(zf.namelist())
+                if "data" in names:
+                    raw = json.loads(zf.read("data"))
+                    data = {k: v for k, v in raw.items() if isinstance(v, int | float)}
+                if not (run_dir / POLICY_FILE).is_file() and POLICY_FILE in names:
+                    return zf.read(POLICY_FILE), data
+        return (run_dir / POLICY_FILE).read_bytes(), data
+    except FileNotFoundError as exc:
+        raise RunFolderError(f"{run_dir}: no {POLICY_FILE} and no {MODEL_FILE}; {fix}") from exc
+    except (zipfile.BadZipFile, OSError, ValueError) as exc:
+        raise RunFolderError(f"{zpath}: unreadable ({exc}); {fix}") from exc
+
+
+def load_policy(
+    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None
+) -> BaseAlgorithm:
+    """The run folder's policy without running any of its code: a fresh model of the recorded
+    algorithm and hyperparameters on the rebuilt env stack, its weights read with
+    ``torch.load(weights_only=True)``. `RunFolderError` when the weights are missing or do not
+    fit the rebuilt model."""
+    import torch
+
+    run_dir = Path(run_dir)
+    cfg = cfg or read_run_config(run_dir)
+    blob, data = _policy_bytes(run_dir)
+    try:
+        state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+        model = algo_class(cfg["algo"])(
+            "MlpPolicy", rebuild_env(run_dir), device="cpu", **cfg.get("hyperparams", {})
+        )
+        model.policy.load_state_dict(state)
+    except (RuntimeError, TypeError, ValueError, KeyError, EOFError) as exc:
+        raise RunFolderError(
+            f"{run_dir}: the policy weights do not load into the model rebuilt from "
+            f"{CONFIG_FILE} ({exc}); retrain, or load the full model of a trusted run folder "
+            "with load_model(..., safe=False)"
+        ) from exc
+    for k in ("num_timesteps", "exploration_rate"):  # plain numbers SB3 would restore
+        if k in data and hasattr(model, k):
+            setattr(model, k, data[k])
+    return model

@@ -4,14 +4,17 @@
 
     reach-leaderboard run --suite quick [--predictors pft gmm ...] [--workers N] [--data PATH]
     reach-leaderboard submit mypkg.mymodule:make_predictor --name "My predictor" --suite standard
+    REACH_LEADERBOARD_SECRET=... reach-leaderboard submit ...   # official: hidden test sets
     reach-leaderboard render
     reach-leaderboard validate mypkg.mymodule:make_predictor
 
 ``run`` scores built-in predictors (default: every registered baseline plus the ``random`` and
 ``oracle`` reference rows), stores one result per predictor and renders the board; ``submit``
 scores one factory (stopping at its first failure); ``validate`` checks the contract in a
-sandbox on a few reaches without scoring. Exit status: 0 on success, 1 when a submission or a
-predictor failed (the failure record is printed), 2 for bad arguments.
+sandbox on a few reaches without scoring. With a secret (``$REACH_LEADERBOARD_SECRET`` or
+``--secret-file``) ``run`` and ``submit`` score on hidden test sets derived from it (the results
+say ``sealed``); without one, on the public seeds. Exit status: 0 on success, 1 when a submission
+or a predictor failed (the failure record is printed), 2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -52,6 +55,13 @@ def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
     p.add_argument("--data-layout", default=None, help="layout of --data (default: fitted)")
     p.add_argument("--no-online", action="store_true", help="skip the env rollouts")
+    p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
+                   help="only these tasks of the suite (a derived suite version)")  # fmt: skip
+    p.add_argument(
+        "--secret-file", type=Path, default=None,
+        help="official run: hidden test sets from this file's secret (else "
+        "$REACH_LEADERBOARD_SECRET; neither: public seeds)",
+    )  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -83,15 +93,46 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _suite(args: argparse.Namespace) -> Any:
+    """The suite of the arguments: ``--tasks`` picks tasks, ``--data`` adds a recorded task,
+    whose file is read and checked here, before any task runs."""
+    from leaderboard.data import load_task_file
     from leaderboard.suites import get_suite, recorded_task
 
     suite = get_suite(args.suite)
+    names = getattr(args, "tasks", None)
+    if names:
+        picked = tuple(suite.task(n) for n in dict.fromkeys(names))
+        suite = suite.with_tasks(picked, "tasks=" + ",".join(t.name for t in picked))
     if getattr(args, "data", None) is not None:
         if not args.data.is_file():
             raise ValueError(f"--data {str(args.data)!r}: no such file")
         task = recorded_task(str(args.data), layout=args.data_layout)
+        load_task_file(task)  # a RecordedDataError (a ValueError) ends the command here
         suite = suite.with_tasks((*suite.tasks, task), "data")
     return suite
+
+
+def _seal(args: argparse.Namespace) -> Any:
+    """The run's `Seal` (None: public seeds); a sealed parent is made non-dumpable, so that
+    processes of its user cannot read its memory or environment through ``/proc``."""
+    from leaderboard.suites import load_seal
+
+    seal = load_seal(getattr(args, "secret_file", None))
+    if seal is not None:
+        _undumpable()
+    return seal
+
+
+def _undumpable() -> None:
+    """``prctl(PR_SET_DUMPABLE, 0)`` where the C library has it (Linux); else nothing."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(4, 0, 0, 0, 0)  # PR_SET_DUMPABLE = 4
+    except (OSError, AttributeError):
+        pass
 
 
 def _print_table(results: list[dict[str, Any]]) -> None:
@@ -131,11 +172,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from leaderboard import builtin_entries, pft_surface, run_suite
 
     suite = _suite(args)
+    seal = _seal(args)
     entries = builtin_entries(args.predictors)
     cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.monotonic()
     results = run_suite(
-        entries, suite, workers=args.workers, online=not args.no_online, command=cmd
+        entries, suite, workers=args.workers, online=not args.no_online, command=cmd, seal=seal
     )
     for rec in results:
         if rec["name"] == "pft" and rec["status"] != "failed":
@@ -168,13 +210,20 @@ def submit(
     online: bool = True,
     command: str = "",
     progress: bool = True,
+    seal: Any = None,
 ) -> int:
-    """Score `factory` on `suite` (a `Suite` or its name); store and render only when every task
-    succeeded. Returns the exit status (0 stored, 1 failed: the failure record is printed and the
-    store is not touched)."""
-    from leaderboard import Entry, FactorySpec, get_suite, run_suite
+    """Score `factory` on `suite` (a `Suite` or its name; hidden test sets with `seal`); store
+    and render only when every task succeeded. Returns the exit status (0 stored, 1 failed: the
+    failure record is printed and the store is not touched).
+
+    Raises:
+        ValueError: `name` is a built-in's, or the store holds it for another factory.
+    """
+    from leaderboard import Entry, FactorySpec, get_suite, load_results, run_suite
+    from leaderboard.entries import check_submission_name
 
     entry = Entry(name, FactorySpec(factory), "submission")
+    check_submission_name(name, factory, load_results(results_dir)[0])
     results = run_suite(
         [entry],
         get_suite(suite),
@@ -183,6 +232,7 @@ def submit(
         command=command or f"reach-leaderboard submit {factory} --name {shlex.quote(name)}",
         fail_fast=True,
         progress=progress,
+        seal=seal,
     )
     rec = results[0]
     if rec["status"] != "ok":
@@ -208,6 +258,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         workers=args.workers,
         online=not args.no_online,
         command="reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv),
+        seal=_seal(args),
     )
 
 

@@ -105,8 +105,18 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
-    """``reach-envs evaluate``: print the summary table."""
+    """``reach-envs evaluate``: print the summary table (the policy's weights only are loaded:
+    a run folder is code, see `baselines.rl.runs`)."""
+    import sys
+
     from baselines.rl import evaluate, format_summary
+
+    print(
+        f"note: a run folder is code ({args.run_dir}/model.zip unpickles when SB3 loads it); "
+        "evaluate rebuilds the model from config.json and loads only its weights "
+        "(policy.pth, torch weights_only); never load the full model of a folder you do not trust",
+        file=sys.stderr,
+    )
 
     s = evaluate(
         args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes
