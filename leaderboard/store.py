@@ -174,9 +174,31 @@ def save_result(record: dict[str, Any], results_dir: str | os.PathLike[str] | No
     (never overwrites a file)."""
     check_record(record)
     signed = sign_record(record)
-    text = json.dumps(signed, sort_keys=True, indent=1, allow_nan=False) + "\n"
     final = results_folder(results_dir) / result_filename(signed)
-    return atomic_write(final, text, overwrite=False, fsync=True)
+    return atomic_write(final, _text(signed), overwrite=False, fsync=True)
+
+
+def _text(record: dict[str, Any]) -> str:
+    """What a result file holds: indented, key-sorted JSON."""
+    return json.dumps(record, sort_keys=True, indent=1, allow_nan=False) + "\n"
+
+
+def sign_file(path: str | os.PathLike[str]) -> dict[str, Any]:
+    """Re-write the stored result at `path` signed with this leaderboard's key (for records
+    stored before signing, or under another key); returns the signed record.
+
+    Raises:
+        ValueError: not a result, or its name is not its content hash (edited or renamed).
+    """
+    path = Path(path)
+    record = load_result(path)
+    if path.name != result_filename(record):
+        raise ValueError(
+            f"{path}: its name is not its content hash (edited or renamed); not signed"
+        )
+    signed = sign_record(record)
+    atomic_write(path, _text(signed), fsync=True)
+    return signed
 
 
 def load_result(path: str | os.PathLike[str]) -> dict[str, Any]:

@@ -140,3 +140,25 @@ def test_a_stored_record_under_a_builtin_name_is_left_off_the_board(
     text, skipped = _board(store, tmp_path)
     assert any("reserved" in s for s in skipped)
     assert text.count("| random *(chance)*") >= 1 and "evil.py" not in text.split("## Skipped")[0]
+
+
+def test_sign_signs_old_records_and_refuses_edited_ones(
+    record: dict, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """A record stored before signing (no signature, no ``sealed``) is signed in place under
+    the same name and shows as public seeds; an edited one is refused and left as it is."""
+    store = tmp_path / "results"
+    store.mkdir()
+    old = {k: v for k, v in record.items() if k not in ("sealed", "secret_sha256", "isolation")}
+    path = store / result_filename(old)
+    path.write_text(json.dumps(old))
+    assert load_results(store)[0][0]["_signature"] == UNSIGNED
+    assert main(["sign", str(path)]) == 0
+    (back,), _ = load_results(store)
+    assert back["_signature"] == SIGNED and back["_file"] == path.name
+    assert "public seeds, self-reported; signed" in _board(store, tmp_path)[0]
+    edited = store / "edited.json"
+    edited.write_text(path.read_text().replace('"score": ', '"score": 9'))
+    before = edited.read_bytes()
+    assert main(["sign", str(edited)]) == 2 and "not signed" in capsys.readouterr().err
+    assert edited.read_bytes() == before

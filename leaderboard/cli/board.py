@@ -7,14 +7,17 @@
     REACH_LEADERBOARD_SECRET=... reach-leaderboard submit ...   # official: hidden test sets
     reach-leaderboard render
     reach-leaderboard validate mypkg.mymodule:make_predictor
+    reach-leaderboard sign results/quick-pft-0123456789abcdef.json ...
 
 ``run`` scores built-in predictors (default: every registered baseline plus the ``random`` and
 ``oracle`` reference rows), stores one result per predictor and renders the board; ``submit``
 scores one factory (stopping at its first failure); ``validate`` checks the contract in a
-sandbox on a few reaches without scoring. With a secret (``$REACH_LEADERBOARD_SECRET`` or
-``--secret-file``) ``run`` and ``submit`` score on hidden test sets derived from it (the results
-say ``sealed``); without one, on the public seeds. Exit status: 0 on success, 1 when a submission
-or a predictor failed (the failure record is printed), 2 for bad arguments.
+sandbox on a few reaches without scoring; ``sign`` signs stored results with this
+leaderboard's key (records stored before signing existed). With a secret
+(``$REACH_LEADERBOARD_SECRET`` or ``--secret-file``) ``run`` and ``submit`` score on hidden test
+sets derived from it (the results say ``sealed``); without one, on the public seeds. Exit
+status: 0 on success, 1 when a submission or a predictor failed (the failure record is printed),
+2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -83,6 +86,10 @@ def build_parser() -> argparse.ArgumentParser:
                     "write LEADERBOARD.md and index.html from the results")  # fmt: skip
     d.add_argument("--no-plots", action="store_true", help="tables only, no figures")
     _add_store_args(d)
+
+    g = add_command(commands, "sign", _cmd_sign,
+                    "sign the named result files with this leaderboard's key")  # fmt: skip
+    g.add_argument("files", nargs="+", type=Path, help="result files (their names are checked)")
 
     v = add_command(commands, "validate", _cmd_validate,
                     "fast contract check of a factory (no scoring)")  # fmt: skip
@@ -269,6 +276,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
     for s in skipped:
         print(f"warning: {s}", file=sys.stderr)
     print(f"wrote {md} and {ht}")
+    return 0
+
+
+def _cmd_sign(args: argparse.Namespace) -> int:
+    """Sign each named result file (`leaderboard.store.sign_file`)."""
+    from leaderboard.store import key_path, sign_file
+
+    for path in args.files:
+        rec = sign_file(path)
+        print(f"signed {path} ({rec['name']}, created {rec.get('created_utc')})")
+    print(f"key: {key_path()}")
     return 0
 
 
