@@ -1,15 +1,19 @@
 """The sandbox's child process: build the predictor, then answer the parent's calls.
 
-The parent (`leaderboard.sandbox.SandboxedPredictor`) sends tuples ``(op, *args)``; each op has
-one handler on `_Server` (`_HANDLERS`), whose reply is ``("ok", value)`` or ``("error", cause,
-detail)`` with a cause of `leaderboard.failures.FAILURE_CAUSES` (an unknown one is reported as
-a crash by the parent). ``close`` or a closed pipe ends the child.
+The child runs jailed (`leaderboard.jail`). The parent (`leaderboard.sandbox.SandboxedPredictor`)
+sends pickled tuples ``(op, *args)``; each op has one handler on `_Server` (`_HANDLERS`), whose
+reply is bytes of `leaderboard.wire`: ``ok`` with a JSON value and float64 arrays, or ``error``
+with ``{cause, detail}``, a cause of `leaderboard.failures.FAILURE_CAUSES` (an unknown one is
+reported as a crash by the parent). Nothing the child sends is unpickled by the parent, and the
+child reports no timings of its own that the parent trusts (the parent times every call).
+``close`` or a closed pipe ends the child.
 """
 
 from __future__ import annotations
 
 import importlib
 import importlib.util
+import json
 import os
 import sys
 import time
@@ -22,8 +26,10 @@ from typing import Any
 import numpy as np
 
 from baselines.base import Belief, Frame
+from leaderboard import wire
+from leaderboard.jail import die_with_parent
 
-Reply = tuple[Any, ...]
+__all__ = ["build", "child_main", "die_with_parent"]
 
 
 def _load_factory(target: str) -> Any:
@@ -82,6 +88,10 @@ def build(spec: dict[str, Any]) -> tuple[str, Any]:
         return _build_builtin(spec)
     try:
         factory = _load_factory(target)
+    except SystemExit as exc:
+        return "exit", f"importing {target!r} raised SystemExit({exc.code!r})"
+    except KeyboardInterrupt:
+        return "interrupt", f"importing {target!r} raised KeyboardInterrupt"
     except BaseException as exc:  # ImportError, SyntaxError, errors at import time
         return "import", f"importing {target!r} failed: {exc!r}"
     if not callable(factory):
@@ -98,114 +108,126 @@ def build(spec: dict[str, Any]) -> tuple[str, Any]:
     return "ok", pred
 
 
+#: largest JSON of a predictor's description the child sends (bytes); a larger config is dropped
+INFO_CAP = 16 << 10
+
+
 def _describe(pred: Any) -> dict[str, Any]:
+    """name, class, config and uses_label as capped plain JSON (never an object of the
+    submission: a config that does not convert is sent as None)."""
+    from human_models.fileio import to_jsonable
+
     cfg = getattr(pred, "config", None)
     try:
-        config = cfg.to_dict() if cfg is not None and hasattr(cfg, "to_dict") else None
+        raw = cfg.to_dict() if cfg is not None and hasattr(cfg, "to_dict") else None
+        text = json.dumps(to_jsonable(raw), allow_nan=False)
+        config = json.loads(text) if len(text) <= INFO_CAP else None
     except Exception:
         config = None
     return {
-        "name": str(getattr(pred, "name", "") or type(pred).__name__),
-        "class": f"{type(pred).__module__}.{type(pred).__qualname__}",
-        "config": config,
-        "uses_label": bool(getattr(pred, "uses_label", False)),
+        "name": str(getattr(pred, "name", "") or type(pred).__name__)[:200],
+        "class": f"{type(pred).__module__}.{type(pred).__qualname__}"[:300],
+        "config": config if isinstance(config, dict) else None,
+        "uses_label": getattr(pred, "uses_label", False) is True,
     }
 
 
-def _opt(a: Any) -> np.ndarray | None:
-    return None if a is None else np.asarray(a, dtype=np.float64)
-
-
-def _one_update(pred: Any, frame: Frame) -> tuple[Any, ...] | str:
-    """(probs, mean, precision, forecast, ms) of one update, or an error text."""
-    t0 = time.perf_counter()
+def _one_update(pred: Any, frame: Frame, prefix: str = "") -> dict[str, Any] | str:
+    """The belief arrays of one update (named for `leaderboard.wire`), or an error text."""
     b = pred.update(frame)
-    ms = (time.perf_counter() - t0) * 1e3
     if not isinstance(b, Belief):
         return f"update() returned a {type(b).__name__}, not a baselines.Belief"
-    return (np.asarray(b.probs), _opt(b.mean), _opt(b.precision), _opt(b.forecast), ms)
-
-
-def die_with_parent() -> None:
-    """Linux: have the kernel send this process SIGTERM when its parent dies
-    (``prctl(PR_SET_PDEATHSIG)``), so killing a leaderboard run leaves no worker or sandbox
-    process behind blocked on its pipe. Elsewhere (or without libc) a no-op."""
-    if not sys.platform.startswith("linux"):
-        return
     try:
-        import ctypes
-        import signal
-
-        ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)  # 1: PDEATHSIG
-    except (OSError, AttributeError):
-        pass
+        return wire.belief_arrays(b, prefix)
+    except (TypeError, ValueError) as exc:
+        return f"the belief does not convert to float64 arrays ({exc})"
 
 
 class _Server:
-    """The child's predictor and one method per call of the parent (see `_HANDLERS`)."""
+    """The child's predictor and one method per call of the parent (see `_HANDLERS`); each
+    returns the encoded reply (`leaderboard.wire`)."""
 
-    def __init__(self, pred: Any) -> None:
-        self.pred = pred
+    def __init__(self) -> None:
+        self.pred: Any = None
 
-    def build(self, spec: dict[str, Any]) -> Reply:
-        """A warm child: a new predictor (built-ins only, see `SandboxedPredictor.rebuild`)."""
+    def echo(self, k: int, *frame: Any) -> bytes:
+        """A reply shaped like an update's, answered by trusted code before the submission is
+        imported: the parent calibrates its round-trip overhead on it."""
+        Frame(t=frame[0], hand=frame[1], joints=frame[2], arm_angles=frame[3])
+        return wire.encode("ok", None, {"probs": np.full(int(k), 1.0 / int(k))})
+
+    def build(self, spec: dict[str, Any]) -> bytes:
+        """Import the submission and build its predictor (a warm child: a new built-in one,
+        see `SandboxedPredictor.rebuild`)."""
         try:
             status, value = build(spec)
         except MemoryError:
             status, value = "memory", "building the predictor ran out of memory"
+        if "torch" in sys.modules:  # one thread per submission (the machine is shared)
+            try:
+                sys.modules["torch"].set_num_threads(1)
+            except Exception:
+                pass
         if status != "ok":
-            return ("error", status, value)
+            return wire.encode_error(status, value)
         self.pred = value
         _seed_globals()
-        return ("ok", _describe(value))
+        return wire.encode("ok", _describe(value))
 
-    def fit(self, dataset: Any) -> Reply:
-        t0 = time.perf_counter()
+    def fit(self, dataset: Any) -> bytes:
         out = self.pred.fit(dataset)
         if out is not None and out is not self.pred:
             self.pred = out
-        return ("ok", time.perf_counter() - t0)
+        return wire.encode("ok")
 
     def _reset(self, layout: Any, start: int | None, prior: Any, label: int | None) -> None:
         self.pred.reset(layout, start=start, prior=prior)
         if label is not None:
             self.pred.set_label(label)
 
-    def reset(self, layout: Any, start: int | None, prior: Any, label: int | None) -> Reply:
+    def reset(self, layout: Any, start: int | None, prior: Any, label: int | None) -> bytes:
         self._reset(layout, start, prior, label)
-        return ("ok", None)
+        return wire.encode("ok")
 
-    def update(self, t: float, hand: Any, joints: Any, angles: Any) -> Reply:
+    def update(self, t: float, hand: Any, joints: Any, angles: Any) -> bytes:
         out = _one_update(self.pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles))
-        return ("error", "invalid_belief", out) if isinstance(out, str) else ("ok", out)
+        if isinstance(out, str):
+            return wire.encode_error("invalid_belief", out)
+        return wire.encode("ok", None, out)
 
     def stream(
         self, layout: Any, start: int | None, prior: Any, label: int | None, frames: list
-    ) -> Reply:
-        """Trusted built-ins only: reset, then every frame of one reach, one at a time."""
+    ) -> bytes:
+        """Trusted built-ins only: reset, then every frame of one reach, one at a time. The
+        reply carries each frame's belief (``"{j}.probs"``...) and its share of the compute
+        time (the parent scales the shares to its own clock)."""
         try:
             self._reset(layout, start, prior, label)
         except MemoryError:
             raise
         except Exception as exc:
-            return ("error", "reset", f"reset() raised {exc!r}")
-        outs: list[Any] = []
+            return wire.encode_error("reset", f"reset() raised {exc!r}")
+        arrays: dict[str, Any] = {}
+        shares: list[float] = []
         for j, (t, hand, joints, angles) in enumerate(frames):
+            t0 = time.perf_counter()
             try:
                 out = _one_update(
-                    self.pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles)
+                    self.pred, Frame(t=t, hand=hand, joints=joints, arm_angles=angles), f"{j}."
                 )
             except MemoryError:
                 raise
             except Exception as exc:
-                return ("error", "update", f"update() raised {exc!r} on frame {j}")
+                return wire.encode_error("update", f"update() raised {exc!r} on frame {j}")
+            shares.append(time.perf_counter() - t0)
             if isinstance(out, str):
-                return ("error", "invalid_belief", f"{out} on frame {j}")
-            outs.append(out)
-        return ("ok", outs)
+                return wire.encode_error("invalid_belief", f"{out} on frame {j}")
+            arrays.update(out)
+        return wire.encode("ok", {"shares": shares}, arrays)
 
 
-_HANDLERS: dict[str, Callable[..., Reply]] = {
+_HANDLERS: dict[str, Callable[..., bytes]] = {
+    "echo": _Server.echo,
     "build": _Server.build,
     "fit": _Server.fit,
     "reset": _Server.reset,
@@ -214,54 +236,36 @@ _HANDLERS: dict[str, Callable[..., Reply]] = {
 }
 
 
-def _handle(server: _Server, op: str, args: tuple[Any, ...]) -> Reply:
-    """Run one call; an exception becomes an error reply whose cause is the call's name."""
+def _handle(server: _Server, op: str, args: tuple[Any, ...]) -> bytes:
+    """Run one call; an exception becomes an error reply whose cause is the call's name
+    (``exit``/``interrupt`` for SystemExit/KeyboardInterrupt)."""
     handler = _HANDLERS.get(op)
     if handler is None:
-        return ("error", "crash", f"unknown sandbox call {op!r}")
+        return wire.encode_error("crash", f"unknown sandbox call {op!r}")
     try:
         return handler(server, *args)
     except MemoryError:
-        return ("error", "memory", f"{op}() raised MemoryError")
+        return wire.encode_error("memory", f"{op}() raised MemoryError")
+    except SystemExit as exc:
+        return wire.encode_error("exit", f"{op}() raised SystemExit({exc.code!r})")
+    except KeyboardInterrupt:
+        return wire.encode_error("interrupt", f"{op}() raised KeyboardInterrupt")
     except Exception as exc:
         tb = traceback.format_exc(limit=-3)
-        return ("error", op, f"{op}() raised {exc!r}\n{tb}")
+        return wire.encode_error(op, f"{op}() raised {exc!r}\n{tb}")
 
 
-def _set_limits(memory_mb: int) -> None:
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    os.environ.setdefault("MKL_NUM_THREADS", "1")
-    if memory_mb > 0:
-        import resource
-
-        lim = int(memory_mb) << 20
-        resource.setrlimit(resource.RLIMIT_AS, (lim, lim))
-
-
-def child_main(conn: Connection, spec: dict[str, Any], memory_mb: int) -> None:
-    """Entry point of the child: set limits, build, then serve calls until ``close``."""
-    die_with_parent()
-    _set_limits(memory_mb)
-    try:
-        status, value = build(spec)
-    except MemoryError:
-        status, value = "memory", "importing/building the predictor ran out of memory"
-    if "torch" in sys.modules:  # one thread per submission (the machine is shared)
-        try:
-            sys.modules["torch"].set_num_threads(1)
-        except Exception:
-            pass
-    _seed_globals()
-    if status != "ok":
-        conn.send(("error", status, value))
-        return
-    server = _Server(value)
-    conn.send(("ok", _describe(value)))
+def child_main(conn: Connection, isolation: dict[str, bool]) -> None:
+    """Serve the parent until ``close`` or a closed pipe: first a hello with the `isolation`
+    facts of `leaderboard.jail` (sent before any submission code is imported), then one
+    reply per call. Every reply is bytes (`leaderboard.wire`), never a pickle."""
+    conn.send_bytes(wire.encode("ok", {"isolation": isolation}))
+    server = _Server()
     while True:
         try:
             msg = conn.recv()
-        except EOFError:
+        except (EOFError, OSError):
             return
         if msg[0] == "close":
             return
-        conn.send(_handle(server, msg[0], msg[1:]))
+        conn.send_bytes(_handle(server, msg[0], msg[1:]))

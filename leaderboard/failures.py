@@ -11,8 +11,9 @@ from __future__ import annotations
 from typing import Literal, get_args
 
 FailureCause = Literal[
-    "import", "factory", "fit", "reset", "update", "invalid_belief", "timeout", "memory", "crash"
-]
+    "import", "factory", "fit", "reset", "update", "invalid_belief", "timeout", "memory",
+    "exit", "interrupt", "os_exit", "protocol", "crash",
+]  # fmt: skip
 FAILURE_CAUSES: tuple[str, ...] = get_args(FailureCause)
 
 _FIXES: dict[str, str] = {
@@ -30,6 +31,14 @@ _FIXES: dict[str, str] = {
     "timeout": "make fit/update faster or use a smaller configuration; the budget covers import, "
     "fit and scoring of one task",
     "memory": "reduce the memory the predictor allocates (smaller model, fewer stored frames)",
+    "exit": "a predictor must not call sys.exit() or raise SystemExit; raise an exception that "
+    "says what went wrong instead",
+    "interrupt": "a predictor must not raise KeyboardInterrupt (nor send itself SIGINT)",
+    "os_exit": "the child process exited without replying (os._exit(), exit() from C code or a "
+    "library that ends the process); keep the process alive and raise an exception instead",
+    "protocol": "the sandbox's byte protocol was broken (a malformed, oversized or mis-shaped "
+    "message); return Belief arrays of the documented shapes and do not write to the sandbox's "
+    "socket",
     "crash": "the child process died without a Python error (segfault or killed); run "
     "`reach-leaderboard validate` locally to reproduce it",
 }

@@ -1,6 +1,9 @@
 """Run a submitted predictor in a child process with a wall-clock and a memory limit.
 
-The parent (the leaderboard) holds the datasets and the labels; the child only imports the
+The parent (the leaderboard) holds the datasets and the labels; the child runs in a jail
+(`leaderboard.jail`: own session and PID namespace, no network, read-only file system but its
+private temporary directory, an unprivileged uid, memory and process caps on its whole tree,
+capped output) and its replies are bytes (`leaderboard.wire`), never pickles. It only imports the
 submission, builds the predictor from its factory, fits it on the training split it is sent, and
 answers ``reset``/``update`` calls with beliefs. The parent checks every belief against the
 contract (`Belief.validate`), so a broken submission cannot report a valid-looking score.
@@ -24,7 +27,7 @@ factory is called with no arguments and returns an unfitted predictor. Built-in 
 
 from __future__ import annotations
 
-import multiprocessing as mp
+import os
 import time
 from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
@@ -34,8 +37,9 @@ import numpy as np
 
 from baselines.base import Belief, Frame, frames_of
 from human_models import Layout, ReachDataset
-from leaderboard.child import child_main
+from leaderboard import wire
 from leaderboard.failures import FAILURE_CAUSES, SubmissionFailure
+from leaderboard.jail import Jail
 
 #: default limits of one (submission, task) run
 DEFAULT_WALL_S = 600.0
@@ -106,6 +110,16 @@ class Limits:
             raise ValueError(f"memory_mb must be >= 0 MiB (0 = no limit), got {self.memory_mb}")
 
 
+def _child_spec(spec: FactorySpec) -> dict[str, Any]:
+    """`spec` as sent to the child: a relative ``path/to/file.py`` made absolute (the child's
+    working directory is its private temporary directory)."""
+    d = spec.to_dict()
+    mod, _, attr = spec.target.rpartition(":")
+    if not spec.is_builtin and (mod.endswith(".py") or "/" in mod or os.sep in mod):
+        d["target"] = f"{os.path.abspath(mod)}:{attr}"
+    return d
+
+
 # -- the parent ------------------------------------------------------------------------------------
 
 
@@ -120,15 +134,19 @@ class _Config:
 
 
 class SandboxedPredictor:
-    """The parent's handle on a predictor running in a child process.
+    """The parent's handle on a predictor running in a jailed child process.
 
-    Use as a context manager (the child is always terminated on exit). Methods mirror the
-    `Predictor` contract; each call waits at most for what is left of ``limits.wall_s``.
+    Use as a context manager (the child's whole process tree is killed on exit). Methods mirror
+    the `Predictor` contract; each call waits at most for what is left of ``limits.wall_s``.
+    Every reply is read as bytes (`leaderboard.wire`, capped in size, shapes checked) and timed
+    by the parent: the child's own clock is never trusted.
 
     Attributes:
         info: ``name``, ``class``, ``config`` and ``uses_label`` reported by the child.
-        update_ms: latencies of every `update` measured in the child (milliseconds), the
-            honest per-update cost without the inter-process round trip.
+        isolation: which isolation held for this child (`leaderboard.jail.ISOLATION_KEYS`).
+        update_ms: latency of every `update` (milliseconds), timed by the parent: the round
+            trip minus the pipe overhead calibrated before the submission was imported.
+        fit_s: seconds of the last `fit`, timed by the parent the same way.
         traces: one (T, K) array of returned probabilities per `reset` (what the runner
             turns into accuracy–decision-time fronts).
         forecasts: per reset, the list of `Belief.forecast` arrays (None when absent).
@@ -140,10 +158,12 @@ class SandboxedPredictor:
         self.spec = spec
         self.limits = limits or Limits()
         self._allow_label = allow_label and spec.is_builtin
-        self._proc: Any = None
+        self._jail: Jail | None = None
         self._conn: Connection | None = None
         self._deadline = 0.0
         self.info: dict[str, Any] = {}
+        self.isolation: dict[str, bool] = {}
+        self.overhead_ms = 0.0
         self.update_ms: list[float] = []
         self.traces: list[list[np.ndarray]] = []
         self.forecasts: list[list[np.ndarray | None]] = []
@@ -155,31 +175,49 @@ class SandboxedPredictor:
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> SandboxedPredictor:
-        """Spawn the child, which imports and builds the predictor; returns self."""
-        ctx = mp.get_context("spawn")
-        parent, child = ctx.Pipe(duplex=True)
+        """Start the jailed child, calibrate the pipe overhead, then have the child import and
+        build the predictor; returns self."""
         self._deadline = time.monotonic() + self.limits.wall_s
-        self._proc = ctx.Process(
-            target=child_main,
-            args=(child, self.spec.to_dict(), self.limits.memory_mb),
-            daemon=True,
-            name=f"sandbox:{self.spec.target}",
+        self._jail = Jail(self.limits.memory_mb)
+        mod = _child_spec(self.spec)["target"].rpartition(":")[0]
+        expose = (mod,) if os.path.isabs(mod) else ()  # a submission file: readable by the child
+        self._conn = Connection(self._jail.start(expose).detach())
+        hello = self._recv("start").value
+        facts = hello.get("isolation") if isinstance(hello, dict) else None
+        self.isolation = self._jail.isolation(facts if isinstance(facts, dict) else {})
+        self._calibrate()
+        self.info = wire.describe_fields(
+            self._call("build", _child_spec(self.spec), phase="import").value
         )
-        self._proc.start()
-        child.close()
-        self._conn = parent
-        self.info = self._recv("import")
         return self
+
+    def _calibrate(self, n: int = 24) -> None:
+        """The round-trip overhead of an update-shaped call (median of `n` after a warm-up),
+        answered by the child's own code before any submission code is imported."""
+        hand, joints = np.zeros(3), np.zeros((13, 3))
+        times = []
+        for _ in range(n + 4):
+            t0 = time.perf_counter()
+            self._call("echo", 8, 0.0, hand, joints, None, cap=wire.message_cap(1, 8))
+            times.append(time.perf_counter() - t0)
+        self.overhead_ms = float(np.median(times[4:])) * 1e3
 
     @property
     def pid(self) -> int | None:
         """The child's process id (None before `start` and after `close`)."""
-        return None if self._proc is None else self._proc.pid
+        proc = None if self._jail is None else self._jail.proc
+        return None if proc is None else proc.pid
+
+    @property
+    def jail(self) -> Jail | None:
+        """The child's `leaderboard.jail.Jail` (None before `start` and after `close`)."""
+        return self._jail
 
     @property
     def alive(self) -> bool:
         """The child is running and its pipe open."""
-        return self._proc is not None and self._proc.is_alive() and self._conn is not None
+        proc = None if self._jail is None else self._jail.proc
+        return proc is not None and proc.poll() is None and self._conn is not None
 
     def rebuild(self, spec: FactorySpec, limits: Limits) -> SandboxedPredictor:
         """Reuse this (warm) child for a new built-in predictor: a fresh instance, a fresh
@@ -191,25 +229,23 @@ class SandboxedPredictor:
         self._deadline = time.monotonic() + limits.wall_s
         self.update_ms, self.traces, self.forecasts = [], [], []
         self._prefetch, self.layout, self.fit_s = None, None, float("nan")
-        self.info = self._call("build", spec.to_dict())
+        self.info = wire.describe_fields(self._call("build", _child_spec(spec)).value)
         return self
 
     def close(self) -> None:
-        """Stop the child (politely, then by force)."""
+        """Stop the child (politely, then by force): no process of its tree survives."""
         if self._conn is not None:
             try:
                 self._conn.send(("close",))
             except (OSError, ValueError):
                 pass
-        if self._proc is not None:
-            self._proc.join(timeout=2.0)
-            if self._proc.is_alive():
-                self._proc.kill()
-                self._proc.join(timeout=2.0)
+        if self._jail is not None:
+            self._jail.wait(1.0)
+            self._jail.kill()
         if self._conn is not None:
             self._conn.close()
         self._conn = None
-        self._proc = None
+        self._jail = None
 
     def __enter__(self) -> SandboxedPredictor:
         return self.start()
@@ -224,13 +260,19 @@ class SandboxedPredictor:
 
     # -- calls --------------------------------------------------------------------------------
     def _fail(self, cause: str, detail: str) -> SubmissionFailure:
-        if self._proc is not None and self._proc.is_alive():
-            self._proc.kill()
-            self._proc.join(timeout=2.0)
+        if self._jail is not None:
+            self._jail.kill()
         return SubmissionFailure(cause, detail)
 
-    def _recv(self, phase: str) -> Any:
-        assert self._conn is not None, "sandbox not started"
+    def _died(self, phase: str) -> SubmissionFailure:
+        """The failure of a child that closed its pipe: memory, a signal or an exit."""
+        assert self._jail is not None
+        return self._fail(*self._jail.exit_cause(phase, self.spec.target))
+
+    def _recv(self, phase: str, cap: int | None = None) -> wire.Message:
+        """The next reply (at most `cap` bytes) as a decoded `wire.Message`; an error reply, a
+        timeout, a dead child or a malformed message is a `SubmissionFailure`."""
+        assert self._conn is not None and self._jail is not None, "sandbox not started"
         left = self.time_left_s
         if left <= 0 or not self._conn.poll(left):
             raise self._fail(
@@ -238,37 +280,50 @@ class SandboxedPredictor:
                 f"{self.spec.target} exceeded the wall-clock limit of {self.limits.wall_s:g} s "
                 f"during {phase}()",
             )
+        cap = wire.message_cap() if cap is None else cap
         try:
-            msg = self._conn.recv()
-        except (EOFError, OSError):
-            self._proc.join(timeout=2.0)
-            code = self._proc.exitcode
-            if code is not None and code < 0 and -code == 9 and self.limits.memory_mb:
-                raise self._fail(
-                    "memory",
-                    f"the child was killed (signal 9) during {phase}(), most likely for memory "
-                    f"beyond the {self.limits.memory_mb} MiB limit",
-                ) from None
+            raw = self._conn.recv_bytes(maxlength=cap)
+        except (EOFError, OSError) as exc:
+            if "bad message length" not in str(exc):
+                raise self._died(phase) from None
+            cause = "invalid_belief" if phase in ("update", "reset") else "protocol"
             raise self._fail(
-                "crash", f"the child process died during {phase}() (exit code {code})"
+                cause,
+                f"{self.spec.target}: a reply of more than {cap} bytes during {phase}() (beliefs "
+                f"are capped: forecasts at most {wire.MAX_FORECAST_STEPS} frames)",
             ) from None
-        if msg[0] == "ok":
-            return msg[1]
-        _, cause, detail = msg
+        try:
+            msg = wire.decode(raw)
+        except wire.WireError as exc:
+            raise self._fail("protocol", f"{self.spec.target} during {phase}(): {exc}") from None
+        if msg.status == "ok":
+            return msg
+        err = msg.value if isinstance(msg.value, dict) else {}
+        cause, detail = str(err.get("cause", "crash")), str(err.get("detail", ""))
         if cause not in FAILURE_CAUSES:
             cause = "crash"
+        if self._jail.oom_killed():  # a process of the tree was killed for memory
+            cause, detail = "memory", f"{detail} (after an out-of-memory kill in its tree)"
         if cause == "memory":
             detail = f"{detail} (limit {self.limits.memory_mb} MiB)"
         raise self._fail(cause, f"{self.spec.target}: {detail}".rstrip())
 
-    def _call(self, phase: str, *msg: Any) -> Any:
+    def _call(
+        self, op: str, *args: Any, phase: str | None = None, cap: int | None = None
+    ) -> wire.Message:
         if self._conn is None:
             raise SubmissionFailure("crash", f"the sandbox of {self.spec.target} is not running")
         try:
-            self._conn.send((phase, *msg))
+            self._conn.send((op, *args))
         except (OSError, ValueError) as exc:
-            raise self._fail("crash", f"cannot reach the child during {phase}() ({exc})") from exc
-        return self._recv(phase)
+            raise self._fail("crash", f"cannot reach the child during {op}() ({exc})") from exc
+        return self._recv(phase or op, cap)
+
+    def _timed(self, op: str, *args: Any, cap: int | None = None) -> tuple[wire.Message, float]:
+        """`_call` and its duration by the parent's clock minus the calibrated overhead (s)."""
+        t0 = time.perf_counter()
+        msg = self._call(op, *args, cap=cap)
+        return msg, max(0.0, time.perf_counter() - t0 - self.overhead_ms * 1e-3)
 
     # -- the Predictor contract -----------------------------------------------------------------
     @property
@@ -286,8 +341,12 @@ class SandboxedPredictor:
         return self._allow_label and bool(self.info.get("uses_label"))
 
     def fit(self, dataset: ReachDataset) -> SandboxedPredictor:
-        """Fit the child's predictor on `dataset` (sent through the pipe); seconds in ``fit_s``."""
-        self.fit_s = float(self._call("fit", dataset))
+        """Fit the child's predictor on `dataset` (sent through the pipe); ``fit_s`` is the
+        parent's measure of it (a value outside [0, wall-clock limit] is a contract error)."""
+        _, fit_s = self._timed("fit", dataset)
+        if not 0.0 <= fit_s <= self.limits.wall_s + 1.0:
+            raise self._fail("fit", f"{self.spec.target}: fit took an impossible {fit_s!r} s")
+        self.fit_s = fit_s
         return self
 
     def reset(
@@ -322,21 +381,32 @@ class SandboxedPredictor:
         layout, start, prior = self._pending_reset
         self.traces.append([])
         self.forecasts.append([])
-        if self._prefetch is not None:
-            self._reach += 1
-            frames = self._prefetch[self._reach]
-            payload = [(float(f.t), f.hand, f.joints, f.arm_angles) for f in frames]
-            self._cache = list(self._call("stream", layout, start, prior, self._label, payload))
-            self._cache_frames = frames
-            self._pos = 0
+        if self._prefetch is None:
+            self._call("reset", layout, start, prior, self._label)
             return
-        self._call("reset", layout, start, prior, self._label)
+        self._reach += 1
+        frames = self._prefetch[self._reach]
+        payload = [(float(f.t), f.hand, f.joints, f.arm_angles) for f in frames]
+        k = layout.n_targets
+        cap = wire.message_cap(len(frames), k)
+        msg, total_s = self._timed("stream", layout, start, prior, self._label, payload, cap=cap)
+        self._cache = [self._parts(msg.arrays, k, f"{j}.") for j in range(len(frames))]
+        self._cache_ms = wire.stream_latencies_ms(msg.value, len(frames), total_s)
+        self._cache_frames = frames
+        self._pos = 0
+
+    def _parts(self, arrays: dict[str, np.ndarray], k: int, prefix: str = "") -> tuple:
+        try:
+            return wire.belief_parts(arrays, k, prefix)
+        except wire.WireError as exc:
+            raise self._fail("invalid_belief", f"{self.spec.target}: {exc}") from None
 
     def update(self, frame: Frame) -> Belief:
         """The child's belief after `frame`, checked against the contract (a broken one is an
-        ``invalid_belief`` failure); its latency (ms, measured in the child) is recorded."""
+        ``invalid_belief`` failure); its latency (ms, timed by the parent) is recorded."""
         if self.layout is None:
             raise RuntimeError("call reset(layout) before update()")
+        k = self.layout.n_targets
         if self._prefetch is not None:
             exp = self._cache_frames[self._pos] if self._pos < len(self._cache_frames) else None
             if (
@@ -345,10 +415,11 @@ class SandboxedPredictor:
                 or not np.array_equal(exp.hand, frame.hand, equal_nan=True)
             ):
                 raise RuntimeError("prefetched frames do not match the streamed ones")
-            probs, mean, prec, fc, ms = self._cache[self._pos]
+            probs, mean, prec, fc = self._cache[self._pos]
+            ms = self._cache_ms[self._pos]
             self._pos += 1
         else:
-            probs, mean, prec, fc, ms = self._call(
+            msg, secs = self._timed(
                 "update",
                 float(frame.t),
                 np.asarray(frame.hand, dtype=np.float64),
@@ -356,9 +427,10 @@ class SandboxedPredictor:
                 None
                 if frame.arm_angles is None
                 else np.asarray(frame.arm_angles, dtype=np.float64),
+                cap=wire.message_cap(1, k),
             )
-        k = self.layout.n_targets
-        probs = np.asarray(probs, dtype=np.float64)
+            probs, mean, prec, fc = self._parts(msg.arrays, k)
+            ms = secs * 1e3
         belief = Belief(probs, mean=mean, precision=prec, forecast=fc)
         try:
             belief.validate(k)
@@ -407,4 +479,5 @@ def validate_factory(
             "fit_s": round(sb.fit_s, 4),
             "updates_checked": n + 1,
             "update_ms_median": round(float(np.median(lat)), 4),
+            "isolation": dict(sb.isolation),
         }

@@ -1,0 +1,436 @@
+"""Process isolation of a sandboxed submission (Linux; elsewhere only the limits that exist).
+
+`Jail.start` runs a fresh interpreter (``fork`` + ``exec``: the child inherits none of the
+parent's memory) in its own session and process group, with the secret scrubbed from its
+environment, a private temporary directory as its working directory, its stdout/stderr drained
+into a size-capped file, and a socket to the parent. Before any other import the child (`boot`)
+
+1. joins the jail's cgroups (memory and process caps of the whole process tree, created by the
+   parent where the kernel allows: cgroup v2 ``memory.max``/``pids.max`` or v1
+   ``memory.limit_in_bytes``/``pids.max``);
+2. enters new mount, network, PID, IPC and UTS namespaces (``unshare`` via ctypes; as non-root
+   with a new user namespace): no network, and every mount is remounted read-only except the
+   working directory and a private ``/dev/shm``;
+3. forks the process that will serve the parent: PID 1 of the new PID namespace, so when it
+   dies the kernel kills every process the submission started, ``setsid`` or not. It drops to
+   the unprivileged uid ``nobody`` (65534) when started as root, dies with its parent
+   (``PR_SET_PDEATHSIG``), sets ``RLIMIT_AS``/``RLIMIT_NPROC``/``RLIMIT_FSIZE``, then hands the
+   socket to `leaderboard.child.child_main`.
+
+`Jail.kill` kills the group (``killpg``), every process of the cgroups and the namespace's
+init; without a memory cgroup the parent watches the summed resident memory of the tree instead.
+`Jail.isolation` says which of these held. Only the standard library is imported here.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import json
+import os
+import select
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from pathlib import Path
+from typing import Any
+
+#: the facts `Jail.isolation` reports, in order
+ISOLATION_KEYS: tuple[str, ...] = (
+    "session", "pidns", "userns", "netns", "uid_drop", "readonly_fs",
+    "memory_tree", "pids_cap", "output_cap",
+)  # fmt: skip
+#: environment variables never passed to the child
+SECRET_ENV: tuple[str, ...] = ("REACH_LEADERBOARD_SECRET",)
+#: the unprivileged uid/gid the child runs as when the parent is root
+NOBODY = 65534
+#: processes and threads of one jail (cgroup ``pids.max`` and ``RLIMIT_NPROC``)
+DEFAULT_NPROC = 128
+#: largest file the child may write, MiB (``RLIMIT_FSIZE``)
+DEFAULT_FSIZE_MB = 512
+#: bytes of the child's stdout + stderr kept (the rest is read and dropped)
+OUTPUT_CAP_BYTES = 256 << 10
+#: size of the child's private ``/dev/shm``, MiB
+SHM_MB = 64
+#: seconds between two checks of the tree's memory when no memory cgroup could be made
+WATCH_S = 0.2
+
+_PR_SET_PDEATHSIG = 1
+_BOOT = (
+    "import json,sys;c=json.loads(sys.argv[1]);sys.path[:]=c['path'];"
+    "from leaderboard.jailboot import boot;boot(c)"
+)
+
+
+def _libc() -> Any:
+    return ctypes.CDLL(None, use_errno=True)
+
+
+def _prctl(option: int, arg: int) -> bool:
+    try:
+        return _libc().prctl(option, arg, 0, 0, 0) == 0
+    except (OSError, AttributeError):
+        return False
+
+
+def die_with_parent(sig: int = signal.SIGTERM) -> None:
+    """Linux: have the kernel send this process `sig` when its parent dies
+    (``prctl(PR_SET_PDEATHSIG)``), so killing a leaderboard run leaves no worker or sandbox
+    process behind blocked on its pipe. Elsewhere (or without libc) a no-op."""
+    if sys.platform.startswith("linux"):
+        _prctl(_PR_SET_PDEATHSIG, int(sig))
+
+
+# -- the parent ----------------------------------------------------------------------------------
+
+
+def _own_cgroup(controller: str) -> str | None:
+    """This process's cgroup path in `controller`'s hierarchy ("" names cgroup v2)."""
+    try:
+        lines = Path("/proc/self/cgroup").read_text().splitlines()
+    except OSError:
+        return None
+    for line in lines:
+        _, ctrls, path = line.split(":", 2)
+        if (controller == "" and ctrls == "") or controller in ctrls.split(","):
+            return path
+    return None
+
+
+def _make_group(root: str, controller: str, name: str, settings: dict[str, str]) -> Path | None:
+    """A new cgroup below this process's own one with `settings` written, or None."""
+    rel = _own_cgroup(controller)
+    base = Path(root) / (rel or "/").lstrip("/")
+    if rel is None or not (base / "cgroup.procs").exists():
+        return None
+    path = base / name
+    try:
+        path.mkdir()
+    except OSError:
+        return None
+    try:
+        for key, value in settings.items():
+            (path / key).write_text(value)
+    except OSError:
+        with contextlib.suppress(OSError):
+            path.rmdir()
+        return None
+    return path
+
+
+def _cgroups(memory_mb: int, nproc: int, name: str) -> dict[str, Path]:
+    """The jail's cgroups: ``memory`` and ``pids`` (v2 where its controllers are delegated to
+    this process's cgroup, else v1), each only where one can be made."""
+    out: dict[str, Path] = {}
+    v2 = "/sys/fs/cgroup/unified" if Path("/sys/fs/cgroup/unified").is_dir() else "/sys/fs/cgroup"
+    rel = _own_cgroup("")
+    try:
+        delegated = (Path(v2) / (rel or "/").lstrip("/") / "cgroup.subtree_control").read_text()
+    except OSError:
+        delegated = ""
+    want = {"memory": str(memory_mb << 20), "pids": str(nproc)}
+    for ctrl, limit in want.items():
+        if ctrl == "memory" and memory_mb <= 0:
+            continue
+        key = "memory.max" if ctrl == "memory" else "pids.max"
+        group = None
+        if ctrl in delegated.split():
+            group = _make_group(v2, "", f"{name}-{ctrl}", {key: limit})
+        if group is None:
+            key = "memory.limit_in_bytes" if ctrl == "memory" else "pids.max"
+            group = _make_group(f"/sys/fs/cgroup/{ctrl}", ctrl, name, {key: limit})
+        if group is not None:
+            out[ctrl] = group
+    return out
+
+
+def _children(pid: int) -> list[int]:
+    out: list[int] = []
+    for task in Path(f"/proc/{pid}/task").glob("*/children"):
+        with contextlib.suppress(OSError, ValueError):
+            out += [int(c) for c in task.read_text().split()]
+    return out
+
+
+def tree(pid: int) -> list[int]:
+    """`pid` and all its live descendants (from ``/proc``)."""
+    seen, frontier = [pid], [pid]
+    while frontier:
+        frontier = [c for p in frontier for c in _children(p) if c not in seen]
+        seen += frontier
+    return seen
+
+
+def _rss_mb(pids: list[int]) -> float:
+    page = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
+    total = 0
+    for p in pids:
+        with contextlib.suppress(OSError, ValueError, IndexError):
+            total += int(Path(f"/proc/{p}/statm").read_text().split()[1])
+    return total * page / 2**20
+
+
+_PREFIX = "reach-sandbox-"
+_SWEPT: list[bool] = []
+
+
+def _owner_gone(name: str) -> bool:
+    """`name` is ``reach-sandbox-PID-...`` and process PID no longer exists."""
+    pid = name[len(_PREFIX) :].split("-", 1)[0]
+    if not pid.isdigit():
+        return False
+    try:
+        os.kill(int(pid), 0)
+    except ProcessLookupError:
+        return True
+    except OSError:
+        return False
+    return False
+
+
+def sweep_stale() -> None:
+    """Remove the cgroups and temporary directories of jails whose parent process is gone (a
+    parent killed with SIGKILL cannot clean up after itself). Once per process."""
+    if _SWEPT:
+        return
+    _SWEPT.append(True)
+    for d in Path(tempfile.gettempdir()).glob(_PREFIX + "*"):
+        if _owner_gone(d.name):
+            shutil.rmtree(d, ignore_errors=True)
+    for ctrl in ("memory", "pids"):
+        rel = _own_cgroup(ctrl)
+        for d in Path(f"/sys/fs/cgroup/{ctrl}", (rel or "/").lstrip("/")).glob(_PREFIX + "*"):
+            if _owner_gone(d.name):
+                with contextlib.suppress(OSError):
+                    d.rmdir()
+
+
+def child_env(home: str) -> dict[str, str]:
+    """The child's environment: the parent's without `SECRET_ENV`, home and temp files in the
+    working directory `home`, one BLAS/OpenMP thread, no bytecode writes."""
+    env = {k: v for k, v in os.environ.items() if k not in SECRET_ENV}
+    env.setdefault("OMP_NUM_THREADS", "1")
+    env.setdefault("MKL_NUM_THREADS", "1")
+    for key in ("HOME", "TMPDIR", "TMP", "TEMP", "MPLCONFIGDIR"):
+        env[key] = home
+    env["PYTHONDONTWRITEBYTECODE"] = "1"
+    return env
+
+
+class Jail:
+    """The parent's side of one jailed child process (see the module docstring).
+
+    Attributes:
+        memory_mb: memory of the whole tree (and RLIMIT_AS of each process), MiB; 0 = none.
+        proc: the child (`subprocess.Popen`) once started.
+        output_bytes: bytes the child wrote to stdout/stderr (all of them, kept or not).
+        memory_exceeded: the parent's watch killed the tree for memory beyond `memory_mb`.
+    """
+
+    def __init__(
+        self,
+        memory_mb: int,
+        *,
+        nproc: int = DEFAULT_NPROC,
+        fsize_mb: int = DEFAULT_FSIZE_MB,
+        output_cap: int = OUTPUT_CAP_BYTES,
+    ) -> None:
+        self.memory_mb, self.nproc, self.fsize_mb = int(memory_mb), int(nproc), int(fsize_mb)
+        self.output_cap = int(output_cap)
+        self.proc: subprocess.Popen[bytes] | None = None
+        self.output_bytes = 0
+        self.memory_exceeded = False
+        self.groups: dict[str, Path] = {}
+        self._dir: Path | None = None
+        self._drain: threading.Thread | None = None
+
+    @property
+    def workdir(self) -> Path | None:
+        """The child's private working directory (removed by `kill`)."""
+        return None if self._dir is None else self._dir / "work"
+
+    def start(self, expose: tuple[str, ...] = ()) -> socket.socket:
+        """Start the child; returns the parent's end of the socket to it. `expose`: paths the
+        child must be able to read (besides the interpreter and ``sys.path``) even when a
+        parent directory is closed to others (as ``/root`` is): they are bind-mounted into an
+        otherwise empty view of that directory."""
+        if sys.platform.startswith("linux"):
+            sweep_stale()
+        self._dir = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-"))
+        work = self._dir / "work"
+        work.mkdir()
+        root = hasattr(os, "geteuid") and os.geteuid() == 0
+        if root:
+            os.chown(work, NOBODY, NOBODY)
+            os.chmod(self._dir, 0o711)
+        if sys.platform.startswith("linux"):
+            self.groups = _cgroups(self.memory_mb, self.nproc, self._dir.name)
+        ours, theirs = socket.socketpair()
+        out_r, out_w = os.pipe()
+        cfg = {
+            "path": [os.path.abspath(p) if os.path.exists(p) else p for p in sys.path],
+            "expose": [*expose, sys.base_prefix, sys.prefix, *sys.path],
+            "fd": theirs.fileno(),
+            "parent": os.getpid(),
+            "cgroups": [str(g / "cgroup.procs") for g in self.groups.values()],
+            "memory_mb": self.memory_mb,
+            "nproc": self.nproc,
+            "fsize_mb": self.fsize_mb,
+        }
+        try:
+            self.proc = subprocess.Popen(
+                [sys.executable, "-c", _BOOT, json.dumps(cfg)],
+                cwd=work,
+                env=child_env(str(work)),
+                stdin=subprocess.DEVNULL,
+                stdout=out_w,
+                stderr=out_w,
+                pass_fds=(theirs.fileno(),),
+                start_new_session=True,
+            )
+        finally:
+            theirs.close()
+            os.close(out_w)
+        watch = self.memory_mb > 0 and "memory" not in self.groups
+        self._drain = threading.Thread(target=self._drain_output, args=(out_r, watch), daemon=True)
+        self._drain.start()
+        return ours
+
+    def _drain_output(self, fd: int, watch: bool) -> None:
+        """Keep the first `output_cap` bytes of the child's output in ``output.log``, drop the
+        rest; without a memory cgroup, kill the tree when its resident memory exceeds the
+        limit."""
+        assert self._dir is not None and self.proc is not None
+        with open(self._dir / "output.log", "wb", buffering=0) as log:
+            while True:
+                ready, _, _ = select.select([fd], [], [], WATCH_S)
+                if ready:
+                    chunk = os.read(fd, 1 << 16)
+                    if not chunk:
+                        break
+                    keep = self.output_cap - self.output_bytes
+                    if keep > 0:
+                        log.write(chunk[:keep])
+                    self.output_bytes += len(chunk)
+                elif watch and _rss_mb(tree(self.proc.pid)) > self.memory_mb:
+                    self.memory_exceeded = True
+                    self._kill_all()
+        os.close(fd)
+
+    def output(self, tail: int = 2000) -> str:
+        """The last `tail` characters of the kept output."""
+        if self._drain is not None:
+            self._drain.join(timeout=1.0)
+        try:
+            assert self._dir is not None
+            data = (self._dir / "output.log").read_bytes()
+        except (OSError, AssertionError):
+            return ""
+        return data.decode(errors="replace")[-tail:]
+
+    def peak_memory_mb(self) -> float | None:
+        """Peak memory of the whole tree (memory cgroup), MiB; None without one."""
+        g = self.groups.get("memory")
+        for name in ("memory.peak", "memory.max_usage_in_bytes"):
+            with contextlib.suppress(OSError, ValueError, AttributeError):
+                return int((g / name).read_text()) / 2**20  # type: ignore[operator]
+        return None
+
+    def oom_killed(self) -> bool:
+        """The memory cgroup's limit was hit (an OOM kill or a failed charge) or the parent's
+        watch killed the tree."""
+        g = self.groups.get("memory")
+        if self.memory_exceeded:
+            return True
+        for name in ("memory.events", "memory.oom_control"):
+            with contextlib.suppress(OSError, TypeError):
+                for line in (g / name).read_text().splitlines():  # type: ignore[operator]
+                    key, _, val = line.partition(" ")
+                    if key == "oom_kill" and int(val) > 0:
+                        return True
+        with contextlib.suppress(OSError, TypeError, ValueError):
+            return int((g / "memory.failcnt").read_text()) > 0  # type: ignore[operator]
+        return False
+
+    def exit_cause(self, phase: str, target: str) -> tuple[str, str]:
+        """(cause, detail) of a child that closed its socket during `phase`: memory (an
+        out-of-memory kill, or SIGKILL under a memory limit without a cgroup to tell), an exit
+        without a reply (``os_exit``), or a signal (``crash``); with its last output."""
+        code = self.wait(2.0)
+        out = self.output(600).strip()
+        tail = f"; its last output: {out!r}" if out else ""
+        if self.oom_killed() or (code == -9 and self.memory_mb > 0 and "memory" not in self.groups):
+            return "memory", (
+                f"the child was killed during {phase}() for memory beyond the "
+                f"{self.memory_mb} MiB limit of its whole process tree"
+            )
+        if code is not None and code >= 0:
+            return "os_exit", (
+                f"{target}: the child exited with status {code} during {phase}() without "
+                f"replying{tail}"
+            )
+        try:
+            how = "did not exit" if code is None else f"was killed by {signal.Signals(-code).name}"
+        except ValueError:
+            how = f"was killed by signal {-code}"
+        return "crash", f"the child process {how} during {phase}(){tail}"
+
+    def _kill_all(self) -> None:
+        """SIGKILL the process group, the child and every process of the jail's cgroups."""
+        if self.proc is None:
+            return
+        with contextlib.suppress(OSError):
+            os.killpg(self.proc.pid, signal.SIGKILL)
+        for pid in tree(self.proc.pid):
+            with contextlib.suppress(OSError):
+                os.kill(pid, signal.SIGKILL)
+        for group in self.groups.values():
+            with contextlib.suppress(OSError, ValueError):
+                for pid in (group / "cgroup.procs").read_text().split():
+                    with contextlib.suppress(OSError):
+                        os.kill(int(pid), signal.SIGKILL)
+
+    def wait(self, timeout: float) -> int | None:
+        """The child's exit status after at most `timeout` seconds (None: still running)."""
+        if self.proc is None:
+            return None
+        try:
+            return self.proc.wait(timeout=timeout)
+        except subprocess.TimeoutExpired:
+            return None
+
+    def kill(self) -> None:
+        """Kill the whole tree, wait for it, remove the cgroups and the working directory."""
+        if self.proc is not None:
+            self._kill_all()
+            self.wait(5.0)
+        if self._drain is not None:
+            self._drain.join(timeout=2.0)
+        for group in self.groups.values():
+            for _ in range(50):
+                try:
+                    group.rmdir()
+                    break
+                except OSError:
+                    self._kill_all()
+                    time.sleep(0.02)
+        self.groups = {} if self.proc is None else self.groups
+        if self._dir is not None:
+            shutil.rmtree(self._dir, ignore_errors=True)
+
+    def isolation(self, child_facts: dict[str, Any]) -> dict[str, bool]:
+        """Which isolation held: the child's report of its namespaces, uid and mounts (sent
+        before the submission is imported), with what the parent checks itself."""
+        facts = {k: bool(child_facts.get(k, False)) for k in ISOLATION_KEYS}
+        if self.proc is not None:
+            with contextlib.suppress(OSError):
+                facts["session"] = os.getsid(self.proc.pid) == self.proc.pid
+        facts["memory_tree"] = self.memory_mb > 0  # a memory cgroup, or the parent's watch
+        facts["pids_cap"] = facts["pids_cap"] or "pids" in self.groups
+        facts["output_cap"] = self._drain is not None
+        return facts
