@@ -24,6 +24,7 @@ init; without a memory cgroup the parent watches the summed resident memory of t
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import json
@@ -177,6 +178,19 @@ def _rss_mb(pids: list[int]) -> float:
 
 _PREFIX = "reach-sandbox-"
 _SWEPT: list[bool] = []
+_LEFTOVER: list[Path] = []
+_LIVE: set[Jail] = set()
+
+
+@atexit.register
+def _at_exit() -> None:
+    """Kill the jails still running when the parent exits normally (a parent killed by a
+    signal relies on ``PR_SET_PDEATHSIG``) and remove leftover cgroups."""
+    for jail in list(_LIVE):
+        jail.kill()
+    for group in _LEFTOVER:
+        with contextlib.suppress(OSError):
+            group.rmdir()
 
 
 def _owner_gone(name: str) -> bool:
@@ -296,6 +310,7 @@ class Jail:
         finally:
             theirs.close()
             os.close(out_w)
+        _LIVE.add(self)
         watch = self.memory_mb > 0 and "memory" not in self.groups
         self._drain = threading.Thread(target=self._drain_output, args=(out_r, watch), daemon=True)
         self._drain.start()
@@ -337,7 +352,7 @@ class Jail:
         """Peak memory of the whole tree (memory cgroup), MiB; None without one."""
         g = self.groups.get("memory")
         for name in ("memory.peak", "memory.max_usage_in_bytes"):
-            with contextlib.suppress(OSError, ValueError, AttributeError):
+            with contextlib.suppress(OSError, ValueError, TypeError):
                 return int((g / name).read_text()) / 2**20  # type: ignore[operator]
         return None
 
@@ -412,14 +427,19 @@ class Jail:
         if self._drain is not None:
             self._drain.join(timeout=2.0)
         for group in self.groups.values():
-            for _ in range(50):
+            for _ in range(100):  # the namespace's processes may take a moment to go
                 try:
                     group.rmdir()
                     break
+                except FileNotFoundError:
+                    break
                 except OSError:
                     self._kill_all()
-                    time.sleep(0.02)
-        self.groups = {} if self.proc is None else self.groups
+                    time.sleep(0.03)
+            else:
+                _LEFTOVER.append(group)  # retried at exit, or swept by the next run
+        self.groups = {}
+        _LIVE.discard(self)
         if self._dir is not None:
             shutil.rmtree(self._dir, ignore_errors=True)
 

@@ -146,7 +146,9 @@ def _enter_namespaces(facts: dict[str, bool], root: bool, expose: list[str]) -> 
     facts["netns"] = facts["pidns"] = True
     if _mount(None, "/", None, _MS_REC | _MS_PRIVATE, None):
         _expose(expose)
-    facts["readonly_fs"] = _readonly_mounts(os.path.realpath(os.getcwd()))
+    work = os.path.realpath(os.getcwd())
+    facts["readonly_fs"] = _readonly_mounts(work)
+    os.chdir(work)  # onto the writable bind mount (the old cwd is the read-only one below it)
 
 
 def _drop_privileges(facts: dict[str, bool], root: bool) -> None:
