@@ -199,7 +199,9 @@ def test_coordinates_beyond_the_physical_bound_are_refused(tmp_path: Path) -> No
 # -- RL run folders --------------------------------------------------------------------------------
 
 
-def test_a_run_folder_warns_it_is_code_and_the_safe_path_round_trips(tmp_path: Path) -> None:
+def test_a_run_folder_warns_it_is_code_and_the_safe_path_round_trips(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
     pytest.importorskip("stable_baselines3")
     import torch
 
@@ -219,3 +221,7 @@ def test_a_run_folder_warns_it_is_code_and_the_safe_path_round_trips(tmp_path: P
     obs = np.zeros((1, *full.observation_space.shape), dtype=np.float32)
     assert np.array_equal(full.predict(obs, deterministic=True)[0],
                           safe.predict(obs, deterministic=True)[0])  # fmt: skip
+    from leaderboard.cli.envs import main as envs_main
+
+    assert envs_main(["evaluate", str(run), "--episodes", "2", "--tune-episodes", "2"]) == 0
+    assert "a run folder is code" in capsys.readouterr().err
