@@ -223,7 +223,7 @@ class _Server:
             if isinstance(out, str):
                 return wire.encode_error("invalid_belief", f"{out} on frame {j}")
             arrays.update(out)
-        return wire.encode("ok", {"shares": shares}, arrays)
+        return wire.encode("ok", {"shares": shares}, arrays, n_beliefs=len(frames))
 
 
 _HANDLERS: dict[str, Callable[..., bytes]] = {

@@ -269,9 +269,10 @@ class SandboxedPredictor:
         assert self._jail is not None
         return self._fail(*self._jail.exit_cause(phase, self.spec.target))
 
-    def _recv(self, phase: str, cap: int | None = None) -> wire.Message:
-        """The next reply (at most `cap` bytes) as a decoded `wire.Message`; an error reply, a
-        timeout, a dead child or a malformed message is a `SubmissionFailure`."""
+    def _recv(self, phase: str, cap: int | None = None, n_beliefs: int = 0) -> wire.Message:
+        """The next reply (at most `cap` bytes, `n_beliefs` beliefs) as a decoded
+        `wire.Message`; an error reply, a timeout, a dead child or a malformed message is a
+        `SubmissionFailure`."""
         assert self._conn is not None and self._jail is not None, "sandbox not started"
         left = self.time_left_s
         if left <= 0 or not self._conn.poll(left):
@@ -293,7 +294,7 @@ class SandboxedPredictor:
                 f"are capped: forecasts at most {wire.MAX_FORECAST_STEPS} frames)",
             ) from None
         try:
-            msg = wire.decode(raw)
+            msg = wire.decode(raw, n_beliefs)
         except wire.WireError as exc:
             raise self._fail("protocol", f"{self.spec.target} during {phase}(): {exc}") from None
         if msg.status == "ok":
@@ -309,7 +310,7 @@ class SandboxedPredictor:
         raise self._fail(cause, f"{self.spec.target}: {detail}".rstrip())
 
     def _call(
-        self, op: str, *args: Any, phase: str | None = None, cap: int | None = None
+        self, op: str, *args: Any, phase: str | None = None, cap: int | None = None, n: int = 0
     ) -> wire.Message:
         if self._conn is None:
             raise SubmissionFailure("crash", f"the sandbox of {self.spec.target} is not running")
@@ -317,12 +318,14 @@ class SandboxedPredictor:
             self._conn.send((op, *args))
         except (OSError, ValueError) as exc:
             raise self._fail("crash", f"cannot reach the child during {op}() ({exc})") from exc
-        return self._recv(phase or op, cap)
+        return self._recv(phase or op, cap, n)
 
-    def _timed(self, op: str, *args: Any, cap: int | None = None) -> tuple[wire.Message, float]:
+    def _timed(
+        self, op: str, *args: Any, cap: int | None = None, n: int = 0
+    ) -> tuple[wire.Message, float]:
         """`_call` and its duration by the parent's clock minus the calibrated overhead (s)."""
         t0 = time.perf_counter()
-        msg = self._call(op, *args, cap=cap)
+        msg = self._call(op, *args, cap=cap, n=n)
         return msg, max(0.0, time.perf_counter() - t0 - self.overhead_ms * 1e-3)
 
     # -- the Predictor contract -----------------------------------------------------------------
@@ -389,7 +392,9 @@ class SandboxedPredictor:
         payload = [(float(f.t), f.hand, f.joints, f.arm_angles) for f in frames]
         k = layout.n_targets
         cap = wire.message_cap(len(frames), k)
-        msg, total_s = self._timed("stream", layout, start, prior, self._label, payload, cap=cap)
+        msg, total_s = self._timed(
+            "stream", layout, start, prior, self._label, payload, cap=cap, n=len(frames)
+        )
         self._cache = [self._parts(msg.arrays, k, f"{j}.") for j in range(len(frames))]
         self._cache_ms = wire.stream_latencies_ms(msg.value, len(frames), total_s)
         self._cache_frames = frames

@@ -22,8 +22,10 @@ from typing import Any
 
 import numpy as np
 
-#: largest JSON header the parent accepts (bytes)
+#: largest JSON header of a message without beliefs (bytes); each belief adds `HEADER_PER_BELIEF`
 HEADER_CAP = 64 << 10
+#: header bytes allowed per belief of a message (its array names, shapes and time share)
+HEADER_PER_BELIEF = 160
 #: longest forecast (frames) a belief may carry; FST-Trans's paper horizon is 100
 MAX_FORECAST_STEPS = 256
 #: longest error text a child sends (characters)
@@ -53,16 +55,23 @@ class Message:
     arrays: dict[str, np.ndarray]
 
 
+def header_cap(n_beliefs: int = 0) -> int:
+    """Largest header (bytes) of a message carrying `n_beliefs` beliefs."""
+    return HEADER_CAP + HEADER_PER_BELIEF * max(0, n_beliefs)
+
+
 def message_cap(n_beliefs: int = 0, n_targets: int = MAX_TARGETS) -> int:
     """Largest message (bytes) carrying `n_beliefs` beliefs of `n_targets` targets."""
     per = n_targets + 3 + 9 + MAX_FORECAST_STEPS * 13 * 3
-    return _LEN.size + HEADER_CAP + 8 * per * max(0, n_beliefs)
+    return _LEN.size + header_cap(n_beliefs) + 8 * per * max(0, n_beliefs)
 
 
-def encode(status: str, value: Any = None, arrays: Mapping[str, Any] | None = None) -> bytes:
+def encode(
+    status: str, value: Any = None, arrays: Mapping[str, Any] | None = None, n_beliefs: int = 0
+) -> bytes:
     """One message: `value` as JSON, every array of `arrays` as float64 (None entries are
-    left out). Raises `TypeError`/`ValueError` if `value` is not plain JSON or an array does not
-    convert to float64."""
+    left out); its header at most `header_cap(n_beliefs)` bytes. Raises `TypeError`/`ValueError`
+    if `value` is not plain JSON or an array does not convert to float64."""
     bufs: list[bytes] = []
     spec: list[list[Any]] = []
     for name, arr in (arrays or {}).items():
@@ -72,8 +81,8 @@ def encode(status: str, value: Any = None, arrays: Mapping[str, Any] | None = No
         spec.append([name, list(a.shape)])
         bufs.append(a.tobytes())
     head = json.dumps({"s": status, "v": value, "a": spec}, separators=(",", ":")).encode()
-    if len(head) > HEADER_CAP:
-        raise ValueError(f"message header of {len(head)} bytes exceeds {HEADER_CAP} bytes")
+    if len(head) > header_cap(n_beliefs):
+        raise ValueError(f"message header of {len(head)} bytes exceeds the cap")
     return b"".join([_LEN.pack(len(head)), head, *bufs])
 
 
@@ -90,13 +99,15 @@ def _shape(raw: Any) -> tuple[int, ...]:
     return tuple(raw)
 
 
-def decode(buf: bytes) -> Message:
-    """The message in `buf`; raises `WireError` naming what is malformed."""
+def decode(buf: bytes, n_beliefs: int = 0) -> Message:
+    """The message in `buf` (a header of at most `header_cap(n_beliefs)` bytes); raises
+    `WireError` naming what is malformed."""
     if len(buf) < _LEN.size:
         raise WireError(f"message of {len(buf)} bytes has no header")
     (n,) = _LEN.unpack_from(buf)
-    if n > HEADER_CAP or n > len(buf) - _LEN.size:
-        raise WireError(f"header length {n} exceeds the message or the {HEADER_CAP}-byte cap")
+    cap = header_cap(n_beliefs)
+    if n > cap or n > len(buf) - _LEN.size:
+        raise WireError(f"header length {n} exceeds the message or the {cap}-byte cap")
     try:
         head = json.loads(buf[_LEN.size : _LEN.size + n])
     except (ValueError, RecursionError) as exc:
