@@ -229,7 +229,8 @@ def _group_intro(key: tuple[str, str, str], recs: list[dict]) -> list[str]:
         "",
         f"Primary score: {doc}. Overall = mean over tasks; 95 % CIs are percentile bootstraps "
         "over reaches and seeds. Latency flag: the 95th percentile of the per-update latency "
-        "(measured in the predictor's process) exceeds one frame at 120 Hz (8.3 ms). Online: "
+        "exceeds one frame at 120 Hz (8.3 ms); it is timed by the parent (the round trip minus "
+        "the pipe overhead), in records older than the jail by the predictor's process. Online: "
         "`ThresholdCommit` at the suite's operating threshold in the task's env. Provenance: "
         "*sealed* rows ran on hidden test sets (an official run); *public seeds, "
         "self-reported* rows ran on the published seeds, which anyone can regenerate; a row "

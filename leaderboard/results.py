@@ -72,7 +72,7 @@ class FrontPoint:
 
 @dataclass(frozen=True)
 class Latency:
-    """Per-update latency measured in the predictor's process, milliseconds.
+    """Per-update latency timed by the parent (`SandboxedPredictor.update_ms`), milliseconds.
 
     Attributes:
         median, p95, p99, max: statistics of the latencies (0 when there are none).
@@ -234,7 +234,7 @@ class TaskResult:
         n_targets: targets of the layout (K).
         seeds: the task seeds.
         predictor_info: what the sandbox reported (name, class, config, uses_label).
-        fit_s: seconds of ``fit`` per seed (measured in the sandbox).
+        fit_s: seconds of ``fit`` per seed (timed by the parent).
         wall_s: seconds of the whole task; phases_s: per phase (prepare, start, fit, offline,
             online).
         primary, m1, m2, nll, brier: per-reach means with CIs (%, except NLL and Brier).

@@ -7,8 +7,8 @@ For every (predictor, task, seed) `run_task`
 2. starts the predictor in a sandbox (`leaderboard.sandbox`), sends it the training split and
    fits it there;
 3. scores it offline with `leaderboard.offline.evaluate_offline` on the sandbox handle (the
-   update latency is the one measured inside the child) and reads the accuracy–decision-time
-   front off the streamed beliefs (`leaderboard.scoring`);
+   update latency is the one the parent timed, never the child's own clock) and reads the
+   accuracy–decision-time front off the streamed beliefs (`leaderboard.scoring`);
 4. runs it online in the task's env (`leaderboard.online`);
 
 then pools the seeds into a `TaskResult` (`leaderboard.scoring.task_result`), or returns a

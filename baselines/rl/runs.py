@@ -211,23 +211,21 @@ def load_model(
 def _policy_bytes(run_dir: Path) -> tuple[bytes, dict[str, Any]]:
     """The bytes of ``policy.pth`` (the run folder's, else ``model.zip``'s) and the plain JSON
     values of ``model.zip``'s ``data`` (nothing pickled is read)."""
-    fix = f"re-run `reach-envs train ... --out {run_dir}`"
+    zpath, own = run_dir / MODEL_FILE, run_dir / POLICY_FILE
+    fix = f"re-run `reach-envs train ... --out {run_dir}` (or copy a checkpoint to {zpath})"
+    if not zpath.is_file() and not own.is_file():
+        raise RunFolderError(f"{zpath}: missing (training did not finish?); {fix}")
     data: dict[str, Any] = {}
-    zpath = run_dir / MODEL_FILE
     try:
         if zpath.is_file():
             with zipfile.ZipFile(zpath) as zf:
-                names = set(zf.namelist())
-                if "data" in names:
-                    raw = json.loads(zf.read("data"))
-                    data = {k: v for k, v in raw.items() if isinstance(v, int | float)}
-                if not (run_dir / POLICY_FILE).is_file() and POLICY_FILE in names:
+                raw = json.loads(zf.read("data")) if "data" in zf.namelist() else {}
+                data = {k: v for k, v in raw.items() if isinstance(v, int | float)}
+                if not own.is_file():
                     return zf.read(POLICY_FILE), data
-        return (run_dir / POLICY_FILE).read_bytes(), data
-    except FileNotFoundError as exc:
-        raise RunFolderError(f"{run_dir}: no {POLICY_FILE} and no {MODEL_FILE}; {fix}") from exc
-    except (zipfile.BadZipFile, OSError, ValueError) as exc:
-        raise RunFolderError(f"{zpath}: unreadable ({exc}); {fix}") from exc
+        return own.read_bytes(), data
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+        raise RunFolderError(f"{zpath}: corrupted or not an SB3 model ({exc}); {fix}") from exc
 
 
 def load_policy(
