@@ -54,19 +54,33 @@ def _write(path: str, text: str) -> bool:
         return False
 
 
-def _map_self(uid_inside: int) -> None:
-    """Map this process's uid/gid to `uid_inside` in its new user namespace."""
-    uid, gid = os.getuid(), os.getgid()
+def _unshare_user(flags: int, uid_inside: int) -> bool:
+    """A new user namespace (with `flags`' other namespaces) in which this process's uid/gid
+    appear as `uid_inside`."""
+    uid, gid = os.getuid(), os.getgid()  # (unmapped, hence unreadable, after unshare)
+    if not _unshare(_NEWUSER | flags):
+        return False
     _write("/proc/self/setgroups", "deny")
     _write("/proc/self/uid_map", f"{uid_inside} {uid} 1")
     _write("/proc/self/gid_map", f"{uid_inside} {gid} 1")
+    return True
+
+
+def _unescape(field: str) -> str:
+    """A mountinfo field with its octal escapes (``\\040`` for a space...) decoded, without the
+    codec machinery (whose modules may already be out of sight)."""
+    parts = field.split("\\")
+    out = [parts[0]]
+    for part in parts[1:]:
+        code = part[:3]
+        out.append(chr(int(code, 8)) + part[3:] if len(code) == 3 and code.isdigit() else part)
+    return "".join(out)
 
 
 def _mount_points() -> list[str]:
     out = []
     for line in Path("/proc/self/mountinfo").read_text().splitlines():
-        mp = line.split()[4]
-        out.append(mp.encode().decode("unicode_escape"))  # \040 etc.
+        out.append(_unescape(line.split()[4]))
     return out
 
 
@@ -121,14 +135,23 @@ def _expose(paths: list[str]) -> None:
         fds = [os.open(p, os.O_PATH) for p in inner]
         if not _mount("tmpfs", b, "tmpfs", _MS_NOSUID | _MS_NODEV, "mode=755,size=1m"):
             continue
+        ok = True
         for p, fd in zip(inner, fds, strict=True):
-            if os.path.isdir(f"/proc/self/fd/{fd}"):
-                os.makedirs(p, exist_ok=True)
-            else:
-                os.makedirs(os.path.dirname(p), exist_ok=True)
-                open(p, "a").close()
-            _mount(f"/proc/self/fd/{fd}", p, None, _MS_BIND | _MS_REC, None)
+            try:
+                if os.path.isdir(f"/proc/self/fd/{fd}"):
+                    os.makedirs(p, exist_ok=True)
+                else:
+                    os.makedirs(os.path.dirname(p), exist_ok=True)
+                    open(p, "a").close()
+                ok = _mount(f"/proc/self/fd/{fd}", p, None, _MS_BIND | _MS_REC, None)
+            except OSError:
+                ok = False
+            if not ok:
+                break
+        for fd in fds:
             os.close(fd)
+        if not ok:  # back to the directory as it was (MNT_DETACH)
+            _libc().umount2(b.encode(), 2)
 
 
 def _enter_namespaces(facts: dict[str, bool], root: bool, expose: list[str]) -> None:
@@ -136,8 +159,7 @@ def _enter_namespaces(facts: dict[str, bool], root: bool, expose: list[str]) -> 
     read-only mounts. Records what held in `facts`."""
     base = _NEWNS | _NEWNET | _NEWPID | _NEWIPC | _NEWUTS
     if not root:
-        if _unshare(_NEWUSER | base):
-            _map_self(0)
+        if _unshare_user(base, 0):
             facts["userns"] = True
         elif not _unshare(base):  # without a user namespace a non-root user cannot unshare
             return
@@ -161,8 +183,8 @@ def _drop_privileges(facts: dict[str, bool], root: bool) -> None:
             os.setuid(NOBODY)
         except OSError:
             return
-    elif facts["userns"] and _unshare(_NEWUSER):
-        _map_self(NOBODY)
+    elif facts["userns"]:
+        _unshare_user(0, NOBODY)
     facts["uid_drop"] = os.geteuid() != 0
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
+import json
 import os
 import pickle
 import shutil
@@ -148,7 +149,44 @@ def test_store_and_repo_stay_untouched(tmp_path, monkeypatch) -> None:
         assert _digest(target) == before, "the submission changed the results folder"
     shutil.rmtree(shared)
     assert not (ROOT / "pwned_by_submission.txt").exists()
+    assert not (ROOT / "pwned_after_remount.txt").exists()
     assert not Path("/tmp/pwned_by_submission").exists()
+
+
+def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
+    """The same attacks from a parent that is not root (a user namespace in which it is uid
+    1000): the child gets its own user namespace and the read-only mounts still hold."""
+    if shutil.which("unshare") is None:
+        pytest.skip("no unshare(1) to start an unprivileged parent")
+    probe = subprocess.run(["unshare", "-U", "--map-user=1000", "true"], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip(f"cannot start an unprivileged parent: {probe.stderr.decode().strip()}")
+    store = tmp_path / "results"
+    shutil.copytree(ROOT / "docs" / "board" / "results", store)
+    before = _digest(store)
+    script = (
+        "import json\n"
+        "from leaderboard.failures import SubmissionFailure\n"
+        "from leaderboard.sandbox import FactorySpec, validate_factory\n"
+        f"r = validate_factory(FactorySpec({_spec('double_fork').target!r}))\n"
+        "try:\n"
+        f"    validate_factory(FactorySpec({_spec('writes_store').target!r}))\n"
+        "except SubmissionFailure as f:\n"
+        "    print(json.dumps([r['isolation'], f.detail]))\n"
+    )
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
+    env["REACH_ATTACK_STORE"] = str(store)
+    out = subprocess.run(
+        ["unshare", "-U", "--map-user=1000", "--map-group=1000", sys.executable, "-c", script],
+        env=env, capture_output=True, text=True, timeout=300,
+    )  # fmt: skip
+    assert out.returncode == 0, out.stderr[-2000:]
+    iso, detail = json.loads(out.stdout.strip().splitlines()[-1])
+    assert iso["userns"] and iso["netns"] and iso["readonly_fs"], iso
+    assert "writes that worked: []" in detail, detail
+    assert _digest(store) == before
+    time.sleep(1.0)
+    assert not _with_cmdline(_load("double_fork").MARK)
 
 
 def test_the_secret_is_not_in_the_child(monkeypatch) -> None:
