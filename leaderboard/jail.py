@@ -44,7 +44,7 @@ from typing import Any
 #: the facts `Jail.isolation` reports, in order
 ISOLATION_KEYS: tuple[str, ...] = (
     "session", "pidns", "userns", "netns", "uid_drop", "readonly_fs",
-    "memory_tree", "pids_cap", "output_cap",
+    "memory_tree", "pids_cap", "output_cap", "secrets_hidden",
 )  # fmt: skip
 #: environment variables never passed to the child
 SECRET_ENV: tuple[str, ...] = ("REACH_LEADERBOARD_SECRET",)
@@ -176,6 +176,16 @@ def _rss_mb(pids: list[int]) -> float:
     return total * page / 2**20
 
 
+_HIDDEN: set[str] = set()
+
+
+def hide(path: str | os.PathLike[str]) -> None:
+    """Cover `path` (a key or secret file of the leaderboard, or a folder of them) in every jail
+    started afterwards: the child sees an empty file or folder there, even where it runs with
+    the parent's uid (a user namespace of a non-root parent)."""
+    _HIDDEN.add(os.path.realpath(path))
+
+
 _PREFIX = "reach-sandbox-"
 _SWEPT: list[bool] = []
 _LEFTOVER: list[Path] = []
@@ -289,6 +299,7 @@ class Jail:
         cfg = {
             "path": [os.path.abspath(p) if os.path.exists(p) else p for p in sys.path],
             "expose": [*expose, sys.base_prefix, sys.prefix, *sys.path],
+            "hide": sorted(_HIDDEN),
             "fd": theirs.fileno(),
             "parent": os.getpid(),
             "cgroups": [str(g / "cgroup.procs") for g in self.groups.values()],

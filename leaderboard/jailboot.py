@@ -154,9 +154,22 @@ def _expose(paths: list[str]) -> None:
             _libc().umount2(b.encode(), 2)
 
 
-def _enter_namespaces(facts: dict[str, bool], root: bool, expose: list[str]) -> None:
+def _hide(paths: list[str]) -> bool:
+    """Cover each of `paths`: ``/dev/null`` bound over a file, an empty tmpfs over a folder.
+    True when all of them are covered."""
+    ok = True
+    for p in paths:
+        if os.path.isdir(p):
+            ok &= _mount("tmpfs", p, "tmpfs", _MS_NOSUID | _MS_NODEV, "mode=700,size=4k")
+        elif os.path.exists(p):
+            ok &= _mount("/dev/null", p, None, _MS_BIND, None)
+    return ok
+
+
+def _enter_namespaces(facts: dict[str, bool], root: bool, c: dict[str, Any]) -> None:
     """New mount, network, PID, IPC and UTS namespaces (and a user namespace when not root);
-    read-only mounts. Records what held in `facts`."""
+    the paths of ``c["expose"]`` made readable, those of ``c["hide"]`` covered, every mount
+    read-only but the working directory. Records what held in `facts`."""
     base = _NEWNS | _NEWNET | _NEWPID | _NEWIPC | _NEWUTS
     if not root:
         if _unshare_user(base, 0):
@@ -167,7 +180,8 @@ def _enter_namespaces(facts: dict[str, bool], root: bool, expose: list[str]) -> 
         return
     facts["netns"] = facts["pidns"] = True
     if _mount(None, "/", None, _MS_REC | _MS_PRIVATE, None):
-        _expose(expose)
+        _expose(list(c["expose"]))
+        facts["secrets_hidden"] = _hide(list(c["hide"]))
     work = os.path.realpath(os.getcwd())
     facts["readonly_fs"] = _readonly_mounts(work)
     os.chdir(work)  # onto the writable bind mount (the old cwd is the read-only one below it)
@@ -232,7 +246,7 @@ def boot(c: dict[str, Any]) -> None:
         for procs in c["cgroups"]:
             _write(procs, str(os.getpid()))
         root = os.geteuid() == 0
-        _enter_namespaces(facts, root, list(c["expose"]))
+        _enter_namespaces(facts, root, c)
         if facts["pidns"]:
             alive_r, alive_w = os.pipe()
             pid = os.fork()
