@@ -3,17 +3,21 @@
 `Jail.start` runs a fresh interpreter (``fork`` + ``exec``: the child inherits none of the
 parent's memory) in its own session and process group, with the secret scrubbed from its
 environment, a private temporary directory as its working directory, its stdout/stderr drained
-into a size-capped file, and a socket to the parent. Before any other import the child (`boot`)
+into a size-capped file, and a socket to the parent. Before any other import the child
+(`leaderboard.jailboot.boot`)
 
 1. joins the jail's cgroups (memory and process caps of the whole process tree, created by the
    parent where the kernel allows: cgroup v2 ``memory.max``/``pids.max`` or v1
    ``memory.limit_in_bytes``/``pids.max``);
 2. enters new mount, network, PID, IPC and UTS namespaces (``unshare`` via ctypes; as non-root
    with a new user namespace): no network, and every mount is remounted read-only except the
-   working directory and a private ``/dev/shm``;
+   working directory and a private ``/dev/shm``; directories others may not enter (``/root``)
+   show only what the child must read (the interpreter, ``sys.path``), and the paths given to
+   `hide` (the leaderboard's key and secret files) are covered;
 3. forks the process that will serve the parent: PID 1 of the new PID namespace, so when it
    dies the kernel kills every process the submission started, ``setsid`` or not. It drops to
-   the unprivileged uid ``nobody`` (65534) when started as root, dies with its parent
+   the unprivileged uid ``nobody`` (65534) when started as root (in a nested user namespace
+   without any capability over the mounts otherwise), dies with its parent
    (``PR_SET_PDEATHSIG``), sets ``RLIMIT_AS``/``RLIMIT_NPROC``/``RLIMIT_FSIZE``, then hands the
    socket to `leaderboard.child.child_main`.
 

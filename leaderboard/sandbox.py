@@ -97,7 +97,9 @@ class Limits:
 
     Attributes:
         wall_s: wall-clock seconds from the child's start to the last call.
-        memory_mb: address-space limit of the child (RLIMIT_AS), MiB; 0 = none.
+        memory_mb: memory of the child's whole process tree (a memory cgroup, else the
+            parent's watch) and the address-space limit (RLIMIT_AS) of each of its processes,
+            MiB; 0 = none.
     """
 
     wall_s: float = DEFAULT_WALL_S
