@@ -40,7 +40,7 @@ from leaderboard.online import POLICY, run_episodes
 from leaderboard.results import FailedTask, SkippedTask, SuiteResult, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
 from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, front, task_result
-from leaderboard.suites import Seal, Suite, Task
+from leaderboard.suites import Seal, Suite, Task, protect_process
 
 #: the phases of a task whose seconds a result records
 PHASES: tuple[str, ...] = ("prepare", "start", "fit", "offline", "online")
@@ -199,15 +199,18 @@ def _harness_failure(exc: Exception) -> SubmissionFailure:
 # -- suites ----------------------------------------------------------------------------------------
 
 
-def _worker_init() -> None:
-    """Process-pool initializer: die with the parent, and stop this worker's warm sandbox when
-    the worker exits (a sandbox killed with its worker leaves its semaphores to the resource
-    tracker, which then warns of leaked semaphores at the end of the run)."""
+def _worker_init(sealed: bool) -> None:
+    """Process-pool initializer: die with the parent, become non-dumpable when the run is
+    sealed (`protect_process`), and stop this worker's warm sandbox when the worker exits (a
+    sandbox killed with its worker leaves its semaphores to the resource tracker, which then
+    warns of leaked semaphores at the end of the run)."""
     from multiprocessing import util
 
     from leaderboard.child import die_with_parent
 
     die_with_parent()
+    if sealed:
+        protect_process()
     util.Finalize(None, close_warm, exitpriority=10)
 
 
@@ -245,7 +248,10 @@ def _run_pool(
     cancels its units that have not started (recorded as skipped)."""
     out: Outcomes = {}
     ctx = mp.get_context("spawn")
-    with cf.ProcessPoolExecutor(workers, mp_context=ctx, initializer=_worker_init) as ex:
+    pool = cf.ProcessPoolExecutor(
+        workers, mp_context=ctx, initializer=_worker_init, initargs=(seal is not None,)
+    )
+    with pool as ex:
         futs = {
             ex.submit(_unit, (e.to_dict(), t.to_dict(), online, seal)): (e, t) for e, t in units
         }
@@ -286,6 +292,8 @@ def run_suite(
     hidden test set and the records say ``sealed: true``."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if seal is not None:
+        protect_process()
     units = [(e, t) for e in entries for t in suite.tasks]
     bar = None
     if progress:

@@ -428,6 +428,20 @@ def _wipe_environ_value(name: str) -> None:
         i += 1
 
 
+def protect_process() -> None:
+    """Make this process non-dumpable (``prctl(PR_SET_DUMPABLE, 0)``, Linux), so that other
+    processes of its user cannot read its memory or environment through ``/proc`` or ptrace; a
+    no-op where the C library has no ``prctl``. Every process that holds a seal calls it."""
+    import ctypes
+    import ctypes.util
+
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
+        libc.prctl(4, 0, 0, 0, 0)  # PR_SET_DUMPABLE = 4
+    except (OSError, AttributeError):
+        pass
+
+
 def load_seal(secret_file: str | os.PathLike[str] | None = None) -> Seal | None:
     """The seal of an official run: from `secret_file` (its text), else from ``$SECRET_ENV``,
     else None (public seeds). The variable is removed from this process's environment, so no

@@ -120,26 +120,10 @@ def _suite(args: argparse.Namespace) -> Any:
 
 
 def _seal(args: argparse.Namespace) -> Any:
-    """The run's `Seal` (None: public seeds); a sealed parent is made non-dumpable, so that
-    processes of its user cannot read its memory or environment through ``/proc``."""
+    """The run's `Seal` (None: public seeds)."""
     from leaderboard.suites import load_seal
 
-    seal = load_seal(getattr(args, "secret_file", None))
-    if seal is not None:
-        _undumpable()
-    return seal
-
-
-def _undumpable() -> None:
-    """``prctl(PR_SET_DUMPABLE, 0)`` where the C library has it (Linux); else nothing."""
-    import ctypes
-    import ctypes.util
-
-    try:
-        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6", use_errno=True)
-        libc.prctl(4, 0, 0, 0, 0)  # PR_SET_DUMPABLE = 4
-    except (OSError, AttributeError):
-        pass
+    return load_seal(getattr(args, "secret_file", None))
 
 
 def _print_table(results: list[dict[str, Any]]) -> None:
