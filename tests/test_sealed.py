@@ -76,6 +76,24 @@ def test_sealed_seeds_are_hidden_deterministic_and_public_without_a_seal() -> No
         Seal.from_secret("short")
 
 
+def test_pool_workers_score_on_the_same_hidden_test_set() -> None:
+    """The seal reaches the process pool: two workers give the sealed scores of one process,
+    which differ from the public ones."""
+    from tests.fixtures.bad_predictors import tiny_suite
+
+    entries = builtin_entries(["nearest_direction", "constant_velocity"])
+    seal = Seal.from_secret(SECRET)
+
+    def per_reach(workers: int, s: Seal | None) -> list:
+        recs = run_suite(entries, tiny_suite(), workers=workers, online=False, progress=False,
+                         seal=s)  # fmt: skip
+        return [r["tasks"]["tiny_bins"]["per_reach"] for r in recs]
+
+    sealed = per_reach(1, seal)
+    assert per_reach(2, seal) == sealed
+    assert per_reach(1, None) != sealed
+
+
 def _all_text(folder: Path) -> str:
     return "\n".join(
         p.read_bytes().decode("utf-8", "replace") for p in folder.rglob("*") if p.is_file()
