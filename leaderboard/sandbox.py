@@ -316,6 +316,11 @@ class SandboxedPredictor:
     ) -> wire.Message:
         if self._conn is None:
             raise SubmissionFailure("crash", f"the sandbox of {self.spec.target} is not running")
+        if self._conn.poll(0):  # a reply sent ahead (pipelined answers would fake the latency)
+            self._recv(op)  # a death or an error reply is reported as such
+            raise self._fail(
+                "protocol", f"{self.spec.target}: the child sent a reply before {op}() was called"
+            )
         try:
             self._conn.send((op, *args))
         except (OSError, ValueError) as exc:

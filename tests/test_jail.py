@@ -356,6 +356,12 @@ def test_latency_is_timed_by_the_parent() -> None:
     assert patched["fit_s"] >= 0.25 and honest["fit_s"] >= 0.25  # fit sleeps 0.3 s
 
 
+def test_replies_sent_ahead_are_refused() -> None:
+    failure = _fails(_spec("sends_ahead"))
+    assert failure.cause == "protocol", failure.message
+    assert "before" in failure.detail
+
+
 @pytest.mark.parametrize(
     ("factory", "cause", "text"),
     [("sys_exit", "exit", "SystemExit(3)"), ("interrupt", "interrupt", "KeyboardInterrupt"),
