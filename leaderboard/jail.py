@@ -181,6 +181,9 @@ def _rss_mb(pids: list[int]) -> float:
 
 
 _HIDDEN: set[str] = set()
+#: covered in every child besides the paths given to `hide`: the leaderboard's configuration
+#: folder (key and secret files) and the key file named by the environment
+DEFAULT_HIDDEN: tuple[str, ...] = ("~/.config/reach-envs", "$REACH_LEADERBOARD_KEY")
 
 
 def hide(path: str | os.PathLike[str]) -> None:
@@ -188,6 +191,15 @@ def hide(path: str | os.PathLike[str]) -> None:
     started afterwards: the child sees an empty file or folder there, even where it runs with
     the parent's uid (a user namespace of a non-root parent)."""
     _HIDDEN.add(os.path.realpath(path))
+
+
+def _default_hidden() -> set[str]:
+    out = set()
+    for p in DEFAULT_HIDDEN:
+        path = os.path.expandvars(os.path.expanduser(p))
+        if path and "$" not in path and os.path.exists(path):
+            out.add(os.path.realpath(path))
+    return out
 
 
 _PREFIX = "reach-sandbox-"
@@ -303,7 +315,7 @@ class Jail:
         cfg = {
             "path": [os.path.abspath(p) if os.path.exists(p) else p for p in sys.path],
             "expose": [*expose, sys.base_prefix, sys.prefix, *sys.path],
-            "hide": sorted(_HIDDEN),
+            "hide": sorted(_HIDDEN | _default_hidden()),
             "fd": theirs.fileno(),
             "parent": os.getpid(),
             "cgroups": [str(g / "cgroup.procs") for g in self.groups.values()],
