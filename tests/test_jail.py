@@ -281,6 +281,7 @@ def test_memory_of_a_forking_submission_is_capped_for_the_tree(how, monkeypatch)
     ds = synthesize(get_layout("sort_bins"), n_per_class=2, subjects=1, seed=0)
     peak = [0.0]
     with SandboxedPredictor(_spec("forks_memory"), Limits(60, limit)) as sb:
+        groups = dict(sb.jail.groups)  # (removed when the jail is killed)
         done = threading.Event()
 
         def sample() -> None:  # proportional set size: shared pages counted once
@@ -297,7 +298,6 @@ def test_memory_of_a_forking_submission_is_capped_for_the_tree(how, monkeypatch)
             outcome = exc.cause
         done.set()
         watcher.join()
-        groups = dict(sb.jail.groups)
     if how == "cgroup" and "memory" not in groups:
         pytest.skip("no memory cgroup can be made here (the watch variant covers the cap)")
     assert outcome in ("ok", "memory")
