@@ -199,18 +199,28 @@ def _harness_failure(exc: Exception) -> SubmissionFailure:
 # -- suites ----------------------------------------------------------------------------------------
 
 
-def _worker_init(sealed: bool) -> None:
-    """Process-pool initializer: die with the parent, become non-dumpable when the run is
-    sealed (`protect_process`), and stop this worker's warm sandbox when the worker exits (a
-    sandbox killed with its worker leaves its semaphores to the resource tracker, which then
-    warns of leaked semaphores at the end of the run)."""
+def _guard(seal: Seal | None) -> None:
+    """In a process that holds `seal`: make it non-dumpable (`protect_process`) and hide the
+    secret's file from every sandbox it starts (`leaderboard.jail.hide`)."""
+    if seal is None:
+        return
+    from leaderboard.jail import hide
+
+    protect_process()
+    for path in seal.files:
+        hide(path)
+
+
+def _worker_init(seal: Seal | None) -> None:
+    """Process-pool initializer: die with the parent, `_guard` the seal, and stop this worker's
+    warm sandbox when the worker exits (a sandbox killed with its worker leaves its semaphores
+    to the resource tracker, which then warns of leaked semaphores at the end of the run)."""
     from multiprocessing import util
 
     from leaderboard.child import die_with_parent
 
     die_with_parent()
-    if sealed:
-        protect_process()
+    _guard(seal)
     util.Finalize(None, close_warm, exitpriority=10)
 
 
@@ -249,7 +259,7 @@ def _run_pool(
     out: Outcomes = {}
     ctx = mp.get_context("spawn")
     pool = cf.ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_worker_init, initargs=(seal is not None,)
+        workers, mp_context=ctx, initializer=_worker_init, initargs=(seal,)
     )
     with pool as ex:
         futs = {
@@ -292,8 +302,7 @@ def run_suite(
     hidden test set and the records say ``sealed: true``."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
-    if seal is not None:
-        protect_process()
+    _guard(seal)
     units = [(e, t) for e in entries for t in suite.tasks]
     bar = None
     if progress:

@@ -24,6 +24,7 @@ task scores; predictors are ranked by it.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -373,10 +374,12 @@ class Seal:
     Attributes:
         key: 256-bit integer the seeds are derived from (keep it in the parent).
         fingerprint: SHA-256 (hex) of the secret, recorded in every sealed result.
+        files: the secret's file, when it came from one (hidden from every sandbox).
     """
 
     key: int
     fingerprint: str
+    files: tuple[str, ...] = field(default=(), compare=False)
 
     def __repr__(self) -> str:
         return f"Seal(fingerprint={self.fingerprint[:12]}...)"
@@ -452,9 +455,11 @@ def load_seal(secret_file: str | os.PathLike[str] | None = None) -> Seal | None:
     """
     _wipe_environ_value(SECRET_ENV)
     secret = os.environ.pop(SECRET_ENV, None)
+    files: tuple[str, ...] = ()
     if secret_file is not None:
         try:
             secret = Path(secret_file).read_text(encoding="utf-8")
         except (OSError, UnicodeDecodeError) as exc:
             raise ValueError(f"--secret-file {str(secret_file)!r}: cannot read it ({exc})") from exc
-    return Seal.from_secret(secret) if secret else None
+        files = (os.path.realpath(secret_file),)
+    return dataclasses.replace(Seal.from_secret(secret), files=files) if secret else None

@@ -124,16 +124,35 @@ def test_a_sealed_run_records_the_fingerprint_never_the_secret(
     assert "sealed (secret" in (home / "L.md").read_text()
 
 
-def test_the_child_cannot_read_the_secret(tmp_path: Path) -> None:
-    """A submission that searches its environment and its parent's ``/proc`` environment and
-    command line for the secret finds nothing (the snoop fails its run when it does)."""
-    env = {**os.environ, SECRET_ENV: SECRET, "OMP_NUM_THREADS": "1",
-           "PYTHONPATH": str(ROOT), "REACH_LEADERBOARD_KEY": str(tmp_path / "k")}  # fmt: skip
+@pytest.mark.parametrize("how", ["env", "file"])
+def test_the_child_cannot_read_the_secret(how: str, tmp_path: Path) -> None:
+    """A submission that searches its environment, its parent's ``/proc`` environment and
+    command line and the secret file for the secret finds nothing (the snoop fails its run when
+    it does). The secret file is world-readable, so only the jail's hiding keeps it from a
+    child running as another user."""
+    import shutil
+    import tempfile
+
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT),
+           "REACH_LEADERBOARD_KEY": str(tmp_path / "k")}  # fmt: skip
     cmd = [sys.executable, "-m", "leaderboard", "submit", f"{FORGERS / 'snoop.py'}:snoop",
            "--name", "snoop", "--suite", "quick", "--tasks", "sort_bins", "--no-online",
            "--results", str(tmp_path / "results"), "--md", str(tmp_path / "L.md"),
            "--html", str(tmp_path / "i.html")]  # fmt: skip
-    p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    shared = Path(tempfile.mkdtemp(prefix="sealtest-"))
+    try:
+        if how == "env":
+            env[SECRET_ENV] = SECRET
+        else:
+            shared.chmod(0o755)
+            secret_file = shared / "secret"
+            secret_file.write_text(SECRET)
+            secret_file.chmod(0o644)
+            env["SNOOP_FILES"] = str(secret_file)
+            cmd += ["--secret-file", str(secret_file)]
+        p = subprocess.run(cmd, cwd=ROOT, env=env, capture_output=True, text=True, timeout=300)
+    finally:
+        shutil.rmtree(shared)
     assert p.returncode == 0, p.stderr[-3000:]
     assert "secret is readable" not in p.stdout + p.stderr
 
