@@ -1,24 +1,20 @@
-"""Run a submitted predictor in a child process with a wall-clock and a memory limit.
+"""Run a submitted predictor in a jailed child process with a wall-clock and a memory limit.
 
 The parent (the leaderboard) holds the datasets and the labels; the child runs in a jail
 (`leaderboard.jail`: own session and PID namespace, no network, read-only file system but its
 private temporary directory, an unprivileged uid, memory and process caps on its whole tree,
 capped output) and its replies are bytes (`leaderboard.wire`), never pickles. It only imports the
 submission, builds the predictor from its factory, fits it on the training split it is sent, and
-answers ``reset``/``update`` calls with beliefs. The parent checks every belief against the
-contract (`Belief.validate`), so a broken submission cannot report a valid-looking score.
+answers ``reset``/``update`` calls with beliefs, which the parent checks against the contract
+(`Belief.validate`) and times with its own clock.
 
-A `SandboxedPredictor` is a stand-in for the real predictor in the parent: it has the
-`Predictor` methods the evaluation calls (``reset``, ``update``; ``set_label`` only for a
-built-in upper bound, the ``oracle`` reference row), so `leaderboard.offline.evaluate_offline`
-and the commit policies of `baselines.wrappers` run unchanged on it while the predictor itself
-lives in the child.
-
-Anything that goes wrong — the module does not import, the factory or ``fit``/``update`` raises,
-probabilities are NaN, unnormalized or of the wrong length, the time budget runs out, memory runs
-out, the child dies — raises `leaderboard.failures.SubmissionFailure` with a ``cause`` and a
-message that names the cause and the fix. The child is then killed; nothing else is affected.
-The child's side is `leaderboard.child`.
+A `SandboxedPredictor` is the parent's stand-in for the predictor: it has the `Predictor` methods
+the evaluation calls (``reset``, ``update``; ``set_label`` only for a built-in upper bound, the
+``oracle`` row), so `leaderboard.offline.evaluate_offline` and the commit policies of
+`baselines.wrappers` run unchanged on it. Anything that goes wrong (import, factory, ``fit`` or
+``update`` errors, a broken belief, the time budget, memory, an exit, the child's death) raises
+`leaderboard.failures.SubmissionFailure` naming the cause and the fix, and the child's whole
+process tree is killed. The child's side is `leaderboard.child`.
 
 Factory specs: ``package.module:factory`` (importable module) or ``path/to/file.py:factory``; the
 factory is called with no arguments and returns an unfitted predictor. Built-in predictors are
@@ -181,16 +177,14 @@ class SandboxedPredictor:
         build the predictor; returns self."""
         self._deadline = time.monotonic() + self.limits.wall_s
         self._jail = Jail(self.limits.memory_mb)
-        mod = _child_spec(self.spec)["target"].rpartition(":")[0]
-        expose = (mod,) if os.path.isabs(mod) else ()  # a submission file: readable by the child
-        self._conn = Connection(self._jail.start(expose).detach())
+        spec = _child_spec(self.spec)
+        mod = spec["target"].rpartition(":")[0]
+        self._conn = Connection(self._jail.start((mod,) if os.path.isabs(mod) else ()).detach())
         hello = self._recv("start").value
         facts = hello.get("isolation") if isinstance(hello, dict) else None
         self.isolation = self._jail.isolation(facts if isinstance(facts, dict) else {})
         self._calibrate()
-        self.info = wire.describe_fields(
-            self._call("build", _child_spec(self.spec), phase="import").value
-        )
+        self.info = wire.describe_fields(self._call("build", spec, phase="import").value)
         return self
 
     def _calibrate(self, n: int = 24) -> None:
@@ -314,6 +308,11 @@ class SandboxedPredictor:
     def _call(
         self, op: str, *args: Any, phase: str | None = None, cap: int | None = None, n: int = 0
     ) -> wire.Message:
+        self._send(op, args)
+        return self._recv(phase or op, cap, n)
+
+    def _send(self, op: str, args: tuple[Any, ...]) -> float:
+        """Send one call; returns the parent's clock once it is written."""
         if self._conn is None:
             raise SubmissionFailure("crash", f"the sandbox of {self.spec.target} is not running")
         if self._conn.poll(0):  # a reply sent ahead (pipelined answers would fake the latency)
@@ -325,14 +324,18 @@ class SandboxedPredictor:
             self._conn.send((op, *args))
         except (OSError, ValueError) as exc:
             raise self._fail("crash", f"cannot reach the child during {op}() ({exc})") from exc
-        return self._recv(phase or op, cap, n)
+        return time.perf_counter()
 
     def _timed(
-        self, op: str, *args: Any, cap: int | None = None, n: int = 0
+        self, op: str, *args: Any, cap: int | None = None, n: int = 0, from_sent: bool = False
     ) -> tuple[wire.Message, float]:
-        """`_call` and its duration by the parent's clock minus the calibrated overhead (s)."""
+        """`_call` and its duration (s) by the parent's clock: minus the calibrated overhead,
+        or (`from_sent`, for a large message such as a dataset) from the moment it is sent."""
         t0 = time.perf_counter()
-        msg = self._call(op, *args, cap=cap, n=n)
+        sent = self._send(op, args)
+        msg = self._recv(op, cap, n)
+        if from_sent:
+            return msg, time.perf_counter() - sent
         return msg, max(0.0, time.perf_counter() - t0 - self.overhead_ms * 1e-3)
 
     # -- the Predictor contract -----------------------------------------------------------------
@@ -352,8 +355,9 @@ class SandboxedPredictor:
 
     def fit(self, dataset: ReachDataset) -> SandboxedPredictor:
         """Fit the child's predictor on `dataset` (sent through the pipe); ``fit_s`` is the
-        parent's measure of it (a value outside [0, wall-clock limit] is a contract error)."""
-        _, fit_s = self._timed("fit", dataset)
+        parent's measure of it, from the moment the dataset is sent to the reply (a value outside
+        [0, wall-clock limit] is a contract error)."""
+        _, fit_s = self._timed("fit", dataset, from_sent=True)
         if not 0.0 <= fit_s <= self.limits.wall_s + 1.0:
             raise self._fail("fit", f"{self.spec.target}: fit took an impossible {fit_s!r} s")
         self.fit_s = fit_s
