@@ -133,6 +133,16 @@ def test_isolation_is_reported_for_every_key() -> None:
     assert iso["session"] and iso["output_cap"] and iso["memory_tree"]
 
 
+def test_a_submission_in_a_private_folder_by_relative_path(tmp_path, monkeypatch) -> None:
+    """A submission file in a folder only its owner may enter (pytest's ``tmp_path``), named
+    relative to the working directory: the child (another uid, another working directory)
+    still imports it."""
+    shutil.copy(ROOT / "tests" / "fixtures" / "bad_predictors.py", tmp_path / "mine.py")
+    monkeypatch.chdir(tmp_path)
+    report = validate_factory(FactorySpec("mine.py:good"), timeout_s=60)
+    assert report["updates_checked"] > 10
+
+
 def test_store_and_repo_stay_untouched(tmp_path, monkeypatch) -> None:
     store = tmp_path / "results"
     shutil.copytree(ROOT / "docs" / "board" / "results", store)
