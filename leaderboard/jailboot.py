@@ -247,6 +247,9 @@ def boot(c: dict[str, Any]) -> None:
             _write(procs, str(os.getpid()))
         root = os.geteuid() == 0
         _enter_namespaces(facts, root, c)
+        die_with_parent(signal.SIGKILL)  # (a new user namespace clears it)
+        if os.getppid() != c["parent"]:
+            os._exit(1)
         if facts["pidns"]:
             alive_r, alive_w = os.pipe()
             pid = os.fork()

@@ -166,11 +166,7 @@ def test_store_and_repo_stay_untouched(tmp_path, monkeypatch) -> None:
 def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
     """The same attacks from a parent that is not root (a user namespace in which it is uid
     1000): the child gets its own user namespace and the read-only mounts still hold."""
-    if shutil.which("unshare") is None:
-        pytest.skip("no unshare(1) to start an unprivileged parent")
-    probe = subprocess.run(["unshare", "-U", "--map-user=1000", "true"], capture_output=True)
-    if probe.returncode != 0:
-        pytest.skip(f"cannot start an unprivileged parent: {probe.stderr.decode().strip()}")
+    prefix = _unprivileged_prefix()
     store = tmp_path / "results"
     shutil.copytree(ROOT / "docs" / "board" / "results", store)
     before = _digest(store)
@@ -187,7 +183,7 @@ def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
     env["REACH_ATTACK_STORE"] = str(store)
     out = subprocess.run(
-        ["unshare", "-U", "--map-user=1000", "--map-group=1000", sys.executable, "-c", script],
+        [*prefix, sys.executable, "-c", script],
         env=env, capture_output=True, text=True, timeout=300,
     )  # fmt: skip
     assert out.returncode == 0, out.stderr[-2000:]
@@ -233,16 +229,28 @@ def test_no_process_survives_validate() -> None:
     assert not left, "the setsid grandchild outlived validate"
 
 
-def test_a_sigterm_ignoring_child_dies_with_a_killed_parent() -> None:
+def _unprivileged_prefix() -> list[str]:
+    """The command prefix that starts a process as uid 1000 of a user namespace (or skip)."""
+    if shutil.which("unshare") is None:
+        pytest.skip("no unshare(1) to start an unprivileged parent")
+    probe = subprocess.run(["unshare", "-U", "--map-user=1000", "true"], capture_output=True)
+    if probe.returncode != 0:
+        pytest.skip(f"cannot start an unprivileged parent: {probe.stderr.decode().strip()}")
+    return ["unshare", "-U", "--map-user=1000", "--map-group=1000"]
+
+
+@pytest.mark.parametrize("parent_kind", ["as is", "unprivileged"])
+def test_a_sigterm_ignoring_child_dies_with_a_killed_parent(parent_kind: str) -> None:
     """SIGKILL of the leaderboard process while the submission (which ignores SIGTERM, and
     whose child does too) sleeps in fit: no process of the submission is left."""
+    prefix = _unprivileged_prefix() if parent_kind == "unprivileged" else []
     mark = _load("ignores_sigterm").MARK
     script = (
         "from leaderboard.sandbox import FactorySpec, validate_factory\n"
         f"validate_factory(FactorySpec({str(_spec('ignores_sigterm').target)!r}), timeout_s=600)\n"
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
-    parent = subprocess.Popen([sys.executable, "-c", script], env=env)
+    parent = subprocess.Popen([*prefix, sys.executable, "-c", script], env=env)
     try:
         deadline = time.monotonic() + 60
         while time.monotonic() < deadline and not _with_cmdline(mark):
