@@ -23,7 +23,7 @@ import pytest
 
 from leaderboard import wire
 from leaderboard.failures import SubmissionFailure
-from leaderboard.jail import ISOLATION_KEYS, OUTPUT_CAP_BYTES, tree
+from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, tree
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -331,6 +331,12 @@ def _pss_mb(pid: int) -> float:
     except (OSError, ValueError):
         pass
     return 0.0
+
+
+def test_forks_are_capped() -> None:
+    failure = _fails(_spec("fork_bomb"))
+    forked = int(failure.detail.split("forked ")[1].split()[0])
+    assert 0 < forked < DEFAULT_NPROC, f"{forked} forks against a cap of {DEFAULT_NPROC}"
 
 
 def test_printed_output_is_capped_and_the_run_goes_on() -> None:
