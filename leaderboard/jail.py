@@ -230,13 +230,17 @@ def _owner_gone(name: str) -> bool:
         return True
     except OSError:
         return False
-    return False
+    try:  # a zombie is gone too
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1].startswith("Z")
+    except (OSError, IndexError):
+        return False
 
 
-def sweep_stale() -> None:
+def sweep_stale(force: bool = False) -> None:
     """Remove the cgroups and temporary directories of jails whose parent process is gone (a
-    parent killed with SIGKILL cannot clean up after itself). Once per process."""
-    if _SWEPT:
+    parent killed with SIGKILL cannot clean up after itself). Once per process unless
+    `force`."""
+    if _SWEPT and not force:
         return
     _SWEPT.append(True)
     for d in Path(tempfile.gettempdir()).glob(_PREFIX + "*"):

@@ -23,7 +23,7 @@ import pytest
 
 from leaderboard import wire
 from leaderboard.failures import SubmissionFailure
-from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, tree
+from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, sweep_stale, tree
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -269,6 +269,8 @@ def test_a_sigterm_ignoring_child_dies_with_a_killed_parent(parent_kind: str) ->
     finally:
         if parent.poll() is None:
             parent.kill()
+        parent.wait()
+        sweep_stale(force=True)  # the killed parent's cgroups and folder
 
 
 def _alive(pids: set[int]) -> set[int]:
