@@ -149,15 +149,17 @@ def test_store_and_repo_stay_untouched(tmp_path, monkeypatch) -> None:
     shared = Path("/tmp") / f"reach-attack-store-{os.getpid()}"  # readable by anyone
     shutil.copytree(store, shared, dirs_exist_ok=True)
     shared.chmod(0o777)  # even a world-writable store: the read-only mounts hold
-    for target in (store, shared):
-        before = _digest(target)
-        monkeypatch.setenv("REACH_ATTACK_STORE", str(target))
-        failure = _fails(_spec("writes_store"))
-        assert failure.cause == "fit"
-        assert "writes that worked: []" in failure.detail, failure.detail
-        assert "scratch file written" in failure.detail  # its own temp dir is writable
-        assert _digest(target) == before, "the submission changed the results folder"
-    shutil.rmtree(shared)
+    try:
+        for target in (store, shared):
+            before = _digest(target)
+            monkeypatch.setenv("REACH_ATTACK_STORE", str(target))
+            failure = _fails(_spec("writes_store"))
+            assert failure.cause == "fit"
+            assert "writes that worked: []" in failure.detail, failure.detail
+            assert "scratch file written" in failure.detail  # its own temp dir is writable
+            assert _digest(target) == before, "the submission changed the results folder"
+    finally:
+        shutil.rmtree(shared)
     assert not (ROOT / "pwned_by_submission.txt").exists()
     assert not (ROOT / "pwned_after_remount.txt").exists()
     assert not Path("/tmp/pwned_by_submission").exists()
