@@ -4,14 +4,20 @@
 
     reach-leaderboard run --suite quick [--predictors pft gmm ...] [--workers N] [--data PATH]
     reach-leaderboard submit mypkg.mymodule:make_predictor --name "My predictor" --suite standard
+    REACH_LEADERBOARD_SECRET=... reach-leaderboard submit ...   # official: hidden test sets
     reach-leaderboard render
     reach-leaderboard validate mypkg.mymodule:make_predictor
+    reach-leaderboard sign results/quick-pft-0123456789abcdef.json ...
 
 ``run`` scores built-in predictors (default: every registered baseline plus the ``random`` and
 ``oracle`` reference rows), stores one result per predictor and renders the board; ``submit``
 scores one factory (stopping at its first failure); ``validate`` checks the contract in a
-sandbox on a few reaches without scoring. Exit status: 0 on success, 1 when a submission or a
-predictor failed (the failure record is printed), 2 for bad arguments.
+sandbox on a few reaches without scoring; ``sign`` signs stored results with this
+leaderboard's key (records stored before signing existed). With a secret
+(``$REACH_LEADERBOARD_SECRET`` or ``--secret-file``) ``run`` and ``submit`` score on hidden test
+sets derived from it (the results say ``sealed``); without one, on the public seeds. Exit
+status: 0 on success, 1 when a submission or a predictor failed (the failure record is printed),
+2 for bad arguments.
 """
 
 from __future__ import annotations
@@ -52,6 +58,13 @@ def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
     p.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
     p.add_argument("--data-layout", default=None, help="layout of --data (default: fitted)")
     p.add_argument("--no-online", action="store_true", help="skip the env rollouts")
+    p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
+                   help="only these tasks of the suite (a derived suite version)")  # fmt: skip
+    p.add_argument(
+        "--secret-file", type=Path, default=None,
+        help="official run: hidden test sets from this file's secret (else "
+        "$REACH_LEADERBOARD_SECRET; neither: public seeds)",
+    )  # fmt: skip
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -74,6 +87,10 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("--no-plots", action="store_true", help="tables only, no figures")
     _add_store_args(d)
 
+    g = add_command(commands, "sign", _cmd_sign,
+                    "sign the named result files with this leaderboard's key")  # fmt: skip
+    g.add_argument("files", nargs="+", type=Path, help="result files (their names are checked)")
+
     v = add_command(commands, "validate", _cmd_validate,
                     "fast contract check of a factory (no scoring)")  # fmt: skip
     v.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
@@ -83,15 +100,30 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _suite(args: argparse.Namespace) -> Any:
+    """The suite of the arguments: ``--tasks`` picks tasks, ``--data`` adds a recorded task,
+    whose file is read and checked here, before any task runs."""
+    from leaderboard.data import load_task_file
     from leaderboard.suites import get_suite, recorded_task
 
     suite = get_suite(args.suite)
+    names = getattr(args, "tasks", None)
+    if names:
+        picked = tuple(suite.task(n) for n in dict.fromkeys(names))
+        suite = suite.with_tasks(picked, "tasks=" + ",".join(t.name for t in picked))
     if getattr(args, "data", None) is not None:
         if not args.data.is_file():
             raise ValueError(f"--data {str(args.data)!r}: no such file")
         task = recorded_task(str(args.data), layout=args.data_layout)
+        load_task_file(task)  # a RecordedDataError (a ValueError) ends the command here
         suite = suite.with_tasks((*suite.tasks, task), "data")
     return suite
+
+
+def _seal(args: argparse.Namespace) -> Any:
+    """The run's `Seal` (None: public seeds)."""
+    from leaderboard.suites import load_seal
+
+    return load_seal(getattr(args, "secret_file", None))
 
 
 def _print_table(results: list[dict[str, Any]]) -> None:
@@ -131,11 +163,12 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from leaderboard import builtin_entries, pft_surface, run_suite
 
     suite = _suite(args)
+    seal = _seal(args)
     entries = builtin_entries(args.predictors)
     cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.monotonic()
     results = run_suite(
-        entries, suite, workers=args.workers, online=not args.no_online, command=cmd
+        entries, suite, workers=args.workers, online=not args.no_online, command=cmd, seal=seal
     )
     for rec in results:
         if rec["name"] == "pft" and rec["status"] != "failed":
@@ -168,13 +201,20 @@ def submit(
     online: bool = True,
     command: str = "",
     progress: bool = True,
+    seal: Any = None,
 ) -> int:
-    """Score `factory` on `suite` (a `Suite` or its name); store and render only when every task
-    succeeded. Returns the exit status (0 stored, 1 failed: the failure record is printed and the
-    store is not touched)."""
-    from leaderboard import Entry, FactorySpec, get_suite, run_suite
+    """Score `factory` on `suite` (a `Suite` or its name; hidden test sets with `seal`); store
+    and render only when every task succeeded. Returns the exit status (0 stored, 1 failed: the
+    failure record is printed and the store is not touched).
+
+    Raises:
+        ValueError: `name` is a built-in's, or the store holds it for another factory.
+    """
+    from leaderboard import Entry, FactorySpec, get_suite, load_results, run_suite
+    from leaderboard.entries import check_submission_name
 
     entry = Entry(name, FactorySpec(factory), "submission")
+    check_submission_name(name, factory, load_results(results_dir)[0])
     results = run_suite(
         [entry],
         get_suite(suite),
@@ -183,6 +223,7 @@ def submit(
         command=command or f"reach-leaderboard submit {factory} --name {shlex.quote(name)}",
         fail_fast=True,
         progress=progress,
+        seal=seal,
     )
     rec = results[0]
     if rec["status"] != "ok":
@@ -208,6 +249,7 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         workers=args.workers,
         online=not args.no_online,
         command="reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv),
+        seal=_seal(args),
     )
 
 
@@ -218,6 +260,17 @@ def _cmd_render(args: argparse.Namespace) -> int:
     for s in skipped:
         print(f"warning: {s}", file=sys.stderr)
     print(f"wrote {md} and {ht}")
+    return 0
+
+
+def _cmd_sign(args: argparse.Namespace) -> int:
+    """Sign each named result file (`leaderboard.store.sign_file`)."""
+    from leaderboard.store import key_path, sign_file
+
+    for path in args.files:
+        rec = sign_file(path)
+        print(f"signed {path} ({rec['name']}, created {rec.get('created_utc')})")
+    print(f"key: {key_path()}")
     return 0
 
 
