@@ -25,6 +25,7 @@ from leaderboard import wire
 from leaderboard.failures import SubmissionFailure
 from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, sweep_stale, tree
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
+from tests._procs import kill_and_collect, live
 
 ROOT = Path(__file__).resolve().parents[1]
 ATTACKS = Path(__file__).parent / "fixtures" / "attacks"
@@ -259,31 +260,13 @@ def test_a_sigterm_ignoring_child_dies_with_a_killed_parent(parent_kind: str) ->
             time.sleep(0.2)
         assert _with_cmdline(mark), "the submission did not start its child"
         procs = set(tree(parent.pid)) - {parent.pid}
-        parent.send_signal(signal.SIGKILL)
-        parent.wait(timeout=30)
-        deadline = time.monotonic() + 5
-        while time.monotonic() < deadline and (_with_cmdline(mark) or _alive(procs)):
-            time.sleep(0.1)
-        left = set(_with_cmdline(mark)) | _alive(procs)
-        for p in left:
-            os.kill(p, signal.SIGKILL)
+        left = kill_and_collect(parent, lambda: set(_with_cmdline(mark)) | live(procs), 5.0)
         assert not left, f"processes {sorted(left)} outlived the killed leaderboard"
     finally:
         if parent.poll() is None:
             parent.kill()
         parent.wait()
         sweep_stale(force=True)  # the killed parent's cgroups and folder
-
-
-def _alive(pids: set[int]) -> set[int]:
-    out = set()
-    for p in pids:
-        try:
-            if Path(f"/proc/{p}/stat").read_text().rsplit(") ", 1)[1].split()[0] != "Z":
-                out.add(p)
-        except (OSError, IndexError):
-            pass
-    return out
 
 
 @pytest.mark.parametrize("how", ["cgroup", "watch"])

@@ -15,6 +15,7 @@ from leaderboard.failures import SubmissionFailure
 from leaderboard.runner import run_suite
 from leaderboard.sandbox import FactorySpec, validate_factory
 from leaderboard.store import save_result
+from tests._procs import kill_and_collect, live
 
 FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
 _spec = importlib.util.spec_from_file_location("bad_predictors", FIX)
@@ -143,8 +144,6 @@ def test_killed_run_leaves_no_processes_behind() -> None:
     """SIGKILL of a ``run_suite(workers=2)`` process (no cleanup code runs) while a submission
     sleeps in its sandbox: the pool workers and their sandbox children all end too
     (`die_with_parent`), instead of waiting forever on their pipes."""
-    import os
-    import signal
     import subprocess
     import sys
     import time
@@ -167,14 +166,7 @@ def test_killed_run_leaves_no_processes_behind() -> None:
         assert procs, "the run did not start its workers"
         time.sleep(3.0)  # the sandbox imports the submission and starts sleeping in fit
         procs = _descendants(parent.pid)
-        parent.send_signal(signal.SIGKILL)
-        parent.wait(timeout=30)
-        deadline = time.monotonic() + 30
-        while time.monotonic() < deadline and _live(procs):
-            time.sleep(0.3)
-        left = _live(procs)
-        for p in left:
-            os.kill(p, signal.SIGKILL)
+        left = kill_and_collect(parent, lambda: live(procs), 30.0)
         assert not left, f"processes {sorted(left)} outlived the killed run"
     finally:
         if parent.poll() is None:
@@ -202,19 +194,6 @@ def test_pool_run_ends_without_leaked_semaphores() -> None:
     )
     assert out.returncode == 0, out.stderr[-2000:]
     assert "leaked semaphore" not in out.stderr, out.stderr[-2000:]
-
-
-def _live(pids: set[int]) -> set[int]:
-    """The pids of `pids` that are still running (not gone, not zombies)."""
-    out = set()
-    for p in pids:
-        try:
-            state = Path(f"/proc/{p}/stat").read_text().rsplit(") ", 1)[1].split()[0]
-        except OSError:
-            continue
-        if state != "Z":
-            out.add(p)
-    return out
 
 
 def test_failures_cross_the_process_pool() -> None:
