@@ -1,15 +1,14 @@
-"""Shared fixtures: small datasets built once per test run (read-only: do not mutate them)."""
+"""Fixtures shared by every test."""
 
 from __future__ import annotations
 
 import pytest
 
-from human_models import ReachDataset
 
-
-@pytest.fixture(scope="session")
-def toy_sort_bins() -> ReachDataset:
-    """Toy minimum-jerk reaches on `sort_bins` (`tests/_toy.py`; fast, no synthesis)."""
-    from tests._toy import toy_dataset
-
-    return toy_dataset("sort_bins", seed=0)
+@pytest.fixture(scope="session", autouse=True)
+def _private_signing_key(tmp_path_factory: pytest.TempPathFactory):
+    """No test signs with (or creates) the user's leaderboard key: one temporary key per run
+    (a test may set its own)."""
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("REACH_LEADERBOARD_KEY", str(tmp_path_factory.mktemp("key") / "leaderboard.key"))
+        yield
