@@ -112,20 +112,10 @@ def test_factory_spec_validation() -> None:
 
 
 def _descendants(pid: int) -> set[int]:
-    """Live descendants of `pid` (from /proc)."""
-    parents: dict[int, int] = {}
-    for stat in Path("/proc").glob("[0-9]*/stat"):
-        try:
-            fields = stat.read_text().rsplit(") ", 1)[1].split()
-        except OSError:
-            continue
-        if fields[0] != "Z":
-            parents[int(stat.parent.name)] = int(fields[1])
-    out, frontier = set(), {pid}
-    while frontier:
-        frontier = {c for c, p in parents.items() if p in frontier} - out
-        out |= frontier
-    return out
+    """Live descendants of `pid` (`leaderboard.jail.tree` without `pid` itself)."""
+    from leaderboard.jail import tree
+
+    return set(tree(pid)) - {pid}
 
 
 #: start of a script that runs `run_suite` in a fresh interpreter with the bad-predictor
