@@ -22,6 +22,7 @@ from gymnasium.utils import RecordConstructorArgs
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
 from baselines.base import Belief, Frame, Predictor
+from baselines.commit_rules import CommitRule
 from human_models import Layout, get_layout
 
 
@@ -138,9 +139,11 @@ class PredictorObservation(gym.Wrapper, RecordConstructorArgs):
 
 
 class ThresholdCommit:
-    """Commit policy: wait (action 0) until the top target probability reaches `threshold` and
-    the elapsed fraction reaches `min_fraction`, then commit once to the top target (action
-    ``top + 1``) and wait from then on.
+    """Commit policy on a `CommitRule`: wait (action 0) until the top target probability
+    reaches `threshold`, at least `min_frames` sensor frames have arrived and the elapsed
+    fraction reaches `min_fraction`, then commit to the top target (action ``top + 1``); with
+    `recommit_margin` set, re-commit when another target leads by the margin (hysteresis),
+    else wait from then on.
 
     The elapsed fraction is read from ``obs["elapsed"]`` (a Dict observation; reach-envs gives
     time since the reach start over the time limit), else from ``info["elapsed"]``; when neither
@@ -148,10 +151,12 @@ class ThresholdCommit:
 
     Args:
         predictor: a fitted predictor fed from ``info["sensor_frames"]``, or None to read the
-            belief from ``obs["belief"]`` of a `PredictorObservation` wrapper.
-        threshold: top probability needed to commit, in (0, 1].
+            belief from ``obs["belief"]`` of a `PredictorObservation` wrapper (one frame a call).
+        threshold: top probability needed to commit, in [0, 1].
         min_fraction: elapsed fraction needed to commit, in [0, 1].
         layout: the layout (default: looked up from ``info["layout"]`` at `reset`).
+        min_frames: frames needed before the first commit (>= 1).
+        recommit_margin: re-commit margin, or None (commit once).
     """
 
     def __init__(
@@ -160,22 +165,34 @@ class ThresholdCommit:
         threshold: float = 0.8,
         min_fraction: float = 0.0,
         layout: Layout | None = None,
+        *,
+        min_frames: int = 1,
+        recommit_margin: float | None = None,
     ) -> None:
-        if not 0.0 < threshold <= 1.0:
-            raise ValueError(f"threshold must be in (0, 1], got {threshold}")
         if not 0.0 <= min_fraction <= 1.0:
             raise ValueError(f"min_fraction must be in [0, 1], got {min_fraction}")
+        self.rule = CommitRule(float(threshold), int(min_frames), recommit_margin)
         self.predictor = predictor
-        self.threshold = float(threshold)
+        self.threshold = self.rule.threshold
         self.min_fraction = float(min_fraction)
         self.layout = layout
         self.committed: int | None = None
         self.belief: Belief | None = None
+        self.n_frames = 0
+
+    @classmethod
+    def from_rule(
+        cls, predictor: Predictor | None, rule: CommitRule, layout: Layout | None = None
+    ) -> ThresholdCommit:
+        """The policy of `rule` (no elapsed-fraction condition)."""
+        return cls(predictor, rule.threshold, 0.0, layout, min_frames=rule.min_frames,
+                   recommit_margin=rule.recommit_margin)  # fmt: skip
 
     def reset(self, info: dict[str, Any]) -> None:
         """Start an episode with the info dict returned by ``env.reset``. The frames it holds
         are consumed by the first call."""
         self.committed = None
+        self.n_frames = 0
         self._pending = info
         if self.predictor is not None:
             layout = self.layout or get_layout(info["layout"])
@@ -193,8 +210,7 @@ class ThresholdCommit:
             )
         return 1.0
 
-    def __call__(self, obs: Any, info: dict[str, Any]) -> int:
-        """The action for the current step (pass the latest obs and info)."""
+    def _observe(self, obs: Any, info: dict[str, Any]) -> None:
         if self.predictor is not None:
             infos = [info]
             pending = getattr(self, "_pending", None)
@@ -204,20 +220,28 @@ class ThresholdCommit:
             for inf in infos:
                 for f in frames_from_info(inf):
                     self.belief = self.predictor.update(f)
-        else:
-            if not isinstance(obs, dict) or "belief" not in obs:
-                raise KeyError(
-                    "ThresholdCommit(predictor=None) needs obs['belief']; wrap the "
-                    "env in PredictorObservation"
-                )
-            self.belief = Belief(np.asarray(obs["belief"], dtype=np.float64))
-        if self.committed is not None or self.belief is None:
+                    self.n_frames += 1
+            return
+        if not isinstance(obs, dict) or "belief" not in obs:
+            raise KeyError(
+                "ThresholdCommit(predictor=None) needs obs['belief']; wrap the "
+                "env in PredictorObservation"
+            )
+        self.belief = Belief(np.asarray(obs["belief"], dtype=np.float64))
+        self.n_frames += 1
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> int:
+        """The action for the current step (pass the latest obs and info)."""
+        self._observe(obs, info)
+        if self.belief is None or (self.committed is not None and not self.rule.recommits):
             return 0
-        p = self.belief.probs
-        if p.max() >= self.threshold and self._elapsed(obs, info) >= self.min_fraction:
-            self.committed = int(np.argmax(p))
-            return self.committed + 1
-        return 0
+        if self.committed is None and self._elapsed(obs, info) < self.min_fraction:
+            return 0
+        new = self.rule.decide(self.belief.probs, self.n_frames, self.committed)
+        if new is None or new == self.committed:
+            return 0
+        self.committed = new
+        return new + 1
 
 
 class BeliefRankActions(gym.Wrapper, RecordConstructorArgs):

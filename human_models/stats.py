@@ -7,6 +7,7 @@ items within each drawn group, as rliable recommends for scores over runs.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -81,3 +82,40 @@ def bootstrap_ci(
     a = (1.0 - level) / 2.0
     lo, hi = np.quantile(stats, [a, 1.0 - a])
     return MeanCI(mean, float(lo), float(hi), int(v.size))
+
+
+def paired_bootstrap_ci(
+    statistic: Callable[..., float],
+    arrays: Sequence[ArrayLike],
+    groups: ArrayLike | None = None,
+    *,
+    n_boot: int = N_BOOT,
+    seed: int = 0,
+    level: float = 0.95,
+) -> tuple[float, float, float, np.ndarray]:
+    """``statistic(*arrays)`` and its percentile-bootstrap interval at `level`, resampling the
+    same items of every array together (paired): draw the groups with replacement, then the
+    items within each drawn group. Returns (value, lo, hi, replicates)."""
+    cols = [np.asarray(a, dtype=np.float64).ravel() for a in arrays]
+    n = cols[0].size
+    if any(c.size != n for c in cols):
+        raise ValueError(f"paired arrays must have one length, got {[c.size for c in cols]}")
+    g = np.zeros(n, dtype=np.int64) if groups is None else np.asarray(groups).ravel()
+    if g.size != n:
+        raise ValueError(f"groups has {g.size} values for {n} items: give one group per item")
+    value = float(statistic(*cols))
+    members = [np.flatnonzero(g == u) for u in np.unique(g)]
+    reps = np.full(n_boot, math.nan)
+    if n >= 2:
+        rng = np.random.default_rng(seed)
+        for b in range(n_boot):
+            pick = rng.integers(len(members), size=len(members))
+            idx = np.concatenate([members[i][rng.integers(members[i].size, size=members[i].size)]
+                                  for i in pick])  # fmt: skip
+            reps[b] = statistic(*(c[idx] for c in cols))
+    ok = reps[np.isfinite(reps)]
+    if ok.size == 0:
+        return value, value, value, reps
+    a = (1.0 - level) / 2.0
+    lo, hi = np.quantile(ok, [a, 1.0 - a])
+    return value, float(lo), float(hi), reps

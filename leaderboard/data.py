@@ -27,11 +27,14 @@ class TaskData:
     """One seed of a task.
 
     Attributes:
-        train: the training split (observed).
+        train: the reaches the predictor is fitted on (observed).
         test: the test reaches as the sensor observed them.
         test_truth: the same test reaches, true motion (what the envs replay).
         priors: per test reach its task-level prior (K,) (``prior="sequence"`` tasks), or None.
         seen: (N_test,) True where the reach's target has training reaches.
+        person_seen: (N_test,) True where the reach's person has training reaches.
+        val, val_truth, val_priors: the validation reaches (observed, true, priors) held out of
+            the training part to tune the commit rule; never fitted on.
     """
 
     train: ReachDataset
@@ -39,9 +42,32 @@ class TaskData:
     test_truth: ReachDataset
     priors: list[np.ndarray] | None
     seen: np.ndarray
+    person_seen: np.ndarray
+    val: ReachDataset
+    val_truth: ReachDataset
+    val_priors: list[np.ndarray] | None
+
+    @property
+    def primary(self) -> np.ndarray:
+        """(N_test,) True for the reaches of the primary protocol: the unseen people's when
+        the split holds people out, else every test reach."""
+        unseen = ~self.person_seen
+        return unseen if unseen.any() else np.ones(len(self.test), dtype=bool)
 
 
-def _split(ds: ReachDataset, task: Task, seed: int) -> tuple[np.ndarray, np.ndarray]:
+@dataclass(frozen=True)
+class SplitIndices:
+    """Index arrays (sorted) into a task's dataset: fitted on, validation, test (seen and
+    unseen people)."""
+
+    fit: np.ndarray
+    val: np.ndarray
+    test_seen: np.ndarray
+    test_unseen: np.ndarray
+
+
+def _kind_split(ds: ReachDataset, task: Task, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """The task's split kind on `ds` (train, test)."""
     sp = task.split
     if sp.kind == "target+random":
         tr, te = ds.split_indices("target", seed=seed, test_fraction=sp.test_fraction)
@@ -52,6 +78,59 @@ def _split(ds: ReachDataset, task: Task, seed: int) -> tuple[np.ndarray, np.ndar
     if sp.kind == "random" and sp.n_train_per_class is not None:
         kw["n_train_per_class"] = sp.n_train_per_class
     return ds.split_indices(sp.kind, **kw)
+
+
+def _people(subjects: np.ndarray, fraction: float, rng: np.random.Generator) -> np.ndarray:
+    """A seeded draw of ``round(fraction · n)`` (1 .. n-1) of the distinct `subjects`."""
+    names = np.unique(subjects)
+    n = min(names.size - 1, max(1, round(fraction * names.size)))
+    return names[rng.permutation(names.size)[:n]]
+
+
+def split_task(ds: ReachDataset, task: Task, seed: int) -> SplitIndices:
+    """The task's split of `ds` with split seed `seed` (`SplitSpec`): unseen people, then the
+    validation people (or reaches), then the split kind on the people left."""
+    sp = task.split
+    rng = np.random.default_rng([seed, 0x9E0])
+    subj = np.array([tr.subject for tr in ds])
+    idx = np.arange(len(ds))
+    unseen = np.zeros(len(ds), dtype=bool)
+    if sp.unseen_people > 0:
+        if np.unique(subj).size < 3:
+            raise ValueError(
+                f"task {task.name!r} holds people out but its data has "
+                f"{np.unique(subj).size} people; it needs at least 3 (raise `subjects`)"
+            )
+        unseen = np.isin(subj, _people(subj, sp.unseen_people, rng))
+    val = np.zeros(len(ds), dtype=bool)
+    if sp.unseen_people > 0 and np.unique(subj[~unseen]).size >= 3:
+        val[~unseen] = np.isin(subj[~unseen], _people(subj[~unseen], sp.validation, rng))
+    rest = idx[~unseen & ~val]
+    tr, te = _kind_split(ds.subset(rest), task, seed)
+    fit, seen_test = rest[tr], rest[te]
+    if not val.any():
+        fit, v = _split_validation(ds.subset(fit), sp.validation, rng, fit)
+        val[v] = True
+    return SplitIndices(np.sort(fit), idx[val], np.sort(seen_test), idx[unseen])
+
+
+def _split_validation(
+    train: ReachDataset, fraction: float, rng: np.random.Generator, index: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """`fraction` of every motion class's training reaches (none where a class has a single
+    reach), as (fit, validation) indices into the full dataset."""
+    classes = train.motion_classes()
+    held = np.zeros(len(train), dtype=bool)
+    for c in np.unique(classes):
+        members = np.flatnonzero(classes == c)
+        n = min(members.size - 1, round(fraction * members.size))
+        held[members[rng.permutation(members.size)[:n]]] = True
+    if not held.any():
+        raise ValueError(
+            "no training reach could be held out to tune the commit rule (every motion class "
+            "has a single training reach): synthesize more reaches per class"
+        )
+    return index[~held], index[held]
 
 
 def load_task_file(task: Task) -> ReachDataset:
@@ -97,22 +176,36 @@ def _observe(task: Task, seed: int) -> tuple[ReachDataset, ReachDataset]:
     return truth, observed
 
 
+def _subsample(idx: np.ndarray, cap: int | None, rng: np.random.Generator) -> np.ndarray:
+    if cap is None or idx.size <= cap:
+        return idx
+    return np.sort(rng.choice(idx, cap, replace=False))
+
+
 def _prepare(task: Task, seed: int, seal: Seal | None) -> TaskData:
+    """The task's data (`max_test` caps the unseen and the seen people's test reaches each)."""
     from human_models.prior import TaskPrior, sequence_priors
 
     synth_seed, split_seed = data_seeds(seed, seal)
     truth, observed = _observe(task, synth_seed)
-    tr_idx, te_idx = _split(observed, task, split_seed)
-    if task.max_test is not None and te_idx.size > task.max_test:
-        rng = np.random.default_rng([split_seed, 0x7E57])
-        te_idx = np.sort(rng.choice(te_idx, task.max_test, replace=False))
-    train, test = observed.subset(tr_idx), observed.subset(te_idx)
-    priors = None
+    parts = split_task(observed, task, split_seed)
+    rng = np.random.default_rng([split_seed, 0x7E57])
+    unseen = _subsample(parts.test_unseen, task.max_test, rng)
+    te_idx = np.concatenate([_subsample(parts.test_seen, task.max_test, rng), unseen])
+    order = np.argsort(te_idx, kind="stable")
+    te_idx = te_idx[order]
+    person_seen = ~np.isin(te_idx, unseen)
+    train, test = observed.subset(parts.fit), observed.subset(te_idx)
+    priors = val_priors = None
     if task.prior == "sequence":
         prior = TaskPrior.fit_dataset(train)
-        priors = list(sequence_priors(observed, prior)[te_idx])
+        all_priors = sequence_priors(observed, prior)
+        priors, val_priors = list(all_priors[te_idx]), list(all_priors[parts.val])
     seen = np.isin(test.targets, np.unique(train.targets))
-    return TaskData(train, test, truth.subset(te_idx), priors, seen)
+    return TaskData(
+        train, test, truth.subset(te_idx), priors, seen, person_seen,
+        observed.subset(parts.val), truth.subset(parts.val), val_priors,
+    )  # fmt: skip
 
 
 @lru_cache(maxsize=8)

@@ -1,56 +1,98 @@
-"""The online part of a task: the predictor in the task's env, replaying test reaches.
+"""The online part of a task: commit policies in the task's env, replaying held-out reaches.
 
-Each episode replays one test reach (the true motion drives the physics, the sensor's
-observation feeds the predictor) under `baselines.wrappers.ThresholdCommit` at each of the
-task's thresholds; the env reports the decision time, whether the commit was correct, conflicts,
-the reward and the tolerance index (TI). `OnlineResult` (in `leaderboard.results`) pools them.
+An episode replays one reach (the true motion drives the physics, the sensor's observation
+feeds the predictor) and a policy commits; the env reports the decision time, whether the
+commit was correct, conflicts, the return and the tolerance index (TI). A `Plan` fixes which
+reaches and env seeds a seed's episodes use, so every predictor of a task meets the same
+episodes (paired): the same test reaches, env seeds and sensor noise. The two reference
+policies (never commit, the oracle) run on the same plan once per task seed and process.
 """
 
 from __future__ import annotations
 
+import json
 import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from human_models.data import ReachDataset
-from leaderboard.data import TaskData
-from leaderboard.results import Episode
+from leaderboard.commit_score import Episode
+from leaderboard.data import TaskData, prepare_task
 from leaderboard.sandbox import SandboxedPredictor
-from leaderboard.suites import Task
+from leaderboard.suites import Seal, Task
 
-#: the commit policy of the online episodes (recorded in the result)
+#: the commit policy of the predictors' episodes (recorded in the result)
 POLICY = "baselines.wrappers.ThresholdCommit"
-#: episode e of seed s resets the env with seed ``s * ENV_SEED_STRIDE + e``
+#: test episode e of seed s resets the env with seed ``s * ENV_SEED_STRIDE + e``
 ENV_SEED_STRIDE = 100_003
+#: validation episodes use env seeds from here on (never a test episode's)
+VAL_SEED_BASE = 7_000_000_000
+
+
+@dataclass(frozen=True)
+class Plan:
+    """Which reaches (indices into a dataset) and env seeds a seed's episodes replay."""
+
+    reaches: tuple[int, ...]
+    env_seeds: tuple[int, ...]
+
+
+def spread(candidates: np.ndarray, n: int) -> np.ndarray:
+    """`n` picks evenly spaced over `candidates`, cycling when there are fewer of them."""
+    c = np.asarray(candidates)
+    if c.size == 0 or n <= 0:
+        return np.zeros(0, dtype=np.int64)
+    laps = math.ceil(n / c.size)
+    order = np.concatenate([c] * laps)
+    return order[np.linspace(0, order.size - 1, n).round().astype(np.int64)]
+
+
+def test_plan(task: Task, data: TaskData, seed: int) -> Plan:
+    """The paired test episodes of one seed: ``ceil(n_episodes / n_seeds)`` reaches of the
+    primary protocol (the unseen people), evenly spread."""
+    n = math.ceil(task.online.n_episodes / len(task.seeds))
+    picks = spread(np.flatnonzero(data.primary), n)
+    return Plan(tuple(int(i) for i in picks),
+                tuple(seed * ENV_SEED_STRIDE + e for e in range(len(picks))))  # fmt: skip
+
+
+def val_plan(task: Task, data: TaskData, seed: int) -> Plan:
+    """The validation episodes of one seed (tuning confirms its candidates on them)."""
+    picks = spread(np.arange(len(data.val)), task.online.confirm_episodes)
+    base = VAL_SEED_BASE + seed * ENV_SEED_STRIDE
+    return Plan(tuple(int(i) for i in picks), tuple(base + e for e in range(len(picks))))
 
 
 class ReplayOrLive:
-    """The predictor the online commit policy talks to.
+    """The predictor a commit policy talks to, on the reaches of one dataset.
 
     The bins and assembly scenes are open loop (the person's motion does not depend on the
-    robot), so an episode replaying test reach i streams exactly the frames that the offline pass
+    robot), so an episode replaying reach i streams exactly the frames that the offline pass
     streamed: their recorded beliefs are served without calling the predictor again. The moment a
     frame differs (a handover re-targets the hand to the waiting gripper) the live sandboxed
     predictor is reset, fed the frames seen so far, and answers from then on.
     """
 
-    def __init__(self, sb: SandboxedPredictor, traces: list[np.ndarray], test: ReachDataset):
+    def __init__(self, sb: SandboxedPredictor, traces: list[np.ndarray], reaches: ReachDataset):
         from baselines.base import frames_of
 
         self.sb = sb
         self.traces = traces
-        self.frames = [frames_of(tr) for tr in test]
+        self.frames = [frames_of(tr) for tr in reaches]
+        self.targets = reaches.targets
         self._i = 0
-        self._label: int | None = None
 
     @property
     def uses_label(self) -> bool:
         return self.sb.uses_label
 
-    def expect(self, i: int, label: int | None) -> None:
-        """The next episode replays test reach `i` (`label`: its target, for the oracle)."""
-        self._i, self._label = int(i), label
+    def expect(self, i: int) -> None:
+        """The next episode replays reach `i`."""
+        self._i = int(i)
 
     def reset(
         self, layout: Any, *, start: int | None = None, prior: np.ndarray | None = None
@@ -64,8 +106,8 @@ class ReplayOrLive:
         layout, start, prior = self._args
         self.sb.prefetch(None)
         self.sb.reset(layout, start=start, prior=prior)
-        if self.sb.uses_label and self._label is not None:
-            self.sb.set_label(self._label)
+        if self.sb.uses_label:
+            self.sb.set_label(int(self.targets[self._i]))
         for f in self._hist:
             self.sb.update(f)
         self._live = True
@@ -89,13 +131,22 @@ class ReplayOrLive:
         return self.sb.update(frame)
 
 
-def _episode(env: Any, policy: Any, data: TaskData, i: int, env_seed: int) -> dict[str, Any]:
-    """Run one episode on test reach `i`; the env's final info plus ``reward`` (the return)."""
-    obs, info = env.reset(
-        seed=env_seed, options={"trajectory": data.test_truth[i], "observed": data.test[i]}
-    )
+def make_env(task: Task) -> Any:
+    """The task's env (its layout's env id with the task's sensor)."""
+    import gymnasium as gym
+
+    import reach_envs  # noqa: F401 - registers the ids
+    from human_models.layouts import get_layout
+
+    return gym.make(get_layout(task.layout).env_id, sensor=task.sensor)
+
+
+def _episode(env: Any, policy: Any, truth: Any, observed: Any, prior: Any, env_seed: int) -> dict:
+    """Run one episode replaying `truth` (observed as `observed`); the env's final info plus
+    ``reward`` (the return)."""
+    obs, info = env.reset(seed=env_seed, options={"trajectory": truth, "observed": observed})
     info = dict(info)
-    info["task_prior"] = None if data.priors is None else data.priors[i]
+    info["task_prior"] = prior
     policy.reset(info)
     total, done = 0.0, False
     while not done:
@@ -105,48 +156,97 @@ def _episode(env: Any, policy: Any, data: TaskData, i: int, env_seed: int) -> di
     return {**info, "reward": total}
 
 
-def _record(info: dict[str, Any], threshold: float, reach: int, seed: int) -> Episode:
+Policy = Any  # reset(info) and __call__(obs, info) -> action
+PolicyFor = Callable[[int], Policy]  # reach index -> the policy of its episode
+
+
+def run_plan(
+    env: Any, policy_for: PolicyFor, plan: Plan, truth: ReachDataset, observed: ReachDataset,
+    priors: Sequence[np.ndarray] | None,
+) -> list[dict[str, Any]]:  # fmt: skip
+    """The final infos (with ``reward``) of the episodes of `plan`."""
+    out = []
+    for i, env_seed in zip(plan.reaches, plan.env_seeds, strict=True):
+        prior = None if priors is None else priors[i]
+        out.append(_episode(env, policy_for(i), truth[i], observed[i], prior, env_seed))
+    return out
+
+
+class _Never:
+    """Reference policy: never commit."""
+
+    def reset(self, info: dict[str, Any]) -> None:
+        pass
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> int:
+        return 0
+
+
+class _Oracle:
+    """Reference policy: commit to the true target at the first step."""
+
+    def __init__(self, target: int) -> None:
+        self.target = int(target)
+
+    def reset(self, info: dict[str, Any]) -> None:
+        pass
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> int:
+        return self.target + 1
+
+
+@lru_cache(maxsize=16)
+def _references(task_json: str, seed: int, seal: Seal | None) -> tuple[tuple[float, ...], ...]:
+    task = Task.from_dict(json.loads(task_json))
+    data = prepare_task(task, seed, seal)
+    plan = test_plan(task, data, seed)
+    env = make_env(task)
+    try:
+        never = run_plan(env, lambda i: _Never(), plan, data.test_truth, data.test, data.priors)
+        targets = data.test.targets
+        oracle = run_plan(env, lambda i: _Oracle(int(targets[i])), plan, data.test_truth,
+                          data.test, data.priors)  # fmt: skip
+    finally:
+        env.close()
+    return tuple(i["reward"] for i in never), tuple(i["reward"] for i in oracle)
+
+
+def references(task: Task, seed: int, seal: Seal | None) -> tuple[np.ndarray, np.ndarray]:
+    """Per test episode of the seed's plan: the returns of never committing and of the oracle
+    (cached per process)."""
+    none, oracle = _references(json.dumps(task.to_dict(), sort_keys=True), seed, seal)
+    return np.array(none), np.array(oracle)
+
+
+def record(info: dict[str, Any], reach: int, seed: int, env_seed: int, r_none: float,
+           r_oracle: float) -> Episode:  # fmt: skip
+    """The `Episode` of an env's final `info`."""
     dt_s = float(info.get("decision_time_s", -1.0))
     dfrac = float(info.get("decision_fraction", -1.0))
     committed = math.isfinite(dt_s) and dt_s >= 0  # the env reports -1: no commit
     return Episode(
-        threshold=threshold,
-        reach=reach,
-        seed=seed,
+        reach=reach, seed=seed, env_seed=env_seed,
         correct=float(bool(info.get("correct", False))),
         conflict=float(bool(info.get("conflict", False))),
         committed=float(committed),
         decision_time_s=dt_s if committed else math.nan,
         decision_fraction=dfrac if committed else math.nan,
-        reward=info["reward"],
-        ti=float(info.get("ti", math.nan)),
-    )
+        reward=float(info["reward"]), ti=float(info.get("ti", math.nan)),
+        recommits=float(info.get("recommits", 0)), r_none=r_none, r_oracle=r_oracle,
+    )  # fmt: skip
 
 
-def run_episodes(
-    sb: SandboxedPredictor, task: Task, data: TaskData, seed: int, traces: list[np.ndarray]
+def test_episodes(
+    task: Task, data: TaskData, seed: int, seal: Seal | None, policy_for: PolicyFor
 ) -> list[Episode]:
-    """The online episodes of one seed: ``task.online.n_episodes`` test reaches (evenly spaced)
-    at each threshold, the policy being `POLICY` on `ReplayOrLive`."""
-    import gymnasium as gym
-
-    import reach_envs  # noqa: F401 - registers the ids
-    from baselines.wrappers import ThresholdCommit
-    from human_models.layouts import get_layout
-
-    on = task.online
-    n = len(data.test)
-    picks = np.linspace(0, n - 1, min(on.n_episodes, n)).round().astype(int)
-    episodes: list[Episode] = []
-    pred = ReplayOrLive(sb, traces, data.test)
-    env = gym.make(get_layout(task.layout).env_id, sensor=task.sensor)
+    """The seed's paired test episodes under `policy_for`, with their reference returns."""
+    plan = test_plan(task, data, seed)
+    r_none, r_oracle = references(task, seed, seal)
+    env = make_env(task)
     try:
-        for thr in on.thresholds:
-            policy = ThresholdCommit(pred, threshold=thr, min_fraction=on.min_fraction)
-            for e, i in enumerate(picks):
-                pred.expect(i, int(data.test[i].target) if sb.uses_label else None)
-                info = _episode(env, policy, data, int(i), seed * ENV_SEED_STRIDE + e)
-                episodes.append(_record(info, thr, int(i), seed))
+        infos = run_plan(env, policy_for, plan, data.test_truth, data.test, data.priors)
     finally:
         env.close()
-    return episodes
+    return [record(info, i, seed, es, float(n), float(o))
+            for info, i, es, n, o in zip(infos, plan.reaches, plan.env_seeds, r_none, r_oracle,
+                                         strict=True)]  # fmt: skip

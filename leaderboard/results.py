@@ -24,8 +24,9 @@ from numpy.typing import ArrayLike
 
 from human_models.fileio import to_jsonable
 from human_models.stats import MeanCI, bootstrap_ci, bootstrap_replicates
+from leaderboard.commit_score import COMMIT_DOC, OnlineResult, overall_commit_score
 from leaderboard.failures import SubmissionFailure
-from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, OnlineSpec, Seal, Suite
+from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, Seal, Suite
 
 if TYPE_CHECKING:
     from leaderboard.entries import Entry
@@ -110,99 +111,6 @@ class Latency:
 
 
 @dataclass(frozen=True)
-class Episode:
-    """One online episode (a replayed test reach under `ThresholdCommit`).
-
-    Attributes:
-        threshold: the commit threshold.
-        reach: index of the test reach.
-        seed: the task seed.
-        correct, conflict, committed: 1.0 or 0.0.
-        decision_time_s: seconds to the commit (NaN: no commit).
-        decision_fraction: fraction of the reach at the commit (NaN: no commit).
-        reward: the episode's return.
-        ti: the env's tolerance index (TI).
-    """
-
-    threshold: float
-    reach: int
-    seed: int
-    correct: float
-    conflict: float
-    committed: float
-    decision_time_s: float
-    decision_fraction: float
-    reward: float
-    ti: float
-
-
-#: the `Episode` fields aggregated into an `OnlinePoint`, and their scale (100: in %)
-_ONLINE_COLUMNS: dict[str, float] = {
-    "correct": 100.0, "conflict": 100.0, "committed": 100.0, "decision_time_s": 1.0,
-    "decision_fraction": 1.0, "reward": 1.0, "ti": 1.0,
-}  # fmt: skip
-
-
-@dataclass(frozen=True)
-class OnlinePoint:
-    """The episodes of one threshold: n and a `MeanCI` per `_ONLINE_COLUMNS` field (correct,
-    conflict and committed in %; decision times over committed episodes only)."""
-
-    threshold: float
-    n_episodes: int
-    stats: dict[str, MeanCI]
-
-    @classmethod
-    def of(cls, threshold: float, episodes: Sequence[Episode]) -> OnlinePoint:
-        """Pool the `episodes` of `threshold` (CIs resample seeds, then episodes)."""
-        g = np.array([e.seed for e in episodes])
-        stats = {
-            k: mean_ci(np.array([getattr(e, k) for e in episodes], dtype=np.float64), g, scale)
-            for k, scale in _ONLINE_COLUMNS.items()
-        }
-        return cls(threshold, len(episodes), stats)
-
-    def as_dict(self) -> dict[str, Any]:
-        """One row of the ``online.front`` block of a record."""
-        return {
-            "threshold": self.threshold,
-            "n_episodes": self.n_episodes,
-            **{k: ci_json(v) for k, v in self.stats.items()},
-        }
-
-
-@dataclass(frozen=True)
-class OnlineResult:
-    """The online part of a task: one `OnlinePoint` per threshold and the operating point."""
-
-    front: tuple[OnlinePoint, ...]
-    operating_threshold: float
-    policy: str
-
-    @classmethod
-    def of(cls, episodes: Sequence[Episode], spec: OnlineSpec, policy: str) -> OnlineResult:
-        """One point per threshold of `spec` from all `episodes` of a task."""
-        front = tuple(
-            OnlinePoint.of(thr, [e for e in episodes if e.threshold == thr])
-            for thr in spec.thresholds
-        )
-        return cls(front, spec.operating_threshold, policy)
-
-    @property
-    def operating_point(self) -> OnlinePoint:
-        """The point at the suite's operating threshold."""
-        return next(p for p in self.front if p.threshold == self.operating_threshold)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The ``online`` block of a task in a record."""
-        return {
-            "front": [p.as_dict() for p in self.front],
-            "operating_point": self.operating_point.as_dict(),
-            "policy": self.policy,
-        }
-
-
-@dataclass(frozen=True)
 class PerReach:
     """Per test reach (seeds concatenated, test order): what the overall CI resamples.
 
@@ -212,6 +120,8 @@ class PerReach:
         m1: correct at the last frame, %.
         seen: its target has training reaches.
         target: its true target.
+        person_seen: its person has training reaches (the primary protocol scores the unseen
+            people's reaches when the test has any).
     """
 
     seed: tuple[int, ...]
@@ -219,6 +129,7 @@ class PerReach:
     m1: tuple[float, ...]
     seen: tuple[bool, ...]
     target: tuple[int, ...]
+    person_seen: tuple[bool, ...]
 
     def as_dict(self) -> dict[str, list[Any]]:
         """The ``per_reach`` block of a record."""
@@ -237,14 +148,18 @@ class TaskResult:
         fit_s: seconds of ``fit`` per seed (timed by the parent).
         wall_s: seconds of the whole task; phases_s: per phase (prepare, start, fit, offline,
             online).
-        primary, m1, m2, nll, brier: per-reach means with CIs (%, except NLL and Brier).
+        primary, m1, m2, nll, brier: per-reach means with CIs (%, except NLL and Brier) over
+            the primary protocol's reaches (the unseen people's, when people are held out).
         m4: accuracy at 20/40/60/80 % of the reach (keys ``"20%"``...), %.
         latency: update latency.
         curve_grid, curve_time, curve_distance: every 5th point of the accuracy curves (%).
-        front_offline: the offline accuracy–decision-time front.
+        front_offline: the offline accuracy–decision-time front; front_auc: the area under it
+            (`leaderboard.scoring.front_auc`, %).
         per_reach: per-reach values.
         primary_seen, primary_unseen: primary score on reaches to targets with / without
             training reaches (only when the test has both).
+        primary_seen_people: primary score on the seen people's test reaches (when people are
+            held out).
         forecast: mean MPJPE and FDE (metres) of the forecasts, when the predictor makes any.
         online: the online part (None when not run).
         online_note: why the online part is missing or partial.
@@ -271,7 +186,9 @@ class TaskResult:
     curve_time: np.ndarray
     curve_distance: np.ndarray
     front_offline: tuple[FrontPoint, ...]
+    front_auc: float
     per_reach: PerReach
+    primary_seen_people: MeanCI | None = None
     primary_seen: MeanCI | None = None
     primary_unseen: MeanCI | None = None
     forecast: dict[str, float] | None = None
@@ -307,8 +224,11 @@ class TaskResult:
             "curve_time": self.curve_time,
             "curve_distance": self.curve_distance,
             "front_offline": [p.as_dict() for p in self.front_offline],
+            "front_auc": self.front_auc,
             "per_reach": self.per_reach.as_dict(),
         }
+        if self.primary_seen_people is not None:
+            d["primary_seen_people"] = ci_json(self.primary_seen_people)
         if self.primary_seen is not None and self.primary_unseen is not None:
             d["primary_seen"] = ci_json(self.primary_seen)
             d["primary_unseen"] = ci_json(self.primary_unseen)
@@ -439,7 +359,8 @@ class SuiteResult:
                 "platform": platform.platform(),
                 "packages": package_versions(),
             },
-            "primary_score": PRIMARY_DOC,
+            "primary_score": COMMIT_DOC,
+            "early_accuracy": PRIMARY_DOC,
             "task_order": list(tasks),
             "tasks": tasks,
             "overall": overall,
@@ -458,13 +379,36 @@ def isolation_held(blocks: Iterable[Mapping[str, Any]]) -> dict[str, bool]:
 
 
 def overall_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Mean primary score over the task blocks of a record, with a 95 % CI from independent
-    per-task bootstraps of the per-reach primary scores (task i uses bootstrap seed i)."""
+    """The overall scores of the task blocks of a record: the commit score (mean over the
+    tasks with an online part, `leaderboard.commit_score.overall_commit_score`) and the early
+    accuracy (mean primary score, a 95 % CI from independent per-task bootstraps of the
+    per-reach primary scores of the primary protocol's reaches; task i uses bootstrap seed i).
+    ``score`` is the commit score when every task has one, else the early accuracy
+    (``score_name`` says which)."""
     reps = []
     for i, b in enumerate(blocks):
         pr = b["per_reach"]
         values = np.array(pr["primary"], dtype=np.float64)
-        reps.append(bootstrap_replicates(values, np.array(pr["seed"]), seed=i))
-    score = float(np.mean([b["primary"]["mean"] for b in blocks]))
+        keep = primary_mask(pr)
+        reps.append(bootstrap_replicates(values[keep], np.array(pr["seed"])[keep], seed=i))
+    early = float(np.mean([b["primary"]["mean"] for b in blocks]))
     lo, hi = np.quantile(np.mean(reps, axis=0), [0.025, 0.975])
-    return {"score": round(score, RECORD_DIGITS), "ci": [float(lo), float(hi)]}
+    out: dict[str, Any] = {
+        "early_accuracy": {"score": round(early, RECORD_DIGITS), "ci": [float(lo), float(hi)]}
+    }
+    commit = overall_commit_score(blocks)
+    out["commit_score"] = commit
+    if commit is not None and commit["n_tasks"] == len(blocks):
+        out.update(score=round(commit["score"], RECORD_DIGITS), ci=commit["ci"],
+                   score_name="commit_score")  # fmt: skip
+    else:
+        out.update(score=out["early_accuracy"]["score"], ci=[float(lo), float(hi)],
+                   score_name=PRIMARY_SCORE)  # fmt: skip
+    return out
+
+
+def primary_mask(per_reach: Mapping[str, Any]) -> np.ndarray:
+    """The reaches of the primary protocol in a ``per_reach`` block: the unseen people's when
+    the test has any, else all."""
+    seen = np.array(per_reach.get("person_seen") or [False] * len(per_reach["primary"]), bool)
+    return ~seen if (~seen).any() else np.ones(seen.size, dtype=bool)

@@ -32,18 +32,20 @@ from typing import Any
 import numpy as np
 
 from baselines.base import frames_of
-from leaderboard.data import TaskData, prepare_task
+from human_models.data import ReachDataset
+from leaderboard.data import prepare_task
 from leaderboard.entries import Entry
 from leaderboard.failures import SubmissionFailure
 from leaderboard.offline import OfflineResult, PredictorError, evaluate_offline
-from leaderboard.online import POLICY, run_episodes
+from leaderboard.online import POLICY, ReplayOrLive, test_episodes
 from leaderboard.results import FailedTask, SkippedTask, SuiteResult, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
 from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, front, task_result
 from leaderboard.suites import Seal, Suite, Task, protect_process
+from leaderboard.tuning import TunedRule, tune_rule
 
 #: the phases of a task whose seconds a result records
-PHASES: tuple[str, ...] = ("prepare", "start", "fit", "offline", "online")
+PHASES: tuple[str, ...] = ("prepare", "start", "fit", "tune", "offline", "online")
 
 #: this process's warm sandbox for the built-in predictors (spawned once, reused per task)
 _WARM: dict[str, SandboxedPredictor] = {}
@@ -86,25 +88,46 @@ class _Stopwatch:
         self._t = now
 
 
-def _offline(sb: SandboxedPredictor, data: TaskData) -> OfflineResult:
+def _offline(sb: SandboxedPredictor, reaches: ReachDataset, priors: Any) -> OfflineResult:
     """`evaluate_offline` on the sandbox; a contract break is a `SubmissionFailure` (the
     sandbox's own, or one of the cause `PredictorError` names)."""
     try:
-        return evaluate_offline(sb, data.test, priors=data.priors, pass_start=True)
+        return evaluate_offline(sb, reaches, priors=priors, pass_start=True)
     except PredictorError as exc:
         if isinstance(exc.__cause__, SubmissionFailure):
             raise exc.__cause__ from None
         raise SubmissionFailure(exc.cause, str(exc)) from None
 
 
-def _add_online(
-    scores: SeedScores, sb: SandboxedPredictor, task: Task, traces: list[np.ndarray]
-) -> None:
-    """The online episodes of the seed; a failure of the harness (not of the submission) is
-    recorded as a note and the offline scores stand."""
+def _stream(
+    sb: SandboxedPredictor, entry: Entry, reaches: ReachDataset, priors: Any
+) -> tuple[OfflineResult, list[np.ndarray]]:
+    """Stream `reaches` (prefetched for a built-in): the offline result and the beliefs."""
+    if entry.kind == "builtin":  # trusted code: one message per reach (see prefetch)
+        sb.prefetch([frames_of(tr) for tr in reaches])
+    before = len(sb.traces)
+    off = _offline(sb, reaches, priors)
+    return off, [np.asarray(tr) for tr in sb.traces[before:]]
+
+
+def _tuned_online(
+    scores: SeedScores, sb: SandboxedPredictor, task: Task, tuned: TunedRule,
+    traces: list[np.ndarray], seal: Seal | None,
+) -> None:  # fmt: skip
+    """The seed's paired test episodes under the tuned rule; a failure of the harness (not of
+    the submission) is recorded as a note and the offline scores stand."""
+    from baselines.wrappers import ThresholdCommit
+
+    pred = ReplayOrLive(sb, traces, scores.data.test)
+
+    def policy_for(i: int) -> ThresholdCommit:
+        pred.expect(i)
+        return ThresholdCommit.from_rule(pred, tuned.rule)
+
     try:
-        scores.episodes = run_episodes(sb, task, scores.data, scores.seed, traces)
+        scores.episodes = test_episodes(task, scores.data, scores.seed, seal, policy_for)
         scores.policy = POLICY
+        scores.rule = tuned.as_dict()
     except SubmissionFailure:
         raise
     except Exception as exc:
@@ -115,29 +138,34 @@ def _run_seed(
     sb: SandboxedPredictor, entry: Entry, task: Task, seed: int, clock: _Stopwatch, online: bool,
     seal: Seal | None,
 ) -> SeedScores:  # fmt: skip
-    """Fit and score the predictor of `sb` on one seed of `task`."""
+    """Fit on the seed's training part, tune the commit rule on its validation part, then
+    (and only then) stream the test reaches and run the paired test episodes."""
     data = prepare_task(task, seed, seal)  # cached: prepared (and timed) by `run_task`
-    if entry.kind == "builtin":  # trusted code: one message per reach (see prefetch)
-        sb.prefetch([frames_of(tr) for tr in data.test])
+    run_online = online and task.online.n_episodes > 0 and task.data is None
     clock.lap("start")
     sb.fit(data.train)
     clock.lap("fit")
-    off = _offline(sb, data)
-    traces = [np.asarray(tr) for tr in sb.traces]
-    forecasts = [f[::FORECAST_STRIDE] for f in sb.forecasts]
+    tuned = None
+    if run_online:
+        _, val_traces = _stream(sb, entry, data.val, data.val_priors)
+        tuned = tune_rule(sb, task, data, seed, val_traces)
+        clock.lap("tune")
+    n_val_updates = len(sb.update_ms)
+    off, traces = _stream(sb, entry, data.test, data.priors)
+    forecasts = [f[::FORECAST_STRIDE] for f in sb.forecasts[-len(data.test) :]]
     scores = SeedScores(
         seed=seed,
         data=data,
         offline=off,
-        front=front(traces, data.test, task.online.min_fraction),
-        update_ms=list(sb.update_ms),
+        front=front(traces, data.test),
+        update_ms=list(sb.update_ms[n_val_updates:]),
         fit_s=sb.fit_s,
         forecast=forecast_errors(forecasts, data.test_truth, FORECAST_STRIDE),
     )
     sb.forecasts.clear()
     clock.lap("offline")
-    if online and task.online.n_episodes > 0 and task.data is None:
-        _add_online(scores, sb, task, traces)
+    if tuned is not None:
+        _tuned_online(scores, sb, task, tuned, traces, seal)
         clock.lap("online")
     return scores
 

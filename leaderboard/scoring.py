@@ -15,17 +15,10 @@ from typing import Any
 import numpy as np
 
 from human_models.data import ReachDataset
+from leaderboard.commit_score import Episode, OnlineResult
 from leaderboard.data import TaskData
 from leaderboard.offline import M4_FRACTIONS, OfflineResult, tie_correct
-from leaderboard.results import (
-    Episode,
-    FrontPoint,
-    Latency,
-    OnlineResult,
-    PerReach,
-    TaskResult,
-    mean_ci,
-)
+from leaderboard.results import FrontPoint, Latency, PerReach, TaskResult, mean_ci
 from leaderboard.suites import FRONT_THRESHOLDS, Task
 
 #: every k-th forecast is kept for MPJPE/FDE (memory)
@@ -34,19 +27,17 @@ FORECAST_STRIDE = 3
 CURVE_STRIDE = 5
 
 
-def front(
-    traces: Sequence[np.ndarray], test: ReachDataset, min_fraction: float
-) -> list[FrontPoint]:
-    """Accuracy and decision time of a commit at the first frame (at or after `min_fraction`
-    of the reach) whose top probability reaches each of `FRONT_THRESHOLDS`; never reached: no
-    commit, counted wrong, decision at the end of the reach."""
+def front(traces: Sequence[np.ndarray], test: ReachDataset) -> list[FrontPoint]:
+    """Accuracy and decision time of a commit at the first frame whose top probability reaches
+    each of `FRONT_THRESHOLDS` (0: the first frame); never reached: no commit, counted wrong,
+    decision at the end of the reach."""
     rows = []
     for thr in FRONT_THRESHOLDS:
         corr, frac, secs = [], [], []
         for probs, tr in zip(traces, test, strict=True):
             t = tr.t - tr.t[0]
             f = t / t[-1] if t[-1] > 0 else np.ones_like(t)
-            hit = np.flatnonzero((probs.max(axis=1) >= thr) & (f >= min_fraction))
+            hit = np.flatnonzero(probs.max(axis=1) >= thr)
             j = int(hit[0]) if hit.size else None
             corr.append(0.0 if j is None else tie_correct(probs[j], tr.target))
             frac.append(1.0 if j is None else float(f[j]))
@@ -56,6 +47,18 @@ def front(
                        float(np.mean(secs)))
         )  # fmt: skip
     return rows
+
+
+def front_auc(points: Sequence[FrontPoint]) -> float:
+    """Area under the accuracy–decision-fraction front, %: the best accuracy reachable by each
+    decision fraction f (0 before the earliest point), integrated over f in [0, 1]. The oracle
+    scores 100, a predictor that is sure of a random target from the first frame 100/K."""
+    pts = sorted((min(max(p.decision_fraction, 0.0), 1.0), p.accuracy) for p in points)
+    area, best, prev = 0.0, 0.0, 0.0
+    for f, acc in pts:
+        area += best * (f - prev)
+        best, prev = max(best, acc), f
+    return area + best * (1.0 - prev)
 
 
 def forecast_errors(
@@ -105,6 +108,7 @@ class SeedScores:
     episodes: list[Episode] = field(default_factory=list)
     policy: str | None = None
     online_note: str | None = None
+    rule: dict[str, Any] | None = None
 
     @property
     def primary(self) -> np.ndarray:
@@ -137,7 +141,8 @@ def _online(task: Task, runs: Sequence[SeedScores]) -> tuple[OnlineResult | None
     note = next((r.online_note for r in reversed(runs) if r.online_note), None)
     if not episodes or policy is None:
         return None, note
-    return OnlineResult.of(episodes, task.online, policy), note
+    rules = [{"seed": r.seed, **r.rule} for r in runs if r.rule is not None]
+    return OnlineResult.of(episodes, policy, rules), note
 
 
 def task_result(
@@ -152,16 +157,25 @@ def task_result(
     """Pool the seeds of `task` into its `TaskResult` (CIs resample seeds, then reaches).
 
     `layout` is the data's `Layout` (a recorded task without one has a fitted layout)."""
-    seeds = np.concatenate([[r.seed] * r.offline.n_reaches for r in runs])
-    seen = np.concatenate([r.data.seen for r in runs]).astype(bool)
-    prim = np.concatenate([r.primary for r in runs])
-    m1 = np.concatenate([100.0 * r.offline.final_correct for r in runs])
+    seeds_all = np.concatenate([[r.seed] * r.offline.n_reaches for r in runs])
+    seen_all = np.concatenate([r.data.seen for r in runs]).astype(bool)
+    person_all = np.concatenate([r.data.person_seen for r in runs]).astype(bool)
+    prim_all = np.concatenate([r.primary for r in runs])
+    m1_all = np.concatenate([100.0 * r.offline.final_correct for r in runs])
+    keep = np.concatenate([r.data.primary for r in runs])  # the primary protocol's reaches
+    seeds, seen, prim, m1 = seeds_all[keep], seen_all[keep], prim_all[keep], m1_all[keep]
     grid = np.asarray(runs[-1].offline.grid)
-    ct = np.concatenate([r.offline.curve_time for r in runs])
-    cd = np.concatenate([r.offline.curve_distance for r in runs])
+    ct = np.concatenate([r.offline.curve_time for r in runs])[keep]
+    cd = np.concatenate([r.offline.curve_distance for r in runs])[keep]
     fcs = [r.forecast for r in runs if r.forecast is not None]
     online, note = _online(task, runs)
     both = bool((~seen).any() and seen.any())
+    on_seen = person_all & ~keep
+    mean_front = _mean_front([r.front for r in runs])
+
+    def per(attr: str) -> np.ndarray:
+        return np.concatenate([getattr(r.offline, attr) for r in runs])[keep]
+
     return TaskResult(
         task=task.name,
         layout=layout.name,
@@ -173,25 +187,30 @@ def task_result(
         phases_s=phases_s,
         primary=mean_ci(prim, seeds),
         m1=mean_ci(m1, seeds),
-        m2=mean_ci(np.concatenate([100.0 * r.offline.time_correct for r in runs]), seeds),
+        m2=mean_ci(100.0 * per("time_correct"), seeds),
         m4={
             f"{int(100 * f)}%": mean_ci(np.array([np.interp(f, grid, c) for c in ct]), seeds, 100.0)
             for f in M4_FRACTIONS
         },
-        nll=mean_ci(np.concatenate([r.offline.nll for r in runs]), seeds),
-        brier=mean_ci(np.concatenate([r.offline.brier for r in runs]), seeds),
+        nll=mean_ci(per("nll"), seeds),
+        brier=mean_ci(per("brier"), seeds),
         latency=Latency.of([ms for r in runs for ms in r.update_ms]),
         curve_grid=grid[::CURVE_STRIDE],
         curve_time=ct.mean(axis=0)[::CURVE_STRIDE] * 100.0,
         curve_distance=cd.mean(axis=0)[::CURVE_STRIDE] * 100.0,
-        front_offline=_mean_front([r.front for r in runs]),
+        front_offline=mean_front,
+        front_auc=front_auc(mean_front),
         per_reach=PerReach(
-            seed=tuple(int(s) for s in seeds),
-            primary=tuple(float(v) for v in prim),
-            m1=tuple(float(v) for v in m1),
-            seen=tuple(bool(s) for s in seen),
+            seed=tuple(int(s) for s in seeds_all),
+            primary=tuple(float(v) for v in prim_all),
+            m1=tuple(float(v) for v in m1_all),
+            seen=tuple(bool(s) for s in seen_all),
             target=tuple(int(t) for r in runs for t in r.data.test.targets),
+            person_seen=tuple(bool(s) for s in person_all),
         ),
+        primary_seen_people=mean_ci(prim_all[on_seen], seeds_all[on_seen])
+        if on_seen.any() and not keep.all()
+        else None,
         primary_seen=mean_ci(prim[seen], seeds[seen]) if both else None,
         primary_unseen=mean_ci(prim[~seen], seeds[~seen]) if both else None,
         forecast={k: float(np.mean([f[k] for f in fcs])) for k in ("mpjpe_m", "fde_m")}

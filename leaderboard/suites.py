@@ -9,10 +9,14 @@ reaches per motion class, subjects, the sensor preset, the split, the task-level
 per-task time budget and memory limit of a submission, the online protocol (thresholds swept with
 `ThresholdCommit`, the operating point) and per-predictor options of the built-in baselines.
 
-Primary score (one per task, `PRIMARY_SCORE`): **early accuracy** — the mean of the tie-aware
-accuracy at 20, 40, 60 and 80 % of the reach by time (PFT's M4 fractions, Pérez-D'Arpino & Shah
-2015, Sec. V-D), in %. Random scores 100/K, the oracle 100. The overall score is the mean of the
-task scores; predictors are ranked by it.
+Primary score (one per task, `leaderboard.commit_score`): the **commit score** — the mean env
+return of the predictor's commit rule (tuned per seed on validation reaches,
+`leaderboard.tuning`) on paired test episodes, normalised so that never committing scores 0
+and the oracle 100. The overall score is the mean of the task scores; predictors are ranked by
+it. Early accuracy (`PRIMARY_SCORE`: the mean of the tie-aware accuracy at 20, 40, 60 and 80 %
+of the reach by time, PFT's M4 fractions, Pérez-D'Arpino & Shah 2015, Sec. V-D; random scores
+100/K) stays as a column. Every task holds a third of its people out whole: the primary
+protocol scores those new people; the seen people's test reaches are a second column.
 
 - ``quick`` — all six scenes, small enough to score every built-in baseline on a laptop (timings
   in ``docs/results_leaderboard.md``); the learned baselines use their ``"tiny"`` preset
@@ -53,61 +57,68 @@ CONFIGS: tuple[str, ...] = get_args(ConfigName)
 
 @dataclass(frozen=True)
 class SplitSpec:
-    """How a task's dataset is split (`ReachDataset.split_indices`; the split seed is the task
-    seed).
+    """How a task's dataset is split (`leaderboard.data.split_task`; the split seed is the task
+    seed): people held out whole, people held out for tuning, then the split of the rest.
 
     Attributes:
-        kind: ``random`` (PFT's sub-sampling per motion class), ``subject``, ``target`` (HINT's
-            held-out targets) or ``target+random``: held-out targets (``test_fraction`` of them)
-            plus, of every seen target, all but ``n_train_per_class`` reaches also in the test
-            split (so the test has seen and unseen targets, as in HINT Sec. 4).
+        kind: the split of the seen people's reaches: ``random`` (PFT's sub-sampling per
+            motion class), ``subject``, ``target`` (HINT's held-out targets) or
+            ``target+random``: held-out targets (``test_fraction`` of them) plus, of every seen
+            target, all but ``n_train_per_class`` reaches also in the test split (so the test
+            has seen and unseen targets, as in HINT Sec. 4).
         n_train_per_class: training reaches per motion class (``random``, ``target+random``).
         test_fraction: fraction of reaches (``random`` without ``n_train_per_class``), subjects
             or targets held out.
+        unseen_people: fraction of the people held out whole: their reaches are the primary
+            test set (new people), the seen people's test reaches a second column; 0 = no
+            people held out (every test reach counts).
+        validation: fraction held out of the training part to tune the commit rule, never
+            fitted on: whole people when people are held out (and two or more remain), else
+            that fraction of each motion class's training reaches.
     """
 
     kind: SplitName = "random"
     n_train_per_class: int | None = None
     test_fraction: float = 0.5
+    unseen_people: float = 0.0
+    validation: float = 0.25
 
     def __post_init__(self) -> None:
         if self.kind not in SPLITS:
             raise ValueError(f"unknown split kind {self.kind!r}; expected one of {SPLITS}")
         if self.kind == "target+random" and self.n_train_per_class is None:
             raise ValueError("a 'target+random' split needs n_train_per_class")
+        if not 0.0 <= self.unseen_people < 1.0:
+            raise ValueError(f"unseen_people must be in [0, 1), got {self.unseen_people}")
+        if not 0.0 < self.validation < 1.0:
+            raise ValueError(f"validation must be in (0, 1), got {self.validation}")
 
 
 @dataclass(frozen=True)
 class OnlineSpec:
-    """The online protocol in the envs.
+    """The online protocol in the envs (`leaderboard.online`, `leaderboard.tuning`).
 
     Attributes:
-        n_episodes: env episodes per threshold and seed (replaying test reaches; 0 = offline
-            only).
-        thresholds: `ThresholdCommit` thresholds swept for the accuracy–decision-time front.
-        operating_threshold: the suite's operating point (must be one of ``thresholds``).
-        min_fraction: `ThresholdCommit`'s earliest commit, as a fraction of the reach.
+        n_episodes: paired test episodes of the task in all (spread evenly over its seeds; the
+            same reaches, env seeds and sensor noise for every predictor); 0 = offline only.
+        confirm_candidates: the best rules of the offline replay on the validation reaches that
+            are run in the env to pick the tuned rule.
+        confirm_episodes: validation episodes per candidate (per seed).
     """
 
-    n_episodes: int = 4
-    thresholds: tuple[float, ...] = (0.6, 0.8, 0.95)
-    operating_threshold: float = 0.8
-    min_fraction: float = 0.0
+    n_episodes: int = 50
+    confirm_candidates: int = 3
+    confirm_episodes: int = 24
 
     def __post_init__(self) -> None:
         if self.n_episodes < 0:
             raise ValueError(f"n_episodes must be >= 0, got {self.n_episodes}")
-        if self.operating_threshold not in self.thresholds:
-            raise ValueError(
-                f"operating_threshold {self.operating_threshold} must be one of the thresholds "
-                f"{self.thresholds}"
-            )
-        if not all(0.0 < t <= 1.0 for t in self.thresholds):
-            raise ValueError("thresholds must be in (0, 1]")
+        if self.confirm_candidates < 1 or self.confirm_episodes < 1:
+            raise ValueError("confirm_candidates and confirm_episodes must be >= 1")
 
 
 #: thresholds of the offline accuracy–decision-time front (from the streamed beliefs)
-FRONT_THRESHOLDS: tuple[float, ...] = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
+FRONT_THRESHOLDS: tuple[float, ...] = (0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
 
 
 @dataclass(frozen=True)
@@ -182,15 +193,13 @@ class Task:
         if d["data_sha256"] is None:  # absent, so that the committed suites keep their hashes
             del d["data_sha256"]
         d["seeds"] = list(self.seeds)
-        d["online"]["thresholds"] = list(self.online.thresholds)
         return d
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Task:
         """Inverse of `to_dict`."""
-        on = {**d["online"], "thresholds": tuple(d["online"]["thresholds"])}
         return cls(**{**d, "seeds": tuple(d["seeds"]), "split": SplitSpec(**d["split"]),
-                      "online": OnlineSpec(**on)})  # fmt: skip
+                      "online": OnlineSpec(**d["online"])})  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -241,77 +250,88 @@ class Suite:
 _POOL = {"pft": {"small_classes": "pool"}, "gmm": {"small_classes": "pool"}}
 
 
-def _quick(name: str, layout: str, sensor: str, n_per_class: int, n_train: int, description: str,
+#: the primary protocol of every task: a third of the people held out whole (new people)
+_NEW_PEOPLE = 1 / 3
+
+
+def _quick(name: str, layout: str, sensor: str, n_per_class: int, description: str,
            **kw: Any) -> Task:  # fmt: skip
-    """A task of the quick suite: seed 0, a random split with `n_train` training reaches per
-    class, a 240 s budget (unless `kw` says otherwise)."""
-    split = kw.pop("split", None) or SplitSpec("random", n_train_per_class=n_train)
-    return Task(name, layout, sensor, seeds=(0,), n_per_class=n_per_class, split=split,
-                description=description, **{"time_budget_s": 240.0, **kw})  # fmt: skip
+    """A task of the quick suite: seed 0, six people of whom a third are held out whole, a
+    quarter of the rest's reaches also tested (seen people), 50 paired episodes, a 240 s
+    budget (unless `kw` says otherwise)."""
+    split = kw.pop("split", None) or SplitSpec("random", test_fraction=0.25, unseen_people=_NEW_PEOPLE)
+    online = OnlineSpec(n_episodes=50, confirm_candidates=3, confirm_episodes=16)
+    return Task(name, layout, sensor, seeds=(0,), n_per_class=n_per_class, subjects=6,
+                split=split, description=description, online=online,
+                **{"time_budget_s": 240.0, **kw})  # fmt: skip
 
 
 def _standard(name: str, layout: str, sensor: str, seeds: tuple[int, ...], n_per_class: int,
               split: SplitSpec, description: str, **kw: Any) -> Task:  # fmt: skip
-    """A task of the standard suite: default configs, 12 online episodes per threshold."""
-    return Task(name, layout, sensor, seeds=seeds, n_per_class=n_per_class, split=split,
-                config="default", online=OnlineSpec(n_episodes=12), description=description,
+    """A task of the standard suite: default configs, 12 people (a third held out whole, two
+    of the rest for validation), 200 paired test episodes over the seeds."""
+    return Task(name, layout, sensor, seeds=seeds, n_per_class=n_per_class,
+                subjects=kw.pop("subjects", 12), split=split, config="default",
+                online=OnlineSpec(n_episodes=200), description=description,
                 **kw)  # fmt: skip
 
 
 QUICK = Suite(
     name="quick",
-    version="2",
-    description="all six scenes, small sizes, tiny configs of the learned baselines",
+    version="3",
+    description="all six scenes, new people, small sizes, tiny configs of the learned baselines",
     tasks=(
-        _quick("sort_bins", "sort_bins", "vicon120", 4, 2,
+        _quick("sort_bins", "sort_bins", "vicon120", 12,
                "PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz"),
-        _quick("grid_2x2", "grid_2x2", "vicon120", 7, 4, "PFT 2-axes: 2×2 grid, Vicon 120 Hz"),
-        _quick("grid_3x3_prior", "grid_3x3", "vicon120", 6, 2,
+        _quick("grid_2x2", "grid_2x2", "vicon120", 12, "PFT 2-axes: 2×2 grid, Vicon 120 Hz"),
+        _quick("grid_3x3_prior", "grid_3x3", "vicon120", 8,
                "PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
                prior="sequence", predictor_options=_POOL, max_test=24),
-        _quick("hint_grid", "hint_grid", "depthcam30", 3, 2,
+        _quick("hint_grid", "hint_grid", "depthcam30", 3,
                "HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
-               split=SplitSpec("target+random", n_train_per_class=2, test_fraction=0.15),
+               split=SplitSpec("target", test_fraction=0.15, unseen_people=_NEW_PEOPLE),
                predictor_options=_POOL, max_test=40, time_budget_s=300.0),
-        _quick("handover", "handover", "mediapipe30", 6, 3,
+        _quick("handover", "handover", "mediapipe30", 12,
                "MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz"),
-        _quick("assembly", "assembly", "kinect30", 8, 2,
+        _quick("assembly", "assembly", "kinect30", 8,
                "FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
-               predictor_options=_POOL, max_test=20, time_budget_s=300.0),
+               predictor_options=_POOL, max_test=24, time_budget_s=300.0),
     ),
 )  # fmt: skip
 
 STANDARD = Suite(
     name="standard",
-    version="2",
-    description="the papers' protocols (PFT, HINT, MEDIRL, FST-Trans), default configs",
+    version="3",
+    description="the papers' protocols (PFT, HINT, MEDIRL, FST-Trans) on new people, default "
+    "configs, 200 paired episodes per task",
     tasks=(
-        # PFT Sec. V-A: 10 training reaches per class, repeated random sub-sampling
-        _standard("pft_1axis", "sort_bins", "vicon120", (0, 1, 2), 15,
-                  SplitSpec("random", n_train_per_class=10),
+        # PFT Sec. V-A: 10 training reaches per class (here from 6 people), repeated sub-sampling
+        _standard("pft_1axis", "sort_bins", "vicon120", (0, 1, 2), 24,
+                  SplitSpec("random", test_fraction=1 / 6, unseen_people=_NEW_PEOPLE),
                   "PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
                   time_budget_s=1800.0),
-        _standard("pft_2axes", "grid_2x2", "vicon120", (0, 1, 2), 15,
-                  SplitSpec("random", n_train_per_class=10),
+        _standard("pft_2axes", "grid_2x2", "vicon120", (0, 1, 2), 24,
+                  SplitSpec("random", test_fraction=1 / 6, unseen_people=_NEW_PEOPLE),
                   "PFT 2-axes (Sec. V-B): 2×2 grid, 10 training reaches per class",
                   time_budget_s=1800.0),
-        _standard("pft_task_prior", "grid_3x3", "vicon120", (0, 1, 2), 14,
-                  SplitSpec("random", test_fraction=0.3),
+        _standard("pft_task_prior", "grid_3x3", "vicon120", (0, 1, 2), 18,
+                  SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
                   "PFT task-prior study (Sec. V-C): overlapping 3×3 grid, task sequences",
                   prior="sequence", predictor_options=_POOL, time_budget_s=1800.0),
-        # HINT Sec. 4: 0–4 training reaches per target, some targets never seen in training
-        _standard("hint_176", "hint_grid", "depthcam30", (0, 1), 5,
-                  SplitSpec("target+random", n_train_per_class=4, test_fraction=0.2),
+        # HINT Sec. 4: few training reaches per target, some targets never seen in training
+        _standard("hint_176", "hint_grid", "depthcam30", (0, 1), 9,
+                  SplitSpec("target+random", n_train_per_class=3, test_fraction=0.2,
+                            unseen_people=_NEW_PEOPLE),
                   "HINT (Sec. 4): 176 targets, held-out targets, depth camera",
-                  predictor_options=_POOL, time_budget_s=3600.0),
+                  subjects=9, predictor_options=_POOL, max_test=150, time_budget_s=3600.0),
         # MEDIRL Sec. IV-A: four bowls, MediaPipe hand tracking at 30 Hz
-        _standard("medirl_handover", "handover", "mediapipe30", (0, 1, 2), 20,
-                  SplitSpec("random", test_fraction=0.3),
+        _standard("medirl_handover", "handover", "mediapipe30", (0, 1, 2), 24,
+                  SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
                   "MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz", time_budget_s=3600.0),
-        # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS
+        # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS, held-out people
         _standard("fst_assembly", "assembly", "kinect30", (0, 1), 12,
-                  SplitSpec("subject", test_fraction=0.25),
-                  "FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out subject",
+                  SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
+                  "FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out people",
                   predictor_options=_POOL, time_budget_s=3600.0),
     ),
 )  # fmt: skip

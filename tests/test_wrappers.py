@@ -186,7 +186,11 @@ def test_belief_rank_actions_bad_use(pft) -> None:
 
 def test_bad_arguments(pft) -> None:
     with pytest.raises(ValueError, match="threshold"):
-        ThresholdCommit(pft, threshold=0.0)
+        ThresholdCommit(pft, threshold=1.5)
+    with pytest.raises(ValueError, match="min_frames"):
+        ThresholdCommit(pft, min_frames=0)
+    with pytest.raises(ValueError, match="recommit_margin"):
+        ThresholdCommit(pft, recommit_margin=0.0)
     with pytest.raises(ValueError, match="min_fraction"):
         ThresholdCommit(pft, min_fraction=1.5)
     with pytest.raises(KeyError, match="belief"):
