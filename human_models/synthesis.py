@@ -18,46 +18,32 @@ from dataclasses import dataclass
 import numpy as np
 
 from human_models.body import BodyModel, skeleton_from_hand
+from human_models.body.vectors import rot_z
 from human_models.data import ReachDataset, ReachTrajectory
 from human_models.layouts import Layout, get_layout, scene_rules
+from human_models.population import Population, SubjectProfile, get_population, make_subjects
 from human_models.prior import procedure_sample
+
+__all__ = [
+    "ACT_DWELL_S",
+    "Population",
+    "SubjectProfile",
+    "Variability",
+    "fitts_duration_s",
+    "make_subjects",
+    "minimum_jerk",
+    "minimum_jerk_retarget",
+    "sample_reach",
+    "subject_place",
+    "synthesize",
+    "via_point_path",
+]
 
 # Fitts' law constants for reaching-to-grasp on a table. A = 0.40 s intercept and B = 0.20 s/bit
 # put 30–90 cm reaches at ~1.0–1.4 s, as in PFT's recordings (first third of a reach < 500 ms,
 # Pérez-D'Arpino & Shah 2015, Sec. V).
 FITTS_A_S = 0.40
 FITTS_B_S_PER_BIT = 0.20
-
-
-@dataclass(frozen=True)
-class SubjectProfile:
-    """One synthetic person's habits.
-
-    Attributes:
-        subject_id: identifier stored in `ReachTrajectory.subject`.
-        height_m: standing height (segment lengths scale with it).
-        speed_factor: multiplies Fitts' movement time (> 1 is slower).
-        lateral_habit: sideways bow of the path, as a fraction of the reach distance (+ = left).
-        arc_habit_m: extra height of the via point above the straight line.
-        via_time: normalized time of the via point (0.5 = mid-reach).
-        elbow_habit_rad: offset of the elbow swivel angle.
-        speed_skew: time warp ``w(τ) = τ + a·τ(1 - τ)`` of the minimum-jerk profile; ``a = 0.3``
-            puts the speed peak at 40 % of the movement time, with the longer deceleration of
-            reach-to-grasp (peak velocity at about 35–45 % of movement time: MacKenzie et al.,
-            "Three-dimensional movement trajectories in Fitts' task", 1987; Jeannerod 1984).
-            0 is the symmetric profile of Flash & Hogan.
-        hand_side: reaching hand.
-    """
-
-    subject_id: str
-    height_m: float = 1.75
-    speed_factor: float = 1.0
-    lateral_habit: float = 0.0
-    arc_habit_m: float = 0.03
-    via_time: float = 0.5
-    elbow_habit_rad: float = 0.0
-    speed_skew: float = 0.0
-    hand_side: str = "right"
 
 
 @dataclass(frozen=True)
@@ -79,36 +65,6 @@ class Variability:
     # A recorded reach starts at motion onset: the first frame whose hand speed reaches this
     # fraction of the peak speed (the usual 5 % onset criterion of reaching studies).
     onset_speed_frac: float = 0.05
-
-
-def make_subjects(
-    n: int, rng: np.random.Generator, *, hand_side: str = "right"
-) -> list[SubjectProfile]:
-    """`n` synthetic subjects with habits drawn from `rng`.
-
-    Heights ~ N(1.72, 0.08) m (adult population), speed factor log-normal (σ = 0.15), sideways
-    bow N(0, 0.05) of the distance, arc height 2–6 cm, via time N(0.5, 0.04), elbow habit
-    N(0, 0.15) rad, speed skew N(0.25, 0.06) in [0, 0.4] (speed peak at 37–50 % of the movement
-    time).
-    """
-    if n < 1:
-        raise ValueError(f"need at least one subject, got {n}")
-    out = []
-    for i in range(n):
-        out.append(
-            SubjectProfile(
-                subject_id=f"s{i:02d}",
-                height_m=float(np.clip(rng.normal(1.72, 0.08), 1.5, 1.95)),
-                speed_factor=float(np.exp(rng.normal(0.0, 0.15))),
-                lateral_habit=float(rng.normal(0.0, 0.05)),
-                arc_habit_m=float(rng.uniform(0.02, 0.06)),
-                via_time=float(np.clip(rng.normal(0.5, 0.04), 0.4, 0.6)),
-                elbow_habit_rad=float(rng.normal(0.0, 0.15)),
-                speed_skew=float(np.clip(rng.normal(0.25, 0.06), 0.0, 0.4)),
-                hand_side=hand_side,
-            )
-        )
-    return out
 
 
 def fitts_duration_s(distance_m: float, width_m: float, speed_factor: float = 1.0) -> float:
@@ -226,18 +182,30 @@ def _disc(rng: np.random.Generator, radius: float) -> np.ndarray:
     return np.array([r * math.cos(a), r * math.sin(a), 0.0])
 
 
+def subject_place(
+    layout: Layout, start: int, subject: SubjectProfile
+) -> tuple[np.ndarray, np.ndarray]:
+    """(3,) body base and (3,) rest start of the hand (m, world) of `subject` at `start`: the
+    layout's base moved by the subject's ``base_offset_m`` (forward = +x, left = +y) and the
+    layout's start carried along, turned by ``turn_rad`` about the base."""
+    nominal = np.asarray(layout.human_bases[start], dtype=np.float64)
+    base = nominal + np.array([*subject.base_offset_m, 0.0])
+    rest = base + rot_z(subject.turn_rad) @ (layout.starts[start] - nominal)
+    return base, rest
+
+
 def _reach_ends(
     layout: Layout,
     rng: np.random.Generator,
     target: int,
-    start: int,
+    rest: np.ndarray,
     start_pos: np.ndarray | None,
     end_frac: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(3,) hand start and end (m): the start jittered in the layout's start disc (and ±5 mm in
-    height) unless given, the end in the target's area."""
+    """(3,) hand start and end (m): the start jittered around the subject's `rest` start in the
+    layout's start disc (and ±5 mm in height) unless given, the end in the target's area."""
     if start_pos is None:
-        p0 = layout.starts[start] + _disc(rng, layout.start_radius_m)
+        p0 = rest + _disc(rng, layout.start_radius_m)
         p0[2] += rng.normal(0.0, 0.005)
     else:
         p0 = np.asarray(start_pos, dtype=np.float64).copy()
@@ -341,23 +309,25 @@ def sample_reach(
         start = int(rng.integers(layout.n_starts))
     if not 0 <= start < layout.n_starts:
         raise ValueError(f"start {start} out of range for {layout.name!r} (S={layout.n_starts})")
-    p0, p1 = _reach_ends(layout, rng, target, start, start_pos, var.end_frac)
+    place, rest = subject_place(layout, start, subject)
+    p0, p1 = _reach_ends(layout, rng, target, rest, start_pos, var.end_frac)
     dist = float(np.linalg.norm(p1 - p0))
     width = 2.0 * float(layout.target_radius_m[target])
     duration = fitts_duration_s(dist, width, subject.speed_factor)
     duration *= float(np.clip(1.0 + rng.normal(0.0, var.duration_frac), 0.7, 1.4))
     pv, via_s = _via_point(layout, rng, p0, p1, subject, var)
-    onset = var.onset_speed_frac if start_pos is None else 0.0
+    onset = var.onset_speed_frac * subject.onset_scale if start_pos is None else 0.0
     t, hand, duration, via_time_s = _hand_path(
         p0, pv, p1, max(duration, 0.35), via_s, rate, subject.speed_skew, onset
     )
     if dwell_s > 0:
         t, hand = _dwell(t, hand, p1, dwell_s, rate)
-    base = layout.human_bases[start] + _disc(rng, var.base_m)
+    base = place + _disc(rng, var.base_m)
     body = BodyModel.from_height(subject.height_m, hand_side=subject.hand_side)
     motion = skeleton_from_hand(
-        hand, body, base, posture=layout.posture, elbow_habit_rad=subject.elbow_habit_rad
-    )
+        hand, body, base, posture=layout.posture, yaw_rad=subject.turn_rad,
+        elbow_habit_rad=subject.elbow_habit_rad,
+    )  # fmt: skip
     meta = {
         "source": "synth",
         "rate_hz": rate,
@@ -370,6 +340,8 @@ def sample_reach(
         "posture": layout.posture,
         "hand_side": subject.hand_side,
         "base": [float(v) for v in base],
+        "yaw_rad": subject.turn_rad,
+        "base_offset_m": [float(v) for v in subject.base_offset_m],
         "via": [float(v) for v in pv],
         "via_time_s": via_time_s,
     }
@@ -391,11 +363,15 @@ ACT_DWELL_S = (0.4, 0.9)
 
 
 def _profiles(
-    subjects: int | Sequence[SubjectProfile], seq: np.random.SeedSequence, layout: Layout
+    subjects: int | Sequence[SubjectProfile],
+    seq: np.random.SeedSequence,
+    layout: Layout,
+    population: Population,
 ) -> list[SubjectProfile]:
-    """`subjects` synthetic profiles drawn from `seq`, or the given ones."""
+    """`subjects` synthetic profiles drawn from `population` with `seq`, or the given ones."""
     if isinstance(subjects, int):
-        return make_subjects(subjects, np.random.default_rng(seq), hand_side=layout.hand_side)
+        rng = np.random.default_rng(seq)
+        return make_subjects(subjects, rng, hand_side=layout.hand_side, population=population)
     profiles = list(subjects)
     if not profiles:
         raise ValueError("subjects must not be empty")
@@ -438,6 +414,7 @@ def synthesize(
     variability: Variability | None = None,
     n_sequences: int | None = None,
     p_follow: float = 0.8,
+    population: Population | float | str | None = None,
 ) -> ReachDataset:
     """Synthesize a dataset of reaches in `layout`.
 
@@ -453,6 +430,10 @@ def synthesize(
             `n_per_class` reaches per target).
         p_follow: for sequence layouts, probability that the next target follows the procedure
             (`TaskPrior.from_procedure`).
+        population: the people the subjects are drawn from (`human_models.population`): a
+            `Population`, a spread scaling the default one (0 = identical people), a preset name
+            or None (the default). Recorded in ``meta["population"]`` (None with explicit
+            profiles), the drawn profiles in ``meta["subject_profiles"]``.
     """
     from human_models.sensors import apply_sensor, get_sensor
 
@@ -462,7 +443,8 @@ def synthesize(
     sensor_preset = None if sensor is None else get_sensor(sensor)
     rate = float(rate_hz or (sensor_preset.rate_hz if sensor_preset else layout.rate_hz))
     subj_seq, reach_seq = np.random.SeedSequence(seed).spawn(2)
-    profiles = _profiles(subjects, subj_seq, layout)
+    pop = get_population(population)
+    profiles = _profiles(subjects, subj_seq, layout, pop)
     plan = _plan(layout, n_per_class, n_sequences, p_follow, reach_seq)
     chained = layout.sequences and scene_rules(layout).chained_starts
     children = reach_seq.spawn(len(plan) + 1)[1:]
@@ -492,6 +474,8 @@ def synthesize(
         "rate_hz": rate,
         "n_per_class": int(n_per_class),
         "subjects": [p.subject_id for p in profiles],
+        "population": pop.to_dict() if isinstance(subjects, int) else None,
+        "subject_profiles": [p.to_dict() for p in profiles],
     }
     if layout.sequences:
         meta["p_follow"] = float(p_follow)

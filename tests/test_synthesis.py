@@ -16,6 +16,7 @@ from human_models.synthesis import (
     minimum_jerk,
     minimum_jerk_retarget,
     sample_reach,
+    subject_place,
     synthesize,
     via_point_path,
 )
@@ -114,13 +115,17 @@ def test_skeleton_hand_joint_is_the_hand_path_and_lengths_are_constant():
 
 
 def test_ends_within_target_areas_and_starts_within_start_area():
+    """Ends lie in the target areas; starts in the start disc around the subject's own rest
+    start (the layout's start carried with where the subject sits or stands)."""
     lay = hm.get_layout("sort_bins")
     ds = synthesize(lay, n_per_class=10, subjects=3, seed=2)
+    profiles = {p["subject_id"]: SubjectProfile.from_dict(p) for p in ds.meta["subject_profiles"]}
     for tr in ds:
         end_err = np.linalg.norm(tr.hand[-1, :2] - lay.targets[tr.target, :2])
         assert end_err <= lay.target_radius_m[tr.target] + 1e-9
-        start_err = np.linalg.norm(tr.hand[0, :2] - lay.starts[tr.start, :2])
-        # the first frame is the motion onset (5 % of peak speed): < 1 cm from the rest position
+        _, rest = subject_place(lay, tr.start, profiles[tr.subject])
+        start_err = np.linalg.norm(tr.hand[0, :2] - rest[:2])
+        # the first frame is the motion onset (2.5–10 % of peak speed): < 1 cm from the rest start
         assert start_err <= lay.start_radius_m + 0.01
 
 
