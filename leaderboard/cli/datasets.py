@@ -41,8 +41,9 @@ def run_fetch(args: argparse.Namespace) -> int:
     if args.summary:
         ds = load_dataset(args.name)
         lay = ds.layout
+        names = ", ".join(lay.target_names[:8]) + (", ..." if lay.n_targets > 8 else "")
         print(
-            f"{len(ds)} reaches, {lay.n_targets} targets ({', '.join(lay.target_names)}), "
+            f"{len(ds)} reaches, {lay.n_targets} targets ({names}), "
             f"subjects {list(ds.subjects)}, {lay.rate_hz:g} Hz"
         )
     return 0
