@@ -111,6 +111,7 @@ def fake_roag(tmp_path: Path, members: dict[str, str] | None = None) -> bytes:
         "all/p01_h_complete_data.csv": roag_csv([1, 2, 3]),
         "all/p02_h_complete_data.csv": roag_csv([2, 1, 3, 1]),
         "all/readme.txt": "not a participant file",
+        "__MACOSX/all/._p01_h_complete_data.csv": "a resource fork, not a participant file",
     }
     path = tmp_path / "fake_roag.zip"
     with zipfile.ZipFile(path, "w") as zf:
@@ -356,6 +357,15 @@ def test_roag_converter_names_the_bad_cell(tmp_path, monkeypatch) -> None:
         place(data, "roag")
         with pytest.raises(RecordedDataError, match=match):
             load_dataset("roag")
+    data = fake_roag(
+        tmp_path, {"a/p01_h_complete_data.csv": good, "b/p1_h_complete_data.csv": good}
+    )
+    pin(monkeypatch, "roag", data)
+    place(data, "roag")
+    with pytest.raises(
+        RecordedDataError, match=r"more than one file for participant\(s\) \['p01'\]"
+    ):
+        load_dataset("roag")
     data = fake_roag(tmp_path, {"notes.csv": good})
     pin(monkeypatch, "roag", data)
     place(data, "roag")

@@ -125,12 +125,24 @@ def _tables(path: Path) -> Iterator[_Table]:
                 raise RecordedDataError(
                     path, "archive", "no participant file pNN_h_complete_data.csv in the archive"
                 )
-            for member in members:
-                subject = f"p{int(MEMBER.search(member).group(1)):02d}"  # type: ignore[union-attr]
+            subjects = [_subject(m) for m in members]
+            twice = sorted({s for s in subjects if subjects.count(s) > 1})
+            if twice:
+                raise RecordedDataError(
+                    path, "archive", f"more than one file for participant(s) {twice}: {members}"
+                )
+            for member, subject in zip(members, subjects, strict=True):
                 with zf.open(member) as fh:
                     yield _read_table(path, member, subject, fh)
     except zipfile.BadZipFile as exc:
         raise RecordedDataError(path, "file", f"not a zip archive ({exc})") from exc
+
+
+def _subject(member: str) -> str:
+    """The participant of a member name matching `MEMBER` (``p7`` and ``p07`` are ``p07``)."""
+    found = MEMBER.search(member)
+    assert found is not None, member
+    return f"p{int(found.group(1)):02d}"
 
 
 def _read_table(path: Path, member: str, subject: str, fh: IO[bytes]) -> _Table:
