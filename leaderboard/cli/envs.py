@@ -7,7 +7,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from leaderboard.cli import rl
+from leaderboard.cli import datasets, realism, rl
 from leaderboard.cli.common import add_command, make_parser, parse_key_value, positive_int, run
 
 
@@ -151,6 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
     tp.add_argument("--set", action="append", type=parse_key_value, metavar="KEY=VALUE",
                     help="a config option (JSON value), repeatable")  # fmt: skip
     rl.add_commands(commands)
+    realism.add_commands(commands)
+    datasets.add_commands(commands)
     return p
 
 
