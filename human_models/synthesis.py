@@ -1,5 +1,6 @@
 """Synthesized human reaches: minimum-jerk hand paths through a via point, Fitts'-law durations,
-per-subject habits, jittered starts and ends, lift arcs and whole task sequences.
+per-subject habits and places (drawn from a `human_models.population.Population`), jittered
+starts and ends, lift arcs and whole task sequences.
 
 The hand path of one reach is the minimum-jerk trajectory through one via point (Flash & Hogan,
 "The coordination of arm movements", J. Neurosci. 1985): two quintic pieces, continuous up to the
