@@ -6,59 +6,42 @@ are never mixed in one table. Within a group the newest result of each row (disp
 factory target) is shown; a submission's record under a built-in's name is left off
 (`admissible`). Every row says how far it can be trusted (the overall table's ``provenance``):
 sealed (hidden test sets) or "public seeds, self-reported", its signature (`leaderboard.store`;
-a row that is not signed is marked in every table) and a missing network isolation. Each group
-has an overall table (rank by the mean primary score, with its 95 % CI) and one table per task
-(primary score with CI, M1, M2, M4, calibration, latency with the 120 Hz flag, the online
-operating point). The HTML page adds PNG plots embedded as base64: accuracy over the reach per
-task, the accuracy–decision-time fronts and PFT's performance surface (when a PFT result carries
+a row that is not signed is marked in every table) and a missing network isolation.
+
+Each group has an overall table ranked by the commit score with its 95 % CI (records without
+one after, by their overall score), with reference rows for never committing and the oracle,
+and per task a commit table (the online statistics with CIs and each seed's tuned rule) and an
+offline table (`leaderboard.board_tables`). The HTML page adds PNG plots embedded as base64
+(`leaderboard.plots`): per task the online accuracy against the decision time of every row's
+tuned rule over its offline front, and PFT's performance surface (when a PFT result carries
 one). Unreadable or foreign files in the store are skipped with a warning, listed at the bottom.
 """
 
 from __future__ import annotations
 
-import base64
 import html
-import io
-import math
 import os
 from collections import defaultdict
 from pathlib import Path
 from typing import Any
 
 from human_models.fileio import atomic_write
-from leaderboard.store import SIGNED, default_home, load_results
+from leaderboard.board_tables import (
+    Table,
+    commit_ranked,
+    offline_ok,
+    online_stats,
+    provenance,
+    rank_key,
+    tables,
+    task_names,
+)
+from leaderboard.store import default_home, load_results
 
-
-def _f(x: Any, nd: int = 1) -> str:
-    if x is None or (isinstance(x, float) and not math.isfinite(x)):
-        return "–"
-    return f"{x:.{nd}f}"
-
-
-def _ci(block: dict[str, Any] | None, nd: int = 1) -> str:
-    if not block:
-        return "–"
-    lo, hi = (block.get("ci") or [None, None])[:2]
-    if lo is None or hi is None:
-        return _f(block.get("mean"), nd)
-    return f"{_f(block.get('mean'), nd)} [{_f(lo, nd)}, {_f(hi, nd)}]"
-
-
-def _label(rec: dict[str, Any]) -> str:
-    ref = (rec.get("predictor") or {}).get("reference")
-    label = f"{rec['name']} *({ref})*" if ref else str(rec["name"])
-    sig = rec.get("_signature", SIGNED)
-    return label if sig == SIGNED else f"{label} ⚠ {sig}"
-
-
-def provenance(rec: dict[str, Any]) -> str:
-    """How far a row can be trusted: sealed or public seeds, its signature, network isolation."""
-    fp = str(rec.get("secret_sha256") or "")
-    parts = [f"sealed (secret {fp[:8]})" if rec.get("sealed") else "public seeds, self-reported"]
-    parts.append(str(rec.get("_signature", SIGNED)))
-    if not (rec.get("isolation") or {}).get("netns"):
-        parts.append("no network isolation")
-    return "; ".join(parts)
+__all__ = [
+    "Table", "admissible", "group_results", "md_table", "provenance", "render", "render_html",
+    "render_markdown", "tables",
+]  # fmt: skip
 
 
 def admissible(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[str]]:
@@ -99,115 +82,7 @@ def group_results(records: list[dict[str, Any]]) -> dict[tuple[str, str, str], l
         if old is None or str(rec.get("created_utc", "")) >= str(old.get("created_utc", "")):
             groups[key][_row_key(rec)] = rec
 
-    def score(r: dict) -> float:
-        v = (r.get("overall") or {}).get("score")
-        complete = (r.get("overall") or {}).get("complete", False)
-        return (0 if complete else -1e6) + (v if isinstance(v, int | float) else -1e9)
-
-    return {
-        k: sorted(v.values(), key=lambda r: (-score(r), r["name"]))
-        for k, v in sorted(groups.items())
-    }
-
-
-def _task_names(recs: list[dict]) -> list[str]:
-    names: list[str] = []
-    for r in recs:
-        for t in [*r.get("task_order", []), *r.get("tasks", {})]:
-            if t not in names:
-                names.append(t)
-    return names
-
-
-Table = tuple[str, list[str], list[list[str]]]
-
-#: columns of a task table
-_TASK_HEADER: list[str] = [
-    "predictor", "early acc. % (95 % CI)", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL",
-    "Brier", "update ms (median / p95)", "online @op: correct %", "conflict %",
-    "decision s", "reward", "TI", "extra",
-]  # fmt: skip
-
-
-def _overall_table(recs: list[dict], tasks: list[str]) -> Table:
-    header = ["#", "predictor", "overall (95 % CI)", *tasks, "latency flag", "status",
-              "provenance"]  # fmt: skip
-    rows = []
-    rank = 0
-    for r in recs:
-        ov = r.get("overall") or {}
-        complete = ov.get("complete", False)
-        rank += 1 if complete else 0
-        cells = [str(rank) if complete else "–", _label(r)]
-        cells.append(_ci({"mean": ov.get("score"), "ci": ov.get("ci")}) if "score" in ov else "–")
-        flags = []
-        for t in tasks:
-            b = r["tasks"].get(t) or {}
-            if b.get("status") == "ok":
-                cells.append(_f(b["primary"]["mean"]))
-                if b.get("latency_ms", {}).get("flag"):
-                    flags.append(t)
-            else:
-                cells.append(f"failed ({(b.get('failure') or {}).get('cause', '?')})")
-        cells.append(", ".join(flags) if flags else "no")
-        cells.append(str(r.get("status", "?")))
-        cells.append(provenance(r))
-        rows.append(cells)
-    return ("Overall", header, rows)
-
-
-def _extra(b: dict[str, Any]) -> str:
-    """Seen/unseen split and forecast errors of a task block, when it has them."""
-    extra = []
-    if "primary_unseen" in b:
-        extra.append(
-            f"seen {_f(b['primary_seen']['mean'])} / unseen {_f(b['primary_unseen']['mean'])}"
-        )
-    if "forecast" in b:
-        fc = b["forecast"]
-        extra.append(f"MPJPE {_f(fc['mpjpe_m'] * 100)} cm, FDE {_f(fc['fde_m'] * 100)} cm")
-    return "; ".join(extra)
-
-
-def _task_row(r: dict[str, Any], b: dict[str, Any]) -> list[str]:
-    if b.get("status") != "ok":
-        msg = b.get("message", "failed")
-        return [_label(r), "failed: " + msg.splitlines()[0][:160]] + [""] * 12
-    lat = b.get("latency_ms", {})
-    flag = " ⚠ >8.3 ms" if lat.get("flag") else ""
-    m4 = "/".join(_f((b["m4"].get(k) or {}).get("mean"), 0) for k in b["m4"])
-    op = (b.get("online") or {}).get("operating_point") or {}
-
-    def online(key: str, nd: int) -> str:
-        return _f((op.get(key) or {}).get("mean"), nd) if op else "–"
-
-    return [
-        _label(r),
-        _ci(b["primary"]),
-        _f(b["m1"]["mean"]),
-        _f(b["m2"]["mean"]),
-        m4,
-        _f(b["nll"]["mean"], 2),
-        _f(b["brier"]["mean"], 3),
-        f"{_f(lat.get('median'), 3)} / {_f(lat.get('p95'), 3)}{flag}",
-        _ci(op.get("correct"), 0) if op else "–",
-        online("conflict", 0),
-        online("decision_time_s", 2),
-        online("reward", 2),
-        online("ti", 1),
-        _extra(b),
-    ]
-
-
-def tables(recs: list[dict[str, Any]]) -> list[Table]:
-    """(title, header, rows) of the overall table and of each task table of one suite group
-    (`group_results`)."""
-    tasks = _task_names(recs)
-    out = [_overall_table(recs, tasks)]
-    for t in tasks:
-        rows = [_task_row(r, r["tasks"][t]) for r in recs if r["tasks"].get(t)]
-        out.append((f"Task `{t}`", list(_TASK_HEADER), rows))
-    return out
+    return {k: sorted(v.values(), key=rank_key) for k, v in sorted(groups.items())}
 
 
 def md_table(header: list[str], rows: list[list[str]]) -> str:
@@ -221,23 +96,35 @@ def md_table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def _group_intro(key: tuple[str, str, str], recs: list[dict]) -> list[str]:
+def _group_intro(key: tuple[str, str, str], recs: list[dict]) -> tuple[str, str]:
+    """The group's heading and the paragraph above its tables (the score it is ranked by)."""
     name, version, h = key
     doc = next((r.get("primary_score") for r in recs if r.get("primary_score")), "")
-    return [
-        f"## Suite `{name}` v{version} (hash `{h}`)",
-        "",
-        f"Primary score: {doc}. Overall = mean over tasks; 95 % CIs are percentile bootstraps "
-        "over reaches and seeds. Latency flag: the 95th percentile of the per-update latency "
-        "exceeds one frame at 120 Hz (8.3 ms); it is timed by the parent (the round trip minus "
-        "the pipe overhead), in records older than the jail by the predictor's process. Online: "
-        "`ThresholdCommit` at the suite's operating threshold in the task's env. Provenance: "
-        "*sealed* rows ran on hidden test sets (an official run); *public seeds, "
-        "self-reported* rows ran on the published seeds, which anyone can regenerate; a row "
-        "that is not *signed* by this leaderboard's key is marked ⚠ in every table. "
-        f"Results: {len(recs)}.",
-        "",
-    ]
+    if any(commit_ranked(r) for r in recs):
+        ranked = (
+            f"Ranked by the commit score ({doc}); rows without an online part on every task "
+            "follow, by their early accuracy. The reference rows are computed from the "
+            "records' reference returns: never committing (R_none) scores 0 and the oracle "
+            "committing to the true target at once (R_oracle) 100; the task tables give both "
+            "mean returns. Early accuracy is scored on the people held out of training (new "
+            "people), and on the seen people's test reaches; front AUC is the area under the "
+            "offline accuracy–decision-fraction front (%). A task's commit table gives each "
+            "row's tuned commit rule per seed (tuned on validation reaches, never on a test "
+            "reach) and its online statistics (decision time over committed episodes). "
+        )
+    else:
+        ranked = f"Ranked by the overall score (the mean over tasks of: {doc}). "
+    text = (
+        ranked + "95 % CIs are percentile bootstraps over seeds and reaches or episodes. "
+        "Latency ⚠: the 95th percentile of the per-update latency exceeds one frame at 120 Hz "
+        "(8.3 ms); it is timed by the parent (the round trip minus the pipe overhead), in "
+        "records older than the jail by the predictor's process. Provenance: *sealed* rows ran "
+        "on hidden test sets (an official run); *public seeds, self-reported* rows ran on the "
+        "published seeds, which anyone can regenerate; a row that is not *signed* by this "
+        "leaderboard's key is marked ⚠ in every table. Policy rows (an RL policy commits) have "
+        f"no offline scores (–). Results: {len(recs)}."
+    )
+    return f"Suite `{name}` v{version} (hash `{h}`)", text
 
 
 def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
@@ -247,7 +134,8 @@ def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
     if not groups:
         lines += ["No results yet. Run `reach-leaderboard run --suite quick`.", ""]
     for key, recs in groups.items():
-        lines += _group_intro(key, recs)
+        title, text = _group_intro(key, recs)
+        lines += [f"## {title}", "", text, ""]
         for title, header, rows in tables(recs):
             lines += [f"### {title}", "", md_table(header, rows), ""]
         cmds = sorted({r.get("command", "") for r in recs if r.get("command")})
@@ -260,82 +148,50 @@ def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
 
 # -- plots -----------------------------------------------------------------------------------------
 
-
-def _png(fig: Any) -> str:
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=80, bbox_inches="tight")
-    import matplotlib.pyplot as plt
-
-    plt.close(fig)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+#: (alt text and caption, legend labels, base64 PNG) of one embedded plot
+Plot = tuple[str, list[str], str]
 
 
-def _plots(recs: list[dict]) -> list[tuple[str, str]]:
-    """(caption, base64 PNG) of the group's plots."""
-    import matplotlib
+def task_plot_caption(task: str) -> str:
+    """Alt text and caption of a task's plot."""
+    return f"Task {task}: online accuracy against decision time"
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
 
-    out = []
-    for t in _task_names(recs):
-        ok = [(r, r["tasks"][t]) for r in recs if (r["tasks"].get(t) or {}).get("status") == "ok"]
-        if not ok:
-            continue
-        fig, (a1, a2) = plt.subplots(1, 2, figsize=(10, 3.6))
-        for r, b in ok:
-            a1.plot(
-                [100 * g for g in b["curve_grid"]],
-                [v if v is not None else math.nan for v in b["curve_time"]],
-                label=r["name"],
-            )
-            fr = b.get("front_offline") or []
-            (line,) = a2.plot(
-                [row["decision_fraction"] * 100 for row in fr],
-                [row["accuracy"] for row in fr],
-                marker=".",
-                label=f"{r['name']} (offline)",
-            )
-            on = (b.get("online") or {}).get("front") or []
-            if on:
-                a2.scatter(
-                    [(row["decision_fraction"]["mean"] or math.nan) * 100 for row in on],
-                    [row["correct"]["mean"] for row in on],
-                    marker="x",
-                    color=line.get_color(),
-                )
-        a1.set(xlabel="% of the reach (time)", ylabel="accuracy %", title=f"{t}: accuracy")
-        a2.set(
-            xlabel="decision time, % of the reach",
-            ylabel="accuracy of the commit %",
-            title=f"{t}: accuracy–decision-time front (x: online)",
-        )
-        a1.legend(fontsize=6)
-        a1.grid(alpha=0.3)
-        a2.grid(alpha=0.3)
-        out.append((f"Task {t}", _png(fig)))
+def _plots(recs: list[dict]) -> list[Plot]:
+    """The group's plots: one per task with a scored row, then the performance surfaces. A
+    row keeps its colour and marker (`leaderboard.plots.row_style`) in every task's plot."""
+    from leaderboard.plots import commit_figure, png_base64, surface_figure
+
+    out: list[Plot] = []
+    for t in task_names(recs):
+        rows = [
+            (str(r["name"]), b, i)
+            for i, r in enumerate(recs)
+            if offline_ok(b := r["tasks"].get(t) or {}) or online_stats(b)
+        ]
+        if rows:
+            fig, labels = commit_figure(t, rows)
+            out.append((task_plot_caption(t), labels, png_base64(fig)))
     for r in recs:
-        surf = (r.get("extras") or {}).get("performance_surface")
-        if not surf:
-            continue
-        fig, ax = plt.subplots(figsize=(5, 3.6))
-        im = ax.imshow(
-            surf["accuracy"],
-            aspect="auto",
-            origin="lower",
-            extent=(0, 100, min(surf["train_sizes"]) - 0.5, max(surf["train_sizes"]) + 0.5),
-            vmin=0,
-            vmax=100,
-            cmap="viridis",
-        )
-        fig.colorbar(im, ax=ax, label="accuracy %")
-        ax.set(
-            xlabel="% of the reach",
-            ylabel="training reaches per class",
-            title=f"{r['name']} performance surface ({surf.get('layout', '')})",
-        )
-        out.append((f"{r['name']} performance surface", _png(fig)))
+        if surf := (r.get("extras") or {}).get("performance_surface"):
+            fig = surface_figure(str(r["name"]), surf)
+            out.append((f"{r['name']} performance surface", [], png_base64(fig)))
     return out
+
+
+def _figure(caption: str, labels: list[str], b64: str) -> str:
+    """An embedded plot; a task plot's caption explains it and lists its legend."""
+    text = caption
+    if labels:
+        text += (
+            ". Points: each row's tuned commit rule on the test episodes (95 % CI bars); lines: "
+            "its offline front; right: offline accuracy over the reach. Legend: "
+            + ", ".join(labels)
+        )
+    return (
+        f"<figure><img alt='{html.escape(caption)}' src='data:image/png;base64,{b64}'>"
+        f"<figcaption>{html.escape(text)}</figcaption></figure>"
+    )
 
 
 def _html_table(header: list[str], rows: list[list[str]]) -> str:
@@ -360,18 +216,14 @@ def render_html(records: list[dict[str, Any]], skipped: list[str], *, plots: boo
     if not groups:
         parts.append("<p>No results yet. Run <code>reach-leaderboard run --suite quick</code>.</p>")
     for key, recs in groups.items():
-        intro = _group_intro(key, recs)
-        parts.append(f"<h2>{html.escape(intro[0].lstrip('# '))}</h2>")
-        parts.append(f"<p>{html.escape(intro[2])}</p>")
+        title, text = _group_intro(key, recs)
+        parts.append(f"<h2>{html.escape(title)}</h2>")
+        parts.append(f"<p>{html.escape(text)}</p>")
         for title, header, rows in tables(recs):
             parts.append(f"<h3>{html.escape(title)}</h3>")
             parts.append(_html_table(header, rows))
         if plots:
-            for caption, b64 in _plots(recs):
-                parts.append(
-                    f"<figure><img alt='{html.escape(caption)}' src='data:image/png;base64,"
-                    f"{b64}'><figcaption>{html.escape(caption)}</figcaption></figure>"
-                )
+            parts += [_figure(*plot) for plot in _plots(recs)]
     if skipped:
         parts.append("<h2>Skipped files</h2><ul>")
         parts += [f"<li>{html.escape(s)}</li>" for s in skipped]
