@@ -11,6 +11,8 @@ from baselines.base import PredictorConfig
 
 ProbsKind = Literal["isotropic", "mahalanobis"]
 PROBS_KINDS: tuple[str, ...] = get_args(ProbsKind)
+HintInputs = Literal["hand", "hand_start"]
+HINT_INPUTS: tuple[str, ...] = get_args(HintInputs)
 DEVICES: tuple[str, ...] = ("cpu",)
 
 
@@ -31,6 +33,10 @@ class HintConfig(PredictorConfig):
         scale_m: length scale of the normalization in metres; None = RMS distance of the layout's
             targets from their centroid in the (x, y) plane.
         hand_residual: add the (normalized) hand (x, y) to the network's position output.
+        inputs: what the network reads: ``hand`` (HINT Sec. 2: the hand position, normalized)
+            or ``hand_start`` (an option, not the paper's: the hand relative to its first valid
+            position in the reach, normalized, so the network sees the movement and not where
+            a person stands; needs `hand_residual`, which then adds the absolute hand).
         probs: how `Belief.probs` is derived from the Gaussian N(mean, precision⁻¹):
             ``isotropic`` (default) uses the isotropic precision √det(Σ⁻¹)·I, so argmax probs is the
             Euclidean-nearest target (the paper's classification rule); ``mahalanobis`` uses the
@@ -67,6 +73,7 @@ class HintConfig(PredictorConfig):
     # layers, same function class; without it the tanh layers do not learn to follow the hand to
     # the end (measured in docs/results_hint.md).
     hand_residual: bool = True
+    inputs: HintInputs = "hand"
     # Training hyper-parameters are not given in the paper; these are CPU-sized choices (the
     # default model is the paper's size).
     lr: float = 1e-3
@@ -100,6 +107,13 @@ class HintConfig(PredictorConfig):
             raise ValueError(f"HintConfig.scale_m must be None or > 0 metres, got {self.scale_m!r}")
         if self.probs not in PROBS_KINDS:
             raise ValueError(f"unknown probs {self.probs!r}; expected one of {PROBS_KINDS}")
+        if self.inputs not in HINT_INPUTS:
+            raise ValueError(f"unknown inputs {self.inputs!r}; expected one of {HINT_INPUTS}")
+        if self.inputs == "hand_start" and not self.hand_residual:
+            raise ValueError(
+                "HintConfig.inputs='hand_start' needs hand_residual=True (the skip connection "
+                "carries the absolute hand position the relative input lacks)"
+            )
         if not (self.lr > 0 and math.isfinite(self.lr)):
             raise ValueError(f"HintConfig.lr must be > 0, got {self.lr!r}")
         if self.grad_clip < 0:

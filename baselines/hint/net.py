@@ -106,12 +106,16 @@ class HintNet(nn.Module):
         self,
         x: torch.Tensor,
         state: tuple[torch.Tensor, torch.Tensor] | None = None,
+        hand: torch.Tensor | None = None,
     ) -> tuple[torch.Tensor, torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
-        """x: (B, T, 3) normalized hand → p_new (B, T, 2), Σ_new⁻¹ (B, T, 2, 2), LSTM (h, c)."""
+        """x: (B, T, 3) normalized input → p_new (B, T, 2), Σ_new⁻¹ (B, T, 2, 2), LSTM (h, c).
+
+        `hand` (B, T, 3) is the normalized hand the skip connection adds (None: `x` is the
+        hand itself, HINT's input)."""
         z, state = self.lstm(self.encoder(x), state)
         feat = self.head(z)
         p = self.position(feat)
         if self.hand_residual:
-            p = p + x[..., :2]
+            p = p + (x if hand is None else hand)[..., :2]
         m = self.precision_out(self.precision(torch.cat([p, feat], -1)))
         return p, precision_from_outputs(m, self.min_precision), state

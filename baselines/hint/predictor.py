@@ -67,6 +67,7 @@ class HintPredictor(Predictor):
         self._p: torch.Tensor | None = None
         self._lam: torch.Tensor | None = None
         self._belief: Belief | None = None
+        self._first: np.ndarray | None = None  # first valid normalized hand of the reach
 
     # -- normalization ------------------------------------------------------------------------
     def _check_fitted(self) -> tuple[HintNet, np.ndarray, float]:
@@ -85,7 +86,7 @@ class HintPredictor(Predictor):
 
     # -- training -----------------------------------------------------------------------------
     def _sequences(self, dataset: ReachDataset) -> tuple[list[np.ndarray], np.ndarray]:
-        """Normalized valid-frame sequences (each (T_i, 3), truncated to max_len) and (N, 2)
+        """Normalized valid-frame hand sequences (each (T_i, 3), truncated to max_len) and (N, 2)
         normalized targets."""
         xs, ys = [], []
         targets = np.asarray(dataset.layout.targets, dtype=np.float64)
@@ -96,6 +97,21 @@ class HintPredictor(Predictor):
             xs.append(self._normalize_hand(tr.hand[keep][: self.config.max_len]))
             ys.append((targets[tr.target, :2] - self.origin[:2]) / self.scale_m)  # type: ignore[index]
         return xs, np.asarray(ys, dtype=np.float32)
+
+    def _forward(
+        self,
+        x: torch.Tensor,
+        state: tuple[torch.Tensor, torch.Tensor] | None = None,
+        first: torch.Tensor | None = None,
+    ) -> tuple[torch.Tensor, torch.Tensor, tuple[torch.Tensor, torch.Tensor]]:
+        """The network on normalized hands `x` (B, T, 3), padded at the end; `first` (B, 1, 3)
+        is the reach's first valid normalized hand (default: ``x[:, :1]``), read with
+        ``inputs="hand_start"``."""
+        net, _, _ = self._check_fitted()
+        if self.config.inputs == "hand":
+            return net(x, state)
+        first = x[:, :1] if first is None else first
+        return net(x - first, state, x)
 
     def _new_net(self) -> HintNet:
         with torch.random.fork_rng(devices=[]):
@@ -143,7 +159,7 @@ class HintPredictor(Predictor):
                     mask[j, : lengths[j]] = 1.0
                 xt, mt = torch.from_numpy(x), torch.from_numpy(mask)
                 yt = torch.from_numpy(ys[idx])
-                p_new, lam_new, _ = self.net(xt)
+                p_new, lam_new, _ = self._forward(xt)
                 p, _ = precision_average(p_new, lam_new, cfg.gamma)
                 err = ((p - yt[:, None, :]) ** 2).sum(-1)
                 loss = (err * mt).sum() / mt.sum()
@@ -165,7 +181,7 @@ class HintPredictor(Predictor):
         """The whole reach in one batch: (T, 3) hand (metres, world; NaN rows = dropouts) →
         means (T, 2) in metres and precisions (T, 2, 2) in 1/m² after each frame. A dropout frame
         repeats the previous output (NaN before the first valid frame), as `update` does."""
-        net, _, _ = self._check_fitted()
+        self._check_fitted()
         hand = np.asarray(hand, dtype=np.float64)
         if hand.ndim != 2 or hand.shape[1] != 3:
             raise ValueError(f"hand must have shape (T, 3) in metres, got {hand.shape}")
@@ -176,7 +192,7 @@ class HintPredictor(Predictor):
             return means, precs
         x = torch.from_numpy(self._normalize_hand(hand[keep]))[None]
         with torch.inference_mode():
-            p_new, lam_new, _ = net(x)
+            p_new, lam_new, _ = self._forward(x)
             p, lam = precision_average(p_new, lam_new, self.config.gamma)
         m, pr = self._to_world(p[0].numpy(), lam[0].numpy())
         pos = np.cumsum(keep) - 1  # index among valid frames of the latest valid frame
@@ -188,6 +204,7 @@ class HintPredictor(Predictor):
     def _reset(self) -> None:
         """Start a new reach: clears the LSTM state and the Precision Averaging state."""
         self._state = None
+        self._first = None
         self._p = torch.zeros(1, 2)
         self._lam = torch.zeros(1, 2, 2)
         k = self.n_targets
@@ -196,15 +213,17 @@ class HintPredictor(Predictor):
 
     def _update(self, frame: Frame) -> Belief:
         """One LSTM step + dense layers + one Precision Averaging step; NaN frames are skipped."""
-        net, _, _ = self._check_fitted()
+        self._check_fitted()
         hand = np.asarray(frame.hand, dtype=np.float64)
         if hand.shape != (3,):
             raise ValueError(f"Frame.hand must have shape (3,) in metres, got {hand.shape}")
         if not np.all(np.isfinite(hand)):
             return self._belief
         x = torch.from_numpy(self._normalize_hand(hand)).view(1, 1, 3)
+        if self._first is None:
+            self._first = x[:, :1].clone()
         with torch.inference_mode():
-            p_new, lam_new, self._state = net(x, self._state)
+            p_new, lam_new, self._state = self._forward(x, self._state, self._first)
             self._p, self._lam = precision_average_step(
                 self._p, self._lam, p_new[:, 0], lam_new[:, 0], self.config.gamma
             )

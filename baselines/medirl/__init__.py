@@ -11,9 +11,13 @@ The model, equation by equation:
   x ≈ 0.97 m, so a 60 cm square cannot hold a whole reach; the square is ≈ 78 cm (2.6 cm cells
   instead of 2 cm) and every frame of a reach is a state. ``grid_region="workspace"`` is the
   paper's placement. Deterministic transitions; five forward actions
-  `ACTIONS` (up, left, right, up-left, up-right), "forward" = away from the person = +x; an action
-  that would leave the grid is not available. Row ``i`` runs along x, column ``j`` along y (+y is
-  the person's left when facing +x). Hand positions outside the grid are clamped to the border.
+  `ACTIONS` (up, left, right, up-left, up-right), "forward" = away from the person; an action
+  that would leave the grid is not available. Row ``i`` runs forward, column ``j`` to the person's
+  left: the grid frame is the world (x, y) turned by a multiple of 90° so that forward is the
+  world axis nearest the direction from the person to the targets (``forward="layout"``; +x on
+  the built-in layouts, where the person faces +x, so there the grid frame is the world frame;
+  a layout fitted to recorded data may face any way). Hand positions outside the grid are
+  clamped to the border.
 - **Features** (Sec. III-B, Eqs. 3–5), goal-conditioned (one map per target G):
   distance ``f_d = exp(-(|s - s0| + |s - G| - |s0 - G|) / ℓ)`` (Eq. 3: the detour of the path
   through s over the straight start→goal line; ℓ = `detour_scale_m` makes the exponent unitless);

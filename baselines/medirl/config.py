@@ -16,6 +16,8 @@ GoalExit = Literal["rescore", "keep"]
 GOAL_EXITS: tuple[str, ...] = get_args(GoalExit)
 GridRegion = Literal["reaches", "workspace"]
 GRID_REGIONS: tuple[str, ...] = get_args(GridRegion)
+Forward = Literal["layout", "+x", "-x", "+y", "-y"]
+FORWARDS: tuple[str, ...] = get_args(Forward)
 
 
 @dataclass(frozen=True)
@@ -34,7 +36,13 @@ class MedirlConfig(PredictorConfig):
             at x = 0.28 m, outside it, and the first ~20 % of every reach would have no state).
             Labels are not used for the region; it is fixed at `fit` and saved.
         grid_margin_m: margin of the ``"reaches"`` region around the data (metres).
-        grid_low_xy, grid_high_xy: explicit grid bounds in metres (override `grid_region`).
+        grid_low_xy, grid_high_xy: explicit grid bounds in metres, grid frame (override
+            `grid_region`).
+        forward: the world axis the MDP's forward actions follow (paper: away from the person).
+            ``"layout"`` (default): the axis nearest the direction from the layout's person
+            (``human_bases``) to its targets (`baselines.medirl.mdp.layout_forward_axis`; +x on
+            every built-in layout, any axis on a layout fitted to recorded data in its own
+            frame); or one of ``"+x"``, ``"-x"``, ``"+y"``, ``"-y"``. Fixed at `fit` and saved.
         hidden: reward-net hidden widths (paper Sec. III-A: 4 layers of 128, ReLU).
         irl_iterations: MEDIRL gradient steps (paper: not stated; CPU-sized).
         lr: Adam learning rate of the reward net.
@@ -86,6 +94,7 @@ class MedirlConfig(PredictorConfig):
     grid_margin_m: float = 0.02
     grid_low_xy: tuple[float, float] | None = None
     grid_high_xy: tuple[float, float] | None = None
+    forward: Forward = "layout"
     hidden: tuple[int, ...] = (128, 128, 128, 128)  # paper Sec. III-A
     irl_iterations: int = 60  # CPU-sized; the paper does not state its count
     lr: float = 1e-2
@@ -132,6 +141,8 @@ class MedirlConfig(PredictorConfig):
             raise ValueError(f"hidden must be non-empty positive widths, got {self.hidden}")
         if self.goal_exit not in GOAL_EXITS:
             raise ValueError(f"goal_exit must be one of {GOAL_EXITS}, got {self.goal_exit!r}")
+        if self.forward not in FORWARDS:
+            raise ValueError(f"forward must be one of {FORWARDS}, got {self.forward!r}")
         if self.grid_region not in GRID_REGIONS:
             raise ValueError(f"grid_region must be one of {GRID_REGIONS}, got {self.grid_region!r}")
         if not self.grid_margin_m >= 0:

@@ -4,18 +4,23 @@ The (x, y) plane is cut into an ``n × n`` grid with five forward actions (`ACTI
 iteration gives ``V_G``, the soft policy ``π_G`` and, by policy propagation, the expected state
 visitation frequencies the MEDIRL gradient needs. See `baselines.medirl` for the model.
 
+The grid lies in the *grid frame*: the world (x, y) turned by a multiple of 90° so that its rows
+run forward, away from the person (`FORWARD_AXES`, `to_grid_xy`; the world frame itself when the
+person faces +x, as on every built-in layout).
+
 Units: metres; cells are indices ``s = i · n + j``.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Literal
 
 import numpy as np
 
 from human_models import Layout
 
-#: The five forward actions (Sec. III-A): name, row step (+x), column step (+y = left).
+#: The five forward actions (Sec. III-A): name, row step (forward), column step (left).
 ACTIONS: tuple[tuple[str, int, int], ...] = (
     ("up", 1, 0),
     ("left", 0, 1),
@@ -24,12 +29,57 @@ ACTIONS: tuple[tuple[str, int, int], ...] = (
     ("up-right", 1, -1),
 )
 
+ForwardAxis = Literal["+x", "-x", "+y", "-y"]
+#: World-to-grid matrices (rotations by multiples of 90°): the grid's rows run along the forward
+#: axis, its columns along the axis to the person's left of it (+y when facing +x).
+FORWARD_AXES: dict[str, tuple[tuple[float, float], tuple[float, float]]] = {
+    "+x": ((1.0, 0.0), (0.0, 1.0)),
+    "+y": ((0.0, 1.0), (-1.0, 0.0)),
+    "-x": ((-1.0, 0.0), (0.0, -1.0)),
+    "-y": ((0.0, -1.0), (1.0, 0.0)),
+}
+
+
+def layout_forward_axis(layout: Layout) -> ForwardAxis:
+    """The world axis (±x, ±y) nearest the direction, in the (x, y) plane, from the person
+    (the centroid of `layout`'s ``human_bases``) to the centroid of its targets: "forward", away
+    from the person (+x on every built-in layout, where the person faces +x; any axis on a layout
+    fitted to recorded data in its own frame)."""
+    d = layout.targets[:, :2].mean(axis=0) - layout.human_bases[:, :2].mean(axis=0)
+    if abs(float(d[0])) >= abs(float(d[1])):
+        return "+x" if d[0] >= 0 else "-x"
+    return "+y" if d[1] > 0 else "-y"
+
+
+def axes_matrix(axis: str) -> np.ndarray:
+    """(2, 2) world-to-grid matrix of forward axis `axis` (`FORWARD_AXES`)."""
+    if axis not in FORWARD_AXES:
+        raise ValueError(f"unknown forward axis {axis!r}; expected one of {tuple(FORWARD_AXES)}")
+    return np.array(FORWARD_AXES[axis], dtype=np.float64)
+
+
+def to_grid_xy(xy: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(..., 2) grid-frame (x, y) of world points (..., >=2), metres; the world's own (x, y)
+    unchanged (the same floats) when `axes` is the identity."""
+    xy = np.asarray(xy, dtype=np.float64)[..., :2]
+    if np.array_equal(axes, np.eye(2)):
+        return xy
+    return xy @ np.asarray(axes).T
+
+
+def to_world_xy(xy: np.ndarray, axes: np.ndarray) -> np.ndarray:
+    """(..., 2) world (x, y) of grid-frame points (..., 2): the inverse of `to_grid_xy`."""
+    xy = np.asarray(xy, dtype=np.float64)
+    if np.array_equal(axes, np.eye(2)):
+        return xy
+    return xy @ np.asarray(axes)
+
 
 @dataclass(frozen=True)
 class Grid:
-    """An ``n × n`` grid over the rectangle `low_xy`–`high_xy` (metres, world x, y).
+    """An ``n × n`` grid over the rectangle `low_xy`–`high_xy` (metres, grid frame x, y).
 
-    Cell ``s = i · n + j``: row ``i`` along x (forward), column ``j`` along y.
+    Cell ``s = i · n + j``: row ``i`` along x (forward), column ``j`` along y (left).
     """
 
     low_xy: tuple[float, float]
@@ -132,13 +182,20 @@ class Grid:
         return np.asarray(out, dtype=np.int64)
 
 
-def reach_grid(paths: list[np.ndarray], layout: Layout, n: int, margin_m: float) -> Grid:
+def reach_grid(
+    paths: list[np.ndarray],
+    layout: Layout,
+    n: int,
+    margin_m: float,
+    axes: np.ndarray | None = None,
+) -> Grid:
     """The smallest square ``n × n`` grid (square cells, as the paper's 2 cm ones) centred on the
-    box holding the 0.5–99.5 % percentiles of the points of `paths` (each (T, >=2), metres) and
-    the target discs, grown by `margin_m` on each side (points outside are clamped)."""
+    box holding the 0.5–99.5 % percentiles of the points of `paths` (each (T, >=2), metres, in
+    the grid frame) and the target discs, grown by `margin_m` on each side (points outside are
+    clamped). `axes` is the world-to-grid matrix (`axes_matrix`; None = the world's x, y)."""
     pts = np.vstack([np.asarray(p, dtype=np.float64)[:, :2] for p in paths])
     pts = pts[np.all(np.isfinite(pts), axis=1)]
-    tg = np.asarray(layout.targets, dtype=np.float64)[:, :2]
+    tg = to_grid_xy(layout.targets, np.eye(2) if axes is None else axes)
     rad = np.asarray(layout.target_radius_m, dtype=np.float64)[:, None]
     # robust extent: tracker spikes that survive re-tracking must not stretch the grid
     plo, phi = np.percentile(pts, [0.5, 99.5], axis=0)

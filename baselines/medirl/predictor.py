@@ -16,7 +16,17 @@ from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_
 from baselines.features import fill_gaps
 from baselines.medirl.config import MedirlConfig
 from baselines.medirl.feature_maps import N_FEATURES, feature_maps, normalize_features
-from baselines.medirl.mdp import Grid, goal_cells, reach_grid, soft_policy, soft_value_iteration
+from baselines.medirl.mdp import (
+    Grid,
+    axes_matrix,
+    goal_cells,
+    layout_forward_axis,
+    reach_grid,
+    soft_policy,
+    soft_value_iteration,
+    to_grid_xy,
+    to_world_xy,
+)
 from baselines.medirl.reward import demonstrations, reward_forward, train_reward
 from baselines.registry import register
 from baselines.retracking import KinematicsWindow, Retracker, offline_clean, train_lstm
@@ -35,16 +45,26 @@ def make_retracker(cfg: MedirlConfig, lstm_w: dict[str, np.ndarray], *, enabled:
     )
 
 
-def make_grid(cfg: MedirlConfig, layout: Layout, paths: list[np.ndarray]) -> Grid:
-    """The grid (see `MedirlConfig.grid_region`); `paths` are the training hand paths
-    (each (T, >=2), metres, finite rows)."""
+def grid_axes(cfg: MedirlConfig, layout: Layout) -> np.ndarray:
+    """(2, 2) world-to-grid matrix of `cfg.forward` on `layout` (`MedirlConfig.forward`)."""
+    return axes_matrix(layout_forward_axis(layout) if cfg.forward == "layout" else cfg.forward)
+
+
+def make_grid(
+    cfg: MedirlConfig, layout: Layout, paths: list[np.ndarray], axes: np.ndarray | None = None
+) -> Grid:
+    """The grid (see `MedirlConfig.grid_region`) in the grid frame of `axes` (None: the world
+    frame); `paths` are the training hand paths in that frame (each (T, >=2), metres, finite
+    rows)."""
+    axes = np.eye(2) if axes is None else axes
     if cfg.grid_low_xy is not None and cfg.grid_high_xy is not None:
         return Grid(cfg.grid_low_xy, cfg.grid_high_xy, cfg.grid_size)
     if cfg.grid_region == "workspace":
-        lo = (float(layout.workspace_low[0]), float(layout.workspace_low[1]))
-        hi = (float(layout.workspace_high[0]), float(layout.workspace_high[1]))
-        return Grid(lo, hi, cfg.grid_size)
-    return reach_grid(paths, layout, cfg.grid_size, cfg.grid_margin_m)
+        lo_w, hi_w = layout.workspace_low[:2], layout.workspace_high[:2]
+        corners = to_grid_xy(np.array([lo_w, hi_w, [lo_w[0], hi_w[1]], [hi_w[0], lo_w[1]]]), axes)
+        lo, hi = corners.min(axis=0), corners.max(axis=0)
+        return Grid((float(lo[0]), float(lo[1])), (float(hi[0]), float(hi[1])), cfg.grid_size)
+    return reach_grid(paths, layout, cfg.grid_size, cfg.grid_margin_m, axes)
 
 
 def expert_paths(
@@ -132,9 +152,11 @@ class MedirlPredictor(Predictor):
             raise ValueError("MEDIRL needs training reaches with at least 3 finite hand frames")
         rate = float(np.median([tr.rate_hz for tr in trajs]))
         k = layout.n_targets
-        goals_xy = layout.targets[:, :2]
+        axes = grid_axes(cfg, layout)
+        goals_xy = to_grid_xy(layout.targets, axes)
         expert, lstm_w, lstm_loss = expert_paths(cfg, [tr.hand for tr in trajs])
-        grid = make_grid(cfg, layout, expert)
+        expert = [to_grid_xy(p, axes) for p in expert]
+        grid = make_grid(cfg, layout, expert, axes)
         maps = feature_maps(
             expert, grid, goals_xy, kin_window=cfg.kin_window, dt=1.0 / rate,
             bandwidth_m=cfg.kernel_bandwidth_m, detour_scale_m=cfg.detour_scale_m,
@@ -157,6 +179,7 @@ class MedirlPredictor(Predictor):
         self._fitted = {
             "grid_low": np.asarray(grid.low_xy, dtype=np.float64),
             "grid_high": np.asarray(grid.high_xy, dtype=np.float64),
+            "axes": axes,
             "rate_hz": rate,
             "goals": np.asarray(layout.targets, dtype=np.float64),
             "start_xy": maps.start_xy,
@@ -178,22 +201,26 @@ class MedirlPredictor(Predictor):
     # -- streaming ---------------------------------------------------------------------------
     @property
     def fitted_state(self) -> dict[str, Any]:
-        """The fitted state (what `get_state` saves, without the history): grid bounds (m),
-        features, goal cells, rewards, soft values, most likely next cells, the reward net's
-        and the re-tracking LSTM's weights."""
+        """The fitted state (what `get_state` saves, without the history): grid bounds (m, grid
+        frame), the world-to-grid matrix ``axes`` (2, 2), features, goal cells, rewards, soft
+        values, most likely next cells, the reward net's and the re-tracking LSTM's weights."""
         if self._fitted is None:
             raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
         return self._fitted
 
     @property
     def grid(self) -> Grid:
-        """The fitted grid of the MDP."""
+        """The fitted grid of the MDP (grid frame: `to_grid` maps world points into it)."""
         f = self.fitted_state
         return Grid(
             (float(f["grid_low"][0]), float(f["grid_low"][1])),
             (float(f["grid_high"][0]), float(f["grid_high"][1])),
             self.config.grid_size,
         )
+
+    def to_grid(self, xy: np.ndarray) -> np.ndarray:
+        """(..., 2) grid-frame (x, y) of world points (..., >=2), metres."""
+        return to_grid_xy(xy, self._axes)
 
     @property
     def cell(self) -> int | None:
@@ -214,7 +241,8 @@ class MedirlPredictor(Predictor):
         """Derived streaming objects from the fitted state."""
         f = self.fitted_state
         self._grid_obj = self.grid
-        self._centers = self._grid_obj.centers()
+        self._axes = np.asarray(f.get("axes", np.eye(2)), dtype=np.float64)
+        self._centers = to_world_xy(self._grid_obj.centers(), self._axes)
         self._retracker = make_retracker(self.config, f["lstm"], enabled=self.config.retracking)
         self._kin = KinematicsWindow(self.config.kin_window, 1.0 / float(f["rate_hz"]))
         self._reset_stream()
@@ -265,9 +293,10 @@ class MedirlPredictor(Predictor):
             return self._belief()
         self._last_p = p
         self._kin_now = self._kin.push(p[:2])
-        if self._c0 is None and not self._grid_obj.contains(p):
+        q = to_grid_xy(p, self._axes)
+        if self._c0 is None and not self._grid_obj.contains(q):
             return self._belief()  # not yet in the workspace: no MDP state, the prior holds
-        c = self._grid_obj.cell_of(p)
+        c = self._grid_obj.cell_of(q)
         if self.config.forward_projection:
             c = self._grid_obj.forward_cell(c, self._c)
         if self._c0 is None:
