@@ -123,7 +123,7 @@ def _split_validation(
     held = np.zeros(len(train), dtype=bool)
     for c in np.unique(classes):
         members = np.flatnonzero(classes == c)
-        n = min(members.size - 1, round(fraction * members.size))
+        n = min(members.size - 1, max(1, round(fraction * members.size)))
         held[members[rng.permutation(members.size)[:n]]] = True
     if not held.any():
         raise ValueError(
@@ -183,7 +183,8 @@ def _subsample(idx: np.ndarray, cap: int | None, rng: np.random.Generator) -> np
 
 
 def _prepare(task: Task, seed: int, seal: Seal | None) -> TaskData:
-    """The task's data (`max_test` caps the unseen and the seen people's test reaches each)."""
+    """The task's data (`max_test` caps the new and the seen people's test reaches and the
+    validation reaches each)."""
     from human_models.prior import TaskPrior, sequence_priors
 
     synth_seed, split_seed = data_seeds(seed, seal)
@@ -195,16 +196,17 @@ def _prepare(task: Task, seed: int, seal: Seal | None) -> TaskData:
     order = np.argsort(te_idx, kind="stable")
     te_idx = te_idx[order]
     person_seen = ~np.isin(te_idx, unseen)
+    val_idx = _subsample(parts.val, task.max_test, rng)
     train, test = observed.subset(parts.fit), observed.subset(te_idx)
     priors = val_priors = None
     if task.prior == "sequence":
         prior = TaskPrior.fit_dataset(train)
         all_priors = sequence_priors(observed, prior)
-        priors, val_priors = list(all_priors[te_idx]), list(all_priors[parts.val])
+        priors, val_priors = list(all_priors[te_idx]), list(all_priors[val_idx])
     seen = np.isin(test.targets, np.unique(train.targets))
     return TaskData(
         train, test, truth.subset(te_idx), priors, seen, person_seen,
-        observed.subset(parts.val), truth.subset(parts.val), val_priors,
+        observed.subset(val_idx), truth.subset(val_idx), val_priors,
     )  # fmt: skip
 
 

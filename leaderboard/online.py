@@ -51,7 +51,7 @@ def spread(candidates: np.ndarray, n: int) -> np.ndarray:
     return order[np.linspace(0, order.size - 1, n).round().astype(np.int64)]
 
 
-def test_plan(task: Task, data: TaskData, seed: int) -> Plan:
+def episode_plan(task: Task, data: TaskData, seed: int) -> Plan:
     """The paired test episodes of one seed: ``ceil(n_episodes / n_seeds)`` reaches of the
     primary protocol (the unseen people), evenly spread."""
     n = math.ceil(task.online.n_episodes / len(task.seeds))
@@ -199,7 +199,7 @@ class _Oracle:
 def _references(task_json: str, seed: int, seal: Seal | None) -> tuple[tuple[float, ...], ...]:
     task = Task.from_dict(json.loads(task_json))
     data = prepare_task(task, seed, seal)
-    plan = test_plan(task, data, seed)
+    plan = episode_plan(task, data, seed)
     env = make_env(task)
     try:
         never = run_plan(env, lambda i: _Never(), plan, data.test_truth, data.test, data.priors)
@@ -236,11 +236,11 @@ def record(info: dict[str, Any], reach: int, seed: int, env_seed: int, r_none: f
     )  # fmt: skip
 
 
-def test_episodes(
+def paired_episodes(
     task: Task, data: TaskData, seed: int, seal: Seal | None, policy_for: PolicyFor
 ) -> list[Episode]:
     """The seed's paired test episodes under `policy_for`, with their reference returns."""
-    plan = test_plan(task, data, seed)
+    plan = episode_plan(task, data, seed)
     r_none, r_oracle = references(task, seed, seal)
     env = make_env(task)
     try:

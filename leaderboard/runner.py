@@ -37,7 +37,7 @@ from leaderboard.data import prepare_task
 from leaderboard.entries import Entry
 from leaderboard.failures import SubmissionFailure
 from leaderboard.offline import OfflineResult, PredictorError, evaluate_offline
-from leaderboard.online import POLICY, ReplayOrLive, test_episodes
+from leaderboard.online import POLICY, ReplayOrLive, paired_episodes
 from leaderboard.results import FailedTask, SkippedTask, SuiteResult, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
 from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, front, task_result
@@ -125,7 +125,7 @@ def _tuned_online(
         return ThresholdCommit.from_rule(pred, tuned.rule)
 
     try:
-        scores.episodes = test_episodes(task, scores.data, scores.seed, seal, policy_for)
+        scores.episodes = paired_episodes(task, scores.data, scores.seed, seal, policy_for)
         scores.policy = POLICY
         scores.rule = tuned.as_dict()
     except SubmissionFailure:
@@ -181,6 +181,8 @@ def run_task(
     """Fit and score `entry` on every seed of `task` (hidden seeds with `seal`): a
     `TaskResult`, or a `FailedTask` with the failure record (the time budget covers every
     seed)."""
+    if entry.kind == "policy":
+        return _policy_task(entry, task, online, seal)
     t_start = time.monotonic()
     spec = entry.spec_for(task)
     clock = _Stopwatch()
@@ -217,6 +219,13 @@ def run_task(
         wall_s=time.monotonic() - t_start,
         phases_s=clock.phases,
     )
+
+
+def _policy_task(entry: Entry, task: Task, online: bool, seal: Seal | None) -> Any:
+    """A trained RL run's task: the online part only (`leaderboard.policy_sandbox`)."""
+    from leaderboard.policy_sandbox import run_policy_task
+
+    return run_policy_task(entry, task, online=online, seal=seal)
 
 
 def _harness_failure(exc: Exception) -> SubmissionFailure:

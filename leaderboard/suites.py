@@ -145,7 +145,8 @@ class Task:
         data: path of a recorded dataset (`load_recorded`) used instead of synthesis.
         data_sha256: SHA-256 (hex) of the file at `data`, checked before it is loaded (part of
             the task and so of the suite hash; written only when set).
-        max_test: at most this many test reaches per seed (a seeded subsample), or None.
+        max_test: at most this many test reaches of new people, of seen people and validation
+            reaches per seed (seeded subsamples), or None.
         description: one line for the board.
     """
 
@@ -259,7 +260,8 @@ def _quick(name: str, layout: str, sensor: str, n_per_class: int, description: s
     """A task of the quick suite: seed 0, six people of whom a third are held out whole, a
     quarter of the rest's reaches also tested (seen people), 50 paired episodes, a 240 s
     budget (unless `kw` says otherwise)."""
-    split = kw.pop("split", None) or SplitSpec("random", test_fraction=0.25, unseen_people=_NEW_PEOPLE)
+    people = SplitSpec("random", test_fraction=0.25, unseen_people=_NEW_PEOPLE)
+    split = kw.pop("split", None) or people
     online = OnlineSpec(n_episodes=50, confirm_candidates=3, confirm_episodes=16)
     return Task(name, layout, sensor, seeds=(0,), n_per_class=n_per_class, subjects=6,
                 split=split, description=description, online=online,
@@ -283,19 +285,19 @@ QUICK = Suite(
     tasks=(
         _quick("sort_bins", "sort_bins", "vicon120", 12,
                "PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz"),
-        _quick("grid_2x2", "grid_2x2", "vicon120", 12, "PFT 2-axes: 2×2 grid, Vicon 120 Hz"),
-        _quick("grid_3x3_prior", "grid_3x3", "vicon120", 8,
+        _quick("grid_2x2", "grid_2x2", "vicon120", 36, "PFT 2-axes: 2×2 grid, Vicon 120 Hz"),
+        _quick("grid_3x3_prior", "grid_3x3", "vicon120", 12,
                "PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
-               prior="sequence", predictor_options=_POOL, max_test=24),
+               prior="sequence", predictor_options=_POOL, max_test=48),
         _quick("hint_grid", "hint_grid", "depthcam30", 3,
                "HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
                split=SplitSpec("target", test_fraction=0.15, unseen_people=_NEW_PEOPLE),
                predictor_options=_POOL, max_test=40, time_budget_s=300.0),
-        _quick("handover", "handover", "mediapipe30", 12,
+        _quick("handover", "handover", "mediapipe30", 36,
                "MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz"),
-        _quick("assembly", "assembly", "kinect30", 8,
+        _quick("assembly", "assembly", "kinect30", 24,
                "FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
-               predictor_options=_POOL, max_test=24, time_budget_s=300.0),
+               predictor_options=_POOL, max_test=48, time_budget_s=300.0),
     ),
 )  # fmt: skip
 
@@ -310,9 +312,9 @@ STANDARD = Suite(
                   SplitSpec("random", test_fraction=1 / 6, unseen_people=_NEW_PEOPLE),
                   "PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
                   time_budget_s=1800.0),
-        _standard("pft_2axes", "grid_2x2", "vicon120", (0, 1, 2), 24,
-                  SplitSpec("random", test_fraction=1 / 6, unseen_people=_NEW_PEOPLE),
-                  "PFT 2-axes (Sec. V-B): 2×2 grid, 10 training reaches per class",
+        _standard("pft_2axes", "grid_2x2", "vicon120", (0, 1, 2), 50,
+                  SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
+                  "PFT 2-axes (Sec. V-B): 2×2 grid, about 12 training reaches per class",
                   time_budget_s=1800.0),
         _standard("pft_task_prior", "grid_3x3", "vicon120", (0, 1, 2), 18,
                   SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
@@ -325,12 +327,12 @@ STANDARD = Suite(
                   "HINT (Sec. 4): 176 targets, held-out targets, depth camera",
                   subjects=9, predictor_options=_POOL, max_test=150, time_budget_s=3600.0),
         # MEDIRL Sec. IV-A: four bowls, MediaPipe hand tracking at 30 Hz
-        _standard("medirl_handover", "handover", "mediapipe30", (0, 1, 2), 24,
-                  SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
+        _standard("medirl_handover", "handover", "mediapipe30", (0, 1, 2), 50,
+                  SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
                   "MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz", time_budget_s=3600.0),
         # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS, held-out people
-        _standard("fst_assembly", "assembly", "kinect30", (0, 1), 12,
-                  SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
+        _standard("fst_assembly", "assembly", "kinect30", (0, 1), 50,
+                  SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
                   "FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out people",
                   predictor_options=_POOL, time_budget_s=3600.0),
     ),

@@ -62,9 +62,9 @@ def test_reference_rows_bound_the_board(results: list[dict]) -> None:
     assert by["random"]["primary"]["mean"] == pytest.approx(100.0 / k)
     assert by["oracle"]["primary"]["mean"] == pytest.approx(100.0)
     assert by["random"]["primary"]["mean"] < by["nearest_direction"]["primary"]["mean"]
-    # the oracle commits correctly in the env; random never reaches the threshold
-    assert by["oracle"]["online"]["operating_point"]["correct"]["mean"] == pytest.approx(100.0)
-    assert by["random"]["online"]["operating_point"]["committed"]["mean"] == pytest.approx(0.0)
+    # the oracle's tuned rule commits correctly at once in the env: commit score 100
+    assert by["oracle"]["online"]["correct"]["mean"] == pytest.approx(100.0)
+    assert by["oracle"]["online"]["score"]["mean"] == pytest.approx(100.0)
     # the offline front: the oracle is correct at every threshold, at the first frame
     assert all(row["accuracy"] == pytest.approx(100.0) for row in by["oracle"]["front_offline"])
     lo, hi = by["nearest_direction"]["primary"]["ci"]
@@ -114,9 +114,15 @@ def test_render_empty_full_and_corrupted(results: list[dict], tmp_path: Path) ->
     text = md.read_text()
     assert "oracle *(upper bound)*" in text and "random *(chance)*" in text
     assert "tiny_bins" in text and "test-1" in text
-    assert text.index("oracle") < text.index("nearest_direction") < text.index("random *(")
+    # ranked by the records' overall (commit) score, the never-commit reference row at 0
+    ranked = sorted(results, key=lambda r: -r["overall"]["score"])
+    rows = [ln for ln in text.splitlines() if ln.startswith("| ") and ln[2:3].isdigit()]
+    assert [ln.split(" | ")[1].split(" *(")[0] for ln in rows[: len(ranked)]] == [
+        r["name"] for r in ranked
+    ]
+    assert "| ref | never commit *(reference)* | 0.0 |" in text
     page = ht.read_text()
-    assert page.count("data:image/png;base64,") >= 1
+    assert page.count("<img alt='Task tiny_bins: online accuracy against decision time'") == 1
     # a corrupted file, a foreign JSON and a stray file are skipped with warnings
     (store / "broken.json").write_text('{"schema": "reach-envs/leader')
     (store / "foreign.json").write_text(json.dumps({"hello": 1}))
@@ -178,8 +184,12 @@ def test_suites_are_frozen_data() -> None:
         get_suite("quik")
     # deterministic task data, labels only in the parent
     a, b = prepare_task(bad.tiny_suite().tasks[0], 0), prepare_task(bad.tiny_suite().tasks[0], 0)
-    assert a.test.equals(b.test) and a.train.equals(b.train)
-    assert len(a.test) == 6
+    assert a.test.equals(b.test) and a.train.equals(b.train) and a.val.equals(b.val)
+    assert len(a.test) == 12 and int((~a.person_seen).sum()) == 6  # max_test caps each part
+    new = {s for tr, seen in zip(a.test, a.person_seen, strict=True) if not seen
+           for s in [tr.subject]}  # fmt: skip
+    assert not new & set(a.train.subjects) and not new & set(a.val.subjects)
+    assert not set(a.val.subjects) & set(a.train.subjects)
 
 
 def test_hint_split_has_seen_and_unseen_targets() -> None:
