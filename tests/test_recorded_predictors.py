@@ -120,3 +120,22 @@ def test_hint_start_relative_inputs(recorded):
     np.testing.assert_allclose(streamed, means, atol=1e-6)
     with pytest.raises(ValueError, match="hand_residual=True"):
         make("hint", inputs="hand_start", hand_residual=False)
+
+
+def test_medirl_checkpoint_keeps_the_grid_frame(recorded, tmp_path):
+    torch.set_num_threads(1)
+    train, test = recorded
+    pred = make("medirl", preset="tiny").fit(train)
+    assert np.array_equal(pred.fitted_state["axes"], axes_matrix("-x"))
+    back = type(pred).load(pred.save(tmp_path / "m.npz"))
+    tr = test[0]
+    for p in (pred, back):
+        p.reset(test.layout)
+    gaps = []
+    for f in frames_of(tr):
+        a, b = pred.update(f), back.update(f)
+        assert np.array_equal(a.probs, b.probs) and np.array_equal(a.forecast, b.forecast)
+        if a.forecast is not None and len(a.forecast) > 1:
+            gaps.append(float(np.linalg.norm(a.forecast[0, :2] - f.hand[:2])))
+    # the forecast is in the world frame: its first cell is next to the hand (8 cells of ~6 cm)
+    assert gaps and max(gaps) < 0.15
