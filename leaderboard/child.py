@@ -27,6 +27,7 @@ import numpy as np
 
 from baselines.base import Belief, Frame
 from leaderboard import wire
+from leaderboard.child_policy import POLICY_HANDLERS
 from leaderboard.jail import die_with_parent
 
 __all__ = ["build", "child_main", "die_with_parent"]
@@ -233,6 +234,7 @@ _HANDLERS: dict[str, Callable[..., bytes]] = {
     "reset": _Server.reset,
     "update": _Server.update,
     "stream": _Server.stream,
+    **POLICY_HANDLERS,  # a trained RL run (`leaderboard.child_policy`)
 }
 
 

@@ -40,7 +40,8 @@ class Entry:
     Attributes:
         name: display name.
         spec: factory; for built-ins ``builtin:NAME`` (task options are added per task).
-        kind: ``builtin`` (trusted code: shares a warm sandbox) or ``submission``.
+        kind: ``builtin`` (trusted code: shares a warm sandbox), ``submission`` or ``policy``
+            (a trained RL run, target ``<run folder>:policy``; `leaderboard.policy_entry`).
     """
 
     name: str

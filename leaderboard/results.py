@@ -384,25 +384,28 @@ def overall_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     accuracy (mean primary score, a 95 % CI from independent per-task bootstraps of the
     per-reach primary scores of the primary protocol's reaches; task i uses bootstrap seed i).
     ``score`` is the commit score when every task has one, else the early accuracy
-    (``score_name`` says which)."""
+    (``score_name`` says which). A trained policy's blocks have no offline part: its early
+    accuracy is None."""
+    out: dict[str, Any] = {"early_accuracy": None}
+    offline = [b for b in blocks if "per_reach" in b]  # a policy's blocks are online only
     reps = []
-    for i, b in enumerate(blocks):
+    for i, b in enumerate(offline):
         pr = b["per_reach"]
         values = np.array(pr["primary"], dtype=np.float64)
         keep = primary_mask(pr)
         reps.append(bootstrap_replicates(values[keep], np.array(pr["seed"])[keep], seed=i))
-    early = float(np.mean([b["primary"]["mean"] for b in blocks]))
-    lo, hi = np.quantile(np.mean(reps, axis=0), [0.025, 0.975])
-    out: dict[str, Any] = {
-        "early_accuracy": {"score": round(early, RECORD_DIGITS), "ci": [float(lo), float(hi)]}
-    }
+    if offline:
+        early = float(np.mean([b["primary"]["mean"] for b in offline]))
+        lo, hi = np.quantile(np.mean(reps, axis=0), [0.025, 0.975])
+        ci = [float(lo), float(hi)]
+        out["early_accuracy"] = {"score": round(early, RECORD_DIGITS), "ci": ci}
     commit = overall_commit_score(blocks)
     out["commit_score"] = commit
-    if commit is not None and commit["n_tasks"] == len(blocks):
+    if commit is not None and (commit["n_tasks"] == len(blocks) or not offline):
         out.update(score=round(commit["score"], RECORD_DIGITS), ci=commit["ci"],
                    score_name="commit_score")  # fmt: skip
     else:
-        out.update(score=out["early_accuracy"]["score"], ci=[float(lo), float(hi)],
+        out.update(score=out["early_accuracy"]["score"], ci=out["early_accuracy"]["ci"],
                    score_name=PRIMARY_SCORE)  # fmt: skip
     return out
 

@@ -5,14 +5,16 @@
     reach-leaderboard run --suite quick [--predictors pft gmm ...] [--workers N] [--data PATH]
     reach-leaderboard submit mypkg.mymodule:make_predictor --name "My predictor" --suite standard
     REACH_LEADERBOARD_SECRET=... reach-leaderboard submit ...   # official: hidden test sets
+    reach-leaderboard submit-policy runs/handover --name "PPO handover" --suite standard
     reach-leaderboard render
     reach-leaderboard validate mypkg.mymodule:make_predictor
     reach-leaderboard sign results/quick-pft-0123456789abcdef.json ...
 
 ``run`` scores built-in predictors (default: every registered baseline plus the ``random`` and
 ``oracle`` reference rows), stores one result per predictor and renders the board; ``submit``
-scores one factory (stopping at its first failure); ``validate`` checks the contract in a
-sandbox on a few reaches without scoring; ``sign`` signs stored results with this
+scores one factory (stopping at its first failure); ``submit-policy`` scores a trained
+``reach-envs train`` run, whose policy commits, on the tasks of its scene; ``validate`` checks
+the contract in a sandbox on a few reaches without scoring; ``sign`` signs stored results with this
 leaderboard's key (records stored before signing existed). With a secret
 (``$REACH_LEADERBOARD_SECRET`` or ``--secret-file``) ``run`` and ``submit`` score on hidden test
 sets derived from it (the results say ``sealed``); without one, on the public seeds. Exit
@@ -81,6 +83,13 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--name", required=True, help="display name on the board")
     _add_suite_args(s, "standard")
     _add_store_args(s)
+
+    sp = add_command(commands, "submit-policy", _cmd_submit_policy,
+                     "score a trained RL run (`reach-envs train`) on a suite")  # fmt: skip
+    sp.add_argument("run_dir", type=Path, help="a run folder written by `reach-envs train`")
+    sp.add_argument("--name", default=None, help="display name (default: ALGO-FOLDER)")
+    _add_suite_args(sp, "standard")
+    _add_store_args(sp)
 
     d = add_command(commands, "render", _cmd_render,
                     "write LEADERBOARD.md and index.html from the results")  # fmt: skip
@@ -251,6 +260,17 @@ def _cmd_submit(args: argparse.Namespace) -> int:
         command="reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv),
         seal=_seal(args),
     )
+
+
+def _cmd_submit_policy(args: argparse.Namespace) -> int:
+    from leaderboard.policy_entry import submit_policy
+
+    return submit_policy(
+        args.run_dir, _suite(args), name=args.name, results_dir=args.results, md_path=args.md,
+        html_path=args.html, workers=args.workers, online=not args.no_online,
+        command="reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv),
+        seal=_seal(args),
+    )  # fmt: skip
 
 
 def _cmd_render(args: argparse.Namespace) -> int:

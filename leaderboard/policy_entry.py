@@ -1,0 +1,176 @@
+"""A trained RL run (`reach-envs train`) as a board row: its entry, its identity, its submission.
+
+A policy entry is an `Entry` of kind ``policy`` whose factory target is ``<run folder>:policy``
+(absolute path). Its tasks run only the online part (`leaderboard.policy_sandbox`): the run's
+predictor and SB3 policy act, in a jailed child, on the same paired test episodes as the
+predictors' tuned commit rules. The parent reads only the run's ``config.json`` and hashes its
+files; the weights are loaded in the child (`baselines.rl.runs.load_policy`: weights only).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import shlex
+import sys
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from leaderboard.entries import Entry
+from leaderboard.sandbox import FactorySpec
+
+#: `Entry.kind` of a trained RL run
+POLICY_KIND = "policy"
+#: the attribute part of a policy entry's factory target
+POLICY_ATTR = "policy"
+
+
+def run_dir_of(entry: Entry) -> Path:
+    """The run folder of a policy `entry`."""
+    return Path(entry.spec.target.rpartition(":")[0])
+
+
+def check_run_folder(run_dir: str | Path) -> dict[str, Any]:
+    """The run folder's config after checking, without loading any of it, that it holds what
+    scoring needs (config, policy weights, predictor checkpoint). Raises
+    `baselines.rl.runs.RunFolderError` naming the problem and the fix."""
+    from baselines.rl.runs import MODEL_FILE, POLICY_FILE, RunFolderError, read_run_config
+
+    run_dir = Path(run_dir)
+    cfg = read_run_config(run_dir)
+    fix = f"re-create it with `reach-envs train ... --out {run_dir}`"
+    zpath, own = run_dir / MODEL_FILE, run_dir / POLICY_FILE
+    if not own.is_file():
+        if not zpath.is_file():
+            raise RunFolderError(f"{zpath}: missing (training did not finish?); {fix}")
+        try:
+            with zipfile.ZipFile(zpath) as zf:
+                if POLICY_FILE not in zf.namelist():
+                    raise RunFolderError(
+                        f"{zpath}: holds no {POLICY_FILE} (not an SB3 model); {fix}"
+                    )
+        except zipfile.BadZipFile as exc:
+            raise RunFolderError(f"{zpath}: corrupted ({exc}); {fix}") from exc
+    return cfg
+
+
+def run_sha256(run_dir: str | Path, cfg: dict[str, Any]) -> str:
+    """SHA-256 (hex) over the files that decide the run's actions: ``config.json``, the policy
+    weights (``policy.pth``, else ``model.zip``) and the predictor checkpoint."""
+    from baselines.rl.runs import CONFIG_FILE, MODEL_FILE, POLICY_FILE
+
+    run_dir = Path(run_dir)
+    weights = run_dir / POLICY_FILE if (run_dir / POLICY_FILE).is_file() else run_dir / MODEL_FILE
+    names = [CONFIG_FILE, weights.name]
+    if cfg["predictor"].get("checkpoint"):
+        names.append(str(cfg["predictor"]["checkpoint"]))
+    h = hashlib.sha256()
+    for name in names:
+        h.update(name.encode() + b"\0" + hashlib.sha256((run_dir / name).read_bytes()).digest())
+    return h.hexdigest()
+
+
+def run_info(run_dir: str | Path) -> dict[str, Any]:
+    """What a policy's task blocks record about the run: folder, hash, env id and layout,
+    algorithm, action mode, action repeat, predictor and its training data, training steps and
+    seed (`check_run_folder` first)."""
+    from reach_envs.registration import ENV_LAYOUTS
+
+    run_dir = Path(run_dir)
+    cfg = check_run_folder(run_dir)
+    pred = cfg["predictor"]
+    return {
+        "run_dir": str(run_dir),
+        "sha256": run_sha256(run_dir, cfg),
+        "env_id": cfg["env_id"],
+        "layout": ENV_LAYOUTS.get(cfg["env_id"]),
+        "sensor": pred.get("sensor"),
+        "algo": cfg["algo"],
+        "actions": cfg.get("actions", "targets"),
+        "action_repeat": int(cfg.get("action_repeat", 1)),
+        "predictor": pred.get("name"),
+        "predictor_train_data": pred.get("train_data"),
+        "trained_steps": cfg.get("trained_steps"),
+        "seed": cfg.get("seed"),
+    }
+
+
+def policy_label(info: dict[str, Any]) -> str:
+    """The ``policy`` of a policy's online block: algorithm, action mode, repeat, predictor."""
+    return (
+        f"{info['algo']} policy (SB3, argmax actions), actions={info['actions']}, "
+        f"action_repeat={info['action_repeat']}, predictor={info['predictor']}"
+    )
+
+
+def policy_entry(run_dir: str | Path, name: str | None = None) -> Entry:
+    """The board row of the run folder `run_dir` (default name ``<algo>-<folder name>``);
+    `RunFolderError` for a malformed run folder."""
+    run_dir = Path(run_dir).resolve()
+    cfg = check_run_folder(run_dir)
+    label = name if name is not None else f"{cfg['algo']}-{run_dir.name}"
+    return Entry(label, FactorySpec(f"{run_dir}:{POLICY_ATTR}"), POLICY_KIND)
+
+
+def score_policy(
+    entry: Entry, suite: Any, *, command: str = "", seal: Any = None, progress: bool = True,
+    workers: int = 1, online: bool = True,
+) -> dict[str, Any]:  # fmt: skip
+    """The record of policy `entry` on `suite` (every task; not applicable ones skipped)."""
+    from leaderboard.runner import run_suite
+
+    return run_suite([entry], suite, command=command, progress=progress, seal=seal,
+                     workers=workers, online=online)[0]  # fmt: skip
+
+
+def submit_policy(
+    run_dir: str | Path,
+    suite: Any,
+    *,
+    name: str | None = None,
+    results_dir: Path | None = None,
+    md_path: Path | None = None,
+    html_path: Path | None = None,
+    command: str = "",
+    seal: Any = None,
+    workers: int = 1,
+    online: bool = True,
+) -> int:
+    """Score the run folder on `suite` and store the record when no task failed and at least
+    one applied; returns the exit status (0 stored, 1 failed or nothing applied).
+
+    Raises:
+        RunFolderError: the run folder is malformed (nothing is run).
+        ValueError: `name` is a built-in's, or the store holds it for another factory.
+    """
+    from leaderboard.board import render
+    from leaderboard.entries import check_submission_name
+    from leaderboard.store import load_results, save_result
+
+    entry = policy_entry(run_dir, name)
+    check_submission_name(entry.name, entry.spec.target, load_results(results_dir)[0])
+    cmd = command or f"reach-leaderboard submit-policy {shlex.quote(str(run_dir))}"
+    rec = score_policy(entry, suite, command=cmd, seal=seal, workers=workers, online=online)
+    blocks = rec["tasks"].values()
+    if rec["failures"] or not any(b["status"] == "ok" for b in blocks):
+        why = {n: b.get("message") for n, b in rec["tasks"].items() if b["status"] != "ok"}
+        print(json.dumps({"submission": entry.name, "status": rec["status"],
+                          "failures": rec["failures"], "not_scored": why}, indent=1))  # fmt: skip
+        print("policy not stored: a result is stored when no task failed and at least one "
+              "applies (see above)", file=sys.stderr)  # fmt: skip
+        return 1
+    path = save_result(rec, results_dir)
+    print(f"wrote {path}")
+    for n, b in rec["tasks"].items():
+        score = (b.get("online") or {}).get("score", {})
+        print(f"  {n}: {b['status']}" + (f", commit score {score['mean']:.1f} "
+              f"[{score['ci'][0]:.1f}, {score['ci'][1]:.1f}]" if score else
+              f" ({b.get('message')})"))  # fmt: skip
+    try:
+        md, ht, _ = render(results_dir, md_path, html_path)
+        print(f"board: {md}, {ht}")
+    except Exception as exc:  # the record is stored; the board is re-rendered by `render`
+        print(f"warning: the board was not re-rendered ({exc!r}); the record is stored",
+              file=sys.stderr)  # fmt: skip
+    return 0

@@ -1,0 +1,241 @@
+"""The parent's side of a policy submission: a trained RL run scored on a task's paired episodes.
+
+`run_policy_task` runs the task's online part only: per seed, the same paired test episodes as
+the predictors' (`leaderboard.online.paired_episodes`: same reaches, env seeds, sensor noise and
+reference returns), with the run's policy committing. The parent owns the env; the run (its
+predictor and its SB3 policy: a run folder is code) acts in a jailed child with the task's
+limits (`SandboxedPolicy`, child side `leaderboard.child_policy`): per env step the parent sends
+the base observation and the public part of the info, the child replies with the raw env action,
+which the parent checks against the env's action space. A task of another scene than the run's,
+or without an online part, is not applicable (`NotApplicableTask`); a broken run, an invalid
+action, a crash or a limit gives a `FailedTask` whose fix speaks of run folders.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+
+from leaderboard.child_policy import public_info
+from leaderboard.entries import Entry
+from leaderboard.failures import SubmissionFailure
+from leaderboard.jail import Jail
+from leaderboard.results import FailedTask, TaskOutcome
+from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
+from leaderboard.suites import Seal, Task
+
+#: largest reply of the child to a policy call (bytes): ``{"action": a}``
+ACTION_REPLY_CAP = 4096
+
+#: what to change, per failure cause, for a run folder
+POLICY_FIXES: dict[str, str] = {
+    "factory": "the run folder must load with `reach-envs evaluate RUN_DIR` (weights that fit the "
+    "model rebuilt from config.json, the predictor checkpoint of the same scene); retrain it",
+    "import": "the run folder must load with `reach-envs evaluate RUN_DIR`; retrain it",
+    "update": "the run's policy or predictor raised while acting; check that `reach-envs "
+    "evaluate RUN_DIR` runs, and retrain with this version of reach-envs",
+    "protocol": "the policy must return one action of the env's Discrete(K + 1) space per step "
+    "(0 waits, k commits to target k - 1)",
+    "timeout": "the task's time budget covers all of its episodes; use a smaller policy or "
+    "predictor, or a larger action repeat",
+    "memory": "the run's predictor and policy must fit the task's memory limit",
+}
+
+
+class SandboxedPolicy(SandboxedPredictor):
+    """A run folder's policy in a jailed child process (`leaderboard.child_policy`).
+
+    Args:
+        run_dir: the run folder (absolute).
+        limits: the task's wall-clock and memory limits.
+    """
+
+    def __init__(self, run_dir: Path, limits: Limits) -> None:
+        super().__init__(FactorySpec(f"{run_dir}:policy"), limits)
+        self.run_dir = Path(run_dir)
+        self.n_steps = 0
+        self.seed = -1  # the task seed being scored
+
+    def start(self) -> SandboxedPolicy:
+        """Start the jailed child (the run folder readable in it) and load the run there."""
+        self._deadline = time.monotonic() + self.limits.wall_s
+        self._jail = Jail(self.limits.memory_mb)
+        self._conn = Connection(self._jail.start((str(self.run_dir),)).detach())
+        hello = self._recv("start").value
+        facts = hello.get("isolation") if isinstance(hello, dict) else None
+        self.isolation = self._jail.isolation(facts if isinstance(facts, dict) else {})
+        self._call("policy_load", str(self.run_dir), phase="load", cap=ACTION_REPLY_CAP)
+        return self
+
+    def act(self, op: str, obs: Any, info: dict[str, Any], n_actions: int) -> int:
+        """The child's raw env action for `obs` (``op``: ``policy_reset`` at an episode's first
+        observation, else ``policy_step``), checked to be in ``0 .. n_actions - 1``."""
+        sent = {k: np.asarray(v) for k, v in obs.items()}
+        msg = self._call(op, sent, public_info(info), cap=ACTION_REPLY_CAP)
+        value = msg.value if isinstance(msg.value, dict) else {}
+        a = value.get("action")
+        if not (isinstance(a, int) and not isinstance(a, bool) and 0 <= a < n_actions):
+            raise self._fail(
+                "protocol",
+                f"{self.run_dir}: the policy's action {a!r} is not in Discrete({n_actions})",
+            )
+        self.n_steps += 1
+        return a
+
+
+class RemotePolicy:
+    """The commit policy of `leaderboard.online` for a `SandboxedPolicy` (``reset(info)`` then
+    one ``(obs, info) -> action`` per env step)."""
+
+    def __init__(self, sb: SandboxedPolicy, n_actions: int) -> None:
+        self.sb, self.n_actions = sb, int(n_actions)
+        self._first = True
+
+    def reset(self, info: dict[str, Any]) -> None:
+        self._first = True
+
+    def __call__(self, obs: Any, info: dict[str, Any]) -> int:
+        op = "policy_reset" if self._first else "policy_step"
+        self._first = False
+        return self.sb.act(op, obs, info, self.n_actions)
+
+
+@dataclass(frozen=True)
+class PolicyTaskResult:
+    """A trained policy scored on every seed of one task (online part only).
+
+    Attributes:
+        task, layout: task name and layout; n_targets: K; seeds: the task seeds.
+        predictor_info: the run (`leaderboard.policy_entry.run_info`) and the jail's isolation.
+        wall_s: seconds of the task; phases_s: per phase (prepare, start, online).
+        online: the paired test episodes and the commit score (``rules`` empty).
+    """
+
+    status: ClassVar[str] = "ok"
+    kind: ClassVar[str] = "policy"
+
+    task: str
+    layout: str
+    n_targets: int
+    seeds: tuple[int, ...]
+    predictor_info: dict[str, Any]
+    wall_s: float
+    phases_s: dict[str, float]
+    online: Any  # leaderboard.commit_score.OnlineResult
+
+    def as_dict(self) -> dict[str, Any]:
+        """The task block of a record: no offline fields, the predictors' ``online`` block."""
+        return {
+            "status": self.status, "kind": self.kind, "task": self.task, "layout": self.layout,
+            "n_targets": self.n_targets, "seeds": list(self.seeds),
+            "predictor_info": self.predictor_info, "wall_s": self.wall_s,
+            "phases_s": self.phases_s, "online": self.online.as_dict(),
+        }  # fmt: skip
+
+
+@dataclass(frozen=True)
+class NotApplicableTask:
+    """A task the run cannot act on (another scene, or no online part): skipped, not failed."""
+
+    status: ClassVar[str] = "skipped"
+    kind: ClassVar[str] = "policy"
+
+    task: str
+    layout: str
+    reason: str
+    predictor_info: dict[str, Any] = field(default_factory=dict)
+
+    def as_dict(self) -> dict[str, Any]:
+        """The task block of a record."""
+        fix = "submit a run trained on this task's scene to score it here"
+        return {
+            "status": self.status, "kind": self.kind, "task": self.task, "layout": self.layout,
+            "failure": {"cause": "not_applicable", "detail": self.reason, "fix": fix},
+            "message": f"not applicable: {self.reason}", "predictor_info": self.predictor_info,
+        }  # fmt: skip
+
+
+def _not_applicable(task: Task, info: dict[str, Any], online: bool) -> str | None:
+    """Why the run does not apply to `task` (None: it does)."""
+    if not online:
+        return "the online part was switched off (policies are scored online only)"
+    if task.data is not None or task.online.n_episodes <= 0:
+        return "the task has no online part (recorded data or no episodes)"
+    if info["layout"] != task.layout:
+        return (
+            f"the run was trained on {info['env_id']} (layout {info['layout']!r}); this task's "
+            f"layout is {task.layout!r}"
+        )
+    return None
+
+
+def _policy_failure(f: SubmissionFailure) -> SubmissionFailure:
+    """`f` with the fix for a run folder (the predictors' fixes speak of predictors)."""
+    return SubmissionFailure(f.cause, f.detail, POLICY_FIXES.get(f.cause, f.fix))
+
+
+def _episodes(sb: SandboxedPolicy, task: Task, seal: Seal | None, phases: dict) -> list[Any]:
+    """Every seed's paired test episodes under the sandboxed policy."""
+    from human_models.layouts import get_layout
+    from leaderboard.data import prepare_task
+    from leaderboard.online import paired_episodes
+
+    remote = RemotePolicy(sb, get_layout(task.layout).n_targets + 1)
+    out = []
+    for seed in task.seeds:
+        t0, sb.seed = time.monotonic(), seed
+        out += paired_episodes(task, prepare_task(task, seed, seal), seed, seal, lambda i: remote)
+        phases["online"] += time.monotonic() - t0
+    return out
+
+
+def run_policy_task(
+    entry: Entry, task: Task, *, online: bool = True, seal: Seal | None = None
+) -> TaskOutcome | NotApplicableTask | PolicyTaskResult:
+    """Score the run folder of policy `entry` on `task`: a `PolicyTaskResult`, a
+    `NotApplicableTask` or a `FailedTask` (the time budget covers every seed's episodes)."""
+    from leaderboard.commit_score import OnlineResult
+    from leaderboard.data import prepare_task
+    from leaderboard.online import references
+    from leaderboard.policy_entry import policy_label, run_dir_of, run_info
+
+    t_start = time.monotonic()
+    run_dir = run_dir_of(entry)
+    try:
+        info = run_info(run_dir)
+    except (OSError, ValueError) as exc:  # RunFolderError is a ValueError
+        f = SubmissionFailure("factory", f"{run_dir}: {exc}", POLICY_FIXES["factory"])
+        return FailedTask(task.name, task.layout, -1, f, {}, time.monotonic() - t_start)
+    why = _not_applicable(task, info, online)
+    if why is not None:
+        return NotApplicableTask(task.name, task.layout, why, {"run": info})
+    phases = {"prepare": 0.0, "start": 0.0, "online": 0.0}
+    for seed in task.seeds:  # data and reference returns before the policy's clock starts
+        prepare_task(task, seed, seal)
+        references(task, seed, seal)
+    phases["prepare"] = time.monotonic() - t_start
+    sb = SandboxedPolicy(run_dir, Limits(task.time_budget_s, task.memory_mb))
+    pinfo: dict[str, Any] = {"run": info}
+    try:
+        t0 = time.monotonic()
+        sb.start()
+        pinfo["isolation"] = dict(sb.isolation)
+        phases["start"] = time.monotonic() - t0
+        episodes = _episodes(sb, task, seal, phases)
+    except Exception as exc:
+        f = (_policy_failure(exc) if isinstance(exc, SubmissionFailure)
+             else SubmissionFailure("crash", f"harness error: {exc!r}"))  # fmt: skip
+        return FailedTask(task.name, task.layout, sb.seed, f, pinfo, time.monotonic() - t_start)
+    finally:
+        sb.close()
+    pinfo["n_steps"] = sb.n_steps
+    return PolicyTaskResult(
+        task.name, task.layout, prepare_task(task, task.seeds[0], seal).test.layout.n_targets,
+        tuple(task.seeds), pinfo, time.monotonic() - t_start, phases,
+        OnlineResult.of(episodes, policy_label(info)),
+    )  # fmt: skip
