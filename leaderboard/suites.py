@@ -262,7 +262,7 @@ def _quick(name: str, layout: str, sensor: str, n_per_class: int, description: s
     budget (unless `kw` says otherwise)."""
     people = SplitSpec("random", test_fraction=0.25, unseen_people=_NEW_PEOPLE)
     split = kw.pop("split", None) or people
-    online = OnlineSpec(n_episodes=50, confirm_candidates=3, confirm_episodes=16)
+    online = OnlineSpec(n_episodes=50, confirm_candidates=2, confirm_episodes=10)
     return Task(name, layout, sensor, seeds=(0,), n_per_class=n_per_class, subjects=6,
                 split=split, description=description, online=online,
                 **{"time_budget_s": 240.0, **kw})  # fmt: skip
