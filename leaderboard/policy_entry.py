@@ -72,20 +72,25 @@ def run_sha256(run_dir: str | Path, cfg: dict[str, Any]) -> str:
 
 
 def run_info(run_dir: str | Path) -> dict[str, Any]:
-    """What a policy's task blocks record about the run: folder, hash, env id and layout,
-    algorithm, action mode, action repeat, predictor and its training data, training steps and
-    seed (`check_run_folder` first)."""
+    """What a policy's task blocks record about the run: folder, hash, env id, layout, sensor,
+    env kwargs, algorithm, action mode, action repeat, predictor and its training data, training
+    steps and seed (`check_run_folder` first)."""
+    from human_models.layouts import get_layout
     from reach_envs.registration import ENV_LAYOUTS
 
     run_dir = Path(run_dir)
     cfg = check_run_folder(run_dir)
     pred = cfg["predictor"]
+    layout = ENV_LAYOUTS.get(cfg["env_id"])
+    kwargs = dict(cfg["env_kwargs"])
+    default = get_layout(layout).default_sensor if layout else None
     return {
         "run_dir": str(run_dir),
         "sha256": run_sha256(run_dir, cfg),
         "env_id": cfg["env_id"],
-        "layout": ENV_LAYOUTS.get(cfg["env_id"]),
-        "sensor": pred.get("sensor"),
+        "layout": layout,
+        "sensor": kwargs.get("sensor") or pred.get("sensor") or default,
+        "env_kwargs": kwargs,
         "algo": cfg["algo"],
         "actions": cfg.get("actions", "targets"),
         "action_repeat": int(cfg.get("action_repeat", 1)),

@@ -6,9 +6,10 @@ reference returns), with the run's policy committing. The parent owns the env; t
 predictor and its SB3 policy: a run folder is code) acts in a jailed child with the task's
 limits (`SandboxedPolicy`, child side `leaderboard.child_policy`): per env step the parent sends
 the base observation and the public part of the info, the child replies with the raw env action,
-which the parent checks against the env's action space. A task of another scene than the run's,
-or without an online part, is not applicable (`NotApplicableTask`); a broken run, an invalid
-action, a crash or a limit gives a `FailedTask` whose fix speaks of run folders.
+which the parent checks against the env's action space. A task of another scene or sensor than
+the run's (or whose env the run's env kwargs change), or without an online part, is not
+applicable (`NotApplicableTask`); a broken run, an invalid action, a crash or a limit gives a
+`FailedTask` whose fix speaks of run folders.
 """
 
 from __future__ import annotations
@@ -31,6 +32,12 @@ from leaderboard.suites import Seal, Task
 
 #: largest reply of the child to a policy call (bytes): ``{"action": a}``
 ACTION_REPLY_CAP = 4096
+
+#: env kwargs of a run that leave the task's env as it is (the observation's format, the sensor,
+#: and what only shapes training: rewards, the conflict margin, the env's own pool of people)
+SAME_ENV_KWARGS = frozenset(
+    {"flatten", "sensor", "reward_weights", "safety_margin_m", "n_subjects"}
+)
 
 #: what to change, per failure cause, for a run folder
 POLICY_FIXES: dict[str, str] = {
@@ -171,6 +178,11 @@ def _not_applicable(task: Task, info: dict[str, Any], online: bool) -> str | Non
             f"the run was trained on {info['env_id']} (layout {info['layout']!r}); this task's "
             f"layout is {task.layout!r}"
         )
+    if info["sensor"] != task.sensor:
+        return f"the run was trained with sensor {info['sensor']!r}; this task's is {task.sensor!r}"
+    other = sorted(set(info["env_kwargs"]) - SAME_ENV_KWARGS)
+    if other:
+        return f"the run's env differs from the task's env in {other} ({info['env_kwargs']})"
     return None
 
 

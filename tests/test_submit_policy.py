@@ -30,7 +30,8 @@ def _task(name: str, layout: str, sensor: str, **kw: Any) -> Task:
 
 
 HANDOVER = _task("handover", "handover", "mediapipe30")
-SUITE = Suite("policy-test", "1", (HANDOVER, _task("bins", "sort_bins", "vicon120")))
+SUITE = Suite("policy-test", "1", (HANDOVER, _task("bins", "sort_bins", "vicon120"),
+                                   _task("handover_kinect", "handover", "kinect30")))  # fmt: skip
 
 
 def _train(out: Path, action_repeat: int) -> Path:
@@ -93,11 +94,32 @@ def test_policy_record_has_the_predictors_paired_episodes(record: dict[str, Any]
     assert "_signature" in record
 
 
-def test_other_scene_is_not_applicable(record: dict[str, Any]) -> None:
-    block = record["tasks"]["bins"]
+@pytest.mark.parametrize(
+    ("task", "says"),
+    [("bins", ["ReachEnvs/Handover-v0", "'sort_bins'"]), ("handover_kinect", ["'kinect30'"])],
+)
+def test_other_scene_or_sensor_is_not_applicable(
+    task: str, says: list[str], record: dict[str, Any]
+) -> None:
+    block = record["tasks"][task]
     assert block["status"] == "skipped" and block["failure"]["cause"] == "not_applicable"
-    assert "ReachEnvs/Handover-v0" in block["message"] and "sort_bins" in block["message"]
+    assert all(s in block["message"] for s in says), block["message"]
     assert record["failures"] == [] and record["status"] == "partial"
+
+
+def test_a_run_of_another_env_configuration_is_not_applicable(
+    runs: dict[int, Path], tmp_path: Path
+) -> None:
+    from leaderboard.policy_entry import policy_entry, score_policy
+
+    run = tmp_path / "run"
+    shutil.copytree(runs[1], run)
+    cfg = json.loads((run / "config.json").read_text())
+    cfg["env_kwargs"]["window"] = 5
+    (run / "config.json").write_text(json.dumps(cfg))
+    rec = score_policy(policy_entry(run, "w5"), Suite("p", "1", (HANDOVER,)), progress=False)
+    block = rec["tasks"]["handover"]
+    assert block["status"] == "skipped" and "['window']" in block["message"]
 
 
 def _replay(run_dir: Path, per_episode: dict[str, list]) -> list[float]:
