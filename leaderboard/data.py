@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 
 from human_models.data import ReachDataset
-from leaderboard.suites import Seal, Task, data_seeds, file_sha256
+from leaderboard.suites import DATASET_PREFIX, Seal, Suite, Task, data_seeds, file_sha256
 
 
 @dataclass
@@ -141,6 +141,12 @@ def load_task_file(task: Task) -> ReachDataset:
 
     if task.data is None:
         raise ValueError(f"task {task.name!r} has no recorded data file")
+    if task.data.startswith(DATASET_PREFIX):
+        from human_models.datasets import load_dataset
+
+        full = load_dataset(task.data[len(DATASET_PREFIX) :])  # its SHA-256 checked first
+        check_physical_bounds(full, task.data)
+        return full
     if task.data_sha256 is not None and file_sha256(task.data) != task.data_sha256:
         raise ValueError(
             f"{task.data}: the file changed after the suite was built (SHA-256 differs from "
@@ -149,6 +155,17 @@ def load_task_file(task: Task) -> ReachDataset:
     full = load_recorded(task.data, layout=task.layout or None)
     check_physical_bounds(full, task.data)
     return full
+
+
+def check_suite_data(suite: Suite) -> None:
+    """Refuse a suite whose public datasets are not fetched (or not the pinned files) before
+    anything runs: `human_models.datasets.DatasetMissingError` / `ChecksumError` name the
+    fetch command."""
+    for task in suite.tasks:
+        if task.data is not None and task.data.startswith(DATASET_PREFIX):
+            from human_models.datasets import verify
+
+            verify(task.data[len(DATASET_PREFIX) :])
 
 
 def _observe(task: Task, seed: int) -> tuple[ReachDataset, ReachDataset]:

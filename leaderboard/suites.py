@@ -24,6 +24,8 @@ protocol scores those new people; the seen people's test reaches are a second co
 - ``standard`` — the papers' protocols: PFT's 1-axis and 2-axes tasks with 10 training reaches per
   class and repeated random sub-sampling, PFT's task-prior sequences, HINT's 176-target grid with
   held-out targets, MEDIRL's handover with MediaPipe-like tracking, FST-Trans's assembly.
+- ``recorded`` — one new-people task per public dataset of `human_models.datasets`
+  (``kinect_intent``, ``roag``), offline; runnable once the user has fetched the files.
 """
 
 from __future__ import annotations
@@ -45,7 +47,7 @@ PRIMARY_DOC = (
     "early accuracy: mean tie-aware accuracy at 20/40/60/80 % of the reach by time, in % "
     "(PFT's M4 fractions); chance = 100/K"
 )
-SUITE_NAMES: tuple[str, ...] = ("quick", "standard")
+SUITE_NAMES: tuple[str, ...] = ("quick", "standard", "recorded")
 
 SplitName = Literal["random", "subject", "target", "target+random"]
 SPLITS: tuple[str, ...] = get_args(SplitName)
@@ -338,7 +340,36 @@ STANDARD = Suite(
     ),
 )  # fmt: skip
 
-SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD}
+#: `Task.data` of a task on a public dataset of `human_models.datasets`: this prefix + its name
+DATASET_PREFIX = "dataset:"
+
+
+def _recorded(name: str, split: SplitSpec, description: str) -> Task:
+    """A task on public dataset `name` (fetched by the user, its pinned SHA-256 checked before
+    it is read): the fitted layout, default configs, offline only (the envs replay the
+    synthesized scenes)."""
+    from human_models.datasets import get_entry
+
+    return Task(f"{name}_new_people", "", "none", seeds=(0, 1), n_per_class=1, split=split,
+                config="default", predictor_options=_POOL, online=OnlineSpec(n_episodes=0),
+                data=DATASET_PREFIX + name, data_sha256=get_entry(name).sha256,
+                time_budget_s=3600.0, description=description)  # fmt: skip
+
+
+RECORDED = Suite(
+    name="recorded",
+    version="1",
+    description="public recordings, new people (fetch each file first: reach-envs fetch NAME)",
+    tasks=(
+        _recorded("kinect_intent", SplitSpec("subject", test_fraction=0.5),
+                  "Kinect card making: 6 reach-and-take targets, one actor trains, the other "
+                  "tests"),
+        _recorded("roag", SplitSpec("random", test_fraction=0.2, unseen_people=2 / 7),
+                  "ROAG reaching: 49 goals, 7 participants, 2 held out whole"),
+    ),
+)  # fmt: skip
+
+SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD, "recorded": RECORDED}
 
 
 def get_suite(name: str | Suite) -> Suite:

@@ -174,7 +174,7 @@ def test_two_concurrent_submissions_both_land(tmp_path: Path) -> None:
 
 
 def test_suites_are_frozen_data() -> None:
-    assert set(SUITES) == {"quick", "standard"}
+    assert set(SUITES) == {"quick", "standard", "recorded"}
     assert {t.layout for t in QUICK.tasks} == {
         "sort_bins", "grid_2x2", "grid_3x3", "hint_grid", "handover", "assembly",
     }  # fmt: skip

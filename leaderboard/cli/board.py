@@ -110,8 +110,9 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _suite(args: argparse.Namespace) -> Any:
     """The suite of the arguments: ``--tasks`` picks tasks, ``--data`` adds a recorded task,
-    whose file is read and checked here, before any task runs."""
-    from leaderboard.data import load_task_file
+    whose file is read and checked here, before any task runs (as are the public datasets of
+    the suite: an unfetched one ends the command with the fetch command)."""
+    from leaderboard.data import check_suite_data, load_task_file
     from leaderboard.suites import get_suite, recorded_task
 
     suite = get_suite(args.suite)
@@ -125,6 +126,7 @@ def _suite(args: argparse.Namespace) -> Any:
         task = recorded_task(str(args.data), layout=args.data_layout)
         load_task_file(task)  # a RecordedDataError (a ValueError) ends the command here
         suite = suite.with_tasks((*suite.tasks, task), "data")
+    check_suite_data(suite)
     return suite
 
 

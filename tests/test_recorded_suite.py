@@ -1,0 +1,59 @@
+"""The recorded suite: refused with the fetch command until the files are fetched, then a
+leave-people-out task per public dataset scored offline (on fake files in each format)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from leaderboard.cli.board import main as board_main
+from leaderboard.data import prepare_task
+from leaderboard.entries import builtin_entries
+from leaderboard.runner import run_suite
+from leaderboard.suites import RECORDED, get_suite
+from tests.test_datasets import data_home, fake_kinect, pin, place, roag_csv
+
+__all__ = ["data_home"]  # the autouse fixture: own data folder, no network
+
+
+def test_recorded_suite_is_refused_until_fetched(capsys) -> None:
+    assert get_suite("recorded") is RECORDED
+    assert board_main(["run", "--suite", "recorded", "--predictors", "random"]) == 2
+    err = capsys.readouterr().err
+    assert "reach-envs fetch kinect_intent" in err and "--from PATH" in err
+
+
+def _fake_roag_seven(tmp_path: Path) -> bytes:
+    import zipfile
+
+    path = tmp_path / "roag7.zip"
+    with zipfile.ZipFile(path, "w") as zf:
+        for p in range(1, 8):
+            zf.writestr(f"all/p{p:02d}_h_complete_data.csv", roag_csv([1, 2, 3, 1, 2, 3]))
+    return path.read_bytes()
+
+
+def test_recorded_suite_scores_new_people_on_the_fakes(tmp_path, monkeypatch) -> None:
+    kin, roag = fake_kinect(tmp_path), _fake_roag_seven(tmp_path)
+    pin(monkeypatch, "kinect_intent", kin)
+    pin(monkeypatch, "roag", roag)
+    place(kin, "kinect_intent")
+    place(roag, "roag")
+    kt, rt = RECORDED.tasks
+    d = prepare_task(kt, 0)
+    assert set(d.test.subjects).isdisjoint(d.train.subjects)  # one actor trains, one tests
+    d = prepare_task(rt, 0)
+    new = {tr.subject for tr, s in zip(d.test, d.person_seen, strict=True) if not s}
+    assert len(new) == 2 and new.isdisjoint(d.train.subjects) and new.isdisjoint(d.val.subjects)
+    recs = run_suite(builtin_entries(["nearest_direction", "random"]), RECORDED, progress=False)
+    by = {r["name"]: r for r in recs}
+    assert all(r["status"] == "ok" for r in recs), [r["failures"] for r in recs]
+    for r in recs:  # offline only: ranked by early accuracy
+        assert r["overall"]["score_name"] == "early_accuracy"
+        assert r["overall"]["commit_score"] is None
+    k = by["random"]["tasks"][rt.name]["n_targets"]
+    assert by["random"]["tasks"][rt.name]["primary"]["mean"] == pytest.approx(100.0 / k)
+    nd = by["nearest_direction"]["tasks"][rt.name]["primary"]["mean"]
+    assert nd > 100.0 / k + 20.0 and np.isfinite(nd)
