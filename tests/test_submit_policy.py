@@ -257,3 +257,20 @@ def test_the_child_is_sent_no_label() -> None:
         sent = public_info(i)
         assert set(sent) <= set(PUBLIC_INFO) and "sensor_frames" in sent
         assert not {"true_target", "correct", "reward_terms", "reach_duration_s"} & set(sent)
+
+
+def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> None:
+    from leaderboard.online import references
+    from leaderboard.policy_entry import policy_entry, score_policy
+    from leaderboard.suites import Seal
+
+    seal = Seal.from_secret("policy-test-secret-0123456789")
+    rec = score_policy(policy_entry(runs[1], "ppo-sealed"), Suite("p", "1", (HANDOVER,)),
+                       seal=seal, progress=False)  # fmt: skip
+    assert rec["sealed"] and rec["secret_sha256"] == seal.fingerprint
+    pe = rec["tasks"]["handover"]["online"]["per_episode"]
+    r_none, r_oracle = references(HANDOVER, 0, seal)
+    np.testing.assert_allclose(pe["r_none"], r_none, atol=1e-5)
+    np.testing.assert_allclose(pe["r_oracle"], r_oracle, atol=1e-5)
+    public, _ = references(HANDOVER, 0, None)
+    assert not np.allclose(public, r_none)
