@@ -34,22 +34,25 @@ SUITE = Suite("policy-test", "1", (HANDOVER, _task("bins", "sort_bins", "vicon12
                                    _task("handover_kinect", "handover", "kinect30")))  # fmt: skip
 
 
-def _train(out: Path, action_repeat: int) -> Path:
+def _train(out: Path, action_repeat: int, env_kwargs: dict[str, Any] | None = None) -> Path:
     from baselines.rl import train
 
     return train(
         "ReachEnvs/Handover-v0", predictor="pft", steps=128, out=out, seed=1000,
         predictor_seed=1000, predictor_n_per_class=2, action_repeat=action_repeat,
         hyperparams={"n_steps": 64, "batch_size": 32}, eval_freq=0, checkpoint_freq=0,
-        progress_bar=False,
+        progress_bar=False, env_kwargs=env_kwargs,
     )  # fmt: skip
 
 
 @pytest.fixture(scope="module")
-def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[int, Path]:
-    """Tiny handover runs by action repeat."""
+def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[Any, Path]:
+    """Tiny handover runs by action repeat, and ``"dict"``: the env's ``Dict`` observation
+    (flattened by the stack's ``FlattenObservation``, not by the env)."""
     root = tmp_path_factory.mktemp("runs")
-    return {r: _train(root / f"repeat{r}", r) for r in (1, 3)}
+    out: dict[Any, Path] = {r: _train(root / f"repeat{r}", r) for r in (1, 3)}
+    out["dict"] = _train(root / "dict", 1, env_kwargs={})
+    return out
 
 
 @pytest.fixture(scope="module")
@@ -143,9 +146,9 @@ def _replay(run_dir: Path, per_episode: dict[str, list]) -> list[float]:
     return out
 
 
-@pytest.mark.parametrize("repeat", [1, 3])
+@pytest.mark.parametrize("repeat", [1, 3, "dict"])
 def test_returns_equal_an_in_process_replay(
-    repeat: int, runs: dict[int, Path], record: dict[str, Any]
+    repeat: Any, runs: dict[Any, Path], record: dict[str, Any]
 ) -> None:
     from leaderboard.policy_entry import policy_entry, score_policy
 
@@ -156,7 +159,8 @@ def test_returns_equal_an_in_process_replay(
         block = score_policy(entry, Suite("p", "1", (HANDOVER,)), progress=False)["tasks"][
             "handover"
         ]
-        assert block["predictor_info"]["run"]["action_repeat"] == repeat
+        run = block["predictor_info"]["run"]
+        assert run["action_repeat"] == (1 if repeat == "dict" else repeat)
     pe = block["online"]["per_episode"]
     np.testing.assert_allclose(pe["reward"], _replay(runs[repeat], pe), atol=2e-5)
 
