@@ -55,7 +55,7 @@ def test_help_shows_defaults_and_choices(capsys) -> None:
     with pytest.raises(SystemExit):
         board(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "one of quick, standard (default: quick)" in text
+    assert "one of quick, standard, recorded (default: quick)" in text
     with pytest.raises(SystemExit):
         board(["run", "--workers", "0"])
     assert "must be >= 1" in capsys.readouterr().err
