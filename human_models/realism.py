@@ -24,6 +24,7 @@ carry percentile intervals from resampling people.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Hashable, Sequence
 from dataclasses import dataclass
 
@@ -236,8 +237,8 @@ def people_interval(
     level: float = 0.95,
 ) -> np.ndarray:
     """(2, D) percentile interval of ``fn(points, people, groups)`` over `n_boot` resamplings of
-    the people with replacement (a person drawn twice counts as two people); NaN rows when fewer
-    than two people."""
+    the people with replacement (a person drawn twice counts as two people); NaN where no
+    replicate is finite or with fewer than two people."""
     names = list(dict.fromkeys(people))
     points = np.asarray(points, dtype=np.float64)
     if len(names) < 2:
@@ -251,7 +252,9 @@ def people_interval(
         labels = np.concatenate([np.full(rows[names[i]].size, j) for j, i in enumerate(pick)])
         reps.append(fn(points[idx], labels.tolist(), [groups[i] for i in idx]))
     a = (1.0 - level) / 2.0
-    return np.nanquantile(np.array(reps), [a, 1.0 - a], axis=0)
+    with warnings.catch_warnings():  # an axis without a finite replicate is NaN, said above
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return np.nanquantile(np.array(reps), [a, 1.0 - a], axis=0)
 
 
 def _free_starts(ds: ReachDataset) -> np.ndarray:

@@ -21,8 +21,10 @@ The figure and the table are written by `leaderboard.realism_plot`.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
+import time
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -35,14 +37,13 @@ from human_models.realism import DatasetRealism, measure_dataset
 from human_models.stats import N_BOOT, MeanCI, bootstrap_ci, bootstrap_replicates
 from leaderboard.offline import M4_FRACTIONS, OfflineResult, evaluate_offline
 
-#: built-in predictors the report scores by default: every learned and reference predictor
-#: whose ``tiny`` preset fits a synthesized scene in seconds (the oracle and the random guess
-#: are bounds, not people models)
+#: built-in predictors the report scores by default: the learned and reference predictors whose
+#: ``tiny`` preset fits and scores a synthesized scene's folds in under a minute (HINT takes a few
+#: minutes: ask for it with ``--predictors``; the oracle and the random guess are bounds)
 DEFAULT_PREDICTORS: tuple[str, ...] = (
     "pft",
     "gmm",
     "medirl",
-    "hint",
     "zero_velocity",
     "ltd_gcn",
     "constant_velocity",
@@ -61,6 +62,7 @@ class PredictorDrop:
         seen: held-out reaches of the people it was fitted on.
         unseen: reaches of the held-out people.
         drop: seen minus unseen, percentage points, with the interval of the difference.
+        seconds: wall time of fitting and scoring every fold.
         error: why the predictor could not be scored on this dataset ("" when it was).
     """
 
@@ -68,6 +70,7 @@ class PredictorDrop:
     seen: MeanCI
     unseen: MeanCI
     drop: MeanCI
+    seconds: float = math.nan
     error: str = ""
 
 
@@ -207,7 +210,7 @@ def predictor_drops(
     out = []
     for name in predictors:
         acc: dict[str, list[np.ndarray]] = {"seen": [], "unseen": [], "gs": [], "gu": []}
-        error = ""
+        error, t0 = "", time.perf_counter()
         for fold in split:
             try:
                 s, u = _score_fold(name, ds, fold)
@@ -220,7 +223,8 @@ def predictor_drops(
             acc["gs"].append(subj[fold[1]])
             acc["gu"].append(subj[fold[2]])
             bar.update(1)
-        out.append(_drop(name, acc, error, n_boot, seed))
+        drop = _drop(name, acc, error, n_boot, seed)
+        out.append(dataclasses.replace(drop, seconds=time.perf_counter() - t0))
     bar.close()
     return tuple(out)
 
@@ -230,7 +234,7 @@ def _drop(
 ) -> PredictorDrop:
     if error:
         nan = MeanCI(math.nan, math.nan, math.nan, 0)
-        return PredictorDrop(name, nan, nan, nan, error)
+        return PredictorDrop(name, nan, nan, nan, error=error)
     s, gs, u, gu = (np.concatenate(acc[k]) for k in ("seen", "gs", "unseen", "gu"))
     kw = {"n_boot": n_boot, "seed": seed}
     return PredictorDrop(

@@ -77,11 +77,11 @@ def start_table(reports: Sequence[RealismReport]) -> str:
 
 
 def drop_table(reports: Sequence[RealismReport]) -> str:
-    """Markdown: every predictor's early accuracy (%) on seen and unseen people and the drop
-    (percentage points), per dataset."""
+    """Markdown: every predictor's early accuracy (%) on seen and unseen people, the drop
+    (percentage points) and the time its folds took (s), per dataset."""
     lines = [
-        _row(["predictor", "data", "seen (%)", "unseen (%)", "drop (points)"]),
-        _row(["---", "---", "---:", "---:", "---:"]),
+        _row(["predictor", "data", "seen (%)", "unseen (%)", "drop (points)", "time (s)"]),
+        _row(["---", "---", "---:", "---:", "---:", "---:"]),
     ]
     names = list(dict.fromkeys(d.predictor for r in reports for d in r.drops))
     for name in names:
@@ -90,11 +90,11 @@ def drop_table(reports: Sequence[RealismReport]) -> str:
                 if d.predictor != name:
                     continue
                 if d.error:
-                    lines.append(_row([name, _name(r), "failed", "failed", d.error[:80]]))
+                    lines.append(_row([name, _name(r), "failed", "failed", d.error[:80], "–"]))
                     continue
                 lines.append(
                     _row([name, _name(r), _ci(d.seen, digits=1), _ci(d.unseen, digits=1),
-                          _ci(d.drop, digits=1)])
+                          _ci(d.drop, digits=1), f"{d.seconds:.0f}"])
                 )  # fmt: skip
     return "\n".join(lines)
 
@@ -161,7 +161,7 @@ def _drop_panel(ax, reports: Sequence[RealismReport], labels: list[str]) -> None
     ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
     ax.set_title("early-accuracy drop, seen → unseen people", fontsize=10)
     ax.set_ylabel("percentage points")
-    ax.legend(fontsize=6)
+    ax.legend(fontsize=6, ncol=3, loc="lower center")
     ax.grid(alpha=0.3, axis="y")
 
 
@@ -192,14 +192,16 @@ def plot_report(reports: Sequence[RealismReport], path: str | Path) -> Path:
     return path
 
 
-def write_report(reports: Sequence[RealismReport], out_dir: str | Path) -> dict[str, Path]:
-    """Write ``realism.png``, ``realism.md`` (the tables) and ``realism.json`` (every number)
-    into `out_dir`; returns the paths by kind."""
+def write_report(
+    reports: Sequence[RealismReport], out_dir: str | Path, figure: str | Path | None = None
+) -> dict[str, Path]:
+    """Write ``realism.md`` (the tables), ``realism.json`` (every number) and the figure
+    (`figure`, default ``realism.png``) into `out_dir`; returns the paths by kind."""
     out = Path(out_dir)
     # arrays to nested lists first (keeping their shape), then floats rounded, NaN as null
     record = [to_jsonable(to_jsonable(dataclasses.asdict(r)), digits=6) for r in reports]
     return {
-        "figure": plot_report(reports, out / "realism.png"),
+        "figure": plot_report(reports, out / "realism.png" if figure is None else figure),
         "table": atomic_write(out / "realism.md", format_report(reports)),
         "json": atomic_write(out / "realism.json", json.dumps(record, indent=1) + "\n"),
     }

@@ -195,11 +195,11 @@ def test_command_on_a_recorded_file(tmp_path, capsys, fmt) -> None:
     data = tmp_path / "rec.csv"
     _write_csv(data)
     if fmt == "npz":
-        data = load_recorded(data).save(tmp_path / "rec.npz")
+        data = load_recorded(data, name="rec").save(tmp_path / "rec.npz")
     out = tmp_path / "out"
     assert main(["realism", "--data", str(data), "--out", str(out), *ARGS]) == 0
     text = capsys.readouterr().out
-    assert "| recorded recorded | 2 | 24 |" in text and "nearest_direction" in text
+    assert "| recorded rec | 2 | 24 |" in text and "nearest_direction" in text
     assert (out / "realism.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     synth, rec = json.loads((out / "realism.json").read_text())
     assert (synth["label"], rec["label"]) == ("synthesized", "recorded")
@@ -257,3 +257,15 @@ def test_command_needs_two_people(tmp_path, capsys) -> None:
     _write_csv(data, people=("alice",))
     assert main(["realism", "--data", str(data), "--out", str(tmp_path / "o"), *ARGS]) == 2
     assert "at least 2 people" in capsys.readouterr().err
+
+
+def test_population_spread_moves_people_apart() -> None:
+    """Identical people (spread 0) differ in their mean start by no more than their trials'
+    scatter allows; a wider population (spread 2) puts them centimetres apart."""
+    from leaderboard.realism import synthesize_scene
+
+    def between(spread: float) -> float:
+        ds = synthesize_scene("grid_2x2", n_per_class=8, subjects=4, population_spread=spread)
+        return float(np.linalg.norm(measure_dataset(ds, n_boot=20).start_between_m))
+
+    assert between(0.0) < 0.01 < between(2.0)

@@ -38,7 +38,10 @@ def add_commands(commands: Any) -> None:
         "--out",
         type=Path,
         default=Path("out/realism"),
-        help="folder for realism.png, realism.md and realism.json",
+        help="folder for realism.md, realism.json and the figure",
+    )
+    p.add_argument(
+        "--figure", type=Path, default=None, help="figure path (default: OUT/realism.png)"
     )
     p.add_argument(
         "--predictors",
@@ -99,7 +102,10 @@ def _datasets(args: argparse.Namespace) -> list[tuple[str, Any, dict[str, Any]]]
         if args.layout is not None and len(args.layout) != 1:
             raise ValueError(f"--data takes one --layout (the file's), got {args.layout}")
         layout = args.layout[0] if args.layout else None
-        rec = load_recorded(args.data, layout=layout, format=args.format, units=args.units)
+        name = None if layout else args.data.stem  # a fitted layout is named after the file
+        rec = load_recorded(
+            args.data, layout=layout, format=args.format, units=args.units, name=name
+        )
         synth = synthesize_like(rec, sensor=args.sensor, seed=args.seed, population_spread=spread)
         return [("synthesized", synth, synth_meta), ("recorded", rec, {"file": str(args.data)})]
     out = []
@@ -147,6 +153,6 @@ def run_realism(args: argparse.Namespace) -> int:
         for d in r.drops:
             if d.error:
                 print(f"warning: {d.predictor} on {r.label} {r.layout}: {d.error}")
-    for kind, path in write_report(reports, args.out).items():
+    for kind, path in write_report(reports, args.out, args.figure).items():
         print(f"wrote {kind}: {path}")
     return 0
