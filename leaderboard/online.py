@@ -23,7 +23,8 @@ from human_models.data import ReachDataset
 from leaderboard.commit_score import Episode
 from leaderboard.data import TaskData, prepare_task
 from leaderboard.sandbox import SandboxedPredictor
-from leaderboard.suites import Seal, Task
+from leaderboard.seal import Seal
+from leaderboard.suites import Task
 
 #: the commit policy of the predictors' episodes (recorded in the result)
 POLICY = "baselines.wrappers.ThresholdCommit"

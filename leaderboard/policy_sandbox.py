@@ -28,7 +28,8 @@ from leaderboard.failures import SubmissionFailure
 from leaderboard.jail import Jail
 from leaderboard.results import FailedTask, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
-from leaderboard.suites import Seal, Task
+from leaderboard.seal import Seal
+from leaderboard.suites import Task
 
 #: largest reply of the child to a policy call (bytes): ``{"action": a}``
 ACTION_REPLY_CAP = 4096

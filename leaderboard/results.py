@@ -26,7 +26,8 @@ from human_models.fileio import to_jsonable
 from human_models.stats import MeanCI, bootstrap_ci, bootstrap_replicates
 from leaderboard.commit_score import COMMIT_DOC, OnlineResult, overall_commit_score
 from leaderboard.failures import SubmissionFailure
-from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, Seal, Suite
+from leaderboard.seal import Seal
+from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, Suite
 
 if TYPE_CHECKING:
     from leaderboard.entries import Entry

@@ -41,7 +41,8 @@ from leaderboard.online import POLICY, ReplayOrLive, paired_episodes
 from leaderboard.results import FailedTask, SkippedTask, SuiteResult, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
 from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, front, task_result
-from leaderboard.suites import Seal, Suite, Task, protect_process
+from leaderboard.seal import Seal, protect_process
+from leaderboard.suites import Suite, Task
 from leaderboard.tuning import TunedRule, tune_rule
 
 #: the phases of a task whose seconds a result records
@@ -335,7 +336,7 @@ def run_suite(
     """Score every entry on every task of `suite`; one result record per entry (the format of
     `leaderboard.store`). ``workers > 1`` runs (entry, task) units in a spawn-context process
     pool. With `fail_fast`, an entry's first failed task ends it (its remaining tasks are
-    recorded as skipped). With `seal` (`leaderboard.suites.load_seal`) every task runs on its
+    recorded as skipped). With `seal` (`leaderboard.seal.load_seal`) every task runs on its
     hidden test set and the records say ``sealed: true``."""
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")

@@ -266,7 +266,7 @@ def test_the_child_is_sent_no_label() -> None:
 def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> None:
     from leaderboard.online import references
     from leaderboard.policy_entry import policy_entry, score_policy
-    from leaderboard.suites import Seal
+    from leaderboard.seal import Seal
 
     seal = Seal.from_secret("policy-test-secret-0123456789")
     rec = score_policy(policy_entry(runs[1], "ppo-sealed"), Suite("p", "1", (HANDOVER,)),

@@ -132,7 +132,7 @@ def _suite(args: argparse.Namespace) -> Any:
 
 def _seal(args: argparse.Namespace) -> Any:
     """The run's `Seal` (None: public seeds)."""
-    from leaderboard.suites import load_seal
+    from leaderboard.seal import load_seal
 
     return load_seal(getattr(args, "secret_file", None))
 
