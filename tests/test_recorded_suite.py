@@ -57,3 +57,23 @@ def test_recorded_suite_scores_new_people_on_the_fakes(tmp_path, monkeypatch) ->
     assert by["random"]["tasks"][rt.name]["primary"]["mean"] == pytest.approx(100.0 / k)
     nd = by["nearest_direction"]["tasks"][rt.name]["primary"]["mean"]
     assert nd > 100.0 / k + 20.0 and np.isfinite(nd)
+
+
+@pytest.mark.parametrize("name", ["kinect_intent", "roag"])
+def test_realism_report_on_the_public_formats(tmp_path, monkeypatch, capsys, name) -> None:
+    import json
+
+    from leaderboard.cli.envs import main as envs_main
+
+    data = fake_kinect(tmp_path) if name == "kinect_intent" else _fake_roag_seven(tmp_path)
+    pin(monkeypatch, name, data)
+    place(data, name)
+    out = tmp_path / "out"
+    argv = ["realism", "--dataset", name, "--out", str(out), "--predictors", "nearest_direction",
+            "--folds", "2", "--n-boot", "50", "--no-progress"]  # fmt: skip
+    assert envs_main(argv) == 0
+    synth, rec = json.loads((out / "realism.json").read_text())
+    people = 2 if name == "kinect_intent" else 7
+    assert synth["measures"]["n_people"] == rec["measures"]["n_people"] == people
+    assert rec["measures"]["n_reaches"] == (30 if name == "kinect_intent" else 42)
+    assert (out / "realism.png").stat().st_size > 0 and "recorded" in capsys.readouterr().out

@@ -32,6 +32,12 @@ def add_commands(commands: Any) -> None:
         help="with --data: the file's layout (default: fitted to the data); "
         "without: the scenes to synthesize (default: all)",
     )
+    p.add_argument(
+        "--dataset",
+        default=None,
+        metavar="NAME",
+        help="a fetched public dataset (human_models.datasets, e.g. roag) instead of --data",
+    )
     p.add_argument("--format", default="auto", help="--data format: auto, csv, npz or c3d")
     p.add_argument("--units", default="m", help="--data length unit (CSV, C3D)")
     p.add_argument(
@@ -96,6 +102,14 @@ def _datasets(args: argparse.Namespace) -> list[tuple[str, Any, dict[str, Any]]]
 
     spread = args.population_spread
     synth_meta = {"seed": args.seed, "population_spread": spread}
+    if args.dataset is not None:
+        from human_models.datasets import load_dataset
+
+        if args.data is not None:
+            raise ValueError("give --data FILE or --dataset NAME, not both")
+        rec = load_dataset(args.dataset)  # its pinned SHA-256 checked before it is read
+        synth = synthesize_like(rec, sensor=args.sensor, seed=args.seed, population_spread=spread)
+        return [("synthesized", synth, synth_meta), ("recorded", rec, {"dataset": args.dataset})]
     if args.data is not None:
         from human_models.recorded import load_recorded
 
