@@ -26,12 +26,14 @@ _EXPORTS = {
     "BeliefRankActions": "baselines.wrappers",
     "PredictorObservation": "baselines.wrappers",
     "ThresholdCommit": "baselines.wrappers",
+    "CommitRule": "baselines.commit_rules",
 }
 
 __all__ = [
     "Belief",
     "BeliefRankActions",
     "CheckpointError",
+    "CommitRule",
     "Frame",
     "Predictor",
     "PredictorConfig",
