@@ -218,7 +218,8 @@ def _task_cell(rec: Record, task: str, commit_mode: bool) -> str:
     if not b:
         return DASH
     if b.get("status") != "ok":
-        return f"failed ({(b.get('failure') or {}).get('cause', '?')})"
+        cause = (b.get("failure") or {}).get("cause", "?")
+        return "n/a" if cause == "not_applicable" else f"{b.get('status')} ({cause})"
     if commit_mode:
         return fmt(task_commit(b))
     return fmt((b.get("primary") or {}).get("mean")) if offline_ok(b) else DASH
