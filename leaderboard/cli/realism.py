@@ -57,6 +57,23 @@ def add_commands(commands: Any) -> None:
         help="registered predictors to score, tiny presets (default: "
         "leaderboard.realism.DEFAULT_PREDICTORS; none given: no scoring)",
     )
+    _synthesis_arguments(p)
+    p.add_argument("--folds", type=int, default=3, help="groups of held-out people")
+    p.add_argument("--seed", type=int, default=0, help="synthesis, split and bootstrap seed")
+    p.add_argument("--n-boot", type=positive_int, default=1000, help="bootstrap replicates")
+    p.add_argument(
+        "--population-spread",
+        type=float,
+        default=None,
+        metavar="S",
+        help="between-person spread of the synthesized people "
+        "(human_models.population; 0 identical, 1 default, > 1 more diverse)",
+    )
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def _synthesis_arguments(p: argparse.ArgumentParser) -> None:
+    """The synthesized population's options."""
     p.add_argument(
         "--sensor",
         default=None,
@@ -80,18 +97,6 @@ def add_commands(commands: Any) -> None:
         default=240,
         help="fewer reaches per class where a scene has many classes (without --data)",
     )
-    p.add_argument("--folds", type=int, default=3, help="groups of held-out people")
-    p.add_argument("--seed", type=int, default=0, help="synthesis, split and bootstrap seed")
-    p.add_argument("--n-boot", type=positive_int, default=1000, help="bootstrap replicates")
-    p.add_argument(
-        "--population-spread",
-        type=float,
-        default=None,
-        metavar="S",
-        help="between-person spread of the synthesized people "
-        "(human_models.population; 0 identical, 1 default, > 1 more diverse)",
-    )
-    p.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
 def _datasets(args: argparse.Namespace) -> list[tuple[str, Any, dict[str, Any]]]:
