@@ -2,14 +2,16 @@
 
 For every (predictor, task, seed) `run_task`
 
-1. gets the task's data (`leaderboard.data.prepare_task`: observations, split, priors; the
-   labels stay in this process);
-2. starts the predictor in a sandbox (`leaderboard.sandbox`), sends it the training split and
-   fits it there;
-3. scores it offline with `leaderboard.offline.evaluate_offline` on the sandbox handle (the
-   update latency is the one the parent timed, never the child's own clock) and reads the
-   accuracy–decision-time front off the streamed beliefs (`leaderboard.scoring`);
-4. runs it online in the task's env (`leaderboard.online`);
+1. gets the task's data (`leaderboard.data.prepare_task`: observations, the split into fitted,
+   validation and test reaches, priors; the labels stay in this process);
+2. starts the predictor in a sandbox (`leaderboard.sandbox`), sends it the fitted part and fits
+   it there;
+3. streams the validation reaches and tunes its commit rule on them (`leaderboard.tuning`);
+4. only then streams the test reaches and scores them offline with
+   `leaderboard.offline.evaluate_offline` on the sandbox handle (the update latency is the one
+   the parent timed, never the child's own clock), reading the accuracy–decision-time front off
+   the streamed beliefs (`leaderboard.scoring`);
+5. runs the tuned rule on the paired test episodes in the task's env (`leaderboard.online`);
 
 then pools the seeds into a `TaskResult` (`leaderboard.scoring.task_result`), or returns a
 `FailedTask` when the submission breaks the contract or a limit. With a `Seal` (an official run)
