@@ -4,10 +4,11 @@ A `Suite` is a version and a tuple of `Task`s. Every result records the suite's 
 content hash (`Suite.content_hash`, SHA-256 of its canonical JSON), so scores of different suite
 versions are never put in one table. Change anything in a suite → bump its version.
 
-Each `Task` fixes the layout, the synthesis seeds (one dataset and one train/test split per seed),
-reaches per motion class, subjects, the sensor preset, the split, the task-level prior, the
-per-task time budget and memory limit of a submission, the online protocol (thresholds swept with
-`ThresholdCommit`, the operating point) and per-predictor options of the built-in baselines.
+Each `Task` fixes the layout, the synthesis seeds (one dataset and one split per seed),
+reaches per motion class, subjects, the sensor preset, the split (people held out, validation,
+split kind), the task-level prior, the per-task time budget and memory limit of a submission,
+the online protocol (paired test episodes, the tuning's confirmation) and per-predictor options
+of the built-in baselines.
 
 Primary score (one per task, `leaderboard.commit_score`): the **commit score** — the mean env
 return of the predictor's commit rule (tuned per seed on validation reaches,
