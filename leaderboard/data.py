@@ -90,7 +90,8 @@ def _people(subjects: np.ndarray, fraction: float, rng: np.random.Generator) -> 
 
 def split_task(ds: ReachDataset, task: Task, seed: int) -> SplitIndices:
     """The task's split of `ds` with split seed `seed` (`SplitSpec`): unseen people, then the
-    validation people (or reaches), then the split kind on the people left."""
+    validation people (or reaches; none for a task without an online part, which tunes no
+    rule), then the split kind on the people left."""
     sp = task.split
     rng = np.random.default_rng([seed, 0x9E0])
     subj = np.array([tr.subject for tr in ds])
@@ -104,12 +105,13 @@ def split_task(ds: ReachDataset, task: Task, seed: int) -> SplitIndices:
             )
         unseen = np.isin(subj, _people(subj, sp.unseen_people, rng))
     val = np.zeros(len(ds), dtype=bool)
-    if sp.unseen_people > 0 and np.unique(subj[~unseen]).size >= 3:
+    tunes = task.online.n_episodes > 0 and task.data is None  # an offline task tunes no rule
+    if tunes and sp.unseen_people > 0 and np.unique(subj[~unseen]).size >= 3:
         val[~unseen] = np.isin(subj[~unseen], _people(subj[~unseen], sp.validation, rng))
     rest = idx[~unseen & ~val]
     tr, te = _kind_split(ds.subset(rest), task, seed)
     fit, seen_test = rest[tr], rest[te]
-    if not val.any():
+    if not val.any() and tunes:
         fit, v = _split_validation(ds.subset(fit), sp.validation, rng, fit)
         val[v] = True
     return SplitIndices(np.sort(fit), idx[val], np.sort(seen_test), idx[unseen])
