@@ -1,4 +1,4 @@
-"""Writing files safely: one atomic write and one JSON sanitiser for the whole project.
+"""Files: one atomic write, one JSON sanitiser and one file digest for the whole project.
 
 An atomic write goes to a temporary file beside the target and is moved into place, so a
 reader never sees a half-written file and a failed write leaves the old file untouched. Files
@@ -8,6 +8,7 @@ give, not the 0600 of a bare `tempfile.mkstemp`.
 
 from __future__ import annotations
 
+import hashlib
 import math
 import os
 import tempfile
@@ -119,3 +120,12 @@ def to_jsonable(
         return v if fallback is None else conv(fallback(v))
 
     return conv(value)
+
+
+def file_sha256(path: str | os.PathLike[str]) -> str:
+    """The SHA-256 (hex) of the bytes of the file at `path` (read in 1 MiB blocks)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        while block := fh.read(1 << 20):
+            h.update(block)
+    return h.hexdigest()

@@ -19,8 +19,9 @@ from typing import Any
 import numpy as np
 
 from human_models.data import ReachDataset
+from human_models.fileio import file_sha256
 from leaderboard.seal import Seal, data_seeds
-from leaderboard.suites import DATASET_PREFIX, Suite, Task, file_sha256
+from leaderboard.suites import DATASET_PREFIX, Suite, Task
 
 
 @dataclass

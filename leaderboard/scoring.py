@@ -170,7 +170,7 @@ def task_result(
     fcs = [r.forecast for r in runs if r.forecast is not None]
     online, note = _online(task, runs)
     both = bool((~seen).any() and seen.any())
-    on_seen = person_all & ~keep
+    on_seen = ~keep  # the seen people's test reaches (none when no one is held out)
     mean_front = _mean_front([r.front for r in runs])
 
     def per(attr: str) -> np.ndarray:
@@ -209,7 +209,7 @@ def task_result(
             person_seen=tuple(bool(s) for s in person_all),
         ),
         primary_seen_people=mean_ci(prim_all[on_seen], seeds_all[on_seen])
-        if on_seen.any() and not keep.all()
+        if on_seen.any()
         else None,
         primary_seen=mean_ci(prim[seen], seeds[seen]) if both else None,
         primary_unseen=mean_ci(prim[~seen], seeds[~seen]) if both else None,

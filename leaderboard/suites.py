@@ -33,10 +33,10 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
 from dataclasses import asdict, dataclass, field
 from typing import Any, Literal, get_args
 
+from human_models.fileio import file_sha256
 from human_models.layouts import LAYOUT_NAMES
 from human_models.names import lookup
 from human_models.sensors import SENSOR_NAMES
@@ -374,15 +374,6 @@ SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD, "recorded": RE
 def get_suite(name: str | Suite) -> Suite:
     """The suite called `name` (a `Suite` is returned as is); unknown → `ValueError`."""
     return lookup(SUITES, name, Suite, "suite")
-
-
-def file_sha256(path: str | os.PathLike[str]) -> str:
-    """SHA-256 (hex) of the bytes of the file at `path`."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
 
 
 def recorded_task(path: str, *, layout: str | None = None, seed: int = 0) -> Task:

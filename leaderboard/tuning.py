@@ -68,8 +68,9 @@ def replay_returns(
 
 
 def _rate_hz(reaches: ReachDataset) -> float:
-    dts = [float(np.median(np.diff(tr.t))) for tr in reaches if len(tr.t) > 1]
-    return 1.0 / float(np.median(dts)) if dts else 30.0
+    """The reaches' median sampling rate (Hz; `ReachTrajectory.rate_hz`)."""
+    rates = [tr.rate_hz for tr in reaches if len(tr) > 1]
+    return float(np.median(rates)) if rates else 30.0
 
 
 def tune_rule(

@@ -13,7 +13,6 @@ from human_models.datasets.fetch import (
     dataset_path,
     fetch,
     load_dataset,
-    sha256_file,
     verify,
 )
 from human_models.datasets.registry import (
@@ -41,6 +40,5 @@ __all__ = [
     "fetch",
     "get_entry",
     "load_dataset",
-    "sha256_file",
     "verify",
 ]

@@ -24,7 +24,7 @@ from human_models.datasets.registry import (
     DownloadError,
     get_entry,
 )
-from human_models.fileio import atomic_open
+from human_models.fileio import atomic_open, file_sha256
 
 #: The environment variable naming the data folder.
 DATA_ENV = "REACH_ENVS_DATA"
@@ -45,15 +45,6 @@ def dataset_path(name: str) -> Path:
     return data_home() / entry.name / entry.filename
 
 
-def sha256_file(path: str | os.PathLike[str]) -> str:
-    """The SHA-256 (hex) of the file at `path`."""
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        while chunk := fh.read(_CHUNK):
-            h.update(chunk)
-    return h.hexdigest()
-
-
 def verify(name: str, path: str | os.PathLike[str] | None = None) -> Path:
     """Check that the file at `path` (default: `dataset_path`) has the pinned SHA-256.
 
@@ -65,7 +56,7 @@ def verify(name: str, path: str | os.PathLike[str] | None = None) -> Path:
     path = Path(path) if path is not None else dataset_path(name)
     if not path.is_file():
         raise DatasetMissingError(_missing_message(entry, path))
-    got = sha256_file(path)
+    got = file_sha256(path)
     if got != entry.sha256:
         raise ChecksumError(
             f"{path}: SHA-256 {got} is not the pinned {entry.sha256} of {entry.name!r}; the file "
@@ -92,7 +83,7 @@ def fetch(
     """
     entry = get_entry(name)
     dest = dataset_path(name)
-    if source is None and dest.is_file() and sha256_file(dest) == entry.sha256:
+    if source is None and dest.is_file() and file_sha256(dest) == entry.sha256:
         return dest
     dest.parent.mkdir(parents=True, exist_ok=True)
     if source is not None:
