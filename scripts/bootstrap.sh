@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create or reuse .venv and install reach-envs with its dev and mocap extras.
+# Create or reuse .venv and install reach-envs with its dev, mocap, ray, minari and docs extras.
 # torch is installed first, pinned to the CPU build this machine carries (torch==2.13.0);
 # any other torch request would pull a multi-GB CUDA build.
 set -euo pipefail
@@ -14,6 +14,6 @@ want="$(cat pyproject.toml scripts/bootstrap.sh | sha256sum | cut -d' ' -f1)"
 if [ ! -f "$stamp" ] || [ "$(cat "$stamp")" != "$want" ]; then
   .venv/bin/python -m pip install --quiet --upgrade pip
   .venv/bin/python -m pip install --quiet torch==2.13.0
-  .venv/bin/python -m pip install --quiet -e ".[dev,mocap]"
+  .venv/bin/python -m pip install --quiet -e ".[dev,mocap,ray,minari,docs]"
   echo "$want" > "$stamp"
 fi
