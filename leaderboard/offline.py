@@ -14,7 +14,11 @@ papers' metrics (PFT, Pérez-D'Arpino & Shah 2015, Sec. V-D):
   distance between the start and the target"; here the straight-line displacement from the first
   valid hand position, running maximum, over the distance from it to the last valid one — robust to
   sensor jitter, which inflates a path length);
-- calibration: mean negative log-likelihood of the true target and Brier score, over frames.
+- calibration: mean negative log-likelihood of the true target and Brier score, over frames,
+  and the reliability data of every frame (the top probability, binned into `RELIABILITY_BINS`
+  equal bins of [0, 1] as sklearn's ``calibration_curve(strategy="uniform")`` bins it, with the
+  tie-aware correctness of the top target): per reach and bin the frame count and the sums of
+  confidence and correctness, so reaches pool exactly (`leaderboard.reliability`).
 
 "Correct" is tie-aware: a frame whose top probability is shared by n targets including the true
 one counts 1/n (the expected accuracy of breaking ties at random), so the uniform belief scores
@@ -36,6 +40,7 @@ import numpy as np
 
 from baselines.base import Belief, Predictor, frames_of
 from human_models import Layout, ReachDataset, ReachTrajectory
+from leaderboard.reliability import RELIABILITY_BINS, Reliability, reliability_sums
 
 #: fractions of the reach of M4 (PFT Table I uses 20/43/60/80; Sec. V-D defines M4 generally)
 M4_FRACTIONS: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8)
@@ -81,6 +86,10 @@ class OfflineResult:
         update_ms: (U,) every `update` latency in milliseconds.
         grid: (G,) the curve grid.
         meta: free-form provenance (config, pass_start, priors...).
+        rel_count: (N, B) frames whose top probability falls in each reliability bin
+            (`leaderboard.reliability.reliability_sums`; None when not computed).
+        rel_confidence: (N, B) sum of those frames' top probabilities.
+        rel_correct: (N, B) sum of their tie-aware correctness.
     """
 
     predictor: str
@@ -97,6 +106,9 @@ class OfflineResult:
     update_ms: np.ndarray
     grid: np.ndarray = field(default_factory=lambda: CURVE_GRID.copy())
     meta: dict[str, Any] = field(default_factory=dict)
+    rel_count: np.ndarray | None = None
+    rel_confidence: np.ndarray | None = None
+    rel_correct: np.ndarray | None = None
 
     @property
     def n_reaches(self) -> int:
@@ -140,6 +152,13 @@ class OfflineResult:
         """% correct at 20/40/60/80 % of the reach (by time)."""
         return dict(zip(M4_FRACTIONS, self.accuracy_at(M4_FRACTIONS), strict=True))
 
+    def reliability(self) -> Reliability | None:
+        """The reliability diagram and ECE of every frame of every reach (None: not computed
+        or no frame)."""
+        if self.rel_count is None or self.rel_count.sum() <= 0:
+            return None
+        return Reliability.of(self.rel_count, self.rel_confidence, self.rel_correct)
+
     def summary(self) -> dict[str, Any]:
         """The headline numbers as plain floats."""
         return {
@@ -155,13 +174,16 @@ class OfflineResult:
         }
 
     def arrays(self) -> dict[str, np.ndarray]:
-        """Per-reach arrays by name (for storage and bootstrapping)."""
+        """Per-reach arrays by name (for storage and bootstrapping); the reliability sums
+        when computed."""
         return {
             name: getattr(self, name)
             for name in (
                 "targets", "classes", "duration_s", "final_correct", "time_correct",
                 "curve_time", "curve_distance", "nll", "brier", "update_ms", "grid",
+                "rel_count", "rel_confidence", "rel_correct",
             )
+            if getattr(self, name) is not None
         }  # fmt: skip
 
     @staticmethod
@@ -170,7 +192,8 @@ class OfflineResult:
         if not results:
             raise ValueError("nothing to concatenate")
         first = results[0]
-        cat = {k: np.concatenate([r.arrays()[k] for r in results]) for k in first.arrays()}
+        keys = set.intersection(*(set(r.arrays()) for r in results))
+        cat = {k: np.concatenate([r.arrays()[k] for r in results]) for k in keys}
         cat["grid"] = first.grid
         return OfflineResult(
             predictor=first.predictor, layout=first.layout, meta=dict(first.meta), **cat
@@ -213,6 +236,7 @@ def _prior_for(priors: PriorSource, i: int, traj: ReachTrajectory) -> np.ndarray
 #: the per-reach arrays `_score` fills
 _PER_REACH: tuple[str, ...] = (
     "final_correct", "time_correct", "curve_time", "curve_distance", "nll", "brier", "duration_s",
+    "rel_count", "rel_confidence", "rel_correct",
 )  # fmt: skip
 
 
@@ -276,7 +300,11 @@ def _score(probs: np.ndarray, traj: ReachTrajectory, grid: np.ndarray) -> dict[s
     idx_d = np.minimum(np.searchsorted(prog, grid - 1e-12, side="left"), len(t) - 1)
     onehot = np.zeros(probs.shape[1])
     onehot[tgt] = 1.0
+    rel_count, rel_confidence, rel_correct = reliability_sums(probs.max(axis=1), correct)
     return {
+        "rel_count": rel_count,
+        "rel_confidence": rel_confidence,
+        "rel_correct": rel_correct,
         "final_correct": correct[-1],
         "time_correct": correct.mean(),
         "curve_time": correct[idx_t],
@@ -331,6 +359,7 @@ def evaluate_offline(
         latencies.append(lat)
         rows.append(_score(probs, traj, grid))
     shapes = {"curve_time": (n, grid.size), "curve_distance": (n, grid.size)}
+    shapes.update({k: (n, RELIABILITY_BINS) for k in _PER_REACH if k.startswith("rel_")})
     out = {
         k: np.array([r[k] for r in rows], dtype=np.float64).reshape(shapes.get(k, (n,)))
         for k in _PER_REACH

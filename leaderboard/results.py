@@ -26,6 +26,7 @@ from human_models.fileio import to_jsonable
 from human_models.stats import MeanCI, bootstrap_ci, bootstrap_replicates
 from leaderboard.commit_score import COMMIT_DOC, OnlineResult, overall_commit_score
 from leaderboard.failures import SubmissionFailure
+from leaderboard.reliability import Reliability
 from leaderboard.seal import Seal
 from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE, Suite
 
@@ -162,6 +163,7 @@ class TaskResult:
         primary_seen_people: primary score on the seen people's test reaches (when people are
             held out).
         forecast: mean MPJPE and FDE (metres) of the forecasts, when the predictor makes any.
+        reliability: the reliability diagram and ECE of the primary protocol's test frames.
         online: the online part (None when not run).
         online_note: why the online part is missing or partial.
     """
@@ -193,6 +195,7 @@ class TaskResult:
     primary_seen: MeanCI | None = None
     primary_unseen: MeanCI | None = None
     forecast: dict[str, float] | None = None
+    reliability: Reliability | None = None
     online: OnlineResult | None = None
     online_note: str | None = None
 
@@ -235,6 +238,8 @@ class TaskResult:
             d["primary_unseen"] = ci_json(self.primary_unseen)
         if self.forecast is not None:
             d["forecast"] = dict(self.forecast)
+        if self.reliability is not None:
+            d["reliability"] = self.reliability.as_dict()
         if self.online is not None:
             d["online"] = self.online.as_dict()
         if self.online_note:

@@ -18,7 +18,7 @@ from human_models.data import ReachDataset
 from leaderboard.commit_score import Episode, OnlineResult
 from leaderboard.data import TaskData
 from leaderboard.offline import M4_FRACTIONS, OfflineResult, tie_correct
-from leaderboard.results import FrontPoint, Latency, PerReach, TaskResult, mean_ci
+from leaderboard.results import FrontPoint, Latency, PerReach, Reliability, TaskResult, mean_ci
 from leaderboard.suites import FRONT_THRESHOLDS, Task
 
 #: every k-th forecast is kept for MPJPE/FDE (memory)
@@ -135,6 +135,16 @@ def _mean_front(fronts: Sequence[Sequence[FrontPoint]]) -> tuple[FrontPoint, ...
     return tuple(out)
 
 
+def reliability(runs: Sequence[SeedScores], keep: np.ndarray) -> Reliability | None:
+    """The reliability diagram of the `keep` reaches (seeds concatenated); None when the
+    offline results carry no reliability sums or `keep` holds no frame."""
+    if any(r.offline.rel_count is None for r in runs):
+        return None
+    sums = [np.concatenate([getattr(r.offline, k) for r in runs])[keep]
+            for k in ("rel_count", "rel_confidence", "rel_correct")]  # fmt: skip
+    return Reliability.of(*sums) if sums[0].sum() > 0 else None
+
+
 def _online(task: Task, runs: Sequence[SeedScores]) -> tuple[OnlineResult | None, str | None]:
     episodes = [e for r in runs for e in r.episodes]
     policy = next((r.policy for r in reversed(runs) if r.policy is not None), None)
@@ -216,6 +226,7 @@ def task_result(
         forecast={k: float(np.mean([f[k] for f in fcs])) for k in ("mpjpe_m", "fde_m")}
         if fcs
         else None,
+        reliability=reliability(runs, keep),
         online=online,
         online_note=note,
     )
