@@ -43,9 +43,11 @@ def precision_average_step(
     """One step of the Precision Averaging layer (HINT Eq. 1).
 
     Args:
-        p_old: (..., 2) previous averaged estimate; lam_old: (..., 2, 2) its precision (zeros
-            before the first frame, so the first output is ``(p_new, Σ_new⁻¹)``).
-        p_new, lam_new: this frame's estimate and precision from the network.
+        p_old: (..., 2) previous averaged estimate.
+        lam_old: (..., 2, 2) its precision (zeros before the first frame, so the first output
+            is ``(p_new, Σ_new⁻¹)``).
+        p_new: (..., 2) this frame's estimate from the network.
+        lam_new: (..., 2, 2) its precision from the network.
         gamma: discount of the old estimate.
 
     Returns:

@@ -245,8 +245,9 @@ def legibility_experiment(
     Args:
         make_parallel_for: ``human_mode -> ParallelEnv``; called with ``"scripted"`` and with
             `learned_human` (the mode in which the human's actions drive the hand).
-        rounds, steps_per_round: `train_alternating` budget; robot A (scripted humans) gets the
-            same number of robot steps, ``rounds * steps_per_round``.
+        rounds: `train_alternating` rounds; robot A (scripted humans) gets the same number of
+            robot steps, ``rounds * steps_per_round``.
+        steps_per_round: `train_alternating` steps per round.
         episodes: evaluation episodes per condition (env seeds ``1_000_000 + i``).
     """
 
