@@ -22,11 +22,13 @@ BUILTINS: dict[str, str] = {
     "fst_trans": "baselines.fst_trans",
     "gmm": "baselines.gmm",
     "hint": "baselines.hint",
+    "inverse_planning": "baselines.inverse_planning",
     "ltd_gcn": "baselines.forecast_baselines",
     "medirl": "baselines.medirl",
     "nearest_direction": "baselines.reference",
     "oracle": "baselines.reference",
     "pft": "baselines.pft",
+    "popnet": "baselines.popnet",
     "random": "baselines.reference",
     "zero_velocity": "baselines.forecast_baselines",
 }

@@ -41,6 +41,7 @@ FULL_CONFIG = {
     "zero_velocity",
     "random",
     "oracle",
+    "inverse_planning",
 }
 #: learned models at their default size with training cut short (latency only)
 SHORT_TRAINING: dict[str, dict[str, object]] = {
