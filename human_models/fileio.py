@@ -1,9 +1,10 @@
 """Files: one atomic write, one JSON sanitiser and one file digest for the whole project.
 
 An atomic write goes to a temporary file beside the target and is moved into place, so a
-reader never sees a half-written file and a failed write leaves the old file untouched. Files
-get mode 0666 masked by the process umask (0644 under the usual umask), like `open()` would
-give, not the 0600 of a bare `tempfile.mkstemp`.
+reader never sees a half-written file and a failed write leaves the old file untouched. The
+modes are those `open()` would give, not the 0600 of a bare `tempfile.mkstemp`: a new file gets
+0666 masked by the process umask (0644 under the usual umask 022, so a web server can serve the
+board's page), and a file written over keeps its permission bits.
 """
 
 from __future__ import annotations
@@ -11,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import math
 import os
+import stat
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
 from contextlib import contextmanager
@@ -21,9 +23,29 @@ import numpy as np
 
 
 def _umask() -> int:
-    mask = os.umask(0)
+    """The process umask, read without changing it where Linux reports it (``Umask:`` in
+    /proc/self/status, kernel >= 4.7): setting it to read it back would, for a moment, give
+    files created by other threads the wrong mode."""
+    try:
+        with open("/proc/self/status", encoding="ascii") as fh:
+            for line in fh:
+                if line.startswith("Umask:"):
+                    return int(line.split()[1], 8)
+    except (OSError, ValueError, IndexError):
+        pass
+    mask = os.umask(0o022)
     os.umask(mask)
     return mask
+
+
+def new_file_mode(path: str | os.PathLike[str]) -> int:
+    """The permission bits a write to `path` gives, as `open(path, "w")` would: those of the
+    existing file, else 0666 masked by the process umask."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return 0o666 & ~_umask()
+    return st.st_mode & 0o777 if stat.S_ISREG(st.st_mode) else 0o666 & ~_umask()
 
 
 @contextmanager
@@ -40,7 +62,8 @@ def atomic_open(
             the file system has them).
         fsync: flush the data to disk before the move.
 
-    On an exception inside the block the temporary file is removed and `path` is untouched.
+    The file's mode is `new_file_mode(path)`. On an exception inside the block the temporary
+    file is removed and `path` is untouched.
     """
     if mode not in ("wb", "w"):
         raise ValueError(f"atomic_open mode must be 'wb' or 'w', not {mode!r}")
@@ -48,8 +71,8 @@ def atomic_open(
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        os.chmod(tmp, 0o666 & ~_umask())
         with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as fh:
+            os.fchmod(fh.fileno(), new_file_mode(path))
             yield fh
             if fsync:
                 fh.flush()
