@@ -27,6 +27,7 @@ _EXPORTS = {
     "PredictorObservation": "baselines.wrappers",
     "ThresholdCommit": "baselines.wrappers",
     "CommitRule": "baselines.commit_rules",
+    "__version__": "human_models",  # one version for the four packages
 }
 
 __all__ = [
@@ -50,5 +51,5 @@ __all__ = [
     "registry",
 ]
 
-
+__version__: str  # from human_models, on first use
 __getattr__ = lazy_exports(__name__, _EXPORTS)

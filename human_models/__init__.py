@@ -20,6 +20,7 @@ from human_models.ergonomics import (
 )
 from human_models.errors import RecordedDataError
 from human_models.layouts import LAYOUT_NAMES, LAYOUTS, SCENES, Layout, SceneSpec, get_layout
+from human_models.names import lazy_exports
 from human_models.prior import TaskPrior, sequence_priors, synthetic_prior, task_sequences
 from human_models.recorded import fit_layout, load_recorded
 from human_models.sensors import (
@@ -81,3 +82,6 @@ __all__ = [
     "task_sequences",
     "tolerance_index",
 ]
+
+__version__: str  # the distribution's (human_models.version), read on first use
+__getattr__ = lazy_exports(__name__, {"__version__": "human_models.version"})

@@ -52,9 +52,11 @@ _EXPORTS = {
     "Task": "leaderboard.suites",
     "get_suite": "leaderboard.suites",
     "submit": "leaderboard.cli.board",
+    "__version__": "human_models",  # one version for the four packages
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = sorted(set(_EXPORTS) - {"__version__"})
+__version__: str  # from human_models, on first use
 
 
 def __getattr__(name: str) -> Any:

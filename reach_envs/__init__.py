@@ -3,6 +3,7 @@
 Importing the package registers every id in `ENV_IDS` (no physics client is created).
 """
 
+from human_models.names import lazy_exports
 from reach_envs.registration import ENV_IDS, ENV_LAYOUTS, register_envs
 
 register_envs()
@@ -23,3 +24,6 @@ def aec_env(scene: str = "handover", **kwargs):
 
 
 __all__ = ["ENV_IDS", "ENV_LAYOUTS", "aec_env", "parallel_env", "register_envs"]
+
+__version__: str  # human_models.__version__ (one for the four packages), on first use
+__getattr__ = lazy_exports(__name__, {"__version__": "human_models"})
