@@ -55,7 +55,7 @@ def test_help_shows_defaults_and_choices(capsys) -> None:
     with pytest.raises(SystemExit):
         board(["run", "--help"])
     text = " ".join(capsys.readouterr().out.split())
-    assert "one of quick, standard, recorded (default: quick)" in text
+    assert "one of quick, standard, recorded; default: quick" in text
     with pytest.raises(SystemExit):
         board(["run", "--workers", "0"])
     assert "must be >= 1" in capsys.readouterr().err
@@ -78,8 +78,10 @@ def test_synth_writes_a_loadable_dataset(tmp_path):
 
 
 def test_bad_layout_is_a_clear_error(tmp_path, capsys):
-    assert main(["synth", "--layout", "nope", "--out", str(tmp_path / "x.npz")]) == 2
-    assert "expected one of" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main(["synth", "--layout", "nope", "--out", str(tmp_path / "x.npz")])
+    assert exit_.value.code == 2
+    assert "invalid choice: 'nope' (choose from 'sort_bins'" in capsys.readouterr().err
 
 
 def test_train_predictor_writes_a_checkpoint_that_loads(tmp_path):

@@ -33,7 +33,15 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from leaderboard.cli.common import LazyChoices, add_command, make_parser, positive_int, run
+from leaderboard.cli.common import (
+    LAYOUT_CHOICES,
+    PREDICTOR_CHOICES,
+    LazyChoices,
+    add_command,
+    make_parser,
+    positive_int,
+    run,
+)
 
 
 def _add_store_args(p: argparse.ArgumentParser) -> None:
@@ -55,10 +63,11 @@ def _suite_names() -> tuple[str, ...]:
 def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
     """The suite, the tasks run in parallel, an extra recorded dataset and the online switch."""
     p.add_argument("--suite", choices=LazyChoices(_suite_names), default=default,
-                   metavar="SUITE", help="one of %(choices)s")  # fmt: skip
+                   metavar="SUITE", help="suite name")  # fmt: skip
     p.add_argument("--workers", type=positive_int, default=1, help="tasks scored in parallel")
     p.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
-    p.add_argument("--data-layout", default=None, help="layout of --data (default: fitted)")
+    p.add_argument("--data-layout", default=None, choices=LAYOUT_CHOICES, metavar="LAYOUT",
+                   help="layout of --data (default: fitted to the data)")  # fmt: skip
     p.add_argument("--no-online", action="store_true", help="skip the env rollouts")
     p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                    help="only these tasks of the suite (a derived suite version)")  # fmt: skip
@@ -74,7 +83,10 @@ def build_parser() -> argparse.ArgumentParser:
     p, commands = make_parser("reach-leaderboard", __doc__.split("::")[0])
     r = add_command(commands, "run", _cmd_run, "score built-in predictors on a suite")
     _add_suite_args(r, "quick")
-    r.add_argument("--predictors", nargs="+", default=None, help="built-in names (default: all)")
+    r.add_argument(
+        "--predictors", nargs="+", default=None, choices=PREDICTOR_CHOICES, metavar="NAME",
+        help="registered predictors (default: leaderboard.entries.BUILTIN_PREDICTORS)",
+    )  # fmt: skip
     r.add_argument("--no-store", action="store_true", help="do not write results")
     _add_store_args(r)
 
@@ -103,7 +115,8 @@ def build_parser() -> argparse.ArgumentParser:
     v = add_command(commands, "validate", _cmd_validate,
                     "fast contract check of a factory (no scoring)")  # fmt: skip
     v.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
-    v.add_argument("--layout", default="sort_bins", help="layout of the check's reaches")
+    v.add_argument("--layout", default="sort_bins", choices=LAYOUT_CHOICES, metavar="LAYOUT",
+                   help="layout of the check's reaches")  # fmt: skip
     v.add_argument("--timeout", type=float, default=120.0, help="wall-clock limit, seconds")
     return p
 

@@ -6,42 +6,76 @@ import argparse
 import json
 import sys
 from collections.abc import Callable, Sequence
-from importlib import metadata
 from typing import Any
 
 Command = Callable[[argparse.Namespace], int]
 """A command function: the parsed arguments -> exit status."""
 
 
-class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
-    """Help with every option's default (choices show in its metavar or its help); a None
-    default is left to the help text to explain."""
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Help that ends every option with its choices and its default: ``(one of a, b; default:
+    a)``. Choices are listed when a metavar hides them (a `LazyChoices` needs one) and the help
+    does not; the default is left out when the help already says it, when there is none (None,
+    an empty list) and for a flag (``store_true``: off unless given)."""
 
     def _get_help_string(self, action: argparse.Action) -> str | None:
-        if action.default is None:
-            return action.help
-        return super()._get_help_string(action)
+        help = action.help or ""
+        notes = []
+        if action.choices is not None and action.metavar is not None and "%(choices)" not in help:
+            notes.append("one of %(choices)s")
+        if _shows_default(action, help):
+            notes.append("default: " + _default_text(action.default).replace("%", "%%"))
+        if not notes:
+            return help
+        at = help.rfind("(default")
+        if at >= 0 and help.endswith(")"):  # the help's own "(default: ...)" takes the notes
+            return f"{help[: at + 1]}{'; '.join(notes)}; {help[at + 1 :]}"
+        return f"{help} ({'; '.join(notes)})"
+
+
+def _shows_default(action: argparse.Action, help: str) -> bool:
+    default = action.default
+    if default is None or default is argparse.SUPPRESS or "%(default)" in help:
+        return False
+    if "(default" in help or (isinstance(default, list | tuple) and not default):
+        return False
+    if action.nargs == 0 and isinstance(default, bool) and action.const is (not default):
+        return False  # a flag (store_true, store_false): off unless given
+    return bool(action.option_strings) or action.nargs in (argparse.OPTIONAL, "*")
+
+
+def _default_text(default: Any) -> str:
+    if isinstance(default, list | tuple):
+        return " ".join(map(str, default))
+    return str(default)
 
 
 def make_parser(prog: str, description: str) -> tuple[argparse.ArgumentParser, Any]:
     """A program's parser with ``--version`` and its (required) subcommands action."""
-    p = argparse.ArgumentParser(prog=prog, description=description, formatter_class=_Formatter)
-    p.add_argument("--version", action="version", version=f"%(prog)s {_version()}")
+    p = argparse.ArgumentParser(prog=prog, description=description, formatter_class=HelpFormatter)
+    p.add_argument("--version", action=_Version, help="print the version and exit")
     return p, p.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
 
 def add_command(commands: Any, name: str, func: Command, help: str) -> argparse.ArgumentParser:
     """A subcommand `name` of a `make_parser` parser, running `func`."""
-    p = commands.add_parser(name, help=help, description=help, formatter_class=_Formatter)
+    p = commands.add_parser(name, help=help, description=help, formatter_class=HelpFormatter)
     p.set_defaults(func=func)
     return p
 
 
-def _version() -> str:
-    try:
-        return metadata.version("reach-envs")
-    except metadata.PackageNotFoundError:  # running from a source tree that is not installed
-        return "(not installed)"
+class _Version(argparse.Action):
+    """``--version``: prints ``<prog> <version>`` and exits; the version (`human_models.version`)
+    is read only when asked, so that building the parser reads no metadata."""
+
+    def __init__(self, option_strings: Sequence[str], dest: str, **kwargs: Any) -> None:
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
+
+    def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
+        from human_models.version import __version__
+
+        print(f"{parser.prog} {__version__}")  # on stdout, as argparse's own version action
+        parser.exit()
 
 
 class LazyChoices(Sequence[str]):
@@ -63,6 +97,32 @@ class LazyChoices(Sequence[str]):
 
     def __len__(self) -> int:
         return len(self._get())
+
+
+def _layout_names() -> tuple[str, ...]:
+    from human_models.layouts import LAYOUT_NAMES
+
+    return LAYOUT_NAMES
+
+
+def _sensor_names() -> tuple[str, ...]:
+    from human_models.sensors import SENSOR_NAMES
+
+    return SENSOR_NAMES
+
+
+def _predictor_names() -> list[str]:
+    from baselines.registry import available
+
+    return available()
+
+
+LAYOUT_CHOICES = LazyChoices(_layout_names)
+"""The layout names (`human_models.LAYOUT_NAMES`), as option choices."""
+SENSOR_CHOICES = LazyChoices(_sensor_names)
+"""The sensor presets (`human_models.SENSOR_NAMES`), as option choices."""
+PREDICTOR_CHOICES = LazyChoices(_predictor_names)
+"""The registered predictors (`baselines.available()`), as option choices."""
 
 
 def parse_key_value(text: str) -> tuple[str, Any]:

@@ -8,7 +8,15 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from leaderboard.cli import datasets, realism, rl
-from leaderboard.cli.common import add_command, make_parser, parse_key_value, positive_int, run
+from leaderboard.cli.common import (
+    LAYOUT_CHOICES,
+    SENSOR_CHOICES,
+    add_command,
+    make_parser,
+    parse_key_value,
+    positive_int,
+    run,
+)
 
 
 def _cmd_main(args: argparse.Namespace) -> int:
@@ -119,7 +127,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     s = add_command(commands, "synth", _cmd_synth,
                     "synthesize one layout's reaches to a .npz dataset")  # fmt: skip
-    s.add_argument("--layout", required=True, help="layout name (human_models.LAYOUT_NAMES)")
+    s.add_argument("--layout", required=True, choices=LAYOUT_CHOICES, metavar="LAYOUT",
+                   help="layout name")  # fmt: skip
     s.add_argument("--out", type=Path, required=True, help="dataset path (.npz)")
     _add_synthesis_arguments(s, sensor_help="sensor preset (default: none, clean motion)")
 
@@ -160,7 +169,8 @@ def _add_synthesis_arguments(p: argparse.ArgumentParser, sensor_help: str) -> No
     """The synthesized data's options (`human_models.synthesis.synthesize`)."""
     p.add_argument("--n-per-class", type=int, default=20, help="reaches per motion class")
     p.add_argument("--subjects", type=int, default=4, help="synthetic subjects")
-    p.add_argument("--sensor", default=None, help=sensor_help)
+    p.add_argument("--sensor", default=None, choices=SENSOR_CHOICES, metavar="SENSOR",
+                   help=sensor_help)  # fmt: skip
     p.add_argument("--seed", type=int, default=0, help="synthesis seed")
 
 

@@ -6,7 +6,32 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from leaderboard.cli.common import add_command, positive_int
+from leaderboard.cli.common import (
+    LAYOUT_CHOICES,
+    PREDICTOR_CHOICES,
+    SENSOR_CHOICES,
+    LazyChoices,
+    add_command,
+    positive_int,
+)
+
+
+def _formats() -> tuple[str, ...]:
+    from human_models.recorded import FORMATS
+
+    return FORMATS
+
+
+def _units() -> tuple[str, ...]:
+    from human_models.recorded import UNITS
+
+    return UNITS
+
+
+def _dataset_names() -> tuple[str, ...]:
+    from human_models.datasets import DATASETS
+
+    return tuple(DATASETS)
 
 
 def add_commands(commands: Any) -> None:
@@ -28,6 +53,7 @@ def add_commands(commands: Any) -> None:
         "--layout",
         nargs="+",
         default=None,
+        choices=LAYOUT_CHOICES,
         metavar="NAME",
         help="with --data: the file's layout (default: fitted to the data); "
         "without: the scenes to synthesize (default: all)",
@@ -35,11 +61,14 @@ def add_commands(commands: Any) -> None:
     p.add_argument(
         "--dataset",
         default=None,
+        choices=LazyChoices(_dataset_names),
         metavar="NAME",
-        help="a fetched public dataset (human_models.datasets, e.g. roag) instead of --data",
+        help="a public dataset fetched by `reach-envs fetch`, instead of --data",
     )
-    p.add_argument("--format", default="auto", help="--data format: auto, csv, npz or c3d")
-    p.add_argument("--units", default="m", help="--data length unit (CSV, C3D)")
+    p.add_argument("--format", default="auto", choices=LazyChoices(_formats), metavar="FORMAT",
+                   help="--data format, auto: by the file's suffix")  # fmt: skip
+    p.add_argument("--units", default="m", choices=LazyChoices(_units), metavar="UNIT",
+                   help="--data length unit of a CSV or C3D file")  # fmt: skip
     p.add_argument(
         "--out",
         type=Path,
@@ -53,6 +82,7 @@ def add_commands(commands: Any) -> None:
         "--predictors",
         nargs="*",
         default=None,
+        choices=PREDICTOR_CHOICES,
         metavar="NAME",
         help="registered predictors to score, tiny presets (default: "
         "leaderboard.realism.DEFAULT_PREDICTORS; none given: no scoring)",
@@ -77,6 +107,8 @@ def _synthesis_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--sensor",
         default=None,
+        choices=SENSOR_CHOICES,
+        metavar="SENSOR",
         help="sensor preset of the synthesized reaches (default: the layout's)",
     )
     p.add_argument(
