@@ -8,6 +8,7 @@ The env composes its parts: the reach source (`reach_envs.source`), the simulati
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any, ClassVar, Literal
 
@@ -24,13 +25,32 @@ from reach_envs.robot import PandaRobot
 from reach_envs.scene import build_scene, scene_behaviour, solve_goals
 from reach_envs.sim import PyBulletSim
 from reach_envs.source import ReachSource, load_dataset
-from reach_envs.task import DEFAULT_SAFETY_MARGIN_M, ReachTask
+from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_SAFETY_MARGIN_M, ReachTask
 
 RenderMode = Literal["human", "rgb_array"]
 RENDER_MODES: tuple[str, ...] = ("human", "rgb_array")
 SPLITS: tuple[str | None, ...] = (None, "train", "test")
 #: Range (m) of the robot–human distance queries: at least 0.3 m, twice the safety margin.
 MIN_QUERY_RANGE_M = 0.3
+#: Environment variables that name a display (the PyBullet GUI of ``render_mode="human"``).
+DISPLAY_VARIABLES: tuple[str, ...] = ("DISPLAY", "WAYLAND_DISPLAY")
+
+
+def has_display() -> bool:
+    """Whether a display is set (`DISPLAY_VARIABLES`)."""
+    return any(os.environ.get(v) for v in DISPLAY_VARIABLES)
+
+
+def _check_display(render_mode: str | None) -> None:
+    """``render_mode="human"`` without a display: a `ValueError` before PyBullet opens its GUI
+    (which would end the whole process, with no exception)."""
+    if render_mode == "human" and not has_display():
+        raise ValueError(
+            "render_mode='human' opens the PyBullet GUI, which needs a display, and none is set "
+            f"(no {' or '.join(DISPLAY_VARIABLES)}; PyBullet would end the whole process): use "
+            "render_mode='rgb_array' (render() returns images), or set DISPLAY (e.g. run under "
+            "xvfb-run)"
+        )
 
 
 def _check_arguments(layout: str | Layout, sensor: str | None, render_mode: str | None) -> None:
@@ -42,6 +62,7 @@ def _check_arguments(layout: str | Layout, sensor: str | None, render_mode: str 
         )
     if sensor is not None and not isinstance(sensor, str):
         raise ValueError(f"sensor must be a preset name in {SENSOR_NAMES}, got {sensor!r}")
+    _check_display(render_mode)
 
 
 def _check_episode_arguments(split: str | None, window: int, max_hold_s: float) -> None:
@@ -94,8 +115,7 @@ class ReachEnv(gym.Env):
       - ``joints`` (13, 3): the latest observed skeleton (dropouts filled the same way); only
         when the human source has a skeleton.
       - ``robot_q`` (7,), ``robot_qd`` (7,): Panda joint positions (rad) and velocities (rad/s).
-    ``info["sensor_frames"]`` carries the raw frames received since the previous call: ``t``
-    (n,) s since the reach start, ``hand`` (n, 3) (NaN on dropouts) and ``joints`` (n, 13, 3).
+    ``info["sensor_frames"]`` carries the raw frames received since the previous call (see Info).
 
     ## Rewards
     Weights (argument ``reward_weights``, defaults in `reach_envs.task.DEFAULT_REWARD_WEIGHTS`):
@@ -108,11 +128,29 @@ class ReachEnv(gym.Env):
       - ``ergo`` (0.2): -w·TI/100 at the end, TI = 0.569·PWL + MWL (MEDIRL Eq. 12;
         `human_models.ergonomics`), PWL from the executed reach, MWL from wrong commits,
         re-commits, waiting and near misses.
-    Each term is in ``info["reward_terms"]`` and as ``info["r_<term>"]``. ``info`` also has
-    ``true_target``, ``commitment`` (-1 = none), ``decision_time_s`` and ``decision_fraction``
-    (-1.0 before any commit), ``correct``, ``conflict``, ``min_separation_m`` (so far, capped at
-    the distance-query range), ``pwl``, ``mwl``, ``ti`` (-1.0 until the episode's last step),
-    ``hand_path_m`` (the true hand's path so far).
+    Each term is in ``info["reward_terms"]`` and as ``info["r_<term>"]``. The spec's
+    ``reward_threshold`` is 1.2: 80 % of the best return with the default weights (a correct
+    commit at the reach's first frame, nothing lost to conflict, re-commit or workload:
+    1.0 + 0.5): every commit correct, at 60 % of the reach without workload, or earlier.
+
+    ## Info
+    ``reset`` and every ``step`` return the same keys, each with the same type and shape (so
+    Minari's ``DataCollector(record_infos=True)`` records them):
+      - ``layout`` (str), ``n_targets`` (int), ``sensor`` (str), ``dt_s`` (float, s): the scene.
+      - ``start`` (int): the reach's start index (-1 for free starts).
+      - ``task_prior`` (K,) float64: the task prior of the reach's history in sequence scenes,
+        uniform otherwise.
+      - ``reach_duration_s`` (float): the reach's duration (s).
+      - ``true_target``, ``commitment`` (int, -1 = none), ``correct``, ``conflict`` (bool).
+      - ``decision_time_s``, ``decision_fraction`` (float, -1.0 before any commit).
+      - ``min_separation_m`` (float): so far, capped at the distance-query range.
+      - ``recommits``, ``near_misses`` (int).
+      - ``pwl``, ``mwl``, ``ti`` (float, -1.0 until the episode's last step).
+      - ``reward_terms`` (dict term -> float) and ``r_<term>`` (float): this step's terms.
+      - ``hand_path_m`` (float): the true hand's path so far (m).
+      - ``sensor_frames`` (dict): the frame that arrived with this step, ``t`` (1,) s since
+        the reach start, ``hand`` (1, 3) m (NaN on dropouts) and, with a skeleton, ``joints``
+        (1, 13, 3) m; after the reach's last frame, frames without data (NaN) at the step's time.
 
     ## Starting State
     The robot rests at a ready pose above the scene's robot goals; the person is at the first
@@ -122,7 +160,11 @@ class ReachEnv(gym.Env):
     ## Episode End
     Terminated when the reach is over (its last frame, or the hand met the gripper) and the robot
     has stopped. Truncated when the time since the reach start exceeds the reach duration plus
-    ``max_hold_s``.
+    ``max_hold_s``. The spec's ``max_episode_steps`` bounds that from above
+    (`reach_envs.registration.episode_step_bound`: the longest reach the scene synthesizes plus
+    ``max_hold_s``, at the fastest sensor rate), so the env always ends an episode first; an
+    episode that could outlast it (longer recorded reaches, a larger ``max_hold_s``) raises
+    ``ValueError`` at ``reset`` naming the ``max_episode_steps=`` to pass to ``gym.make``.
 
     ## Arguments
     - ``layout``: scene layout name (`human_models.layouts.LAYOUT_NAMES`) or a `Layout`.
@@ -136,7 +178,9 @@ class ReachEnv(gym.Env):
     - ``flatten``: return a flat ``Box`` observation.
     - ``max_hold_s``: time allowed after the reach for the robot to finish (default 3.0 s).
     - ``n_subjects``: synthetic subject pool size (default 8).
-    - ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"`` (PyBullet GUI).
+    - ``render_mode``: ``None``, ``"rgb_array"`` or ``"human"`` (PyBullet GUI; needs a display:
+      without ``DISPLAY`` or ``WAYLAND_DISPLAY`` it raises ``ValueError``, and
+      ``metadata["render_modes"]`` lists only ``"rgb_array"``).
 
     ## Version History
     - v0: initial release.
@@ -156,7 +200,7 @@ class ReachEnv(gym.Env):
         safety_margin_m: float = DEFAULT_SAFETY_MARGIN_M,
         window: int = 10,
         flatten: bool = False,
-        max_hold_s: float = 3.0,
+        max_hold_s: float = DEFAULT_MAX_HOLD_S,
         n_subjects: int = 8,
         render_mode: RenderMode | None = None,
         render_size: tuple[int, int] = (480, 360),
@@ -177,7 +221,10 @@ class ReachEnv(gym.Env):
         self.max_hold_s = float(max_hold_s)
         self.render_mode = render_mode
         self.render_size = (int(render_size[0]), int(render_size[1]))
-        self.metadata = {**self.metadata, "render_fps": round(self.rate_hz)}
+        # this env's render modes: without a display only "rgb_array" (so `check_env`, which
+        # makes every listed mode, runs headless)
+        modes = list(RENDER_MODES) if has_display() else ["rgb_array"]
+        self.metadata = {**self.metadata, "render_modes": modes, "render_fps": round(self.rate_hz)}
         self.action_space = spaces.Discrete(self.layout.n_targets + 1)
         self._n_actions = self.layout.n_targets + 1
         self._build_world(gui=render_mode == "human")
@@ -189,6 +236,7 @@ class ReachEnv(gym.Env):
         self.observation_space = self.observations.space
         self._k, self._ready, self._true_target = 0, False, 0
         self._reach_end_s = self._time_limit_s = 1.0
+        self._start, self._prior = 0, self._uniform_prior()
 
     def _build_world(self, gui: bool) -> None:
         """The simulation with the scene, the robot at its ready pose, the human and the scene's
@@ -213,19 +261,53 @@ class ReachEnv(gym.Env):
             obs = options.get("observed", truth)
             prior = options.get("task_prior")  # the drawn reach's prior does not apply
         self._begin_episode(truth, obs)
-        info = {
+        self._check_time_limit()
+        self._start = int(truth.start)
+        self._prior = self._uniform_prior() if prior is None else self._checked_prior(prior)
+        self._measure_separation()  # initial measurement (the robot at rest)
+        info = self._info()  # delivers the first frame to the observation
+        return self._observation(), info
+
+    def _uniform_prior(self) -> np.ndarray:
+        return np.full(self.layout.n_targets, 1.0 / self.layout.n_targets)
+
+    def _checked_prior(self, prior: Any) -> np.ndarray:
+        p = np.asarray(prior, dtype=np.float64)
+        k = self.layout.n_targets
+        if p.shape != (k,):
+            raise ValueError(f"options['task_prior'] must have shape ({k},), got {p.shape}")
+        return p
+
+    def _info(self) -> dict[str, Any]:
+        """The info of `reset` and of every `step`: the same keys, types and shapes."""
+        info: dict[str, Any] = {
             "layout": self.layout.name,
-            "start": int(truth.start),
-            "task_prior": None if prior is None else np.asarray(prior, dtype=np.float64),
+            "start": self._start,
+            "task_prior": self._prior.copy(),
             "n_targets": self.layout.n_targets,
             "sensor": self.sensor.name,
             "dt_s": self.dt_s,
             "reach_duration_s": self._reach_end_s,
         }
-        info["sensor_frames"] = self._deliver(0)
-        self._measure_separation()  # initial measurement (the robot at rest)
         info.update(self.task.info(self._query_m))
-        return self._observation(), info
+        info["sensor_frames"] = self._deliver(self._k)
+        info["hand_path_m"] = self.human.path_length_m(self._k)
+        return info
+
+    def _check_time_limit(self) -> None:
+        """A `ValueError` when Gymnasium's ``TimeLimit`` (``spec.max_episode_steps``) would end
+        this episode before the env does (its end-of-episode rewards would be lost)."""
+        limit = None if self.spec is None else self.spec.max_episode_steps
+        if limit is None:
+            return
+        needed = math.ceil((self._time_limit_s - 1e-9) / self.dt_s)
+        if needed > limit:
+            raise ValueError(
+                f"this episode (a {self._reach_end_s:.2f} s reach + max_hold_s={self.max_hold_s} s"
+                f" at {self.rate_hz:g} Hz) can last {needed} steps, more than the spec's "
+                f"max_episode_steps={limit}: TimeLimit would cut it before its end rewards; pass "
+                f"max_episode_steps={needed} or more (or None) to gym.make"
+            )
 
     def _begin_episode(self, truth: ReachTrajectory, obs: ReachTrajectory) -> None:
         lay, human = self.layout, self.human
@@ -257,9 +339,7 @@ class ReachEnv(gym.Env):
         self.human.show(self._k)
         self._measure_separation()
         terminated, truncated = self._episode_end()
-        info = self.task.info(self._query_m)
-        info["sensor_frames"] = self._deliver(self._k)
-        info["hand_path_m"] = self.human.path_length_m(self._k)
+        info = self._info()  # delivers this step's frame to the observation
         return self._observation(), self.task.reward(), terminated, truncated, info
 
     # -- step pieces -----------------------------------------------------------------------------

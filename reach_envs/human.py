@@ -159,14 +159,24 @@ class HumanAgent:
         self.capsules.show(k)
 
     def deliver(self, k: int, with_joints: bool) -> dict[str, np.ndarray]:
-        """Sensor frames arriving at step `k`: ``t`` (n,) s, ``hand`` (n, 3) m (NaN on
-        dropouts) and, `with_joints` and observed, ``joints`` (n, 13, 3) m; n = 1 during the
-        reach, 0 after its end. Copies."""
+        """Sensor frames arriving at step `k` (one per step): ``t`` (1,) s, ``hand`` (1, 3) m
+        (NaN on dropouts) and, `with_joints` and observed, ``joints`` (1, 13, 3) m. After the
+        reach's last frame the recording has ended: the frame is one without data (NaN
+        positions, as a dropout) at the step's time, one frame period after the last. Copies."""
         with_joints = with_joints and self.observed_joints is not None
-        rows = slice(k, k + 1) if k < self.n_frames else slice(0, 0)
-        frames = {"t": self.t[rows].copy(), "hand": self.observed_hand[rows].copy()}
+        n = self.n_frames
+        if k < n:
+            frames = {"t": self.t[k : k + 1].copy(), "hand": self.observed_hand[k : k + 1].copy()}
+            if with_joints:
+                frames["joints"] = self.observed_joints[k : k + 1].copy()
+            return frames
+        period = float(self.t[-1] - self.t[-2]) if n >= 2 else 0.0
+        frames = {
+            "t": np.array([self.t[-1] + (k - n + 1) * period]),
+            "hand": np.full((1, 3), np.nan),
+        }
         if with_joints:
-            frames["joints"] = self.observed_joints[rows].copy()
+            frames["joints"] = np.full((1, N_JOINTS, 3), np.nan)
         return frames
 
     def hand_at(self, k: int) -> np.ndarray:

@@ -1,10 +1,32 @@
-"""Gymnasium registration of every scene, from the one scene table (`human_models.SCENES`)."""
+"""Gymnasium registration of every scene, from the one scene table (`human_models.SCENES`).
+
+Each id's spec carries:
+
+- ``max_episode_steps`` (`episode_step_bound`): an upper bound of the env's own episode length
+  with the default arguments, so Gymnasium's ``TimeLimit`` never ends an episode before the env
+  does (the end-of-episode reward terms would be lost). It is the longest reach the env can
+  synthesize in the scene (`longest_reach_s`) plus ``max_hold_s``, in steps of the fastest
+  sensor preset (any ``sensor=`` keeps within it). An episode that could outlast the bound (a
+  recorded dataset of longer reaches, a larger ``max_hold_s``) raises at ``reset``, naming the
+  ``max_episode_steps=`` to pass to ``gym.make``.
+- ``reward_threshold`` (`REWARD_THRESHOLD`, the same for every scene: the rewards are the
+  same): 80 % of the best return of the default weights, a correct commit at the reach's first
+  frame without conflict, re-commit or workload (``correct + early`` = 1.5), i.e. 1.2.
+"""
 
 from __future__ import annotations
 
-import gymnasium as gym
+import math
 
-from human_models.layouts import SCENES
+import gymnasium as gym
+import numpy as np
+
+from human_models.layouts import SCENES, Layout, get_layout
+from human_models.population import Population
+from human_models.sensors import SENSORS
+from human_models.synthesis import fitts_duration_s
+from reach_envs.source import CHAINED_START_LIFT_M
+from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_REWARD_WEIGHTS
 
 #: Every env id, in the scene table's order.
 ENV_IDS: tuple[str, ...] = tuple(s.env_id for s in SCENES)
@@ -12,10 +34,85 @@ ENV_IDS: tuple[str, ...] = tuple(s.env_id for s in SCENES)
 ENV_LAYOUTS: dict[str, str] = {s.env_id: s.layout for s in SCENES}
 ENTRY_POINT = "reach_envs.env:ReachEnv"
 
+#: Fraction of the best return (`REWARD_THRESHOLD`).
+REWARD_THRESHOLD_FRACTION = 0.8
+#: The spec's ``reward_threshold``: `REWARD_THRESHOLD_FRACTION` of ``correct + early`` (the
+#: return of a correct commit at the first frame, nothing lost to conflict, re-commit or TI).
+_BEST_RETURN = DEFAULT_REWARD_WEIGHTS["correct"] + DEFAULT_REWARD_WEIGHTS["early"]
+REWARD_THRESHOLD = round(REWARD_THRESHOLD_FRACTION * _BEST_RETURN, 6)
+
+# Bounds of the synthesized reaches (`human_models.synthesis.sample_reach`, the default
+# `Population` of the env's subject pool):
+#: the movement-time jitter factor is clipped to [0.7, 1.4] (`sample_reach`)
+DURATION_JITTER_MAX = 1.4
+#: a person's heading is clipped to ±0.5 rad (`Population.sample`)
+TURN_MAX_RAD = 0.5
+#: z-score bound of a person's log-normal speed factor (exp(4 · 0.15) = 1.82; a person slower
+#: than that is a 3e-5 draw, and the env's reset check catches it)
+SPEED_Z_MAX = 4.0
+#: bound (m) of the start's height jitter (4 SD of its 5 mm, `_reach_ends`)
+START_HEIGHT_JITTER_M = 0.02
+#: shortest synthesized movement time (s) (`sample_reach`)
+MIN_REACH_S = 0.35
+
+
+def _start_spread_m(layout: Layout, start: int) -> float:
+    """How far (m) a synthesized reach's first hand position can be from ``starts[start]``:
+    the person's place offset and heading, the start disc and the height jitter."""
+    pop = Population()
+    offset = math.hypot(pop.base_offset_max_m, pop.base_offset_max_m)
+    arm = layout.starts[start, :2] - layout.human_bases[start, :2]
+    turn = 2.0 * math.sin(TURN_MAX_RAD / 2.0) * float(np.linalg.norm(arm))
+    return offset + turn + layout.start_radius_m + START_HEIGHT_JITTER_M
+
+
+def longest_reach_s(layout: Layout | str) -> float:
+    """Upper bound (s) of a reach the env synthesizes in `layout`: Fitts' movement time of the
+    longest start-to-target distance (the start spread and the end point's 0.8-radius disc
+    included; in a chained task also target to target) for the slowest person
+    (`SPEED_Z_MAX`) and the largest trial jitter, at least `MIN_REACH_S`."""
+    lay = get_layout(layout)
+    slowest = math.exp(SPEED_Z_MAX * Population().log_speed_sd)
+    starts = [(lay.starts[s], _start_spread_m(lay, s)) for s in range(lay.n_starts)]
+    lift = np.array([0.0, 0.0, CHAINED_START_LIFT_M])
+    if lay.sequences:  # a reach of a task sequence may start at the previous target
+        starts += [(p + lift, 0.0) for p in lay.targets]
+    longest = MIN_REACH_S
+    for k in range(lay.n_targets):
+        r = float(lay.target_radius_m[k])
+        far = max(float(np.linalg.norm(lay.targets[k] - p)) + spread for p, spread in starts)
+        mt = fitts_duration_s(far + 0.8 * r, 2.0 * r, slowest) * DURATION_JITTER_MAX
+        longest = max(longest, mt)
+    return longest
+
+
+def step_rate_hz(layout: Layout | str) -> float:
+    """The fastest env step rate (Hz) of `layout`: the fastest sensor preset, or the layout's
+    rate (a preset of rate 0 keeps the layout's clock)."""
+    lay = get_layout(layout)
+    return max([float(lay.rate_hz)] + [float(s.rate_hz) for s in SENSORS.values()])
+
+
+def episode_step_bound(layout: Layout | str, max_hold_s: float = DEFAULT_MAX_HOLD_S) -> int:
+    """Upper bound of the steps of an episode in `layout` (the registered ``max_episode_steps``):
+    the longest reach plus `max_hold_s`, at `step_rate_hz`. A reach of T s on n = T·rate + 1
+    frames (rounded by at most half a frame) ends by truncation at the latest, at the first
+    step k with k / rate >= T + `max_hold_s`."""
+    rate = step_rate_hz(layout)
+    frames = math.floor(longest_reach_s(layout) * rate + 0.5)  # n - 1, rounded up by <= 0.5
+    return frames + math.ceil(max_hold_s * rate - 1e-9)
+
 
 def register_envs() -> None:
-    """Register every id with a string entry point and ``layout=...`` kwargs (idempotent)."""
+    """Register every id with a string entry point, ``layout=...`` kwargs, its
+    ``max_episode_steps`` and ``reward_threshold`` (idempotent)."""
     for spec in SCENES:
         if spec.env_id in gym.registry:
             continue
-        gym.register(id=spec.env_id, entry_point=ENTRY_POINT, kwargs={"layout": spec.layout})
+        gym.register(
+            id=spec.env_id,
+            entry_point=ENTRY_POINT,
+            kwargs={"layout": spec.layout},
+            max_episode_steps=episode_step_bound(spec.layout),
+            reward_threshold=REWARD_THRESHOLD,
+        )

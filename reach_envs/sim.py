@@ -5,16 +5,51 @@ client is never used, and no other module calls PyBullet. Bodies are created by 
 addressed by their PyBullet unique id (`body`). Units: metres, radians, world frame z-up;
 orientations are quaternions (x, y, z, w). Every body is driven kinematically (poses and joint
 states are written, never simulated).
+
+PyBullet prints its build banner ("pybullet build time: ...") from C when it is imported (on
+stderr, where it breaks progress bars); the import here sends the process's file descriptors 1
+and 2 to ``/dev/null`` meanwhile (`quiet_output`), so envs and their worker processes print
+nothing of their own.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+import ctypes
+import os
+import sys
+from collections.abc import Iterator, Sequence
 from typing import Any
 
 import numpy as np
-import pybullet as p
 import pybullet_data
+
+
+@contextlib.contextmanager
+def quiet_output() -> Iterator[None]:
+    """Send file descriptors 1 and 2 (C and Python stdout and stderr) to ``/dev/null`` inside
+    the block; what C code buffered meanwhile is flushed there before they are restored."""
+    for stream in (sys.stdout, sys.stderr):
+        if stream is not None:
+            stream.flush()
+    saved = {fd: os.dup(fd) for fd in (1, 2)}
+    try:
+        null = os.open(os.devnull, os.O_WRONLY)
+        try:
+            for fd in saved:
+                os.dup2(null, fd)
+        finally:
+            os.close(null)
+        yield
+    finally:
+        ctypes.CDLL(None).fflush(None)  # C stdio buffers (a pipe's stdout is fully buffered)
+        for fd, copy in saved.items():
+            os.dup2(copy, fd)
+            os.close(copy)
+
+
+with quiet_output():
+    import pybullet as p
 
 Pose = tuple[Sequence[float], Sequence[float]]
 

@@ -26,6 +26,9 @@ DEFAULT_REWARD_WEIGHTS: dict[str, float] = {
 #: monitoring: keep a protective separation distance; 0.10 m stands for its intrusion/uncertainty
 #: terms with a slow robot.
 DEFAULT_SAFETY_MARGIN_M = 0.10
+#: Time (s) an episode may run past the reach's end for the robot to finish (the default of
+#: `ReachEnv`'s ``max_hold_s``).
+DEFAULT_MAX_HOLD_S = 3.0
 
 
 def validate_weights(weights: Mapping[str, float] | None) -> dict[str, float]:

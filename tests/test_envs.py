@@ -24,7 +24,8 @@ HAND_R = JOINT_NAMES.index("hand_r")
 STEP_KEYS = {
     "true_target", "decision_time_s", "decision_fraction", "correct", "conflict",
     "min_separation_m", "pwl", "mwl", "ti", "reward_terms", "r_correct", "r_early",
-    "r_conflict", "r_recommit", "r_ergo", "sensor_frames",
+    "r_conflict", "r_recommit", "r_ergo", "sensor_frames", "hand_path_m", "layout", "start",
+    "task_prior", "n_targets", "sensor", "dt_s", "reach_duration_s",
 }  # fmt: skip
 
 
@@ -195,7 +196,8 @@ def test_info_contract_and_sensor_frames():
         _, info = env.reset(seed=0)
         assert u.dt_s == pytest.approx(1.0 / get_sensor("kinect30").rate_hz)
         assert info["layout"] == "handover" and info["n_targets"] == 4
-        assert info["task_prior"] is None and info["start"] == 0
+        np.testing.assert_array_equal(info["task_prior"], np.full(4, 0.25))  # no sequences
+        assert info["start"] == 0
         f = info["sensor_frames"]
         assert (
             f["t"].shape == (1,) and f["hand"].shape == (1, 3) and f["joints"].shape == (1, 13, 3)
