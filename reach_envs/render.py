@@ -1,18 +1,22 @@
-"""Rendering tools: an episode as a GIF, and one PNG frame per scene (for the README)."""
+"""Rendering tools: an episode as a GIF (a scripted policy, or any policy acting in a stack
+around an ``rgb_array`` env), and one PNG frame per scene (for the README)."""
 
 from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Literal
 
 import gymnasium as gym
-import numpy as np
 
+from human_models.fileio import atomic_open
+from reach_envs.policies import SCRIPTED_POLICIES, Policy, ScriptedPolicy
+from reach_envs.recording import StepRecorder, run_episode, under_stack
 from reach_envs.registration import ENV_IDS, ENV_LAYOUTS
 
-Policy = Literal["oracle", "wait", "random"]
-POLICIES: tuple[str, ...] = ("oracle", "wait", "random")
+#: The policies `render_episode` runs by name (`reach_envs.policies.SCRIPTED_POLICIES`).
+POLICIES: tuple[str, ...] = SCRIPTED_POLICIES
+#: About this many GIF frames per second of simulated time (by default).
+GIF_FPS = 15.0
 
 
 def _check(env_id: str, policy: str) -> None:
@@ -26,54 +30,60 @@ def render_episode(
     env_id: str,
     out_path: str | os.PathLike[str],
     seed: int = 0,
-    policy: Policy = "oracle",
+    policy: str = "oracle",
     fps: float | None = None,
     size: tuple[int, int] = (480, 360),
     every: int | None = None,
 ) -> Path:
-    """Run one episode and write it as an animated GIF.
+    """Run one episode of a scripted policy and write it as an animated GIF.
 
     Args:
         env_id: one of `ENV_IDS`.
         policy: ``oracle`` (correct commit at the first step), ``wait`` (never commits) or
-            ``random`` (a random commit at a random step).
+            ``random`` (a random commit at a random step); `reach_envs.policies`.
         fps: GIF frame rate (default: about 15 frames per second of simulated time).
         every: render every n-th env step (default: chosen so the GIF runs near real time).
     Returns:
         the written path.
     """
-    import imageio.v2 as imageio
-
     _check(env_id, policy)
     env = gym.make(env_id, render_mode="rgb_array", render_size=size)
     try:
-        u = env.unwrapped
-        rate = u.rate_hz
-        every = every or max(1, round(rate / 15.0))
-        fps = fps or rate / every
-        rng = np.random.default_rng(seed)
-        env.reset(seed=seed)
-        commit_at = int(rng.integers(0, max(2, u.n_frames // 2)))
-        wrong = int(rng.integers(1, env.action_space.n))
-        frames = [env.render()]
-        k, done = 0, False
-        while not done:
-            if policy == "oracle":
-                a = u.oracle_action() if k == 0 else 0
-            elif policy == "random":
-                a = wrong if k == commit_at else 0
-            else:
-                a = 0
-            _, _, te, tr, _ = env.step(a)
-            k += 1
-            done = te or tr
-            if k % every == 0 or done:
-                frames.append(env.render())
+        return render_policy(env, ScriptedPolicy(policy, env, seed), out_path, seed, fps, every)
     finally:
         env.close()
+
+
+def render_policy(
+    stack: gym.Env,
+    policy: Policy,
+    out_path: str | os.PathLike[str],
+    seed: int = 0,
+    fps: float | None = None,
+    every: int | None = None,
+) -> Path:
+    """Run one episode of `policy` acting in `stack` (an env of ``render_mode="rgb_array"``,
+    or wrappers around one, e.g. a trained run's stack) and write the env's frames (every
+    `every`-th env step) as an animated GIF at `fps`; returns the written path."""
+    import imageio.v2 as imageio
+
+    base = stack.unwrapped
+    if getattr(base, "render_mode", None) != "rgb_array":
+        raise ValueError("render_policy needs an env made with render_mode='rgb_array'")
+    rate = float(base.rate_hz)
+    every = every or max(1, round(rate / GIF_FPS))
+    fps = fps or rate / every
+    recorders: list[StepRecorder] = []
+
+    def tap(env: gym.Env) -> gym.Env:
+        recorders.append(StepRecorder(env, render_every=every))
+        return recorders[-1]
+
+    top = under_stack(stack, tap)
+    run_episode(top, policy, seed=seed)
     out = Path(out_path)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    imageio.mimsave(out, frames, duration=1.0 / fps, loop=0)
+    with atomic_open(out) as fh:
+        imageio.mimsave(fh, recorders[0].episode.frames, format="GIF", duration=1.0 / fps, loop=0)
     return out
 
 
@@ -99,7 +109,8 @@ def write_scene_frames(
                 if te or tr:
                     break
             path = out / f"{ENV_LAYOUTS[env_id]}.png"
-            imageio.imwrite(path, env.render())
+            with atomic_open(path) as fh:
+                imageio.imwrite(fh, env.render(), format="PNG")
             paths.append(path)
         finally:
             env.close()

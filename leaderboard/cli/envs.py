@@ -7,7 +7,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from leaderboard.cli import datasets, realism, rl
+from leaderboard.cli import datasets, realism, record, rl
 from leaderboard.cli.common import (
     LAYOUT_CHOICES,
     SENSOR_CHOICES,
@@ -52,9 +52,27 @@ def _cmd_synth(args: argparse.Namespace) -> int:
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
-    from reach_envs.render import render_episode
+    from reach_envs.render import render_episode, render_policy
 
-    path = render_episode(args.env_id, args.out, seed=args.seed, policy=args.policy, fps=args.fps)
+    if args.run is None:
+        if args.env_id is None:
+            raise ValueError("name the env (ENV_ID) or a trained run folder (--run RUN)")
+        path = render_episode(
+            args.env_id, args.out, seed=args.seed, policy=args.policy or "oracle", fps=args.fps
+        )
+        print(f"wrote {path}")
+        return 0
+    if args.policy is not None:
+        raise ValueError("--run shows the run's trained policy: leave --policy out")
+    from baselines.minari_record import run_policy
+
+    stack, policy, run = run_policy(args.run, render_mode="rgb_array")
+    try:
+        if args.env_id not in (None, run["env_id"]):
+            raise ValueError(f"the run folder was trained on {run['env_id']}, not {args.env_id}")
+        path = render_policy(stack, policy, args.out, seed=args.seed, fps=args.fps)
+    finally:
+        stack.close()
     print(f"wrote {path}")
     return 0
 
@@ -133,10 +151,14 @@ def build_parser() -> argparse.ArgumentParser:
     _add_synthesis_arguments(s, sensor_help="sensor preset (default: none, clean motion)")
 
     r = add_command(commands, "render", _cmd_render, "write an animation (GIF) of one episode")
-    r.add_argument("env_id", help="e.g. ReachEnvs/Handover-v0")
+    r.add_argument("env_id", nargs="?", choices=record.ENV_CHOICES, metavar="ENV_ID",
+                   default=None, help="env id (with --run: the run's)")  # fmt: skip
     r.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
     r.add_argument("--seed", type=int, default=0, help="env seed")
-    r.add_argument("--policy", default="oracle", help="oracle, wait or random")
+    r.add_argument("--policy", choices=record.SCRIPTED_CHOICES, metavar="POLICY", default=None,
+                   help="a scripted policy (default: oracle)")  # fmt: skip
+    r.add_argument("--run", type=Path, default=None,
+                   help="a run folder of `reach-envs train`: show its trained policy")  # fmt: skip
     r.add_argument(
         "--fps", type=float, default=None, help="GIF frame rate (default: ~15 per simulated second)"
     )
@@ -162,6 +184,7 @@ def build_parser() -> argparse.ArgumentParser:
     rl.add_commands(commands)
     realism.add_commands(commands)
     datasets.add_commands(commands)
+    record.add_commands(commands)
     return p
 
 
