@@ -11,26 +11,39 @@ a row that is not signed is marked in every table) and a missing network isolati
 Each group has an overall table ranked by the commit score with its 95 % CI (records without
 one after, by their overall score), with reference rows for never committing and the oracle,
 and per task a commit table (the online statistics with CIs and each seed's tuned rule) and an
-offline table (`leaderboard.board_tables`). The HTML page adds PNG plots embedded as base64
-(`leaderboard.plots`): per task the online accuracy against the decision time of every row's
-tuned rule over its offline front, and PFT's performance surface (when a PFT result carries
-one). Unreadable or foreign files in the store are skipped with a warning, listed at the bottom.
+offline table (`leaderboard.board_tables`, with the ECE of its reliability diagram). Both
+files show SVG figures written next to them (``plots/*.svg``, `leaderboard.plots`): per task
+the online accuracy against the decision time of every row's tuned rule over its offline front,
+its reliability diagram (rows whose records carry one), and PFT's performance surface (when a
+PFT result carries one). A row has one colour and marker in every figure (`styles`). The HTML
+page is rendered from the Jinja2 template ``leaderboard/templates/board.html.j2`` (autoescaped;
+the Markdown code spans and emphasis of titles and cells become ``<code>`` and ``<em>``, all
+else is escaped); its tables sort by a click (or Enter) on a column header. Unreadable or
+foreign files in the store are skipped with a warning, listed at the bottom.
 """
 
 from __future__ import annotations
 
-import html
 import os
+import re
 from collections import defaultdict
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
+
+from markupsafe import Markup, escape
 
 from human_models.fileio import atomic_write
 from leaderboard.board_tables import (
     Table,
     commit_ranked,
+    commit_table,
+    label,
     offline_ok,
+    offline_table,
     online_stats,
+    overall_table,
     provenance,
     rank_key,
     tables,
@@ -39,9 +52,14 @@ from leaderboard.board_tables import (
 from leaderboard.store import default_home, load_results
 
 __all__ = [
-    "Table", "admissible", "group_results", "md_table", "provenance", "render", "render_html",
-    "render_markdown", "tables",
+    "BoardPlot", "Table", "admissible", "board_plots", "board_rank", "group_results",
+    "inline_markdown", "md_table", "provenance", "render", "render_html", "render_markdown",
+    "styles", "tables",
 ]  # fmt: skip
+
+#: the folder of the figures, next to the page
+PLOT_DIR = "plots"
+GroupKey = tuple[str, str, str]
 
 
 def admissible(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], list[str]]:
@@ -127,8 +145,161 @@ def _group_intro(key: tuple[str, str, str], recs: list[dict]) -> tuple[str, str]
     return f"Suite `{name}` v{version} (hash `{h}`)", text
 
 
-def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
-    """The LEADERBOARD.md text."""
+# -- figures -------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class BoardPlot:
+    """One SVG figure of the board.
+
+    Attributes:
+        name: file name in the plot folder (`PLOT_DIR`).
+        alt: alt text (also the start of the caption).
+        caption: what the figure shows, with its legend.
+        labels: the legend's entries.
+        svg: the SVG text.
+        group: the suite group (name, version, hash) it belongs to.
+        task: its task (None: a performance surface).
+    """
+
+    name: str
+    alt: str
+    caption: str
+    labels: tuple[str, ...]
+    svg: str
+    group: GroupKey
+    task: str | None = None
+
+
+def styles(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
+    """(colour, marker) per row name over every record of the board (`leaderboard.plots.
+    row_styles`): the built-in rows have fixed slots, so a predictor looks the same in every
+    figure and every render."""
+    from leaderboard.entries import BUILTIN_PREDICTORS, REFERENCE_ROWS
+    from leaderboard.plots import row_styles
+
+    return row_styles([str(r["name"]) for r in records], [*BUILTIN_PREDICTORS, *REFERENCE_ROWS])
+
+
+def _slug(text: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "-", text).strip("-")
+
+
+def task_plot_caption(task: str) -> str:
+    """Alt text of a task's commit figure."""
+    return f"Task {task}: online accuracy against decision time"
+
+
+#: what a reliability diagram shows (its caption, before the legend)
+RELIABILITY_CAPTION = (
+    "Left: per bin of the top probability (10 equal bins), the accuracy of the top target "
+    "against the bin's mean confidence over the primary protocol's test frames; the dashed "
+    "diagonal is perfect calibration. Right: frames per bin. "
+    "ECE = Σ_b (n_b/N)·|accuracy_b − confidence_b|."
+)
+#: what a commit figure shows (its caption, before the legend)
+COMMIT_CAPTION = (
+    "Points: each row's tuned commit rule on the test episodes (95 % CI bars); lines: its "
+    "offline front; right: offline accuracy over the reach."
+)
+
+
+def _task_plots(key: GroupKey, recs: list[dict], task: str, style: Mapping) -> list[BoardPlot]:
+    """A task's commit figure and, when a row carries one, its reliability diagram."""
+    from leaderboard.plots import commit_figure, reliability_figure, svg_text
+
+    stem = _slug(f"{key[0]}-v{key[1]}-{key[2][:8]}-{task}")
+    rows = [(str(r["name"]), b, style[str(r["name"])]) for r in recs
+            if offline_ok(b := r["tasks"].get(task) or {}) or online_stats(b)]  # fmt: skip
+    if not rows:
+        return []
+    fig, labels = commit_figure(task, rows)
+    alt = task_plot_caption(task)
+    cap = f"{alt}. {COMMIT_CAPTION} Legend: {', '.join(labels)}"
+    out = [BoardPlot(f"{stem}-commit.svg", alt, cap, tuple(labels), svg_text(fig), key, task)]
+    rel = [row for row in rows if (row[1].get("reliability") or {}).get("count")]
+    if rel:
+        fig, labels = reliability_figure(task, rel)
+        alt = f"Task {task}: reliability diagram"
+        cap = f"{alt}. {RELIABILITY_CAPTION} Legend: {', '.join(labels)}"
+        if missing := [r[0] for r in rows if r not in rel]:
+            cap += f". No diagram in the records of: {', '.join(missing)}"
+        svg = svg_text(fig)
+        out.append(BoardPlot(f"{stem}-reliability.svg", alt, cap, tuple(labels), svg, key, task))
+    return out
+
+
+def board_plots(records: list[dict[str, Any]]) -> list[BoardPlot]:
+    """Every figure of the board: per group and task its commit figure and reliability
+    diagram, then the group's performance surfaces."""
+    from leaderboard.plots import surface_figure, svg_text
+
+    style = styles(records)
+    out: list[BoardPlot] = []
+    for key, recs in group_results(records).items():
+        for t in task_names(recs):
+            out += _task_plots(key, recs, t, style)
+        for r in recs:
+            if surf := (r.get("extras") or {}).get("performance_surface"):
+                fig, labels = surface_figure(str(r["name"]), surf)
+                alt = f"{r['name']} performance surface"
+                cap = f"{alt}: accuracy by fraction of the reach and training-set size. Legend: "
+                cap += ", ".join(labels)
+                name = _slug(f"{key[0]}-v{key[1]}-{key[2][:8]}-{r['name']}-surface.svg")
+                out.append(BoardPlot(name, alt, cap, tuple(labels), svg_text(fig), key))
+    return out
+
+
+def write_plots(figures: Sequence[BoardPlot], folder: str | os.PathLike[str]) -> list[Path]:
+    """Write each figure to `folder` (atomically) and remove the board figures there (named
+    ``*-commit.svg``, ``*-reliability.svg`` or ``*-surface.svg``) that this render has not (an
+    earlier render's); other files are left alone."""
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for f in figures:
+        atomic_write(folder / f.name, f.svg)
+        paths.append(folder / f.name)
+    keep = {f.name for f in figures}
+    for old in folder.glob("*.svg"):
+        if old.name not in keep and re.search(r"-(commit|reliability|surface)\.svg$", old.name):
+            old.unlink(missing_ok=True)
+    return paths
+
+
+# -- the two pages --------------------------------------------------------------------------------
+
+
+def inline_markdown(text: str) -> Markup:
+    """`text` as safe HTML: Markdown code spans (backticks) become ``<code>``, ``*emphasis*``
+    ``<em>``; everything else is escaped."""
+    parts = re.split(r"`([^`]+)`", str(text))
+    out = []
+    for i, part in enumerate(parts):
+        if i % 2:
+            out.append(f"<code>{escape(part)}</code>")
+        else:
+            out.append(re.sub(r"(?<![\w*])\*(?=\S)([^*]+?)(?<=\S)\*(?![\w*])", r"<em>\1</em>",
+                              str(escape(part))))  # fmt: skip
+    return Markup("".join(out))
+
+
+def _sections(recs: list[dict]) -> tuple[Table, list[tuple[str, list[Table]]]]:
+    """The overall table and, per task, its commit and offline tables."""
+    tasks = task_names(recs)
+    per_task = [(t, [commit_table(recs, t), offline_table(recs, t)]) for t in tasks]
+    return overall_table(recs, tasks), per_task
+
+
+def _href(folder: Path, page: Path) -> str:
+    return Path(os.path.relpath(folder, page.parent)).as_posix()
+
+
+def render_markdown(
+    records: list[dict[str, Any]], skipped: list[str], figures: Sequence[BoardPlot] = (),
+    plot_href: str = PLOT_DIR,
+) -> str:  # fmt: skip
+    """The LEADERBOARD.md text; `figures` are linked per task from `plot_href`."""
     lines = ["# reach-envs leaderboard", ""]
     groups = group_results(records)
     if not groups:
@@ -136,8 +307,12 @@ def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
     for key, recs in groups.items():
         title, text = _group_intro(key, recs)
         lines += [f"## {title}", "", text, ""]
-        for title, header, rows in tables(recs):
-            lines += [f"### {title}", "", md_table(header, rows), ""]
+        overall, per_task = _sections(recs)
+        figs = [f for f in figures if f.group == key]
+        for task, tabs in [(None, [overall]), *per_task]:
+            for title, header, rows in tabs:
+                lines += [f"### {title}", "", md_table(header, rows), ""]
+            lines += [f"![{f.alt}]({plot_href}/{f.name})\n" for f in figs if f.task == task]
         cmds = sorted({r.get("command", "") for r in recs if r.get("command")})
         if cmds:
             lines += ["Produced by: " + "; ".join(f"`{c}`" for c in cmds), ""]
@@ -146,90 +321,67 @@ def render_markdown(records: list[dict[str, Any]], skipped: list[str]) -> str:
     return "\n".join(lines)
 
 
-# -- plots -----------------------------------------------------------------------------------------
-
-#: (alt text and caption, legend labels, base64 PNG) of one embedded plot
-Plot = tuple[str, list[str], str]
-
-
-def task_plot_caption(task: str) -> str:
-    """Alt text and caption of a task's plot."""
-    return f"Task {task}: online accuracy against decision time"
+def _page_table(table: Table, prefix: str) -> dict[str, Any]:
+    title, header, rows = table
+    tid = f"{prefix}-{_slug(title.replace('`', '')).lower()}"
+    return {"title": title, "id": tid, "header": header, "rows": rows}
 
 
-def _plots(recs: list[dict]) -> list[Plot]:
-    """The group's plots: one per task with a scored row, then the performance surfaces. A
-    row keeps its colour and marker (`leaderboard.plots.row_style`) in every task's plot."""
-    from leaderboard.plots import commit_figure, png_base64, surface_figure
+def _page_figure(f: BoardPlot, plot_href: str) -> dict[str, Any]:
+    return {"src": f"{plot_href}/{f.name}", "alt": f.alt, "caption": f.caption,
+            "labels": list(f.labels)}  # fmt: skip
 
-    out: list[Plot] = []
-    for t in task_names(recs):
-        rows = [
-            (str(r["name"]), b, i)
-            for i, r in enumerate(recs)
-            if offline_ok(b := r["tasks"].get(t) or {}) or online_stats(b)
-        ]
-        if rows:
-            fig, labels = commit_figure(t, rows)
-            out.append((task_plot_caption(t), labels, png_base64(fig)))
-    for r in recs:
-        if surf := (r.get("extras") or {}).get("performance_surface"):
-            fig = surface_figure(str(r["name"]), surf)
-            out.append((f"{r['name']} performance surface", [], png_base64(fig)))
+
+def _page_groups(records: list[dict], figures: Sequence[BoardPlot], plot_href: str) -> list[dict]:
+    """The template's groups: intro, overall table, per task its tables and figures."""
+    out = []
+    for key, recs in group_results(records).items():
+        title, text = _group_intro(key, recs)
+        overall, per_task = _sections(recs)
+        figs = [f for f in figures if f.group == key]
+        gid = _slug(f"{key[0]}-v{key[1]}-{key[2][:8]}").lower()
+        out.append({
+            "id": gid, "title": title, "intro": text, "overall": _page_table(overall, gid),
+            "tasks": [{"name": t, "id": f"{gid}-{_slug(t).lower()}",
+                       "tables": [_page_table(tab, gid) for tab in tabs],
+                       "figures": [_page_figure(f, plot_href) for f in figs if f.task == t]}
+                      for t, tabs in per_task],
+            "surfaces": [_page_figure(f, plot_href) for f in figs if f.task is None],
+            "commands": sorted({r.get("command", "") for r in recs if r.get("command")}),
+        })  # fmt: skip
     return out
 
 
-def _figure(caption: str, labels: list[str], b64: str) -> str:
-    """An embedded plot; a task plot's caption explains it and lists its legend."""
-    text = caption
-    if labels:
-        text += (
-            ". Points: each row's tuned commit rule on the test episodes (95 % CI bars); lines: "
-            "its offline front; right: offline accuracy over the reach. Legend: "
-            + ", ".join(labels)
-        )
-    return (
-        f"<figure><img alt='{html.escape(caption)}' src='data:image/png;base64,{b64}'>"
-        f"<figcaption>{html.escape(text)}</figcaption></figure>"
-    )
+def render_html(
+    records: list[dict[str, Any]], skipped: list[str], *, plots: bool = True,
+    figures: Sequence[BoardPlot] | None = None, plot_href: str = PLOT_DIR,
+) -> str:  # fmt: skip
+    """The index.html text: the template filled with the tables and the figures' references
+    (`figures`, default `board_plots` when `plots`; their files are written by `render`)."""
+    from jinja2 import Environment, PackageLoader, StrictUndefined
+
+    if figures is None:
+        figures = board_plots(records) if plots else []
+    env = Environment(loader=PackageLoader("leaderboard", "templates"), autoescape=True,
+                      undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)  # fmt: skip
+    env.filters["md"] = inline_markdown
+    page = env.get_template("board.html.j2")
+    return page.render(groups=_page_groups(records, figures, plot_href), skipped=skipped)
 
 
-def _html_table(header: list[str], rows: list[list[str]]) -> str:
-    def cell(c: str) -> str:
-        return html.escape(c).replace("*(", "<i>(").replace(")*", ")</i>")
-
-    h = "".join(f"<th>{html.escape(c)}</th>" for c in header)
-    body = "".join("<tr>" + "".join(f"<td>{cell(c)}</td>" for c in row) + "</tr>" for row in rows)
-    return f"<table><thead><tr>{h}</tr></thead><tbody>{body}</tbody></table>"
-
-
-def render_html(records: list[dict[str, Any]], skipped: list[str], *, plots: bool = True) -> str:
-    """The index.html text (tables and embedded plots)."""
-    parts = [
-        "<!doctype html><html><head><meta charset='utf-8'><title>reach-envs leaderboard</title>",
-        "<style>body{font-family:sans-serif;margin:2em}table{border-collapse:collapse;"
-        "font-size:12px;margin-bottom:1.5em}td,th{border:1px solid #ccc;padding:3px 6px}"
-        "th{background:#eee}img{max-width:100%}</style></head><body>",
-        "<h1>reach-envs leaderboard</h1>",
-    ]
-    groups = group_results(records)
-    if not groups:
-        parts.append("<p>No results yet. Run <code>reach-leaderboard run --suite quick</code>.</p>")
-    for key, recs in groups.items():
-        title, text = _group_intro(key, recs)
-        parts.append(f"<h2>{html.escape(title)}</h2>")
-        parts.append(f"<p>{html.escape(text)}</p>")
-        for title, header, rows in tables(recs):
-            parts.append(f"<h3>{html.escape(title)}</h3>")
-            parts.append(_html_table(header, rows))
-        if plots:
-            parts += [_figure(*plot) for plot in _plots(recs)]
-    if skipped:
-        parts.append("<h2>Skipped files</h2><ul>")
-        parts += [f"<li>{html.escape(s)}</li>" for s in skipped]
-        parts.append("</ul>")
-    parts.append("</body></html>")
-    return "\n".join(parts)
+def board_rank(records: list[dict[str, Any]], rec: Mapping[str, Any]) -> tuple[Table, str]:
+    """The overall table of `rec`'s suite group on the board of `records` (the stored records;
+    `rec` is added when its row is not among them) and the rank of `rec`'s row in it ("–": an
+    incomplete row, ranked after the complete ones)."""
+    records, _ = admissible(list(records))
+    s = rec["suite"]
+    recs = group_results(records).get((str(s["name"]), str(s["version"]), str(s["hash"])), [])
+    shown = next((r for r in recs if _row_key(r) == _row_key(rec)), None)
+    if shown is None:
+        shown, recs = rec, sorted([*recs, dict(rec)], key=rank_key)
+    table = _sections(recs)[0]
+    rank = next((row[0] for row in table[2] if row[1] == label(shown)), "–")
+    return table, rank
 
 
 def render(
@@ -239,14 +391,20 @@ def render(
     *,
     plots: bool = True,
 ) -> tuple[Path, Path, list[str]]:
-    """Write LEADERBOARD.md and index.html from the store (each path defaults to the
-    leaderboard's home, `default_home`); returns both paths and the warnings of skipped files."""
+    """Write LEADERBOARD.md, index.html and the figures (``plots/`` next to index.html) from
+    the store (each path defaults to the leaderboard's home, `default_home`); returns both
+    paths and the warnings of skipped files."""
     records, skipped = load_results(results_dir)
     records, left_off = admissible(records)
     skipped = [*skipped, *left_off]
     home = default_home()
     md = Path(md_path) if md_path is not None else home / "LEADERBOARD.md"
     ht = Path(html_path) if html_path is not None else home / "index.html"
-    atomic_write(md, render_markdown(records, skipped))
-    atomic_write(ht, render_html(records, skipped, plots=plots))
+    figures = board_plots(records) if plots else []
+    folder = ht.parent / PLOT_DIR
+    if plots:
+        write_plots(figures, folder)
+    md_text = render_markdown(records, skipped, figures, _href(folder, md))
+    atomic_write(md, md_text)
+    atomic_write(ht, render_html(records, skipped, figures=figures, plot_href=PLOT_DIR))
     return md, ht, skipped

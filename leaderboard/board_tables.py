@@ -6,6 +6,9 @@ in records of suite versions 1–2 the score they were ranked by then). Two refe
 never committing and the oracle committing to the true target at once, are computed from the
 records' per-task reference returns (``online.reference``) and placed by their score.
 
+ECE is the expected calibration error of a task's reliability diagram
+(`leaderboard.reliability`); records made before the diagram was stored show "–".
+
 A task block of a policy row (``"kind": "policy"``, scored by an RL policy) has only its
 online part: its offline columns show "–". Every cell reads what the record has and shows "–"
 for what it lacks, so records of every suite version render.
@@ -225,8 +228,16 @@ def _task_cell(rec: Record, task: str, commit_mode: bool) -> str:
     return fmt((b.get("primary") or {}).get("mean")) if offline_ok(b) else DASH
 
 
+def ece(block: Mapping[str, Any]) -> float | None:
+    """The expected calibration error of a task block (None: a record without the
+    reliability diagram)."""
+    v = (block.get("reliability") or {}).get("ece")
+    return float(v) if isinstance(v, int | float) and math.isfinite(v) else None
+
+
 def _offline_summary(rec: Record, tasks: Sequence[str]) -> list[str]:
-    """Early accuracy (new people, seen people), front AUC, M1, M2, M4, NLL, Brier, latency."""
+    """Early accuracy (new people, seen people), front AUC, M1, M2, M4, NLL, Brier, ECE,
+    latency."""
     m4_keys = next((list(b["m4"]) for t in tasks if offline_ok(b := rec["tasks"].get(t))
                     and isinstance(b.get("m4"), Mapping)), [])  # fmt: skip
     m4 = [_mean_over(rec, tasks, lambda b, k=k: ((b.get("m4") or {}).get(k) or {}).get("mean"))
@@ -240,12 +251,13 @@ def _offline_summary(rec: Record, tasks: Sequence[str]) -> list[str]:
         "/".join(fmt(v, 0) for v in m4) if m4 else DASH,
         fmt(_mean_over(rec, tasks, _mean_of("nll")), 2),
         fmt(_mean_over(rec, tasks, _mean_of("brier")), 3),
+        fmt(_mean_over(rec, tasks, ece), 3),
         _latency(rec, tasks),
     ]
 
 
 _OFFLINE_SUMMARY = ["early acc. % (95 % CI)", "early acc. seen people %",
-                    "front AUC %", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL", "Brier",
+                    "front AUC %", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL", "Brier", "ECE",
                     "update ms p95 (worst task)"]  # fmt: skip
 
 
@@ -292,7 +304,7 @@ _ONLINE_COLUMNS: tuple[tuple[str, str, int], ...] = (
 COMMIT_HEADER: list[str] = ["predictor", *(h for _, h, _ in _ONLINE_COLUMNS), "tuned rule"]
 OFFLINE_HEADER: list[str] = [
     "predictor", "early acc. % (95 % CI)", "early acc. seen people % (95 % CI)",
-    "front AUC %", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL", "Brier",
+    "front AUC %", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL", "Brier", "ECE",
     "update ms (median / p95)", "extra",
 ]  # fmt: skip
 
@@ -372,6 +384,7 @@ def offline_row(rec: Record, b: Mapping[str, Any]) -> list[str]:
         "/".join(fmt((m4[k] or {}).get("mean"), 0) for k in m4) or DASH,
         fmt((b.get("nll") or {}).get("mean"), 2),
         fmt((b.get("brier") or {}).get("mean"), 3),
+        fmt(ece(b), 3),
         f"{fmt(lat.get('median'), 3)} / {fmt(lat.get('p95'), 3)}{flag}",
         _extra(b),
     ]

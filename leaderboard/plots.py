@@ -1,12 +1,17 @@
-"""PNG plots of offline results and the board's figures (matplotlib, Agg backend: no display
-needed)."""
+"""Plots of offline results (PNG files) and the board's figures (SVG text), matplotlib with the
+Agg backend (no display needed).
+
+Every board figure has a legend, and a row keeps one colour and marker in every figure
+(`row_styles`: a fixed mapping by row name over 60 colours and 7 markers).
+"""
 
 from __future__ import annotations
 
-import base64
 import io
 import math
 import os
+import re
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -112,20 +117,40 @@ def plot_offline(results: Results, out_dir: str | os.PathLike[str]) -> list[Path
 
 # -- the board's figures --------------------------------------------------------------------------
 
-#: markers cycled with the 20 colours of tab20: (colour, marker) differs for the first 140 rows
+#: markers cycled alongside the colours: (colour, marker) differs for the first 420 rows
 MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X")
+#: (colour, marker) of one board row
+Style = tuple[tuple[float, ...], str]
+#: (legend label, task block, style) of one row in a task's figure
+Row = tuple[str, Mapping[str, Any], Style]
 
 
-def row_style(i: int) -> tuple[tuple[float, ...], str]:
-    """Colour and marker of the board's i-th row: tab20's ten dark colours, then its ten
-    light ones, with `MARKERS` cycled alongside."""
-    tab = list(plt.get_cmap("tab20").colors)
-    colours = tab[0::2] + tab[1::2]
+def palette() -> list[tuple[float, ...]]:
+    """60 distinct colours: tab20's ten dark colours, its ten light ones, then tab20b and
+    tab20c."""
+    tab = [tuple(c) for c in plt.get_cmap("tab20").colors]
+    more = [tuple(c) for m in ("tab20b", "tab20c") for c in plt.get_cmap(m).colors]
+    return tab[0::2] + tab[1::2] + more
+
+
+def row_style(i: int) -> Style:
+    """Colour and marker of style slot `i`."""
+    colours = palette()
     return tuple(colours[i % len(colours)]), MARKERS[i % len(MARKERS)]
 
 
+def row_styles(names: Sequence[str], fixed: Sequence[str] = ()) -> dict[str, Style]:
+    """A style per row name: the names of `fixed` (the built-in rows, in their order) keep their
+    slot whether present or not, the other names follow in sorted order. Distinct colours for
+    up to 60 rows, distinct (colour, marker) pairs for 420."""
+    slots = {n: i for i, n in enumerate(dict.fromkeys(fixed))}
+    for n in sorted(set(names) - set(slots)):
+        slots[n] = len(slots)
+    return {n: row_style(slots[n]) for n in dict.fromkeys(names)}
+
+
 def _finite(x: Any) -> bool:
-    return isinstance(x, int | float) and math.isfinite(x)
+    return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
 def _mean_err(block: Any, scale: float) -> tuple[float, list[float]] | None:
@@ -138,16 +163,16 @@ def _mean_err(block: Any, scale: float) -> tuple[float, list[float]] | None:
     return scale * m, [scale * max(m - lo, 0.0), scale * max(hi - m, 0.0)]
 
 
-def _draw_row(axes: Sequence[Any], b: Mapping[str, Any], i: int) -> bool:
+def _draw_row(axes: Sequence[Any], b: Mapping[str, Any], style: Style) -> bool:
     """Draw one row's offline front and tuned point (left) and accuracy curve (right); True
     when it has an online point."""
-    colour, marker = row_style(i)
+    colour, marker = style
     fr = [p for p in b.get("front_offline") or []
           if _finite(p.get("decision_fraction")) and _finite(p.get("accuracy"))]  # fmt: skip
     if fr:
         fr.sort(key=lambda p: p["decision_fraction"])
         axes[0].plot([100 * p["decision_fraction"] for p in fr], [p["accuracy"] for p in fr],
-                     color=colour, lw=1.2, alpha=0.7, marker=".", ms=3)  # fmt: skip
+                     color=colour, lw=1.2, alpha=0.7)  # fmt: skip
     st = online_stats(b)
     x, y = _mean_err(st.get("decision_fraction"), 100.0), _mean_err(st.get("correct"), 1.0)
     if x is not None and y is not None:
@@ -161,20 +186,22 @@ def _draw_row(axes: Sequence[Any], b: Mapping[str, Any], i: int) -> bool:
     return x is not None and y is not None
 
 
-def commit_figure(
-    task: str, rows: Sequence[tuple[str, Mapping[str, Any], int]]
-) -> tuple[Figure, list[str]]:
+def _legend(fig: Figure, handles: list[Any], labels: list[str]) -> None:
+    """The figure's legend, right of the axes, in as many columns as it needs."""
+    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8,
+               frameon=False, ncols=1 + len(labels) // 24)  # fmt: skip
+
+
+def commit_figure(task: str, rows: Sequence[Row]) -> tuple[Figure, list[str]]:
     """One task's figure: left, each row's online accuracy (correct %) against its decision
     time (% of the reach) at its tuned rule, with 95 % CI bars, over its offline front
-    (``front_offline``, a line); right, its offline accuracy over the reach. `rows` are
-    (label, task block, style index `row_style`). Returns the figure and its legend labels
-    (one per row; a row without an online point says so)."""
+    (``front_offline``, a line); right, its offline accuracy over the reach. Returns the
+    figure and its legend labels (one per row; a row without an online point says so)."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 2]})
     handles, labels = [], []
-    for name, b, i in rows:
-        has_point = _draw_row(axes, b, i)
-        colour, marker = row_style(i)
-        handles.append(Line2D([], [], color=colour, marker=marker, mec="k", lw=1.2))
+    for name, b, style in rows:
+        has_point = _draw_row(axes, b, style)
+        handles.append(Line2D([], [], color=style[0], marker=style[1], mec="k", lw=1.2))
         labels.append(name if has_point else f"{name} (no online commit)")
     axes[0].set(
         xlabel="decision time, % of the reach",
@@ -187,27 +214,109 @@ def commit_figure(
                 ylim=(-2, 102), title=f"{task}: accuracy over the reach")  # fmt: skip
     for ax in axes:
         ax.grid(alpha=0.3)
-    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8,
-               frameon=False)  # fmt: skip
+    _legend(fig, handles, labels)
     fig.tight_layout()
     return fig, labels
 
 
-def surface_figure(name: str, surf: Mapping[str, Any]) -> Figure:
-    """A stored performance surface (a record's ``extras.performance_surface``) as a heat map."""
-    fig, ax = plt.subplots(figsize=(5, 3.6))
-    sizes = surf["train_sizes"]
-    im = ax.imshow(surf["accuracy"], aspect="auto", origin="lower", vmin=0, vmax=100,
-                   extent=(0, 100, min(sizes) - 0.5, max(sizes) + 0.5), cmap="viridis")  # fmt: skip
+def reliability_figure(task: str, rows: Sequence[Row]) -> tuple[Figure, list[str]]:
+    """One task's reliability diagram: left, per row and confidence bin the accuracy of the top
+    target against the mean confidence of the bin's frames (%; the diagonal is perfect
+    calibration); right, the frames per bin. Rows are those whose block has a ``reliability``
+    block (`leaderboard.reliability.Reliability`); legend labels carry each row's ECE."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), gridspec_kw={"width_ratios": [3, 2]})
+    axes[0].plot([0, 100], [0, 100], color="0.5", ls="--", lw=1)
+    handles: list[Any] = [Line2D([], [], color="0.5", ls="--", lw=1)]
+    labels = ["perfect calibration"]
+    for name, b, (colour, marker) in rows:
+        rel = b.get("reliability") or {}
+        count = [c if _finite(c) else 0 for c in rel.get("count") or []]
+        conf, acc = rel.get("confidence") or [], rel.get("accuracy") or []
+        edges = rel.get("edges") or []
+        keep = [i for i, c in enumerate(count) if c > 0 and _finite(conf[i]) and _finite(acc[i])]
+        axes[0].plot([100 * conf[i] for i in keep], [100 * acc[i] for i in keep], color=colour,
+                     marker=marker, mec="k", ms=5, lw=1.2)  # fmt: skip
+        centres = [50 * (edges[i] + edges[i + 1]) for i in range(len(count))]
+        axes[1].plot(centres, [c if c > 0 else math.nan for c in count], color=colour,
+                     marker=marker, mec="k", ms=4, lw=1)  # fmt: skip
+        handles.append(Line2D([], [], color=colour, marker=marker, mec="k", lw=1.2))
+        ece = rel.get("ece")
+        labels.append(f"{name} (ECE {ece:.3f})" if _finite(ece) else name)
+    axes[0].set(xlabel="confidence (top probability), %", ylabel="accuracy of the top target %",
+                xlim=(0, 100), ylim=(-2, 102), title=f"{task}: reliability diagram")  # fmt: skip
+    axes[1].set(xlabel="confidence bin, %", ylabel="test frames", xlim=(0, 100), yscale="log",
+                title=f"{task}: frames per confidence bin")  # fmt: skip
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    _legend(fig, handles, labels)
+    fig.tight_layout()
+    return fig, labels
+
+
+def surface_figure(name: str, surf: Mapping[str, Any]) -> tuple[Figure, list[str]]:
+    """A stored performance surface (a record's ``extras.performance_surface``) as a heat map
+    with its 50 % and 80 % accuracy contours (the legend's entries, returned with the figure)."""
+    fig, ax = plt.subplots(figsize=(6.5, 3.6))
+    sizes, acc = surf["train_sizes"], np.asarray(surf["accuracy"], dtype=np.float64)
+    extent = (0, 100, min(sizes) - 0.5, max(sizes) + 0.5)
+    im = ax.imshow(acc, aspect="auto", origin="lower", vmin=0, vmax=100, extent=extent,
+                   cmap="viridis")  # fmt: skip
     fig.colorbar(im, ax=ax, label="accuracy %")
+    levels = [(50.0, "w", "--"), (80.0, "k", "-")]
+    if acc.ndim == 2 and min(acc.shape) > 1:
+        x = np.linspace(0, 100, acc.shape[1])
+        for lvl, colour, ls in levels:
+            if acc.min() < lvl < acc.max():
+                ax.contour(x, sizes, acc, levels=[lvl], colors=colour, linestyles=ls)
+    labels = [f"{lvl:.0f} % accuracy" for lvl, _, _ in levels]
+    handles = [Line2D([], [], color=c, ls=ls) for _, c, ls in levels]
+    ax.legend(handles, labels, fontsize=8, loc="lower right", facecolor="0.7")
     ax.set(xlabel="% of the reach", ylabel="training reaches per class",
            title=f"{name} performance surface ({surf.get('layout', '')})")  # fmt: skip
-    return fig
+    return fig, labels
 
 
-def png_base64(fig: Figure, dpi: int = 80) -> str:
-    """`fig` as a base64 PNG (for embedding in HTML); closes it."""
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi, bbox_inches="tight")
+_SVG_NUMBER = re.compile(r"-?\d+\.\d+")
+#: path data, and x/y/width/height attributes given in user units (no unit suffix)
+_SVG_COORDS = re.compile(r'(\sd=|\s(?:x|y|width|height)=)"([-\d. MLCQZz\n]*)"')
+
+
+def _short(match: re.Match[str]) -> str:
+    return f"{float(match.group(0)):.1f}".removesuffix(".0")
+
+
+def compact_svg(svg: str) -> str:
+    """`svg` made smaller without changing how it looks: coordinates of path data and of x,
+    y, width and height attributes rounded to 0.1 pt (a tenth of a screen pixel at most), each
+    style used more than once moved into a class of the SVG's own style sheet, indentation
+    dropped. Texts are left as they are."""
+
+    def coords(m: re.Match[str]) -> str:
+        return f'{m.group(1)}"{_SVG_NUMBER.sub(_short, m.group(2)).replace(" " + chr(10), " ")}"'
+
+    svg = _SVG_COORDS.sub(coords, svg)
+    used = Counter(re.findall(r' style="([^"]*)"', svg))
+    cls = {k: f"s{i}" for i, (k, n) in enumerate(used.most_common()) if n > 1}
+
+    def klass(m: re.Match[str]) -> str:
+        return f' class="{cls[m.group(1)]}"' if m.group(1) in cls else m.group(0)
+
+    svg = re.sub(r' style="([^"]*)"', klass, svg)
+    sheet = "".join(f".{c}{{{k}}}" for k, c in cls.items())
+    svg = svg.replace("</style>", sheet + "</style>", 1)
+    return re.sub(r"\n[ \t]+", "\n", svg)
+
+
+def svg_text(fig: Figure) -> str:
+    """`fig` as SVG text (text kept as text, coordinates rounded by `compact_svg`, no date,
+    stable ids: the same figure gives the same bytes); closes it."""
+    buf = io.StringIO()
+    rc = {
+        "svg.fonttype": "none",
+        "svg.hashsalt": "reach-envs-board",
+        "font.sans-serif": ["DejaVu Sans"],
+    }
+    with plt.rc_context(rc):
+        fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None})
     plt.close(fig)
-    return base64.b64encode(buf.getvalue()).decode("ascii")
+    return compact_svg(buf.getvalue())

@@ -216,26 +216,31 @@ def test_old_format_records_render_in_their_own_table() -> None:
     assert _cell(header, rows[0], "tuned rule") == "p≥0.80 (the suite's operating point)"
     assert _cell(header, rows[0], "commit score (95 % CI)") == DASH
     page = render_html(old_recs, [], plots=True)
-    assert page.count("alt='Task sort_bins: online accuracy against decision time'") == 1
+    assert page.count('alt="Task sort_bins: online accuracy against decision time"') == 1
     assert "old_high, old_low" in page  # the legend of the old records' plot
+    assert "reliability diagram" not in page  # their records carry none
 
 
 def test_html_has_one_plot_per_task_with_a_legend_entry_per_predictor() -> None:
     recs = [*_pair(), _policy()]
     page = render_html(recs, [], plots=True)
-    alts = re.findall(r"<img alt='([^']*)'", page)
-    assert alts == [f"Task {t}: online accuracy against decision time" for t in REFS]
+    imgs = re.findall(r'<img src="plots/([^"]*)" alt="([^"]*)"', page)
+    assert [alt for _, alt in imgs] == [
+        f"Task {t}: online accuracy against decision time" for t in REFS
+    ]
+    assert [src for src, _ in imgs] == [f"quick-v3-33333333-{t}-commit.svg" for t in REFS]
     captions = [html.unescape(c) for c in re.findall(r"<figcaption>(.*?)</figcaption>", page)]
     legend_of = [c.split("Legend: ")[1].split(", ") for c in captions]
     assert legend_of == [["ppo_run", "steady", "early_bird"]] * len(REFS)
 
 
 def test_commit_figure_legend_and_distinct_styles() -> None:
-    from leaderboard.plots import commit_figure, row_style
+    from leaderboard.plots import commit_figure, row_style, row_styles
 
     recs = [*_pair(), _policy()]
-    rows = [(r["name"], r["tasks"]["sort_bins"], i) for i, r in enumerate(recs)]
-    rows.append(("silent", {**recs[0]["tasks"]["sort_bins"], "online": {}}, len(rows)))
+    style = row_styles([r["name"] for r in recs] + ["silent"])
+    rows = [(r["name"], r["tasks"]["sort_bins"], style[r["name"]]) for r in recs]
+    rows.append(("silent", {**recs[0]["tasks"]["sort_bins"], "online": {}}, style["silent"]))
     fig, labels = commit_figure("sort_bins", rows)
     try:
         texts = [t.get_text() for t in fig.legends[0].get_texts()]
@@ -250,6 +255,11 @@ def test_commit_figure_legend_and_distinct_styles() -> None:
         import matplotlib.pyplot as plt
 
         plt.close(fig)
-    styles = [row_style(i) for i in range(140)]
-    assert len(set(styles)) == 140 and len({c for c, _ in styles[:20]}) == 20
-    assert np.all(np.isfinite([c for c, _ in styles[:20]]))
+    styles = [row_style(i) for i in range(420)]
+    assert len(set(styles)) == 420 and len({c for c, _ in styles[:60]}) == 60
+    assert np.all(np.isfinite([c for c, _ in styles[:60]]))
+    # a fixed slot per built-in name, whoever else is on the board
+    fixed = ["pft", "gmm", "oracle", "random"]
+    a, b = row_styles(["random", "zeta", "pft"], fixed), row_styles(["alpha", "random"], fixed)
+    assert a["random"] == b["random"] == row_style(3) and a["pft"] == row_style(0)
+    assert a["zeta"] == row_style(4) and b["alpha"] == row_style(4)
