@@ -14,22 +14,27 @@ For every (predictor, task, seed) `run_task`
 5. runs the tuned rule on the paired test episodes in the task's env (`leaderboard.online`);
 
 then pools the seeds into a `TaskResult` (`leaderboard.scoring.task_result`), or returns a
-`FailedTask` when the submission breaks the contract or a limit. With a `Seal` (an official run)
-the data of every seed comes from hidden seeds (`leaderboard.data`); the seal stays in this
-process and its pool workers, never in a sandbox. `run_suite` runs every (entry,
-task) unit, in a process pool when ``workers > 1``, and returns one record per entry
+`FailedTask` when the submission breaks the contract or a limit. One seed of one entry on one
+task is a *cell* (`run_seed_cell`, `leaderboard.cells`); `assemble_task` pools a task's cells.
+With a `Seal` (an official run) the data of every seed comes from hidden seeds
+(`leaderboard.data`); the seal stays in this process and never reaches a sandbox, and a
+worker receives only the hidden seeds of its cell (`leaderboard.cells.CellSeal`). `run_suite`
+runs every cell on an executor (`leaderboard.executors`: this process, a process pool or
+Ray), skipping the cells a `CellCache` holds, and returns one record per entry
 (`leaderboard.results.SuiteResult.to_record`).
 """
 
 from __future__ import annotations
 
-import concurrent.futures as cf
-import multiprocessing as mp
+import dataclasses
+import os
 import sys
+import tempfile
 import time
 import traceback
 from collections.abc import Callable, Sequence
-from typing import Any
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -46,6 +51,10 @@ from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, fr
 from leaderboard.seal import Seal, protect_process
 from leaderboard.suites import Suite, Task
 from leaderboard.tuning import TunedRule, tune_rule
+
+if TYPE_CHECKING:
+    from leaderboard.cells import Cell, CellCache
+    from leaderboard.executors import Executor, Job
 
 #: the phases of a task whose seconds a result records
 PHASES: tuple[str, ...] = ("prepare", "start", "fit", "tune", "offline", "online")
@@ -178,50 +187,106 @@ def _sandbox_info(sb: SandboxedPredictor) -> dict[str, Any]:
     return {**sb.info, "isolation": dict(getattr(sb, "isolation", None) or {})}
 
 
-def run_task(
-    entry: Entry, task: Task, *, online: bool = True, seal: Seal | None = None
-) -> TaskOutcome:
-    """Fit and score `entry` on every seed of `task` (hidden seeds with `seal`): a
-    `TaskResult`, or a `FailedTask` with the failure record (the time budget covers every
-    seed)."""
-    if entry.kind == "policy":
-        return _policy_task(entry, task, online, seal)
+@dataclass
+class SeedCell:
+    """What the cell of one (entry, task, seed) produced (`leaderboard.cells`).
+
+    Attributes:
+        seed: the task seed.
+        scores: the seed's scores with their data reduced to what pooling reads
+            (`leaderboard.cells.CellData`); None when the seed failed.
+        failure: why the seed failed (the submission's or the harness's), else None.
+        info: what the sandbox reported (`_sandbox_info`).
+        phases: seconds per phase (`PHASES`).
+        wall_s: the cell's wall time, seconds (data preparation included).
+        layout: the seed's test layout.
+    """
+
+    seed: int
+    scores: SeedScores | None
+    failure: SubmissionFailure | None
+    info: dict[str, Any]
+    phases: dict[str, float]
+    wall_s: float
+    layout: Any = None
+
+    @property
+    def status(self) -> str:
+        """``ok`` or ``failed`` (what the cell cache keeps: ``ok`` only)."""
+        return "ok" if self.failure is None else "failed"
+
+
+def run_seed_cell(
+    entry: Entry, task: Task, seed: int, *, online: bool = True, seal: Seal | None = None,
+    budget_s: float | None = None,
+) -> SeedCell:  # fmt: skip
+    """One seed of `entry` on `task` in a sandbox limited to `budget_s` (default the task's
+    budget) and ``task.memory_mb``: fit, tune, stream, score, paired episodes."""
+    from leaderboard.cells import CellData
+
     t_start = time.monotonic()
     spec = entry.spec_for(task)
     clock = _Stopwatch()
-    runs: list[SeedScores] = []
+    data = prepare_task(task, seed, seal)
+    clock.lap("prepare")
+    left = (task.time_budget_s if budget_s is None else budget_s) - (time.monotonic() - t_start)
     info: dict[str, Any] = {}
+    if left <= 0:
+        f = SubmissionFailure("timeout", f"{spec.target} used the task's whole time budget of "
+                              f"{task.time_budget_s:g} s before seed {seed}")  # fmt: skip
+        return SeedCell(seed, None, f, info, clock.phases, time.monotonic() - t_start)
+    sb: SandboxedPredictor | None = None
+    try:
+        sb = _sandbox_for(entry, spec, Limits(left, task.memory_mb))
+        info = _sandbox_info(sb)
+        scores = _run_seed(sb, entry, task, seed, clock, online, seal)
+    except Exception as exc:
+        f = exc if isinstance(exc, SubmissionFailure) else _harness_failure(exc)
+        return SeedCell(seed, None, f, info, clock.phases, time.monotonic() - t_start)
+    finally:
+        if sb is not None and (entry.kind != "builtin" or not sb.alive):
+            sb.close()
+    light = dataclasses.replace(scores, data=CellData.of(data))
+    return SeedCell(seed, light, None, info, clock.phases, time.monotonic() - t_start,
+                    data.test.layout)  # fmt: skip
+
+
+def assemble_task(entry: Entry, task: Task, cells: Sequence[SeedCell]) -> TaskOutcome:
+    """The task's result from its seed cells (in the order of ``task.seeds``): the first failed
+    seed's `FailedTask`; a `FailedTask` (timeout) when the seeds' summed wall time exceeds the
+    task's budget (it covers every seed); else the seeds pooled (`scoring.task_result`)."""
+    wall, phases = 0.0, dict.fromkeys(PHASES, 0.0)
+    for c in cells:
+        wall += c.wall_s
+        for k, v in c.phases.items():
+            phases[k] += v
+        if c.failure is not None:
+            return FailedTask(task.name, task.layout, c.seed, c.failure, c.info, wall)
+        if wall > task.time_budget_s:
+            f = SubmissionFailure("timeout", f"{entry.spec.target} used {wall:.1f} s by the "
+                                  f"end of seed {c.seed}, more than the task's time budget of "
+                                  f"{task.time_budget_s:g} s (it covers every seed)")  # fmt: skip
+            return FailedTask(task.name, task.layout, c.seed, f, c.info, wall)
+    runs = [c.scores for c in cells if c.scores is not None]
+    return task_result(task, runs, layout=cells[0].layout, predictor_info=cells[-1].info,
+                       wall_s=wall, phases_s=phases)  # fmt: skip
+
+
+def run_task(
+    entry: Entry, task: Task, *, online: bool = True, seal: Seal | None = None
+) -> TaskOutcome:
+    """Fit and score `entry` on every seed of `task` (hidden seeds with `seal`) in this process,
+    seed after seed (each seed's sandbox gets what is left of the time budget): a
+    `TaskResult`, or a `FailedTask` with the failure record."""
+    if entry.kind == "policy":
+        return _policy_task(entry, task, online, seal)
+    cells: list[SeedCell] = []
     for seed in task.seeds:
-        clock.restart()
-        prepare_task(task, seed, seal)
-        clock.lap("prepare")
-        left = task.time_budget_s - (time.monotonic() - t_start)
-        if left <= 0:
-            f = SubmissionFailure(
-                "timeout",
-                f"{spec.target} used the task's whole time budget of {task.time_budget_s:g} s "
-                f"before seed {seed}",
-            )
-            return FailedTask(task.name, task.layout, seed, f, {}, time.monotonic() - t_start)
-        sb: SandboxedPredictor | None = None
-        try:
-            sb = _sandbox_for(entry, spec, Limits(left, task.memory_mb))
-            info = _sandbox_info(sb)
-            runs.append(_run_seed(sb, entry, task, seed, clock, online, seal))
-        except Exception as exc:
-            f = exc if isinstance(exc, SubmissionFailure) else _harness_failure(exc)
-            return FailedTask(task.name, task.layout, seed, f, info, time.monotonic() - t_start)
-        finally:
-            if sb is not None and (entry.kind != "builtin" or not sb.alive):
-                sb.close()
-    return task_result(
-        task,
-        runs,
-        layout=prepare_task(task, task.seeds[0], seal).test.layout,
-        predictor_info=info,
-        wall_s=time.monotonic() - t_start,
-        phases_s=clock.phases,
-    )
+        left = task.time_budget_s - sum(c.wall_s for c in cells)
+        cells.append(run_seed_cell(entry, task, seed, online=online, seal=seal, budget_s=left))
+        if cells[-1].failure is not None:
+            break
+    return assemble_task(entry, task, cells)
 
 
 def _policy_task(entry: Entry, task: Task, online: bool, seal: Seal | None) -> Any:
@@ -236,7 +301,7 @@ def _harness_failure(exc: Exception) -> SubmissionFailure:
     return SubmissionFailure("crash", f"harness error: {exc!r}\n{traceback.format_exc()}")
 
 
-# -- suites ----------------------------------------------------------------------------------------
+# -- suites ---------------------------------------------------------------------------------------
 
 
 def _guard(seal: Seal | None) -> None:
@@ -251,76 +316,113 @@ def _guard(seal: Seal | None) -> None:
         hide(path)
 
 
-def _worker_init(seal: Seal | None) -> None:
-    """Process-pool initializer: die with the parent, `_guard` the seal, and stop this worker's
-    warm sandbox when the worker exits (a sandbox killed with its worker leaves its semaphores
-    to the resource tracker, which then warns of leaked semaphores at the end of the run)."""
+def _ray_session_dirs() -> tuple[str, ...]:
+    """In a Ray worker: the node's session folder (its sockets and logs) and Ray's temporary
+    folder, to be hidden from sandboxes; elsewhere none."""
+    mod = sys.modules.get("ray")
+    try:
+        session = mod._private.worker.global_worker.node.get_session_dir_path()  # type: ignore
+    except Exception:
+        return ()
+    root = os.path.dirname(session)  # Ray's temporary folder (every session of the machine)
+    keep = {"/", os.path.realpath(tempfile.gettempdir()), os.path.realpath(os.path.expanduser("~"))}
+    return tuple(p for p in (session, root) if os.path.realpath(p) not in keep)
+
+
+def _worker_setup(sealed: bool, files: tuple[str, ...]) -> None:
+    """Once per pool or Ray worker: die with the parent, make the process non-dumpable when
+    the run is sealed, hide the secret's files (and a Ray node's session folder) from every
+    sandbox, and stop the worker's warm sandbox when it exits (a sandbox killed with its
+    worker leaves its semaphores to the resource tracker, which then warns of leaks)."""
+    import atexit
     from multiprocessing import util
 
     from leaderboard.child import die_with_parent
+    from leaderboard.jail import hide
 
     die_with_parent()
-    _guard(seal)
+    if sealed:
+        protect_process()
+    for path in (*files, *_ray_session_dirs()):
+        hide(path)
     util.Finalize(None, close_warm, exitpriority=10)
+    atexit.register(close_warm)
 
 
-def _unit(args: tuple[dict[str, Any], dict[str, Any], bool, Seal | None]) -> TaskOutcome:
-    """Process-pool entry: one (entry, task)."""
-    e, t, online, seal = args
-    return run_task(Entry.from_dict(e), Task.from_dict(t), online=online, seal=seal)
+def _cell_job(
+    e: dict[str, Any], t: dict[str, Any], seed: int | None, online: bool, seal: Seal | None,
+    paths: tuple[str, ...],
+) -> Any:  # fmt: skip
+    """Executor job: one cell (`leaderboard.cells`); `seal` is a `CellSeal` (or None), `paths`
+    the driver's import path (a submission imports in the sandbox as it would locally)."""
+    sys.path.extend(p for p in paths if p not in sys.path)
+    entry, task = Entry.from_dict(e), Task.from_dict(t)
+    if seed is None:
+        return _policy_task(entry, task, online, seal)
+    return run_seed_cell(entry, task, seed, online=online, seal=seal)
 
 
-Units = list[tuple[Entry, Task]]
+def _crashed(cell: Cell, exc: BaseException) -> Any:
+    """The result of a cell whose worker died (or whose job raised outside the harness)."""
+    f = SubmissionFailure("crash", f"worker process failed: {exc!r}")
+    if cell.seed is None:
+        return FailedTask(cell.task.name, cell.task.layout, -1, f)
+    return SeedCell(cell.seed, None, f, {}, dict.fromkeys(PHASES, 0.0), 0.0)
+
+
+def _job(i: int, cell: Cell, online: bool, seal: Seal | None) -> Job:
+    """The executor job of cell `i`: one CPU and the task's memory; a sealed run sends the
+    cell's `CellSeal` (inline task arguments under Ray, never a shared object)."""
+    from leaderboard.cells import CellSeal
+    from leaderboard.executors import Job
+
+    cs = None if seal is None else CellSeal.of(seal, cell.seeds)
+    paths = tuple(os.path.abspath(p or ".") for p in sys.path)
+    args = (cell.entry.to_dict(), cell.task.to_dict(), cell.seed, online, cs, paths)
+    return Job(str(i), _cell_job, args, num_cpus=1.0, memory_mb=cell.task.memory_mb)
+
+
+def _run_cells(
+    cells: list[Cell], done: dict[int, Any], ex: Executor, online: bool, fail_fast: bool,
+    seal: Seal | None, cache: CellCache | None, tick: Callable[[Cell], None],
+) -> None:  # fmt: skip
+    """Run the cells not in `done` on `ex`, storing each result in `done` (and each finished
+    cell in `cache` as soon as it is back); with `fail_fast`, an entry's first failed cell
+    drops its cells that have not started."""
+    jobs = [_job(i, c, online, seal) for i, c in enumerate(cells) if i not in done]
+    for job, result in ex.run(jobs):
+        cell = cells[int(job.key)]
+        if isinstance(result, BaseException):
+            result = _crashed(cell, result)
+        done[int(job.key)] = result
+        if result.status == "ok" and cache is not None:
+            cache.put(cell, result)
+        elif result.status != "ok" and fail_fast:
+            same = [j.key for j in jobs if cells[int(j.key)].entry.name == cell.entry.name]
+            for key in ex.cancel(same):
+                tick(cells[int(key)])
+        tick(cell)
+
+
 Outcomes = dict[tuple[str, str], TaskOutcome]
-Tick = Callable[[Entry, Task], None]
 
 
-def _run_serial(
-    units: Units, online: bool, fail_fast: bool, tick: Tick, seal: Seal | None
-) -> Outcomes:
+def _outcomes(cells: list[Cell], done: dict[int, Any]) -> Outcomes:
+    """Each (entry, task)'s outcome from its cells: assembled (`assemble_task`), or skipped
+    when a cell of it did not run (dropped after a failure of its entry)."""
+    groups: dict[tuple[str, str], list[int]] = {}
+    for i, c in enumerate(cells):
+        groups.setdefault((c.entry.name, c.task.name), []).append(i)
     out: Outcomes = {}
-    dead: set[str] = set()
-    for e, t in units:
-        if e.name in dead:
-            out[(e.name, t.name)] = SkippedTask(t.name, t.layout)
+    for key, idx in groups.items():
+        entry, task = cells[idx[0]].entry, cells[idx[0]].task
+        got = [done[i] for i in idx if i in done]
+        if cells[idx[0]].seed is None:
+            out[key] = got[0] if got else SkippedTask(task.name, task.layout)
+        elif len(got) < len(idx) and all(g.failure is None for g in got):
+            out[key] = SkippedTask(task.name, task.layout)
         else:
-            out[(e.name, t.name)] = run_task(e, t, online=online, seal=seal)
-            if fail_fast and out[(e.name, t.name)].status != "ok":
-                dead.add(e.name)
-        tick(e, t)
-    return out
-
-
-def _run_pool(
-    units: Units, workers: int, online: bool, fail_fast: bool, tick: Tick, seal: Seal | None
-) -> Outcomes:
-    """The units in a spawn-context process pool; with `fail_fast`, an entry's first failure
-    cancels its units that have not started (recorded as skipped)."""
-    out: Outcomes = {}
-    ctx = mp.get_context("spawn")
-    pool = cf.ProcessPoolExecutor(
-        workers, mp_context=ctx, initializer=_worker_init, initargs=(seal,)
-    )
-    with pool as ex:
-        futs = {
-            ex.submit(_unit, (e.to_dict(), t.to_dict(), online, seal)): (e, t) for e, t in units
-        }
-        for fut in cf.as_completed(futs):
-            e, t = futs[fut]
-            try:
-                out[(e.name, t.name)] = fut.result()
-            except cf.CancelledError:
-                continue
-            except Exception as exc:  # the worker died: this unit failed, the others run on
-                f = SubmissionFailure("crash", f"worker process failed: {exc!r}")
-                out[(e.name, t.name)] = FailedTask(t.name, t.layout, -1, f)
-            else:
-                if fail_fast and out[(e.name, t.name)].status != "ok":
-                    for other, (e2, t2) in futs.items():
-                        if e2.name == e.name and other.cancel():
-                            out[(e2.name, t2.name)] = SkippedTask(t2.name, t2.layout)
-                            tick(e2, t2)
-            tick(e, t)
+            out[key] = assemble_task(entry, task, got)
     return out
 
 
@@ -334,36 +436,57 @@ def run_suite(
     command: str = "",
     fail_fast: bool = False,
     seal: Seal | None = None,
+    backend: str = "local",
+    address: str | None = None,
+    cache: CellCache | None = None,
 ) -> list[dict[str, Any]]:
     """Score every entry on every task of `suite`; one result record per entry (the format of
-    `leaderboard.store`). ``workers > 1`` runs (entry, task) units in a spawn-context process
-    pool. With `fail_fast`, an entry's first failed task ends it (its remaining tasks are
-    recorded as skipped). With `seal` (`leaderboard.seal.load_seal`) every task runs on its
-    hidden test set and the records say ``sealed: true``."""
+    `leaderboard.store`).
+
+    The run is a set of cells (`leaderboard.cells`: one per entry, task and seed) run by
+    `backend` (`leaderboard.executors`): ``local`` runs them in this process (``workers ==
+    1``) or in a spawn-context pool of `workers` processes, ``ray`` as Ray tasks (a new local
+    instance with `workers` CPUs when more than one, or the cluster at `address`). With
+    `cache`, finished cells are read from it and new ones written to it, so a killed run
+    resumes. With `fail_fast`, an entry's first failed cell ends it (its tasks that did not run
+    are recorded as skipped). With `seal` (`leaderboard.seal.load_seal`) every task runs on its
+    hidden test set and the records say ``sealed: true``; a cell gets the hidden seeds of its
+    own seeds only (`leaderboard.cells.CellSeal`), never the seal's key."""
+    from leaderboard.cells import make_cells
+    from leaderboard.executors import make_executor
+
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     _guard(seal)
-    units = [(e, t) for e in entries for t in suite.tasks]
+    cells = make_cells(entries, suite, online=online, seal=seal)
+    done: dict[int, Any] = {}
+    if cache is not None:
+        done = {i: v for i, c in enumerate(cells) if (v := cache.get(c)) is not None}
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=len(units), desc=f"{suite.name} suite", unit="task", file=sys.stderr)
+        bar = tqdm(total=len(cells), initial=len(done), desc=f"{suite.name} suite", unit="cell",
+                   file=sys.stderr)  # fmt: skip
 
-    def tick(e: Entry, t: Task) -> None:
+    def tick(c: Cell) -> None:
         if bar is not None:
-            bar.set_postfix_str(f"{e.name} / {t.name}")
+            bar.set_postfix_str(c.label)
             bar.update(1)
 
+    files = tuple(seal.files) if seal is not None else ()
     try:
-        if workers == 1:
-            outcomes = _run_serial(units, online, fail_fast, tick, seal)
-        else:
-            outcomes = _run_pool(units, workers, online, fail_fast, tick, seal)
+        ex = make_executor(backend, workers=workers, address=address, setup=_worker_setup,
+                           setup_args=(seal is not None, files))  # fmt: skip
+        try:
+            _run_cells(cells, done, ex, online, fail_fast, seal, cache, tick)
+        finally:
+            ex.close()
     finally:
         close_warm()
         if bar is not None:
             bar.close()
+    outcomes = _outcomes(cells, done)
     return [
         SuiteResult(
             e, suite, {t.name: outcomes[(e.name, t.name)] for t in suite.tasks}, command, seal=seal
