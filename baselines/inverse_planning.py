@@ -49,42 +49,39 @@ CostName = Literal["min_jerk", "path_length"]
 FilterName = Literal["kalman", "raw"]
 
 
-def quintic_jerk_cost(
-    p: np.ndarray, v: np.ndarray, a: np.ndarray, goal: np.ndarray, T: np.ndarray
-) -> np.ndarray:
-    """∫_0^T x⃛(t)² dt of the minimum-jerk quintic from (p, v, a) to (goal, 0, 0) in time T.
-
-    All arguments broadcast against each other (one axis per element, metres and seconds);
-    returns m²/s⁵ per element. The quintic's coefficients c3, c4, c5 solve the end conditions
-    (x, ẋ, ẍ)(T) = (goal, 0, 0) with x(0) = p, ẋ(0) = v, ẍ(0) = a.
-    """
-    d = goal - p
-    c3 = (20.0 * d - 12.0 * v * T - 3.0 * a * T**2) / (2.0 * T**3)
-    c4 = (-30.0 * d + 16.0 * v * T + 3.0 * a * T**2) / (2.0 * T**4)
-    c5 = (12.0 * d - 6.0 * v * T - a * T**2) / (2.0 * T**5)
-    # ∫ (6 c3 + 24 c4 t + 60 c5 t²)² dt over [0, T], expanded
-    return (
-        36.0 * c3**2 * T
-        + 144.0 * c3 * c4 * T**2
-        + (192.0 * c4**2 + 240.0 * c3 * c5) * T**3
-        + 720.0 * c4 * c5 * T**4
-        + 720.0 * c5**2 * T**5
-    )
+# The minimum-jerk quintic from (p, v, a) to (g, 0, 0) in time T has, with d = g − p,
+#   c3 T³ = (20d − 12vT − 3aT²)/2,  c4 T⁴ = (−30d + 16vT + 3aT²)/2,  c5 T⁵ = (12d − 6vT − aT²)/2,
+# and ∫_0^T (6c3 + 24c4 t + 60c5 t²)² dt = [36A² + 144AB + 192B² + 240AC + 720BC + 720C²] / T⁵
+# with (A, B, C) = (c3T³, c4T⁴, c5T⁵): a quadratic form in x = (d, vT, aT²) over T⁵,
+# J = xᵀ Q x / T⁵, Q = Lᵀ P L. It splits into six terms, each a product of the state and goal
+# (d², dv, da, v², va, a²) and a power of T, so the cost over a grid of T is one matrix product.
+_L = np.array([[10.0, -6.0, -1.5], [-15.0, 8.0, 1.5], [6.0, -3.0, -0.5]])
+_P = np.array([[36.0, 72.0, 120.0], [72.0, 192.0, 360.0], [120.0, 360.0, 720.0]])
+_Q = _L.T @ _P @ _L
+#: the coefficient of each term (d², dv, da, v², va, a²) and the power of T it is divided by
+_TERM_COEF = np.array([_Q[0, 0], 2 * _Q[0, 1], 2 * _Q[0, 2], _Q[1, 1], 2 * _Q[1, 2], _Q[2, 2]])
+_TERM_POWER = np.array([5.0, 4.0, 3.0, 3.0, 2.0, 1.0])
 
 
-def jerk_costs(state: np.ndarray, goals: np.ndarray, T_grid: np.ndarray) -> np.ndarray:
-    """(..., K, G, 3) per-axis jerk cost of the continuation from every state (..., 3, 3) (per
-    axis: position m, velocity m/s, acceleration m/s²) to rest at each of the goals (K, 3) in
-    each remaining time of `T_grid` (G,) s."""
-    s = state[..., None, None, :, :]  # (..., 1, 1, 3 axes, 3)
-    T = T_grid[:, None]  # (G, 1) against the axes
-    return quintic_jerk_cost(s[..., 0], s[..., 1], s[..., 2], goals[:, None, :], T)
+def jerk_terms(state: np.ndarray, goals: np.ndarray) -> np.ndarray:
+    """(..., K, 6, 3) per-axis terms of the jerk cost from every state (..., 3, 3) (per axis:
+    position m, velocity m/s, acceleration m/s²) to rest at each goal (K, 3): the products
+    (d², dv, da, v², va, a²) times their coefficient; `cheapest` adds the powers of T."""
+    p, v, a = state[..., None, :, 0], state[..., None, :, 1], state[..., None, :, 2]
+    d = goals - p  # (..., K, 3)
+    v, a = np.broadcast_to(v, d.shape), np.broadcast_to(a, d.shape)
+    terms = np.stack([d * d, d * v, d * a, v * v, v * a, a * a], axis=-2)
+    return terms * _TERM_COEF[:, None]
 
 
-def cheapest(J: np.ndarray, T_grid: np.ndarray, rho: float, w: np.ndarray) -> np.ndarray:
-    """(..., K) V_g = min over T of Σ_axes w_a J_a(T) + ρ·T, from `jerk_costs` (..., K, G, 3);
-    ρ in m²/s⁶, `w` (3,) the axes' weights."""
-    return (J @ w + rho * T_grid).min(axis=-1)
+def cheapest(terms: np.ndarray, T_grid: np.ndarray, rho: float, w: np.ndarray) -> np.ndarray:
+    """(..., K) V_g = min over T in `T_grid` (s) of Σ_axes w_a J_a(T) + ρ·T, from `jerk_terms`
+    (..., K, 6, 3); ρ in m²/s⁶, `w` (3,) the axes' weights."""
+    powers = T_grid[None, :] ** -_TERM_POWER[:, None]  # (6, G)
+    lead = terms.shape[:-2]
+    weighted = terms.reshape(-1, 3) @ w  # 2-D products: BLAS, not a stack of tiny ones
+    total = weighted.reshape(-1, 6) @ powers + rho * T_grid
+    return total.min(axis=-1).reshape(lead)
 
 
 class HandFilter:
@@ -243,9 +240,9 @@ class InversePlanningConfig(PredictorConfig):
     w_z: float = 0.5
     horizon_min_s: float = 0.02
     horizon_max_s: float = 4.0
-    n_horizons: int = 24
+    n_horizons: int = 40
     frames_per_reach: int = 12
-    max_fit_cells: int = 100_000
+    max_fit_cells: int = 60_000
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -279,11 +276,11 @@ def _grid(cfg: InversePlanningConfig) -> np.ndarray:
 
 def costs(cfg: InversePlanningConfig, states: np.ndarray, goals: np.ndarray) -> np.ndarray:
     """What `values` needs of the states (..., 3, 3) that the parameters do not change:
-    `jerk_costs` (..., K, G, 3) for the minimum-jerk cost, the squared per-axis distances
+    `jerk_terms` (..., K, 6, 3) for the minimum-jerk cost, the squared per-axis distances
     (..., K, 3) for the path length."""
     if cfg.cost == "path_length":
         return (states[..., None, :, 0] - goals) ** 2
-    return jerk_costs(states, goals, _grid(cfg))
+    return jerk_terms(states, goals)
 
 
 def values(cfg: InversePlanningConfig, prm: _Params, c: np.ndarray) -> np.ndarray:

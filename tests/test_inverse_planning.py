@@ -16,8 +16,7 @@ from baselines.inverse_planning import (
     InversePlanning,
     cheapest,
     fit_params,
-    jerk_costs,
-    quintic_jerk_cost,
+    jerk_terms,
 )
 from human_models import ReachTrajectory, get_layout
 from human_models.synthesis import synthesize
@@ -47,7 +46,13 @@ def test_jerk_cost_matches_an_integrated_quintic(p, v, a, g, T) -> None:
     c = _quintic_by_solve(p, v, a, g, T)
     jerk = np.polynomial.Polynomial(c).deriv(3)
     integral, _ = quad(lambda t: jerk(t) ** 2, 0.0, T)
-    assert quintic_jerk_cost(p, v, a, g, T) == pytest.approx(integral, rel=1e-9)
+    # one axis moving (x), the others at rest at the goal: their terms are zero
+    state = np.zeros((3, 3))
+    state[0] = (p, v, a)
+    goal = np.array([[g, 0.0, 0.0]])
+    rho = 0.0
+    cost = cheapest(jerk_terms(state, goal), np.array([T]), rho, np.ones(3))
+    assert cost[0] == pytest.approx(integral, rel=1e-9)
 
 
 def test_rest_to_rest_optimum_is_the_closed_form() -> None:
@@ -56,7 +61,7 @@ def test_rest_to_rest_optimum_is_the_closed_form() -> None:
     grid = np.geomspace(0.05, 4.0, 4000)
     state = np.zeros((3, 3))
     goal = np.array([[d, 0.0, 0.0]])
-    v = cheapest(jerk_costs(state, goal, grid), grid, rho, np.ones(3))
+    v = cheapest(jerk_terms(state, goal), grid, rho, np.ones(3))
     t_star = (3600.0 * d**2 / rho) ** (1 / 6)
     assert v[0] == pytest.approx(720 * d**2 / t_star**5 + rho * t_star, rel=1e-5)
 
