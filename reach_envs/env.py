@@ -8,8 +8,8 @@ The env composes its parts: the reach source (`reach_envs.source`), the simulati
 
 from __future__ import annotations
 
-import math
 import os
+import warnings
 from typing import Any, ClassVar, Literal
 
 import gymnasium as gym
@@ -21,6 +21,13 @@ from human_models.layouts import LAYOUT_NAMES, Layout, get_layout
 from human_models.sensors import SENSOR_NAMES, get_sensor
 from reach_envs.human import HumanAgent
 from reach_envs.observation import ObservationBuilder
+from reach_envs.registration import (
+    SLOWEST_SPEED_FACTOR,
+    EpisodeLimitWarning,
+    longest_reach_s,
+    registered_step_limit,
+    steps_of,
+)
 from reach_envs.robot import PandaRobot
 from reach_envs.scene import build_scene, scene_behaviour, solve_goals
 from reach_envs.sim import PyBulletSim
@@ -72,6 +79,20 @@ def _check_episode_arguments(split: str | None, window: int, max_hold_s: float) 
         raise ValueError(f"window must be >= 1 frame, got {window}")
     if max_hold_s <= 0:
         raise ValueError(f"max_hold_s must be > 0 seconds, got {max_hold_s}")
+
+
+def _warn_if_limit_cuts(layout: Layout, step_bound: int) -> None:
+    """`EpisodeLimitWarning` when episodes of `step_bound` steps outlast the registered time
+    limit of `layout`'s id."""
+    limit = registered_step_limit(layout)
+    if limit is not None and step_bound > limit:
+        warnings.warn(
+            f"episodes of this {layout.env_id} env can last {step_bound} steps, more than its "
+            f"registered max_episode_steps={limit}: gym.make's TimeLimit would cut them before "
+            f"their end rewards; pass max_episode_steps={step_bound} (or None) to gym.make",
+            EpisodeLimitWarning,
+            stacklevel=4,
+        )
 
 
 class ReachEnv(gym.Env):
@@ -162,9 +183,10 @@ class ReachEnv(gym.Env):
     has stopped. Truncated when the time since the reach start exceeds the reach duration plus
     ``max_hold_s``. The spec's ``max_episode_steps`` bounds that from above
     (`reach_envs.registration.episode_step_bound`: the longest reach the scene synthesizes plus
-    ``max_hold_s``, at the fastest sensor rate), so the env always ends an episode first; an
-    episode that could outlast it (longer recorded reaches, a larger ``max_hold_s``) raises
-    ``ValueError`` at ``reset`` naming the ``max_episode_steps=`` to pass to ``gym.make``.
+    ``max_hold_s``, at the fastest sensor rate), so the env always ends an episode first. An
+    env whose episodes could outlast it (longer recorded reaches, a larger ``max_hold_s``; its
+    ``step_bound``) warns when made (`reach_envs.registration.EpisodeLimitWarning`), naming the
+    ``max_episode_steps=`` to pass to ``gym.make``.
 
     ## Arguments
     - ``layout``: scene layout name (`human_models.layouts.LAYOUT_NAMES`) or a `Layout`.
@@ -237,6 +259,17 @@ class ReachEnv(gym.Env):
         self._k, self._ready, self._true_target = 0, False, 0
         self._reach_end_s = self._time_limit_s = 1.0
         self._start, self._prior = 0, self._uniform_prior()
+        #: the most steps an episode of this env can take (its own end comes by then)
+        self.step_bound = self._step_bound()
+        _warn_if_limit_cuts(self.layout, self.step_bound)
+
+    def _step_bound(self) -> int:
+        if self.dataset is None:  # the bound's slowest person, or the pool's if slower
+            slowest = max(p.speed_factor for p in self.source.subjects) / SLOWEST_SPEED_FACTOR
+            reach_s = longest_reach_s(self.layout) * max(1.0, slowest)
+            return steps_of(reach_s, self.max_hold_s, self.rate_hz)
+        longest = max(float(tr.t[-1] - tr.t[0]) for tr in self.dataset)
+        return steps_of(longest, self.max_hold_s, self.rate_hz)
 
     def _build_world(self, gui: bool) -> None:
         """The simulation with the scene, the robot at its ready pose, the human and the scene's
@@ -261,7 +294,6 @@ class ReachEnv(gym.Env):
             obs = options.get("observed", truth)
             prior = options.get("task_prior")  # the drawn reach's prior does not apply
         self._begin_episode(truth, obs)
-        self._check_time_limit()
         self._start = int(truth.start)
         self._prior = self._uniform_prior() if prior is None else self._checked_prior(prior)
         self._measure_separation()  # initial measurement (the robot at rest)
@@ -293,21 +325,6 @@ class ReachEnv(gym.Env):
         info["sensor_frames"] = self._deliver(self._k)
         info["hand_path_m"] = self.human.path_length_m(self._k)
         return info
-
-    def _check_time_limit(self) -> None:
-        """A `ValueError` when Gymnasium's ``TimeLimit`` (``spec.max_episode_steps``) would end
-        this episode before the env does (its end-of-episode rewards would be lost)."""
-        limit = None if self.spec is None else self.spec.max_episode_steps
-        if limit is None:
-            return
-        needed = math.ceil((self._time_limit_s - 1e-9) / self.dt_s)
-        if needed > limit:
-            raise ValueError(
-                f"this episode (a {self._reach_end_s:.2f} s reach + max_hold_s={self.max_hold_s} s"
-                f" at {self.rate_hz:g} Hz) can last {needed} steps, more than the spec's "
-                f"max_episode_steps={limit}: TimeLimit would cut it before its end rewards; pass "
-                f"max_episode_steps={needed} or more (or None) to gym.make"
-            )
 
     def _begin_episode(self, truth: ReachTrajectory, obs: ReachTrajectory) -> None:
         lay, human = self.layout, self.human

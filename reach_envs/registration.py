@@ -7,8 +7,8 @@ Each id's spec carries:
   does (the end-of-episode reward terms would be lost). It is the longest reach the env can
   synthesize in the scene (`longest_reach_s`) plus ``max_hold_s``, in steps of the fastest
   sensor preset (any ``sensor=`` keeps within it). An episode that could outlast the bound (a
-  recorded dataset of longer reaches, a larger ``max_hold_s``) raises at ``reset``, naming the
-  ``max_episode_steps=`` to pass to ``gym.make``.
+  recorded dataset of longer reaches, a larger ``max_hold_s``) warns when it is made
+  (`EpisodeLimitWarning`), naming the ``max_episode_steps=`` to pass to ``gym.make``.
 - ``reward_threshold`` (`REWARD_THRESHOLD`, the same for every scene: the rewards are the
   same): 80 % of the best return of the default weights, a correct commit at the reach's first
   frame without conflict, re-commit or workload (``correct + early`` = 1.5), i.e. 1.2.
@@ -50,10 +50,17 @@ TURN_MAX_RAD = 0.5
 #: z-score bound of a person's log-normal speed factor (exp(4 · 0.15) = 1.82; a person slower
 #: than that is a 3e-5 draw, and the env's reset check catches it)
 SPEED_Z_MAX = 4.0
+#: the speed factor of that slowest person
+SLOWEST_SPEED_FACTOR = math.exp(SPEED_Z_MAX * Population().log_speed_sd)
 #: bound (m) of the start's height jitter (4 SD of its 5 mm, `_reach_ends`)
 START_HEIGHT_JITTER_M = 0.02
 #: shortest synthesized movement time (s) (`sample_reach`)
 MIN_REACH_S = 0.35
+
+
+class EpisodeLimitWarning(UserWarning):
+    """An env's episodes can outlast the ``max_episode_steps`` registered for its id: with
+    ``gym.make``'s ``TimeLimit`` at that value they would be cut before their end rewards."""
 
 
 def _start_spread_m(layout: Layout, start: int) -> float:
@@ -72,7 +79,7 @@ def longest_reach_s(layout: Layout | str) -> float:
     included; in a chained task also target to target) for the slowest person
     (`SPEED_Z_MAX`) and the largest trial jitter, at least `MIN_REACH_S`."""
     lay = get_layout(layout)
-    slowest = math.exp(SPEED_Z_MAX * Population().log_speed_sd)
+    slowest = SLOWEST_SPEED_FACTOR
     starts = [(lay.starts[s], _start_spread_m(lay, s)) for s in range(lay.n_starts)]
     lift = np.array([0.0, 0.0, CHAINED_START_LIFT_M])
     if lay.sequences:  # a reach of a task sequence may start at the previous target
@@ -93,14 +100,27 @@ def step_rate_hz(layout: Layout | str) -> float:
     return max([float(lay.rate_hz)] + [float(s.rate_hz) for s in SENSORS.values()])
 
 
-def episode_step_bound(layout: Layout | str, max_hold_s: float = DEFAULT_MAX_HOLD_S) -> int:
-    """Upper bound of the steps of an episode in `layout` (the registered ``max_episode_steps``):
-    the longest reach plus `max_hold_s`, at `step_rate_hz`. A reach of T s on n = T·rate + 1
-    frames (rounded by at most half a frame) ends by truncation at the latest, at the first
-    step k with k / rate >= T + `max_hold_s`."""
-    rate = step_rate_hz(layout)
-    frames = math.floor(longest_reach_s(layout) * rate + 0.5)  # n - 1, rounded up by <= 0.5
-    return frames + math.ceil(max_hold_s * rate - 1e-9)
+def steps_of(reach_s: float, max_hold_s: float, rate_hz: float) -> int:
+    """The most steps of an episode of a reach of `reach_s` s (its n = reach·rate + 1 frames
+    rounded by at most half a frame) at `rate_hz`: it ends by truncation at the latest, at the
+    first step k with k / rate >= reach + `max_hold_s`."""
+    frames = math.floor(reach_s * rate_hz + 0.5)  # n - 1, rounded up by at most 0.5
+    return frames + math.ceil(max_hold_s * rate_hz - 1e-9)
+
+
+def episode_step_bound(
+    layout: Layout | str, max_hold_s: float = DEFAULT_MAX_HOLD_S, rate_hz: float | None = None
+) -> int:
+    """Upper bound of the steps of an episode of synthesized reaches in `layout` at `rate_hz`
+    (default `step_rate_hz`: the registered ``max_episode_steps``): `steps_of` the longest
+    reach (`longest_reach_s`) plus `max_hold_s`."""
+    return steps_of(longest_reach_s(layout), max_hold_s, rate_hz or step_rate_hz(layout))
+
+
+def registered_step_limit(layout: Layout) -> int | None:
+    """The ``max_episode_steps`` registered for `layout`'s env id (None without one)."""
+    env_id = layout.env_id
+    return gym.registry[env_id].max_episode_steps if env_id in gym.registry else None
 
 
 def register_envs() -> None:

@@ -258,14 +258,17 @@ def test_close_twice_and_many_envs_alive():
     assert all(e.unwrapped.sim.closed for e in envs)
 
 
-def test_make_vec_sync():
-    vec = gym.make_vec("ReachEnvs/Handover-v0", num_envs=2, vectorization_mode="sync")
+@pytest.mark.parametrize("mode", ["sync", "async"])
+def test_make_vec(mode):
+    vec = gym.make_vec("ReachEnvs/Handover-v0", num_envs=2, vectorization_mode=mode)
     try:
-        obs, _ = vec.reset(seed=0)
+        obs, infos = vec.reset(seed=0)
         assert obs["hand"].shape == (2, 10, 3)
+        assert infos["task_prior"].shape == (2, 4)  # infos of the same structure stack
         for _ in range(3):
-            obs, r, _, _, _ = vec.step(np.array([0, 1]))
-        assert r.shape == (2,)
+            obs, r, _, _, infos = vec.step(np.array([0, 1]))
+        assert r.shape == (2,) and infos["hand_path_m"].shape == (2,)
+        assert vec.spec.max_episode_steps == gym.spec("ReachEnvs/Handover-v0").max_episode_steps
     finally:
         vec.close()
 
