@@ -25,6 +25,8 @@ BUILTIN_PREDICTORS: tuple[str, ...] = (
     "medirl",
     "fst_trans",
     "ltd_gcn",
+    "inverse_planning",
+    "popnet",
     "zero_velocity",
     "constant_velocity",
     "nearest_direction",
