@@ -276,7 +276,13 @@ def record_dataset(
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    parse_dataset_id(dataset_id)  # a ValueError naming the (namespace/)name-vN form
+    try:
+        parse_dataset_id(dataset_id)
+    except (ValueError, TypeError):  # Minari's TypeError: no version
+        raise ValueError(
+            f"bad Minari dataset id {dataset_id!r}: the form is (namespace/)name-vN, "
+            "e.g. reach-envs/handover-oracle-v0"
+        ) from None
     path = get_dataset_path(dataset_id)
     if path.exists():
         raise ValueError(
