@@ -8,13 +8,12 @@ A few short episodes each; the run folder is a tiny PPO run (its quality does no
 
 from __future__ import annotations
 
+import importlib.util
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
-
-import importlib.util
 
 pytest.importorskip("minari")
 if not any(importlib.util.find_spec(m) for m in ("h5py", "pyarrow")):
