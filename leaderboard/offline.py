@@ -114,6 +114,19 @@ class OfflineResult:
     def n_reaches(self) -> int:
         return int(self.targets.size)
 
+    def __repr__(self) -> str:
+        """Two lines: the headline scores, then the shape of every array (not its values)."""
+        head = f"OfflineResult({self.predictor!r} on {self.layout!r}: {self.n_reaches} reaches"
+        if self.n_reaches and self.update_ms.size:
+            m4 = "/".join(f"{v:.0f}" for v in self.m4.values())
+            head += (
+                f", M1 {self.m1:.1f} %, M2 {self.m2:.1f} %, M4 {m4} % at 20/40/60/80 %, "
+                f"NLL {float(self.nll.mean()):.3f}, Brier {float(self.brier.mean()):.3f}, "
+                f"update median {self.m3['median']:.3g} ms"
+            )
+        shapes = ", ".join(f"{k} {v.shape}" for k, v in self.arrays().items())
+        return f"{head};\n  arrays: {shapes})"
+
     @property
     def m1(self) -> float:
         """% of reaches correct at the end."""

@@ -204,6 +204,17 @@ class TaskResult:
         """Test reaches over all seeds."""
         return len(self.per_reach.seed)
 
+    def __repr__(self) -> str:
+        """One line: the task, its size and the headline scores (no per-reach values)."""
+        online = "" if self.online is None else f", commit score {_ci(self.online.score)}"
+        return (
+            f"TaskResult({self.task!r} on {self.layout!r}: {len(self.seeds)} seeds, "
+            f"{self.n_reaches} reaches, primary {_ci(self.primary, ' %')}, "
+            f"M1 {self.m1.mean:.1f} %, NLL {self.nll.mean:.3f}, Brier {self.brier.mean:.3f}, "
+            f"front AUC {self.front_auc:.1f} %, latency p95 {self.latency.p95:.3g} ms{online}; "
+            f"curves {np.shape(self.curve_time)})"
+        )
+
     def as_dict(self) -> dict[str, Any]:
         """The task block of a record (before rounding)."""
         d: dict[str, Any] = {
@@ -260,6 +271,11 @@ class FailedTask:
     predictor_info: dict[str, Any] = field(default_factory=dict)
     wall_s: float = 0.0
 
+    def __repr__(self) -> str:
+        """One line: the task, the seed and the failure (``[cause] detail. Fix: fix``)."""
+        where = f"{self.task!r} on {self.layout!r}, seed {self.seed}"
+        return f"FailedTask({where}: {self.failure.message})"
+
     def as_dict(self) -> dict[str, Any]:
         """The task block of a record (``wall_s`` in seconds, 3 decimals)."""
         return {
@@ -298,6 +314,11 @@ class SkippedTask:
 TaskOutcome = TaskResult | FailedTask | SkippedTask
 
 
+def _ci(ci: MeanCI, unit: str = "") -> str:
+    """``mean unit [lo, hi]`` with one decimal."""
+    return f"{ci.mean:.1f}{unit} [{ci.lo:.1f}, {ci.hi:.1f}]"
+
+
 def _now_utc() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
 
@@ -327,6 +348,23 @@ class SuiteResult:
         """``ok`` (every task scored), ``partial`` or ``failed`` (none scored)."""
         n_ok = sum(t.status == "ok" for t in self.tasks.values())
         return "ok" if n_ok == len(self.tasks) else ("failed" if not n_ok else "partial")
+
+    def __repr__(self) -> str:
+        """A line for the row and the suite, then one per task with its status and score."""
+        lines = [
+            f"SuiteResult({self.entry.name!r} on {self.suite.name} {self.suite.version}: "
+            f"{self.status}, {len(self.tasks)} tasks, {'sealed' if self.seal else 'public'} "
+            f"seeds, {self.created_utc}"
+        ]
+        for name, t in self.tasks.items():
+            if isinstance(t, TaskResult):
+                online = "" if t.online is None else f", commit score {_ci(t.online.score)}"
+                lines.append(f"  {name}: ok, primary {_ci(t.primary, ' %')}{online}")
+            elif isinstance(t, FailedTask):
+                lines.append(f"  {name}: failed ({t.failure.cause}, seed {t.seed})")
+            else:
+                lines.append(f"  {name}: {t.status}")
+        return "\n".join(lines) + ")"
 
     def to_record(self) -> dict[str, Any]:
         """The stored record (`leaderboard.store`): JSON types, floats rounded to
