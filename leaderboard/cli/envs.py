@@ -95,11 +95,13 @@ def _cmd_train_predictor(args: argparse.Namespace) -> int:
     from human_models.fileio import atomic_write
     from human_models.synthesis import synthesize
 
-    layout = get_layout(args.layout)
     if args.name not in baselines.available():
         raise ValueError(f"unknown predictor {args.name!r}; available: {baselines.available()}")
     fields = {f.name for f in dataclasses.fields(baselines.get(args.name).config_cls)}
     config = dict(args.set or [])
+    if hasattr(baselines.get(args.name), "pretrain"):
+        return _pretrain(args, config)
+    layout = get_layout(args.layout)
     if args.epochs is not None:
         key = next((k for k in ("epochs", "irl_iterations") if k in fields), None)
         if key is None:
@@ -127,6 +129,30 @@ def _cmd_train_predictor(args: argparse.Namespace) -> int:
     }
     atomic_write(args.out / "train.json", json.dumps(record, indent=2))
     print(f"fitted in {seconds:.1f} s; wrote {path}")
+    return 0
+
+
+def _pretrain(args: argparse.Namespace, config: dict) -> int:
+    """A predictor trained across scenes by its `pretrain` classmethod (its own synthesized
+    populations; ``--layout all`` or one layout), written to ``OUT/NAME_default.npz`` (``all``)
+    or ``OUT/NAME_LAYOUT.npz``."""
+    import time
+
+    import baselines
+    from human_models import get_layout
+
+    layouts = None if args.layout == "all" else [get_layout(args.layout).name]
+    if args.epochs is not None:
+        raise ValueError(f"{args.name!r} trains by steps: pass --set steps=N, not --epochs")
+    print(f"pretraining {args.name!r} on synthesized populations of {args.layout!r}")
+    t0 = time.perf_counter()
+    cls = baselines.get(args.name)
+    predictor = cls.pretrain(layouts=layouts, seed=args.seed, **{"progress": True, **config})
+    seconds = time.perf_counter() - t0
+    args.out.mkdir(parents=True, exist_ok=True)
+    tag = "default" if layouts is None else layouts[0]
+    path = predictor.save(args.out / f"{args.name}_{tag}.npz")
+    print(f"trained in {seconds:.1f} s; wrote {path}")
     return 0
 
 
@@ -170,7 +196,8 @@ def build_parser() -> argparse.ArgumentParser:
     tp = add_command(commands, "train-predictor", _cmd_train_predictor,
                      "train a predictor on a layout's reaches")  # fmt: skip
     tp.add_argument("name", help="a registered predictor (baselines.available())")
-    tp.add_argument("--layout", required=True, help="layout name")
+    tp.add_argument("--layout", required=True,
+                    help="layout name ('all': across scenes, for popnet)")  # fmt: skip
     tp.add_argument("--out", type=Path, required=True, help="folder for the checkpoint")
     tp.add_argument(
         "--epochs",
