@@ -3,6 +3,7 @@
 ::
 
     reach-leaderboard run --suite quick [--predictors pft gmm ...] [--workers N] [--data PATH]
+    reach-leaderboard run --suite standard --backend ray --address auto   # on a Ray cluster
     reach-leaderboard submit mypkg.mymodule:make_predictor --name "My predictor" --suite standard
     REACH_LEADERBOARD_SECRET=... reach-leaderboard submit ...   # official: hidden test sets
     reach-leaderboard submit-policy runs/handover --name "PPO handover" --suite standard
@@ -78,6 +79,19 @@ def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
     )  # fmt: skip
 
 
+def _add_backend_args(p: argparse.ArgumentParser) -> None:
+    """Where the cells run (`leaderboard.executors`) and the cell cache (`leaderboard.cells`)."""
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local process pool (--workers), or Ray tasks (the reach-envs[ray] "
+                   "extra; a new local instance with --workers CPUs, or --address)")  # fmt: skip
+    p.add_argument("--address", default=None,
+                   help="Ray cluster: 'auto', host:port (default $RAY_ADDRESS)")  # fmt: skip
+    p.add_argument("--cells", type=Path, default=None,
+                   help="cell cache folder (default: the leaderboard home's cells/)")  # fmt: skip
+    p.add_argument("--no-cache", action="store_true",
+                   help="neither read nor write the cell cache (every cell runs)")  # fmt: skip
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``reach-leaderboard`` parser (imports none of the commands' modules)."""
     p, commands = make_parser("reach-leaderboard", __doc__.split("::")[0])
@@ -89,6 +103,7 @@ def build_parser() -> argparse.ArgumentParser:
     )  # fmt: skip
     r.add_argument("--no-store", action="store_true", help="do not write results")
     _add_store_args(r)
+    _add_backend_args(r)
 
     s = add_command(commands, "submit", _cmd_submit, "score one predictor factory on a suite")
     s.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
@@ -191,9 +206,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     entries = builtin_entries(args.predictors)
     cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.monotonic()
+    from leaderboard.cells import CellCache
+
+    cache = None if args.no_cache else CellCache(args.cells)
     results = run_suite(
-        entries, suite, workers=args.workers, online=not args.no_online, command=cmd, seal=seal
-    )
+        entries, suite, workers=args.workers, online=not args.no_online, command=cmd, seal=seal,
+        backend=args.backend, address=args.address, cache=cache,
+    )  # fmt: skip
+    if cache is not None:
+        print(f"cells: {len(cache.hits)} from the cache, {len(cache.writes)} computed and "
+              f"stored in {cache.folder}", file=sys.stderr)  # fmt: skip
     for rec in results:
         if rec["name"] == "pft" and rec["status"] != "failed":
             try:
