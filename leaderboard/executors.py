@@ -169,8 +169,9 @@ class RayExecutor:
     """Jobs as Ray tasks on a local instance or a cluster (see the module docstring).
 
     Args:
-        address: ``None`` (``$RAY_ADDRESS`` if set, else a new local instance), ``"auto"``
-            (the cluster this machine belongs to) or ``host:port``.
+        address: ``None`` (``$RAY_ADDRESS`` if set, else a new local instance, even when a
+            cluster runs here), ``"auto"`` (the cluster this machine belongs to) or
+            ``host:port``.
         num_cpus: CPUs of a new local instance (None: all); ignored when joining a cluster.
         setup: run once in each Ray worker process before its first job.
         setup_args: the arguments of `setup`.
@@ -188,12 +189,12 @@ class RayExecutor:
     ) -> None:
         ray = import_ray()
         self._ray = ray
-        address = address or os.environ.get(RAY_ADDRESS_ENV) or None
+        address = address or os.environ.get(RAY_ADDRESS_ENV) or "local"
         self._started = not ray.is_initialized()
         if self._started:
             kwargs: dict[str, Any] = {"address": address, "include_dashboard": False,
                                       "log_to_driver": False}  # fmt: skip
-            if address is None and num_cpus is not None:
+            if address == "local" and num_cpus is not None:
                 kwargs["num_cpus"] = int(num_cpus)
             ray.init(**kwargs)
         self._setup = (setup, tuple(setup_args)) if setup is not None else None

@@ -340,3 +340,77 @@ def test_action_repeat_in_stack(tmp_path: Path) -> None:
     assert [w["name"] for w in cfg["env_spec"]["additional_wrappers"]] == ["ActionRepeat"]
     assert cfg["env_spec"]["additional_wrappers"][0]["kwargs"] == {"repeat": 2}
     assert spec_record(rebuild_env(run)) == cfg["env_spec"]
+
+
+def test_iqm_and_its_stratified_bootstrap_ci() -> None:
+    """IQM: the mean of the middle half (rliable: ``trim_mean(x, 0.25)``); its CI holds the
+    point, is seeded, and resamples runs within each task: tasks whose runs agree give a
+    zero-width CI however far apart the tasks are."""
+    from baselines.rl.seeds import iqm, iqm_ci
+
+    x = np.array([100.0, 2.0, 4.0, 1.0, 3.0, -50.0, 5.0, 6.0])
+    assert iqm(x) == pytest.approx(np.sort(x)[2:6].mean())
+    assert iqm([1.0, 2.0]) == 1.5 and math.isnan(iqm([math.nan]))
+    ci = iqm_ci(x, seed=1)
+    assert ci.lo <= ci.mean <= ci.hi and ci.lo < ci.hi and ci == iqm_ci(x, seed=1)
+    tasks = np.tile([0.0, 10.0, 1000.0], (5, 1))  # 5 runs x 3 tasks, runs agree per task
+    flat = iqm_ci(tasks, seed=0)
+    assert flat.lo == flat.mean == flat.hi == pytest.approx(iqm(tasks))
+    assert iqm_ci(tasks.ravel(), seed=0).hi > flat.hi  # pooled cells do vary
+
+
+def test_multi_seed_train_and_evaluate(tmp_path: Path, capsys) -> None:
+    """``reach-envs train --seeds`` writes one run folder per seed; ``reach-envs evaluate`` of
+    the seeds folder scores each seed as `evaluate` does alone and aggregates them by IQM."""
+    from baselines.rl.seeds import iqm, read_seeds_manifest, seed_folder
+    from leaderboard.cli.envs import main
+
+    out = tmp_path / "seeds"
+    argv = ["train", "--env", REVEAL_ID, "--predictor", "none", "--steps", "64", "--out",
+            str(out), "--hp", "n_steps=32", "--hp", "batch_size=32", "--eval-freq", "0",
+            "--checkpoint-freq", "0", "--no-progress", "--seeds", "0", "1", "2", "3"]  # fmt: skip
+    assert main(argv) == 0
+    assert read_seeds_manifest(out)["seeds"] == [0, 1, 2, 3]
+    cfgs = [json.loads((seed_folder(out, s) / "config.json").read_text()) for s in range(4)]
+    assert [c["seed"] for c in cfgs] == [0, 1, 2, 3]
+    assert main(["evaluate", str(out), "--episodes", "4", "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "IQM of per-seed means" in printed and "per-seed reward, policy" in printed
+    s = json.loads((out / "summary.json").read_text())
+    alone = [evaluate(seed_folder(out, k), episodes=4, plot=False) for k in range(4)]
+    per_seed = [a["policy"]["reward"]["mean"] for a in alone]
+    assert s["per_seed"]["policy"] == pytest.approx(per_seed)
+    assert s["policy"]["reward"]["mean"] == pytest.approx(iqm(per_seed))
+    assert s["oracle"]["reward"]["mean"] == pytest.approx(alone[0]["oracle"]["reward"]["mean"])
+    assert main([*argv[:-5], "--backend", "ray"]) == 2  # Ray runs several seeds
+    assert "--seeds" in capsys.readouterr().err
+
+
+def test_predictor_checkpoint_path(tmp_path: Path) -> None:
+    """``predictor=`` a ``reach-envs train-predictor`` folder: the checkpoint is copied into the
+    run folder (same bytes, its digest recorded) and used; one fitted on another layout is
+    refused, naming both layouts."""
+    from baselines.io import CheckpointError
+    from human_models.fileio import file_sha256
+    from leaderboard.cli.envs import main
+
+    for layout in ("handover", "sort_bins"):
+        argv = ["train-predictor", "nearest_direction", "--layout", layout, "--n-per-class", "2",
+                "--out", str(tmp_path / layout)]  # fmt: skip
+        assert main(argv) == 0
+    src = tmp_path / "handover" / "predictor.npz"
+    run = train(
+        "ReachEnvs/Handover-v0", predictor=tmp_path / "handover", steps=32, out=tmp_path / "run",
+        hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 1}, eval_freq=0,
+        checkpoint_freq=0, progress_bar=False,
+    )  # fmt: skip
+    cfg = json.loads((run / "config.json").read_text())
+    assert cfg["predictor"]["name"] == "nearest_direction" and cfg["actions"] == "top"
+    assert cfg["predictor"]["source"]["sha256"] == file_sha256(src)
+    assert (run / "predictor.npz").read_bytes() == src.read_bytes()
+    with pytest.raises(CheckpointError, match=r"sort_bins.*handover"):
+        train("ReachEnvs/Handover-v0", predictor=tmp_path / "sort_bins" / "predictor.npz",
+              steps=32, out=tmp_path / "bad", progress_bar=False)  # fmt: skip
+    with pytest.raises(ValueError, match="train-predictor"):
+        train("ReachEnvs/Handover-v0", predictor=str(tmp_path / "nothing"), steps=32,
+              out=tmp_path / "bad2", progress_bar=False)  # fmt: skip

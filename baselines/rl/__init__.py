@@ -2,9 +2,11 @@
 
 `train` fits a predictor, builds the env stack (`stack`), trains an SB3 policy and writes a run
 folder (`runs`); `evaluate` rebuilds that stack and scores the policy against the best
-threshold rule for the same predictor and the oracle; `plots` draws the summary; `marl` trains
-the human and the robot together on the PettingZoo parallel env. The ``reach-envs train`` and
-``reach-envs evaluate`` commands (`leaderboard.cli.rl`) call `train` and `evaluate`.
+threshold rule for the same predictor and the oracle; `plots` draws the summary; `seeds`
+holds one run per seed and scores them together (the IQM across seeds); `marl` trains the
+human and the robot together on the PettingZoo parallel env. The ``reach-envs train`` and
+``reach-envs evaluate`` commands (`leaderboard.cli.rl`) call `train` and `evaluate` (with
+``--seeds``: `seeds`, each seed a job of a local pool or Ray, `leaderboard.executors`).
 
 Example::
 
@@ -42,6 +44,15 @@ from baselines.rl.runs import (
     rebuild_env,
     spec_record,
 )
+from baselines.rl.seeds import (
+    SEEDS_FILE,
+    evaluate_seeds,
+    format_seeds_summary,
+    iqm,
+    iqm_ci,
+    read_seeds_manifest,
+    seed_folder,
+)
 from baselines.rl.stack import ACTION_MODES, ACTIONS_AUTO, PREDICTOR_NONE, make_env_stack
 from baselines.rl.train import fit_predictor, train
 
@@ -53,6 +64,7 @@ __all__ = [
     "METRICS",
     "MIN_FRACTIONS",
     "PREDICTOR_NONE",
+    "SEEDS_FILE",
     "SUMMARY_ROWS",
     "THRESHOLDS",
     "TOP_HYPERPARAMS",
@@ -61,14 +73,20 @@ __all__ = [
     "algos_for",
     "check_algo_fits",
     "evaluate",
+    "evaluate_seeds",
     "fit_predictor",
+    "format_seeds_summary",
     "format_summary",
+    "iqm",
+    "iqm_ci",
     "load_model",
     "make_env_stack",
     "plot_summary",
     "read_run_config",
+    "read_seeds_manifest",
     "rebuild_env",
     "run_episodes",
+    "seed_folder",
     "spec_record",
     "summarize",
     "train",

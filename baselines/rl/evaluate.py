@@ -127,6 +127,7 @@ def evaluate(
     thresholds: Sequence[float] = THRESHOLDS,
     min_fractions: Sequence[float] = MIN_FRACTIONS,
     plot: bool = True,
+    baselines: bool = True,
 ) -> dict[str, Any]:
     """Score the run's policy on `episodes` test episodes next to the best threshold rule for the
     same predictor (tuned on `tune_episodes` training-seed episodes) and the oracle; writes
@@ -139,7 +140,9 @@ def evaluate(
 
     Every metric comes with a 95 % bootstrap CI: ``reward`` (mean return), ``accuracy``,
     ``decision_time_s`` and ``decision_fraction`` (episodes with a commitment), ``conflict_rate``,
-    ``ti`` (tolerance-index proxy, MEDIRL Eq. 12) and ``commit_rate``.
+    ``ti`` (tolerance-index proxy, MEDIRL Eq. 12) and ``commit_rate``. ``baselines=False``
+    scores the policy rows only (no threshold rule, no oracle; what `baselines.rl.seeds` does
+    per seed, scoring those once for all seeds).
     """
     import torch
 
@@ -164,7 +167,10 @@ def evaluate(
         "policy": summarize(policy_rows, seed),
         "policy_sampled": summarize(sampled_rows, seed),
     }
-    out.update(_baselines(run_dir, cfg, test_seeds, tune_seeds, thresholds, min_fractions, seed))
+    if baselines:
+        out.update(
+            baseline_rows(run_dir, cfg, test_seeds, tune_seeds, thresholds, min_fractions, seed)
+        )
     out["eval_wall_s"] = time.perf_counter() - t0
     if "threshold_rule" in out:
         r = out["threshold_rule"]["reward"]
@@ -202,7 +208,7 @@ def _policy_rows(
     return policy_rows, sampled_rows
 
 
-def _baselines(
+def baseline_rows(
     run_dir: Path,
     cfg: Mapping[str, Any],
     test_seeds: Sequence[int],
@@ -212,7 +218,7 @@ def _baselines(
     seed: int,
 ) -> dict[str, Any]:
     """The summary rows ``threshold_rule`` (with a predictor: tuned on `tune_seeds`) and
-    ``oracle`` on `test_seeds`."""
+    ``oracle`` on `test_seeds`, for the run folder `run_dir` with config `cfg`."""
     base = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     ckpt = cfg["predictor"]["checkpoint"]
     # the threshold rule reads obs["elapsed"] (min_fraction): the same env with Dict observations

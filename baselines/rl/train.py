@@ -60,7 +60,7 @@ def train(
     env_id: str,
     *,
     algo: str = "ppo",
-    predictor: str = "pft",
+    predictor: str | os.PathLike[str] = "pft",
     steps: int = 200_000,
     out: str | os.PathLike[str] = "runs/run",
     n_envs: int = 1,
@@ -85,19 +85,21 @@ def train(
     Args:
         env_id: a registered Gymnasium id (``ReachEnvs/...``).
         algo: a key of `ALGOS` that supports the env's action space (else `ValueError`).
-        predictor: a registered predictor name (`baselines.available()`) fitted on the scene's
-            synthesized training reaches (`fit_predictor`) and put in the observation with
-            `PredictorObservation`, or ``"none"`` for raw observations.
+        predictor: a registered name (fitted by `fit_predictor`), a checkpoint fitted on the
+            scene's layout (`checkpoint_path`), put in the observation with
+            `PredictorObservation`; or ``"none"`` for raw observations.
         steps: total env steps of training (summed over the parallel envs).
         out: the run folder (created; an existing ``model.zip`` in it is overwritten).
         n_envs: parallel envs (``SubprocVecEnv`` when > 1 and ``vec_env="auto"``).
         seed: seed of the algorithm and of the training envs (seeds ``seed .. seed+n_envs-1``).
         env_kwargs: ``gym.make`` kwargs (default ``{"flatten": True}`` for reach-envs ids).
         predictor_config: predictor config options (`baselines.make`).
-        predictor_n_per_class, predictor_seed: the predictor's training set.
+        predictor_n_per_class: reaches per motion class of the predictor's training set.
+        predictor_seed: seed of the predictor's training set.
         hyperparams: algorithm kwargs overriding `DEFAULT_HYPERPARAMS`.
-        eval_freq, eval_episodes: periodic evaluation (``EvalCallback``) every `eval_freq`
-            total env steps over `eval_episodes` episodes (0 disables it).
+        eval_freq: periodic evaluation (``EvalCallback``) every `eval_freq` total env steps
+            (0 disables it).
+        eval_episodes: episodes of each periodic evaluation.
         checkpoint_freq: a checkpoint every `checkpoint_freq` total steps (0 disables it).
         vec_env: ``"auto"``, ``"dummy"`` or ``"subproc"``.
         max_wall_s: stop training after this many seconds of wall time (None: no cap); the
@@ -109,8 +111,8 @@ def train(
         progress_bar: SB3's progress bar.
     """
     if actions == ACTIONS_AUTO:
-        actions = "targets" if predictor == PREDICTOR_NONE else "top"
-    _check_options(env_id, predictor, actions, steps, n_envs, action_repeat, vec_env)
+        actions = "targets" if str(predictor) == PREDICTOR_NONE else "top"
+    _check_options(env_id, str(predictor), actions, steps, n_envs, action_repeat, vec_env)
     key = algo.lower()
     if env_kwargs is None:  # reach-envs scenes: the flat Box observation (same values)
         env_kwargs = {"flatten": True} if env_id in _reach_ids() else {}
@@ -118,9 +120,8 @@ def train(
     sensor = _probe_sensor(env_id, env_kwargs, key)
     run_dir = Path(out)
     run_dir.mkdir(parents=True, exist_ok=True)
-    pred_info = _fit_and_save_predictor(
-        run_dir, env_id, predictor, predictor_config, predictor_n_per_class, predictor_seed, sensor
-    )
+    pred_info = _fit_and_save_predictor(run_dir, env_id, str(predictor), predictor_config,
+                                        predictor_n_per_class, predictor_seed, sensor)  # fmt: skip
     cfg = _run_config(env_id, env_kwargs, pred_info, key, steps, n_envs, seed, action_repeat)
     cfg.update(hyperparams=_hyperparams(key, actions, hyperparams), actions=actions)
     factory = stack_factory(cfg, run_dir)
@@ -159,9 +160,12 @@ def _check_options(
     if vec_env not in ("auto", "dummy", "subproc"):
         raise ValueError(f"unknown vec_env {vec_env!r}; expected 'auto', 'dummy' or 'subproc'")
     if predictor != PREDICTOR_NONE and predictor not in available():
-        raise ValueError(
-            f"unknown predictor {predictor!r}; expected {PREDICTOR_NONE!r} or one of {available()}"
-        )
+        if checkpoint_path(predictor) is None:
+            raise ValueError(
+                f"unknown predictor {predictor!r}; expected {PREDICTOR_NONE!r}, one of "
+                f"{available()}, or a `reach-envs train-predictor` folder (holding "
+                f"{PREDICTOR_FILE}) or .npz checkpoint"
+            )
     if env_id not in gym.registry:
         raise ValueError(f"unknown env id {env_id!r}; registered reach-envs ids: {_reach_ids()}")
 
@@ -193,9 +197,13 @@ def _fit_and_save_predictor(
     seed: int,
     sensor: str | None,
 ) -> dict[str, Any]:
-    """Fit `predictor` (unless ``"none"``), save it into the run folder; its config record."""
+    """Fit `predictor` (unless ``"none"``; a checkpoint path is loaded instead), save it into
+    the run folder; its config record."""
     if predictor == PREDICTOR_NONE:
         return {"name": PREDICTOR_NONE, "config": None, "checkpoint": None}
+    source = checkpoint_path(predictor)
+    if source is not None:
+        return _copy_checkpoint(run_dir, env_id, source, sensor)
     pred = fit_predictor(
         env_id, predictor, config, n_per_class=n_per_class, seed=seed, sensor=sensor
     )
@@ -205,6 +213,39 @@ def _fit_and_save_predictor(
         "config": pred.config.to_dict(),
         "checkpoint": PREDICTOR_FILE,
         "train_data": {"n_per_class": n_per_class, "seed": seed},
+        "sensor": sensor,
+    }
+
+
+def checkpoint_path(predictor: str | os.PathLike[str]) -> Path | None:
+    """The checkpoint file `predictor` names: a `.npz` file, or a folder holding
+    ``predictor.npz`` (what ``reach-envs train-predictor --out`` writes); None when it names
+    neither."""
+    path = Path(predictor)
+    if path.is_dir() and (path / PREDICTOR_FILE).is_file():
+        return path / PREDICTOR_FILE
+    if path.is_file() and path.suffix == ".npz":
+        return path
+    return None
+
+
+def _copy_checkpoint(run_dir: Path, env_id: str, source: Path, sensor: str | None) -> dict:
+    """Load the checkpoint `source` (fitted on the scene's layout, else `CheckpointError`), copy
+    it into the run folder; its config record."""
+    from baselines.io import load_predictor
+    from human_models.fileio import atomic_write, file_sha256
+    from human_models.layouts import get_layout
+    from reach_envs.registration import ENV_LAYOUTS
+
+    if env_id not in ENV_LAYOUTS:
+        raise ValueError(f"a predictor checkpoint needs a reach-envs scene, not {env_id!r}")
+    pred = load_predictor(source, layout=get_layout(ENV_LAYOUTS[env_id]))
+    atomic_write(run_dir / PREDICTOR_FILE, source.read_bytes())
+    return {
+        "name": pred.name,
+        "config": pred.config.to_dict(),
+        "checkpoint": PREDICTOR_FILE,
+        "source": {"path": str(source.resolve()), "sha256": file_sha256(source)},
         "sensor": sensor,
     }
 

@@ -35,6 +35,20 @@ def add_commands(commands: Any) -> None:
     e.add_argument("--episodes", type=int, default=500, help="test episodes")
     e.add_argument("--seed", type=int, default=0, help="test-seed block and bootstrap seed")
     e.add_argument("--tune-episodes", type=int, default=100, help="threshold-tuning episodes")
+    e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(e, "seeds scored in parallel (a seeds folder)")
+
+
+def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str) -> None:
+    """``--backend``, ``--address`` and ``--workers`` (`leaderboard.executors`)."""
+    from leaderboard.cli.common import positive_int
+
+    p.add_argument("--backend", choices=("local", "ray"), default="local",
+                   help="local process pool, or Ray tasks (the reach-envs[ray] extra)")  # fmt: skip
+    p.add_argument("--address", default=None,
+                   help="Ray cluster to join ('auto', host:port; default $RAY_ADDRESS, else a "
+                   "new local instance)")  # fmt: skip
+    p.add_argument("--workers", type=positive_int, default=1, help=workers_help)
 
 
 def _train_arguments(p: argparse.ArgumentParser) -> None:
@@ -42,11 +56,15 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--env", required=True, help="env id, e.g. ReachEnvs/Handover-v0")
     p.add_argument("--algo", default="ppo", choices=LazyChoices(_discrete_algos),
                    metavar="ALGO", help="SB3 algorithm, one of %(choices)s")  # fmt: skip
-    p.add_argument("--predictor", default="pft", help="registered predictor name or 'none'")
+    p.add_argument("--predictor", default="pft",
+                   help="registered predictor name, 'none', or a `reach-envs train-predictor` "
+                   "folder / .npz checkpoint fitted on the scene's layout")  # fmt: skip
     p.add_argument("--steps", type=int, default=200_000, help="total env steps")
     p.add_argument("--out", type=Path, required=True, help="run folder")
     p.add_argument("--n-envs", type=int, default=1, help="parallel envs (processes)")
     p.add_argument("--seed", type=int, default=0, help="algorithm and training-env seed")
+    p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED",
+                   help="train one run per seed into OUT/seed_<s>/ (a seeds folder)")  # fmt: skip
     p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
     p.add_argument("--checkpoint-freq", type=int, default=50_000,
                    help="env steps between checkpoints")  # fmt: skip
@@ -70,6 +88,7 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
         help="gym.make kwarg (JSON value), repeatable",
     )  # fmt: skip
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_backend_arguments(p, "seeds trained in parallel (local pool or a new Ray instance's CPUs)")
 
 
 #: `baselines.rl.train` options passed on as parsed (same names).
@@ -90,18 +109,55 @@ _TRAIN_OPTIONS = (
 
 
 def run_train(args: argparse.Namespace) -> int:
-    """``reach-envs train``: train and print the run folder."""
+    """``reach-envs train``: train and print the run folder (with ``--seeds``: one per seed, as
+    jobs of the chosen backend)."""
     from baselines.rl import train
 
-    run = train(
-        args.env,
-        env_kwargs=dict(args.env_kwarg) or None,
-        hyperparams=dict(args.hp) or None,
-        progress_bar=not args.no_progress,
-        **{k: getattr(args, k) for k in _TRAIN_OPTIONS},
-    )
-    print(f"wrote {run}")
+    options = {k: getattr(args, k) for k in _TRAIN_OPTIONS if k not in ("seed", "out")}
+    options.update(env_kwargs=dict(args.env_kwarg) or None, hyperparams=dict(args.hp) or None)
+    if args.seeds is None:
+        if args.backend != "local" or args.address is not None:
+            raise ValueError("--backend ray trains several seeds: give them with --seeds")
+        run = train(args.env, seed=args.seed, out=args.out, progress_bar=not args.no_progress,
+                    **options)  # fmt: skip
+        print(f"wrote {run}")
+        return 0
+    from baselines.rl.seeds import train_one_seed, write_seeds_manifest
+
+    options["predictor"] = str(options["predictor"])
+    write_seeds_manifest(args.out, args.env, args.seeds, options)
+    jobs = [(train_one_seed, (args.env, s, str(args.out), options)) for s in args.seeds]
+    cpus = float(args.n_envs)
+    for run in _run_jobs(args, jobs, cpus, "seeds", not args.no_progress):
+        print(f"wrote {run}")
     return 0
+
+
+def _run_jobs(
+    args: argparse.Namespace, jobs: list, num_cpus: float = 1.0, unit: str = "jobs",
+    progress: bool = True,
+) -> list[Any]:  # fmt: skip
+    """Run ``(function, args)`` `jobs` on ``args.backend`` (`leaderboard.executors`) with a
+    progress bar; their results in order; the first job that raised is raised."""
+    import sys
+
+    from tqdm import tqdm
+
+    from leaderboard.executors import Job, make_executor
+
+    ex = make_executor(args.backend, workers=args.workers, address=args.address)
+    todo = [Job(str(i), fn, a, num_cpus=num_cpus) for i, (fn, a) in enumerate(jobs)]
+    out: dict[str, Any] = {}
+    try:
+        with tqdm(total=len(todo), unit=unit, file=sys.stderr, disable=not progress) as bar:
+            for job, result in ex.run(todo):
+                if isinstance(result, BaseException):
+                    raise result
+                out[job.key] = result
+                bar.update(1)
+    finally:
+        ex.close()
+    return [out[j.key] for j in todo]
 
 
 def run_evaluate(args: argparse.Namespace) -> int:
@@ -118,6 +174,16 @@ def run_evaluate(args: argparse.Namespace) -> int:
         file=sys.stderr,
     )
 
+    from baselines.rl.seeds import evaluate_seeds, format_seeds_summary, read_seeds_manifest
+
+    if read_seeds_manifest(args.run_dir) is not None:
+        s = evaluate_seeds(
+            args.run_dir, episodes=args.episodes, seed=args.seed,
+            tune_episodes=args.tune_episodes,
+            run_jobs=lambda jobs: _run_jobs(args, list(jobs), progress=not args.no_progress),
+        )  # fmt: skip
+        print(format_seeds_summary(s))
+        return 0
     s = evaluate(
         args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes
     )
