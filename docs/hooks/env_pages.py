@@ -142,11 +142,11 @@ def reward_table(sec: Section, weights: dict[str, float]) -> list[str]:
     for item in sec.items:
         for name, paren in zip(item.names, item.parens, strict=True):
             seen.add(name)
-            code = f"`{weights[name]:g}`" if name in weights else "not a term"
+            code = f"`{float(weights[name])!r}`" if name in weights else "not a term"
             rows.append((f"`{name}`", paren, code, item.description))
         if not item.names:
             rows.append(("", "", "", item.description))
-    rows += [(f"`{n}`", "not documented", f"`{w:g}`", "") for n, w in weights.items()
+    rows += [(f"`{n}`", "not documented", f"`{float(w)!r}`", "") for n, w in weights.items()
              if n not in seen]  # fmt: skip
     header = ("term", "documented weight", "default weight (code)", "description")
     return [*_text(sec.intro), *_table(header, rows), *_text(sec.outro)]
@@ -156,6 +156,21 @@ def argument_table(sec: Section) -> list[str]:
     """The constructor's arguments as documented (`gym.make(id, **kwargs)`)."""
     rows = [(", ".join(f"`{n}`" for n in i.names), i.description) for i in sec.items]
     return [*_text(sec.intro), *_table(("argument", "description"), rows), *_text(sec.outro)]
+
+
+def generic_section(sec: Section) -> list[str]:
+    """A section without a table of its own: its named bullets as a table (name, the text in
+    its parenthesis, description), other bullets as a list, its text around them."""
+    if any(i.names for i in sec.items):
+        rows = [(f"`{n}`", p, i.description) for i in sec.items
+                for n, p in zip(i.names, i.parens, strict=True)]  # fmt: skip
+        rows += [("", "", i.description) for i in sec.items if not i.names]
+        body = _table(("name", "type, shape or value", "description"), rows)
+    elif sec.items:
+        body = [*(f"- {i.description}" for i in sec.items), ""]
+    else:
+        return [sec.body, ""]
+    return [*_text(sec.intro), *body, *_text(sec.outro)]
 
 
 def _gif(f: EnvFacts, docs_dir: Path) -> list[str]:
@@ -171,7 +186,7 @@ def env_page(f: EnvFacts, doc: str | None, weights: dict[str, float], docs_dir: 
     """The page of one scene."""
     secs = sections(doc)
     out = [f"# `{f.env_id}`", "", *_gif(f, docs_dir)]
-    out += _table(("", ""), _spec_rows(f))
+    out += _table(("property", "value"), _spec_rows(f))
     out += ["```python", "import gymnasium as gym", "import reach_envs  # registers the ids", "",
             f'env = gym.make("{f.env_id}", render_mode="rgb_array")', "```", ""]  # fmt: skip
     render = {
@@ -184,7 +199,7 @@ def env_page(f: EnvFacts, doc: str | None, weights: dict[str, float], docs_dir: 
         if title in ("", "Description"):
             continue
         out += [f"## {title}", ""]
-        out += render[title](sec) if title in render else [sec.body, ""]
+        out += render.get(title, generic_section)(sec)
     return "\n".join(out)
 
 

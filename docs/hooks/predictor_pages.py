@@ -120,6 +120,11 @@ def config_table(cls: type) -> list[str]:
     return [*out, ""]
 
 
+def summary(doc: str | None) -> str:
+    """The first paragraph of a docstring, on one line."""
+    return " ".join(inspect.cleandoc(doc or "").partition("\n\n")[0].split())
+
+
 def _kind(cls: type) -> str:
     if getattr(cls, "uses_label", False):
         return "upper bound: reads the label (`uses_label = True`), never a baseline"
@@ -131,9 +136,8 @@ def _kind(cls: type) -> str:
 def predictor_page(name: str, cls: type, module: str, results: list[ResultsPage]) -> str:
     """The page of predictor `name`, of class `cls`, registered by `module`."""
     doc = inspect.cleandoc(cls.__doc__ or "")
-    summary = doc.splitlines()[0] if doc else ""
     path = f"{cls.__module__}.{cls.__qualname__}"
-    out = [f"# `{name}`", "", summary, ""]
+    out = [f"# `{name}`", "", summary(doc), ""]
     out += [
         "| | |",
         "|---|---|",
@@ -151,8 +155,8 @@ def predictor_page(name: str, cls: type, module: str, results: list[ResultsPage]
         out += ["## Method", "", method, ""]
     if doc and cls.__module__ != module:
         out += [f"## `{cls.__qualname__}`", "", doc, ""]
-    elif "\n" in doc:
-        out += [f"## `{cls.__qualname__}`", "", doc.partition("\n")[2].strip(), ""]
+    elif "\n\n" in doc:
+        out += [f"## `{cls.__qualname__}`", "", doc.partition("\n\n")[2].strip(), ""]
     out += ["## Options", "", *config_table(cls)]
     out += ["## Results", ""]
     out += [f"- [{p.title}](../{p.path})" for p in results]
@@ -167,8 +171,7 @@ def predictors_index(rows: list[tuple[str, type]]) -> str:
            "`baselines.Predictor`; `baselines.make(name, preset=None, **options)` builds one.",
            "", "| name | what it is | kind |", "|---|---|---|"]  # fmt: skip
     for name, cls in rows:
-        summary = inspect.cleandoc(cls.__doc__ or "").partition("\n")[0]
-        out.append(f"| [`{name}`]({name}.md) | {cell(summary)} | {cell(_kind(cls))} |")
+        out.append(f"| [`{name}`]({name}.md) | {cell(summary(cls.__doc__))} | {cell(_kind(cls))} |")
     return "\n".join([*out, ""])
 
 

@@ -26,8 +26,8 @@ from mkdocs.structure.files import File, Files
 
 #: generated path (under the docs folder) -> page content, filled by `on_config`
 _PAGES: dict[str, str] = {}
-#: section index page -> (title, path) of the section's other generated pages
-_SECTIONS: dict[str, list[tuple[str, str]]] = {}
+#: section index page -> the nav entries (``{title: path or entries}``) of its other pages
+_SECTIONS: dict[str, list[dict[str, Any]]] = {}
 
 
 def _root(config: Any) -> Path:
@@ -46,12 +46,15 @@ def _generate(root: Path) -> None:
         ("predictors/index.md", predictor_pages.predictor_pages(docs_dir)),
     ):
         _PAGES.update(generated)
-        _SECTIONS[section] = [(_first_heading(text), path) for path, text in generated.items()
+        _SECTIONS[section] = [{_first_heading(text): path} for path, text in generated.items()
                               if path != section]  # fmt: skip
     pages = api_pages.api_pages(root)
     _PAGES["api/index.md"] = api_pages.api_index(pages)
     _PAGES.update({p.src_uri: p.markdown() for p in pages})
-    _SECTIONS["api/index.md"] = [(p.module, p.src_uri) for p in pages]
+    _SECTIONS["api/index.md"] = [
+        {pkg: [{p.module: p.src_uri} for p in pages if p.package == pkg]}
+        for pkg in api_pages.PACKAGES
+    ]
     changelog = root / "CHANGELOG.md"
     if changelog.is_file():
         # its links are relative to the repository root; the page lives in the docs folder
@@ -62,7 +65,7 @@ def _generate(root: Path) -> None:
 def _first_heading(text: str, default: str = "") -> str:
     for line in text.splitlines():
         if line.startswith("# "):
-            return line[2:].strip().strip("`")
+            return line[2:].replace("`", "").strip()
     return default
 
 
@@ -71,23 +74,20 @@ def _title(path: Path) -> str:
 
 
 def _expand(value: Any, docs_dir: Path) -> Any:
-    """A nav value with its generated sections and glob patterns expanded."""
+    """A nav value (a page, a list or a ``{title: value}`` entry) with its generated sections and
+    glob patterns expanded."""
     if isinstance(value, list):
-        return [_expand_item(v, docs_dir) for v in value]
+        return [_expand(v, docs_dir) for v in value]
+    if isinstance(value, dict):
+        return {k: _expand(v, docs_dir) for k, v in value.items()}
     if isinstance(value, str) and value in _SECTIONS:
-        return [value] + [{title: path} for title, path in _SECTIONS[value]]
+        return [value, *_SECTIONS[value]]
     if isinstance(value, str) and "*" in value:
         found = sorted(p for p in docs_dir.glob(value) if p.is_file())
         if not found:
             raise ValueError(f"nav pattern {value!r} matches no file under {docs_dir}")
         return [{_title(p): p.relative_to(docs_dir).as_posix()} for p in found]
     return value
-
-
-def _expand_item(item: Any, docs_dir: Path) -> Any:
-    if isinstance(item, dict):
-        return {k: _expand(v, docs_dir) for k, v in item.items()}
-    return _expand(item, docs_dir)
 
 
 def on_config(config: Any) -> Any:

@@ -1,0 +1,252 @@
+"""The documentation site: the strict build, and the generators of its pages (docs/hooks/)."""
+
+from __future__ import annotations
+
+import os
+import re
+import subprocess
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+HOOKS = ROOT / "docs" / "hooks"
+MKDOCS = Path(sys.executable).with_name("mkdocs")
+sys.path.insert(0, str(HOOKS))
+
+import api_pages  # noqa: E402  (the hook's modules, as MkDocs loads them)
+import docstring_sections as ds  # noqa: E402
+import predictor_pages as pp  # noqa: E402
+import reach_docs  # noqa: E402
+
+# -- the docstring parser -----------------------------------------------------------------------
+
+DOC = """Summary line.
+
+    ## Observation Space
+    ``Dict`` of
+    float32 values:
+      - ``hand`` (W, 3): the last W hand
+        positions, oldest first.
+      - ``robot_q`` (7,), ``robot_qd`` (7,): joint positions and velocities.
+      - a bullet without a name.
+    Text after the list.
+
+    ## Custom Section
+    Anything.
+
+    ## Version History
+    - v0: initial release.
+    """
+
+
+def test_sections_split_headings_intro_items_and_outro():
+    secs = ds.sections(DOC)
+    assert list(secs) == ["", "Observation Space", "Custom Section", "Version History"]
+    obs = secs["Observation Space"]
+    assert obs.intro == "``Dict`` of\nfloat32 values:"
+    assert obs.outro == "Text after the list."
+    assert [i.names for i in obs.items] == [("hand",), ("robot_q", "robot_qd"), ()]
+    assert obs.items[0] == ds.Item(("hand",), ("W, 3",), "the last W hand positions, oldest first.")
+    assert obs.items[1].parens == ("7,", "7,")
+    assert obs.items[2].description == "a bullet without a name."
+    assert secs["Custom Section"].body == "Anything."
+    assert secs["Version History"].items[0] == ds.Item((), (), "v0: initial release.")
+
+
+@pytest.mark.parametrize(
+    ("text", "names", "parens", "description"),
+    [
+        ("``k`` (K+1,): one-hot.", ("k",), ("K+1,",), "one-hot."),
+        ("`a`: plain.", ("a",), ("",), "plain."),
+        ("``a`` (f(x), y) and ``b``: nested.", ("a", "b"), ("f(x), y", ""), "nested."),
+        ("``x`` (1.0): w: with a colon.", ("x",), ("1.0",), "w: with a colon."),
+        ("no code: kept whole", (), (), "no code: kept whole"),
+    ],
+)
+def test_parse_item(text, names, parens, description):
+    assert ds.parse_item(text) == ds.Item(names, parens, description)
+
+
+def test_cell_is_one_line_with_escaped_pipes():
+    assert ds.cell("a |b|\n  c") == "a \\|b\\| c"
+
+
+def test_env_docstring_documents_every_observation_key_and_reward_term():
+    """The tables are parsed from the env docstring: it names exactly the env's observation keys
+    and reward terms, with the code's default weights."""
+    import gymnasium as gym
+
+    import reach_envs  # noqa: F401
+    from reach_envs.env import ReachEnv
+    from reach_envs.task import DEFAULT_REWARD_WEIGHTS
+
+    secs = ds.sections(ReachEnv.__doc__)
+    documented = [n for i in secs["Observation Space"].items for n in i.names]
+    env = gym.make("ReachEnvs/SortBins-v0")
+    try:
+        assert documented == list(env.unwrapped.dict_observation_space)
+    finally:
+        env.close()
+    rewards = secs["Rewards"].items
+    weights = {n: float(p) for i in rewards for n, p in zip(i.names, i.parens, strict=True)}
+    assert weights == DEFAULT_REWARD_WEIGHTS
+
+
+# -- predictor pages ----------------------------------------------------------------------------
+
+
+def test_attribute_docs_reads_combined_names_and_continuations():
+    doc = """Options.
+
+        Attributes:
+            a, b: shared
+                text.
+            c: own.
+
+        Notes:
+            d: not an attribute.
+        """
+    assert pp.attribute_docs(doc) == {"a": "shared text.", "b": "shared text.", "c": "own."}
+
+
+def test_related_results_puts_the_predictors_own_page_first(tmp_path):
+    (tmp_path / "results_fst.md").write_text("# FST-Trans results\n")
+    (tmp_path / "results_board.md").write_text("# Board\n\n`pft` and LTD-GCN beside it\n")
+    (tmp_path / "results_other.md").write_text("# Other\n\npft without code\n")
+    pages = pp.results_pages(tmp_path)
+    assert [p.path for p in pp.related_results("fst_trans", "baselines.fst_trans", pages)] == [
+        "results_fst.md"
+    ]
+    assert [p.path for p in pp.related_results("pft", "baselines.pft", pages)] == [
+        "results_board.md"
+    ]
+    assert [p.path for p in pp.related_results("ltd_gcn", "m.ltd", pages)] == ["results_board.md"]
+
+
+@dataclass(frozen=True)
+class _ProbeConfig:
+    """Options of the probe.
+
+    Attributes:
+        width_m: a width in metres.
+    """
+
+    width_m: float = 0.5
+
+
+def test_a_newly_registered_predictor_gets_its_page(monkeypatch):
+    from baselines.base import Predictor
+
+    registry = sys.modules["baselines.registry"]
+
+    class Probe(Predictor):
+        """A probe predictor.
+
+        It only exists in this test."""
+
+        name = "docs_probe"
+        config_cls = _ProbeConfig
+        presets = {"tiny": {"width_m": 0.1}}  # noqa: RUF012
+
+    monkeypatch.setitem(registry._CLASSES, "docs_probe", Probe)
+    pages = pp.predictor_pages(ROOT / "docs")
+    assert "[`docs_probe`](docs_probe.md)" in pages["predictors/index.md"]
+    page = pages["predictors/docs_probe.md"]
+    assert page.startswith("# `docs_probe`\n\nA probe predictor.\n")
+    assert "| `width_m` | `float` | `0.5` | `0.1` | a width in metres. |" in page
+    assert set(pages) == {"predictors/index.md"} | {
+        f"predictors/{n}.md" for n in registry.available()
+    }
+
+
+# -- API pages and navigation -------------------------------------------------------------------
+
+
+def test_public_modules_skip_private_names_and_folders_without_init(tmp_path):
+    pkg = tmp_path / "pkg"
+    for rel in ("__init__.py", "a.py", "_private.py", "sub/__init__.py", "sub/b.py", "loose/c.py"):
+        (pkg / rel).parent.mkdir(parents=True, exist_ok=True)
+        (pkg / rel).write_text("")
+    assert api_pages.public_modules(tmp_path, ("pkg",)) == ["pkg", "pkg.a", "pkg.sub", "pkg.sub.b"]
+    with pytest.raises(FileNotFoundError, match="repository root"):
+        api_pages.public_modules(tmp_path, ("missing",))
+
+
+def test_nav_expands_sections_and_patterns(tmp_path):
+    (tmp_path / "results_b.md").write_text("# Bee\n")
+    (tmp_path / "results_a.md").write_text("no heading\n")
+    reach_docs._SECTIONS["sec/index.md"] = [{"One": "sec/one.md"}]
+    try:
+        nav = reach_docs._expand(
+            [{"S": "sec/index.md"}, {"R": "results_*.md"}, {"H": "index.md"}], tmp_path
+        )
+    finally:
+        del reach_docs._SECTIONS["sec/index.md"]
+    assert nav == [
+        {"S": ["sec/index.md", {"One": "sec/one.md"}]},
+        {"R": [{"results_a": "results_a.md"}, {"Bee": "results_b.md"}]},
+        {"H": "index.md"},
+    ]
+    with pytest.raises(ValueError, match="matches no file"):
+        reach_docs._expand({"X": "none_*.md"}, tmp_path)
+
+
+# -- hand-written pages -------------------------------------------------------------------------
+
+
+def test_formats_page_lists_the_members_of_a_saved_dataset(tmp_path):
+    from human_models.synthesis import synthesize
+
+    text = (ROOT / "docs" / "formats.md").read_text()
+    table = text.split("## The package's `.npz` files")[1].split("##")[0]
+    listed = re.findall(r"^\| `(\w+)` \|", table, flags=re.M)
+    path = synthesize("sort_bins", n_per_class=1, subjects=1, seed=0).save(tmp_path / "d.npz")
+    with np.load(path) as npz:
+        assert sorted(listed) == sorted(npz.files)
+
+
+def test_readme_names_the_docs_build_command():
+    assert "mkdocs build --strict" in (ROOT / "README.md").read_text()
+
+
+# -- the build ----------------------------------------------------------------------------------
+
+
+@pytest.mark.slow
+def test_site_builds_strict_without_external_assets(tmp_path):
+    """`mkdocs build --strict` (warnings are errors), then every generated page is there and no
+    page loads anything from another host (no fonts, no analytics)."""
+    from baselines import available
+    from human_models.layouts import SCENES
+
+    site = tmp_path / "site"
+    env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
+    run = subprocess.run(
+        [str(MKDOCS), "build", "--strict", "--site-dir", str(site)],
+        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
+    )  # fmt: skip
+    assert run.returncode == 0, run.stderr[-4000:]
+    pages = [f"envs/{s.layout}" for s in SCENES] + [f"predictors/{n}" for n in available()]
+    pages += [f"api/{m}" for m in api_pages.public_modules(ROOT)]
+    pages += [p.stem for p in (ROOT / "docs").glob("*.md")] + ["changelog", "board/LEADERBOARD"]
+    missing = [p for p in pages if not (site / p / "index.html").is_file()]
+    assert not missing
+    external = re.compile(r"<(?:link|script|img)[^>]+(?:href|src)=\"(?:https?:)?//", re.I)
+    offenders = [p for p in site.rglob("*.html") if external.search(p.read_text(errors="ignore"))]
+    assert not offenders
+    versioning = (site / "versioning" / "index.html").read_text()
+    from leaderboard.suites import SUITES
+
+    assert all(s.content_hash() in versioning for s in SUITES.values())
+    gif = (site / "envs" / "handover" / "index.html").read_text()
+    assert 'src="../handover.gif"' in gif and (site / "envs" / "handover.gif").is_file()
+
+
+def test_docs_sources_hold_no_generated_page():
+    """The hook refuses a source file at a generated path; none is checked in."""
+    generated = ("envs/index.md", "predictors/index.md", "api/index.md", "changelog.md")
+    assert not [g for g in generated if (ROOT / "docs" / g).exists()]
