@@ -1,5 +1,6 @@
 """The ``reach-envs`` command: synthesize reaches, draw and render the scenes, train predictors
-and RL policies (`leaderboard.cli.rl`), and run the main job (the quick leaderboard)."""
+and RL policies (`leaderboard.cli.rl`), record Minari datasets (`leaderboard.cli.record`), and
+run the main job (the quick leaderboard)."""
 
 from __future__ import annotations
 
