@@ -30,7 +30,7 @@ from reach_envs.registration import (
 )
 from reach_envs.robot import PandaRobot
 from reach_envs.scene import build_scene, scene_behaviour, solve_goals
-from reach_envs.sim import PyBulletSim
+from reach_envs.sim import DISPLAY_VARIABLES, PyBulletSim, has_display
 from reach_envs.source import ReachSource, load_dataset
 from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_SAFETY_MARGIN_M, ReachTask
 
@@ -39,13 +39,6 @@ RENDER_MODES: tuple[str, ...] = ("human", "rgb_array")
 SPLITS: tuple[str | None, ...] = (None, "train", "test")
 #: Range (m) of the robot–human distance queries: at least 0.3 m, twice the safety margin.
 MIN_QUERY_RANGE_M = 0.3
-#: Environment variables that name a display (the PyBullet GUI of ``render_mode="human"``).
-DISPLAY_VARIABLES: tuple[str, ...] = ("DISPLAY", "WAYLAND_DISPLAY")
-
-
-def has_display() -> bool:
-    """Whether a display is set (`DISPLAY_VARIABLES`)."""
-    return any(os.environ.get(v) for v in DISPLAY_VARIABLES)
 
 
 def _check_display(render_mode: str | None) -> None:

@@ -52,6 +52,13 @@ with quiet_output():
     import pybullet as p
 
 Pose = tuple[Sequence[float], Sequence[float]]
+#: Environment variables that name a display (the PyBullet GUI needs one).
+DISPLAY_VARIABLES: tuple[str, ...] = ("DISPLAY", "WAYLAND_DISPLAY")
+
+
+def has_display() -> bool:
+    """Whether a display is set (`DISPLAY_VARIABLES`)."""
+    return any(os.environ.get(v) for v in DISPLAY_VARIABLES)
 
 
 class PyBulletSim:
@@ -62,6 +69,12 @@ class PyBulletSim:
     """
 
     def __init__(self, gui: bool = False) -> None:
+        if gui and not has_display():  # PyBullet would end the process, with no exception
+            raise ValueError(
+                "the PyBullet GUI needs a display and none is set (no "
+                f"{' or '.join(DISPLAY_VARIABLES)}): set DISPLAY (e.g. run under xvfb-run) or use "
+                "DIRECT mode (gui=False)"
+            )
         mode = p.GUI if gui else p.DIRECT
         self._cid: int = p.connect(mode)
         if self._cid < 0:

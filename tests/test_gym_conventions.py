@@ -191,6 +191,11 @@ try:
     gym.make("ReachEnvs/Handover-v0", render_mode="human")
 except ValueError as exc:
     print("raised:", exc)
+from reach_envs.sim import PyBulletSim
+try:
+    PyBulletSim(gui=True)
+except ValueError as exc:
+    print("sim raised:", exc)
 env = gym.make("ReachEnvs/Handover-v0")
 print("modes:", env.unwrapped.metadata["render_modes"])
 with warnings.catch_warnings():
@@ -204,6 +209,7 @@ print("check_env passed")
     assert "raised: render_mode='human'" in out.stdout
     assert "rgb_array" in out.stdout and "set DISPLAY" in out.stdout
     assert "modes: ['rgb_array']" in out.stdout
+    assert "sim raised: the PyBullet GUI needs a display" in out.stdout
     assert "check_env passed" in out.stdout
 
 
