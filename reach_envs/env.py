@@ -259,7 +259,7 @@ class ReachEnv(gym.Env):
     def _step_bound(self) -> int:
         if self.dataset is None:  # the bound's slowest person, or the pool's if slower
             slowest = max(p.speed_factor for p in self.source.subjects) / SLOWEST_SPEED_FACTOR
-            reach_s = longest_reach_s(self.layout) * max(1.0, slowest)
+            reach_s = longest_reach_s(self.layout) * max(1.0, slowest) + 0.5 / self.rate_hz
             return steps_of(reach_s, self.max_hold_s, self.rate_hz)
         longest = max(float(tr.t[-1] - tr.t[0]) for tr in self.dataset)
         return steps_of(longest, self.max_hold_s, self.rate_hz)

@@ -101,11 +101,10 @@ def step_rate_hz(layout: Layout | str) -> float:
 
 
 def steps_of(reach_s: float, max_hold_s: float, rate_hz: float) -> int:
-    """The most steps of an episode of a reach of `reach_s` s (its n = reach·rate + 1 frames
-    rounded by at most half a frame) at `rate_hz`: it ends by truncation at the latest, at the
-    first step k with k / rate >= reach + `max_hold_s`."""
-    frames = math.floor(reach_s * rate_hz + 0.5)  # n - 1, rounded up by at most 0.5
-    return frames + math.ceil(max_hold_s * rate_hz - 1e-9)
+    """The most steps of an episode of a reach of `reach_s` s at `rate_hz`: it ends by
+    truncation at the latest, at the first step k with k / rate >= reach + `max_hold_s` (the
+    env's rule, `ReachEnv._episode_end`)."""
+    return math.ceil((reach_s + max_hold_s - 1e-9) * rate_hz)
 
 
 def episode_step_bound(
@@ -113,8 +112,10 @@ def episode_step_bound(
 ) -> int:
     """Upper bound of the steps of an episode of synthesized reaches in `layout` at `rate_hz`
     (default `step_rate_hz`: the registered ``max_episode_steps``): `steps_of` the longest
-    reach (`longest_reach_s`) plus `max_hold_s`."""
-    return steps_of(longest_reach_s(layout), max_hold_s, rate_hz or step_rate_hz(layout))
+    reach (`longest_reach_s`, plus half a frame: a reach has a whole number of frames) and
+    `max_hold_s`."""
+    rate = rate_hz or step_rate_hz(layout)
+    return steps_of(longest_reach_s(layout) + 0.5 / rate, max_hold_s, rate)
 
 
 def registered_step_limit(layout: Layout) -> int | None:

@@ -116,6 +116,26 @@ def test_no_episode_outlasts_max_episode_steps_and_the_env_ends_it(env_id):
         env.close()
 
 
+def test_a_dataset_envs_step_bound_covers_its_episodes():
+    from human_models.synthesis import synthesize
+
+    data = synthesize("grid_2x2", n_per_class=1, subjects=2, sensor="vicon120", seed=2)
+    env = gym.make("ReachEnvs/Grid2x2-v0", human_source=data)
+    u = env.unwrapped
+    try:
+        longest = 0
+        for seed in range(6):
+            env.reset(seed=seed)
+            k, done = 0, False
+            while not done:
+                _, _, te, tr, _ = env.step(u.oracle_action() % 4 + 1 if k == u.n_frames - 2 else 0)
+                k, done = k + 1, te or tr
+            longest = max(longest, k)
+        assert longest <= u.step_bound <= env.spec.max_episode_steps
+    finally:
+        env.close()
+
+
 def test_truncation_step_is_the_one_the_bound_counts():
     """With a short hold and a commit at the last frame, the env truncates at the first step k
     with k·dt >= reach + hold (the count `episode_step_bound` sums)."""
@@ -129,6 +149,7 @@ def test_truncation_step_is_the_one_the_bound_counts():
             k += 1
         assert tr and not te
         assert k == math.ceil((u._reach_end_s + 0.05) / u.dt_s - 1e-9)
+        assert k == reg.steps_of(u._reach_end_s, 0.05, u.rate_hz)
     finally:
         env.close()
 
@@ -139,7 +160,7 @@ def test_an_env_whose_episodes_outlast_the_time_limit_warns_naming_the_fix():
     env.close()
     u = env.unwrapped
     assert f"max_episode_steps={u.step_bound} " in str(rec[0].message)
-    assert u.step_bound == reg.steps_of(reg.longest_reach_s("handover"), 60.0, u.rate_hz)
+    assert u.step_bound == reg.episode_step_bound("handover", 60.0, u.rate_hz)
     assert u.step_bound > env.spec.max_episode_steps
     with warnings.catch_warnings():
         warnings.simplefilter("error")  # the fastest sensor is what the registered bound counts
