@@ -13,7 +13,8 @@
 
 ``run`` scores built-in predictors (default: every registered baseline plus the ``random`` and
 ``oracle`` reference rows), stores one result per predictor and renders the board; ``submit``
-scores one factory (stopping at its first failure); ``submit-policy`` scores a trained
+scores one factory (stopping at its first failure) and prints the stored board of its suite
+with the rank the submission has there; ``submit-policy`` scores a trained
 ``reach-envs train`` run, whose policy commits, on the tasks of its scene; ``validate`` checks
 the contract in a sandbox on a few reaches without scoring; ``sign`` signs stored results with this
 leaderboard's key (records stored before signing existed). With a secret
@@ -119,7 +120,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_store_args(sp)
 
     d = add_command(commands, "render", _cmd_render,
-                    "write LEADERBOARD.md and index.html from the results")  # fmt: skip
+                    "write LEADERBOARD.md, index.html and its plots/ from the results")  # fmt: skip
     d.add_argument("--no-plots", action="store_true", help="tables only, no figures")
     _add_store_args(d)
 
@@ -172,6 +173,23 @@ def _print_table(results: list[dict[str, Any]]) -> None:
         print(f"\nSuite {key[0]} v{key[1]} (hash {key[2]})")
         for _title, header, rows in tables(recs)[:1]:
             print(md_table(header, rows))
+
+
+def _print_rank(results: list[dict[str, Any]], results_dir: Path | None) -> None:
+    """Each stored result's board: the overall table of the stored records of its suite, and
+    the rank the result has there."""
+    from leaderboard.board import board_rank, md_table
+    from leaderboard.store import load_results
+
+    stored, _ = load_results(results_dir)
+    for rec in results:
+        (_title, header, rows), rank = board_rank(stored, rec)
+        s = rec["suite"]
+        n = sum(r[0] not in ("ref", "–") for r in rows)
+        print(f"\nSuite {s['name']} v{s['version']} (hash {s['hash']}): the stored board")
+        print(md_table(header, rows))
+        where = f"ranks {rank} of {n}" if rank != "–" else f"is unranked (incomplete) beside {n}"
+        print(f"\n{rec['name']} {where} on suite {s['name']} v{s['version']}")
 
 
 def _report_failures(results: list[dict[str, Any]]) -> int:
@@ -280,7 +298,7 @@ def submit(
         return 1
     ns = argparse.Namespace(results=results_dir, md=md_path, html=html_path)
     _store_and_render(results, ns)
-    _print_table(results)
+    _print_rank(results, results_dir)
     return 0
 
 
@@ -316,7 +334,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
     md, ht, skipped = render(args.results, args.md, args.html, plots=not args.no_plots)
     for s in skipped:
         print(f"warning: {s}", file=sys.stderr)
-    print(f"wrote {md} and {ht}")
+    figures = "" if args.no_plots else f" (figures in {ht.parent / 'plots'})"
+    print(f"wrote {md} and {ht}{figures}")
     return 0
 
 
