@@ -216,7 +216,7 @@ def test_old_format_records_render_in_their_own_table() -> None:
     assert _cell(header, rows[0], "tuned rule") == "p≥0.80 (the suite's operating point)"
     assert _cell(header, rows[0], "commit score (95 % CI)") == DASH
     page = render_html(old_recs, [], plots=True)
-    assert page.count('alt="Task sort_bins: online accuracy against decision time"') == 1
+    assert page.count("alt='Task sort_bins: online accuracy against decision time'") == 1
     assert "old_high, old_low" in page  # the legend of the old records' plot
     assert "reliability diagram" not in page  # their records carry none
 
@@ -224,7 +224,7 @@ def test_old_format_records_render_in_their_own_table() -> None:
 def test_html_has_one_plot_per_task_with_a_legend_entry_per_predictor() -> None:
     recs = [*_pair(), _policy()]
     page = render_html(recs, [], plots=True)
-    imgs = re.findall(r'<img src="plots/([^"]*)" alt="([^"]*)"', page)
+    imgs = [(src, alt) for alt, src in re.findall(r"<img alt='([^']*)' src='plots/([^']*)'", page)]
     assert [alt for _, alt in imgs] == [
         f"Task {t}: online accuracy against decision time" for t in REFS
     ]
