@@ -69,6 +69,9 @@ def test_render_writes_figures_next_to_the_page_and_drops_stale_ones(tmp_path: P
     assert sorted(re.findall(r"<img alt='[^']*' src='(plots/[^']+)'", page)) == [
         f"plots/{n}" for n in names if n != "logo.svg"
     ]
+    first = {p.name: p.read_bytes() for p in plots.glob("*.svg")}
+    render(tmp_path / "results", tmp_path / "LEADERBOARD.md", ht)  # the same bytes again
+    assert {p.name: p.read_bytes() for p in plots.glob("*.svg")} == first
     links = re.findall(r"\]\(([^)]+\.svg)\)", md.read_text(encoding="utf-8"))
     assert links and all(link.startswith("site/plots/") for link in links)
     assert all((md.parent / link).is_file() for link in links)
