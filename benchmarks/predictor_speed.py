@@ -42,6 +42,7 @@ FULL_CONFIG = {
     "random",
     "oracle",
     "inverse_planning",
+    "popnet",  # default: the shipped network, calibrated on the training reaches
 }
 #: learned models at their default size with training cut short (latency only)
 SHORT_TRAINING: dict[str, dict[str, object]] = {

@@ -32,8 +32,10 @@ from leaderboard.realism import early_accuracy
 from leaderboard.suites import STANDARD, Task
 
 
-def _row(pred: Predictor, data: TaskData) -> dict[str, float]:
+def _row(pred: Predictor, data: TaskData, max_reaches: int | None) -> dict[str, float]:
     idx = np.flatnonzero(data.primary)
+    if max_reaches is not None and len(idx) > max_reaches:
+        idx = np.sort(np.random.default_rng(0).choice(idx, max_reaches, replace=False))
     priors = None if data.priors is None else [data.priors[i] for i in idx]
     res = evaluate_offline(pred, data.test.subset(idx), priors=priors)
     rel = res.reliability()
@@ -76,8 +78,10 @@ def builtin(name: str) -> Callable[[TaskData], Predictor]:
 
 
 def evaluate(factories: dict[str, Callable[[TaskData], Predictor]], tasks: Sequence[Task],
-             seeds: Sequence[int]) -> dict[str, dict[str, dict[str, float]]]:  # fmt: skip
-    """row name -> task name -> the measures (mean over `seeds`), plus ``"mean"`` over tasks."""
+             seeds: Sequence[int], max_reaches: int | None = None
+             ) -> dict[str, dict[str, dict[str, float]]]:  # fmt: skip
+    """row name -> task name -> the measures (mean over `seeds`), plus ``"mean"`` over tasks;
+    at most `max_reaches` test reaches per task and seed (a seeded subsample)."""
     out: dict[str, dict[str, dict[str, float]]] = {name: {} for name in factories}
     for task in tasks:
         for seed in seeds:
@@ -85,7 +89,7 @@ def evaluate(factories: dict[str, Callable[[TaskData], Predictor]], tasks: Seque
             for name, build in factories.items():
                 t0 = time.perf_counter()
                 pred = build(data)
-                row = {**_row(pred, data), "fit_s": time.perf_counter() - t0}
+                row = {**_row(pred, data, max_reaches), "fit_s": time.perf_counter() - t0}
                 if isinstance(pred, PopNet):
                     row["T"] = pred.temperature
                 acc = out[name].setdefault(task.name, {})
@@ -116,6 +120,7 @@ def main(argv: Sequence[str] | None = None) -> None:
     ap.add_argument("--tasks", nargs="+", default=None, help="standard-suite task names")
     ap.add_argument("--baselines", nargs="*", default=["constant_velocity"])
     ap.add_argument("--uncalibrated", action="store_true", help="also rows with T = 1")
+    ap.add_argument("--max-reaches", type=int, default=None, help="test reaches per task")
     ap.add_argument("--json", type=Path, default=None, help="write the results here")
     args = ap.parse_args(argv)
     import torch
@@ -129,7 +134,7 @@ def main(argv: Sequence[str] | None = None) -> None:
             factories[f"popnet:{path.stem} T=1"] = pretrained(path, calibrate=False)
     for name in args.baselines:
         factories[name] = builtin(name)
-    results = evaluate(factories, tasks, args.seeds)
+    results = evaluate(factories, tasks, args.seeds, args.max_reaches)
     print_table(results)
     if args.json is not None:
         from human_models.fileio import atomic_write

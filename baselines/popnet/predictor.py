@@ -164,7 +164,12 @@ class PopNet(Predictor):
         groups = [pred.examples(ds) for ds in sets]
         t_data = time.perf_counter() - t0
         pred.net = pred._new_net()
-        pred.loss_history = pred._train(groups, cfg.steps)
+        threads = torch.get_num_threads()
+        torch.set_num_threads(1)  # small matrices: one thread is as fast and shares the CPU
+        try:
+            pred.loss_history = pred._train(groups, cfg.steps)
+        finally:
+            torch.set_num_threads(threads)
         n_cal = max(1, cfg.pretrain_sets // 4)
         cal = population_sets(n_cal, seed=base + CALIBRATION_SEED_OFFSET, **kw)
         per_reach = [r for ds in cal for r in all_frame_logits(pred._net(), pred.examples(ds))]
