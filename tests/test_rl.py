@@ -414,3 +414,27 @@ def test_predictor_checkpoint_path(tmp_path: Path) -> None:
     with pytest.raises(ValueError, match="train-predictor"):
         train("ReachEnvs/Handover-v0", predictor=str(tmp_path / "nothing"), steps=32,
               out=tmp_path / "bad2", progress_bar=False)  # fmt: skip
+
+
+def test_a_changed_time_limit_is_scored_only_when_allowed(reveal_run: Path, tmp_path: Path) -> None:
+    """A run recorded under another TimeLimit is refused, scored with
+    ``allow_time_limit_change`` (the difference in the summary, the same policy rows as the
+    untouched run), and still refused when anything else changed."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(reveal_run, run)
+    cfg = json.loads((run / "config.json").read_text())
+    now = cfg["env_spec"]["max_episode_steps"]
+    cfg["env_spec"]["max_episode_steps"] = 1234
+    (run / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(RunFolderError, match="max_episode_steps"):
+        evaluate(run, episodes=3, plot=False)
+    s = evaluate(run, episodes=3, plot=False, allow_time_limit_change=True)
+    assert s["spec_change"] == {"max_episode_steps": [1234, now]}
+    same = evaluate(reveal_run, episodes=3, plot=False)
+    assert s["policy"] == same["policy"] and "spec_change" not in same
+    cfg["env_spec"]["id"] = "RLTest/Other-v0"
+    (run / "config.json").write_text(json.dumps(cfg))
+    with pytest.raises(RunFolderError, match=r"not only in its time limit"):
+        evaluate(run, episodes=3, plot=False, allow_time_limit_change=True)

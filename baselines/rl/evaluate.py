@@ -21,10 +21,13 @@ from baselines.rl.runs import (
     SUMMARY_FILE,
     SUMMARY_ROWS,
     TEST_SEED_BASE,
+    TIME_LIMIT_KEYS,
     TUNE_SEED_BASE,
+    RunFolderError,
     load_model,
     read_run_config,
     rebuild_env,
+    spec_change,
     write_record,
 )
 from human_models.stats import bootstrap_ci
@@ -128,6 +131,7 @@ def evaluate(
     min_fractions: Sequence[float] = MIN_FRACTIONS,
     plot: bool = True,
     baselines: bool = True,
+    allow_time_limit_change: bool = False,
 ) -> dict[str, Any]:
     """Score the run's policy on `episodes` test episodes next to the best threshold rule for the
     same predictor (tuned on `tune_episodes` training-seed episodes) and the oracle; writes
@@ -142,7 +146,10 @@ def evaluate(
     ``decision_time_s`` and ``decision_fraction`` (episodes with a commitment), ``conflict_rate``,
     ``ti`` (tolerance-index proxy, MEDIRL Eq. 12) and ``commit_rate``. ``baselines=False``
     scores the policy rows only (no threshold rule, no oracle; what `baselines.rl.seeds` does
-    per seed, scoring those once for all seeds).
+    per seed, scoring those once for all seeds). ``allow_time_limit_change`` scores a run
+    whose env spec differs from the recorded one only in the registered TimeLimit
+    (`TIME_LIMIT_KEYS`; other differences still raise), recording the difference as
+    ``spec_change``.
     """
     import torch
 
@@ -150,9 +157,10 @@ def evaluate(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     cfg = read_run_config(run_dir)
-    model = load_model(run_dir, cfg)
+    change = _time_limit_change(run_dir) if allow_time_limit_change else {}
+    model = load_model(run_dir, cfg, check=not change)
     torch.set_num_threads(1)
-    env = rebuild_env(run_dir)
+    env = rebuild_env(run_dir, check=not change)
     test_seeds = [TEST_SEED_BASE + seed * 100_000 + i for i in range(episodes)]
     tune_seeds = [TUNE_SEED_BASE + i for i in range(tune_episodes)]
     t0 = time.perf_counter()
@@ -167,6 +175,8 @@ def evaluate(
         "policy": summarize(policy_rows, seed),
         "policy_sampled": summarize(sampled_rows, seed),
     }
+    if change:
+        out["spec_change"] = change
     if baselines:
         out.update(
             baseline_rows(run_dir, cfg, test_seeds, tune_seeds, thresholds, min_fractions, seed)
@@ -182,6 +192,19 @@ def evaluate(
     if plot:
         out["plot"] = str(plot_summary(out, run_dir / PLOT_FILE))
     return out
+
+
+def _time_limit_change(run_dir: Path) -> dict[str, list[Any]]:
+    """The run's spec change (`spec_change`), or `RunFolderError` when it goes beyond the
+    TimeLimit."""
+    change = spec_change(run_dir)
+    other = sorted(set(change) - set(TIME_LIMIT_KEYS))
+    if other:
+        raise RunFolderError(
+            f"{run_dir}: the env spec changed in {other} since training ({change}), not only in "
+            f"its time limit {list(TIME_LIMIT_KEYS)}; retrain the run"
+        )
+    return change
 
 
 def _policy_rows(

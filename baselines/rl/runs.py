@@ -163,6 +163,24 @@ def read_run_config(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     return cfg
 
 
+#: spec keys that may differ when `evaluate` is told so (``allow_time_limit_change``): the
+#: TimeLimit a scene registers, which cuts no episode of the env (its reset refuses one that
+#: would be cut)
+TIME_LIMIT_KEYS: tuple[str, ...] = ("max_episode_steps",)
+
+
+def spec_change(run_dir: str | os.PathLike[str]) -> dict[str, list[Any]]:
+    """``{key: [recorded, rebuilt]}`` for each key of the run's env spec that differs now."""
+    cfg = read_run_config(run_dir)
+    env = stack_factory(cfg, Path(run_dir))()
+    try:
+        now, then = spec_record(env), cfg["env_spec"]
+    finally:
+        env.close()
+    return {k: [then.get(k), now.get(k)] for k in sorted(set(now) | set(then))
+            if now.get(k) != then.get(k)}  # fmt: skip
+
+
 def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> gym.Env:
     """The run folder's env stack, rebuilt; with `check`, its `spec_record` must equal the one
     stored at training time (else `RunFolderError` naming what differs)."""
@@ -185,16 +203,20 @@ def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> gym.E
 
 
 def load_model(
-    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None, *, safe: bool = True
+    run_dir: str | os.PathLike[str],
+    cfg: Mapping[str, Any] | None = None,
+    *,
+    safe: bool = True,
+    check: bool = True,
 ) -> BaseAlgorithm:
     """The run folder's policy as an SB3 model: with `safe`, weights only (`load_policy`), else
     SB3's full load of ``model.zip`` (runs its pickled code; warns `RunFolderCodeWarning`).
     `RunFolderError` when it is missing or unreadable. `cfg`: the run config when already
-    read."""
+    read; `check`: the rebuilt env spec must be the recorded one (`rebuild_env`)."""
     run_dir = Path(run_dir)
     cfg = cfg or read_run_config(run_dir)
     if safe:
-        return load_policy(run_dir, cfg)
+        return load_policy(run_dir, cfg, check=check)
     path = run_dir / MODEL_FILE
     fix = f"re-run `reach-envs train ... --out {run_dir}` (or copy a checkpoint to {path})"
     if not path.is_file():
@@ -229,7 +251,7 @@ def _policy_bytes(run_dir: Path) -> tuple[bytes, dict[str, Any]]:
 
 
 def load_policy(
-    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None
+    run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None, *, check: bool = True
 ) -> BaseAlgorithm:
     """The run folder's policy without running any of its code: a fresh model of the recorded
     algorithm and hyperparameters on the rebuilt env stack, its weights read with
@@ -243,7 +265,10 @@ def load_policy(
     try:
         state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
         model = algo_class(cfg["algo"])(
-            "MlpPolicy", rebuild_env(run_dir), device="cpu", **cfg.get("hyperparams", {})
+            "MlpPolicy",
+            rebuild_env(run_dir, check=check),
+            device="cpu",
+            **cfg.get("hyperparams", {}),
         )
         model.policy.load_state_dict(state)
     except (RuntimeError, TypeError, ValueError, KeyError, EOFError) as exc:

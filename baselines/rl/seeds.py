@@ -91,11 +91,14 @@ def train_one_seed(env_id: str, seed: int, folder: str, options: Mapping[str, An
     return str(train(env_id, seed=int(seed), out=out, **{**options, "progress_bar": False}))
 
 
-def evaluate_one_seed(run_dir: str, episodes: int, seed: int) -> dict[str, Any]:
+def evaluate_one_seed(
+    run_dir: str, episodes: int, seed: int, allow_time_limit_change: bool = False
+) -> dict[str, Any]:
     """The policy rows of one seed's run (`baselines.rl.evaluate` without the baselines)."""
     from baselines.rl.evaluate import evaluate
 
-    return evaluate(run_dir, episodes=episodes, seed=seed, plot=False, baselines=False)
+    return evaluate(run_dir, episodes=episodes, seed=seed, plot=False, baselines=False,
+                    allow_time_limit_change=allow_time_limit_change)  # fmt: skip
 
 
 def baselines_of(run_dir: str, episodes: int, seed: int, tune_episodes: int) -> dict[str, Any]:
@@ -156,11 +159,13 @@ def evaluate_seeds(
     seed: int = 0,
     tune_episodes: int = 100,
     run_jobs: RunJobs | None = None,
+    allow_time_limit_change: bool = False,
 ) -> dict[str, Any]:
     """Score every seed of the seeds folder `folder` on the same `episodes` test episodes, the
     threshold rule (tuned on `tune_episodes`) and the oracle once per distinct predictor, then
     aggregate (`summarize_seeds`); writes ``summary.json`` into `folder` and returns it.
-    `run_jobs` runs the per-seed jobs (default: one after another in this process)."""
+    `run_jobs` runs the per-seed jobs (default: one after another in this process);
+    `allow_time_limit_change` as in `baselines.rl.evaluate`."""
     man = read_seeds_manifest(folder)
     if man is None:
         raise ValueError(f"{folder}: no {SEEDS_FILE}; evaluate a single run folder instead")
@@ -169,7 +174,7 @@ def evaluate_seeds(
     for r in runs:
         groups.setdefault(_predictor_digest(r), r)
     jobs: list[tuple[Callable[..., Any], tuple[Any, ...]]] = [
-        (evaluate_one_seed, (r, episodes, seed)) for r in runs
+        (evaluate_one_seed, (r, episodes, seed, allow_time_limit_change)) for r in runs
     ]
     jobs += [(baselines_of, (r, episodes, seed, tune_episodes)) for r in groups.values()]
     results = (run_jobs or _serial)(jobs)
@@ -177,6 +182,10 @@ def evaluate_seeds(
     rows = [base[_predictor_digest(r)] for r in runs]
     out = summarize_seeds(man, per_seed, rows, seed=seed)
     out.update(run_dir=str(folder), episodes=episodes, tune_episodes=tune_episodes)
+    changes = {str(s): r["spec_change"] for s, r in zip(man["seeds"], per_seed, strict=True)
+               if "spec_change" in r}  # fmt: skip
+    if changes:
+        out["spec_change"] = changes
     write_record(Path(folder) / SUMMARY_FILE, out)
     return out
 

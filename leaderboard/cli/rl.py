@@ -36,6 +36,9 @@ def add_commands(commands: Any) -> None:
     e.add_argument("--seed", type=int, default=0, help="test-seed block and bootstrap seed")
     e.add_argument("--tune-episodes", type=int, default=100, help="threshold-tuning episodes")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
+    e.add_argument("--allow-time-limit-change", action="store_true",
+                   help="score a run trained before its scene's registered TimeLimit changed "
+                   "(recorded as spec_change; any other change still refuses)")  # fmt: skip
     add_backend_arguments(e, "seeds scored in parallel (a seeds folder)")
 
 
@@ -179,13 +182,14 @@ def run_evaluate(args: argparse.Namespace) -> int:
     if read_seeds_manifest(args.run_dir) is not None:
         s = evaluate_seeds(
             args.run_dir, episodes=args.episodes, seed=args.seed,
-            tune_episodes=args.tune_episodes,
+            tune_episodes=args.tune_episodes, allow_time_limit_change=args.allow_time_limit_change,
             run_jobs=lambda jobs: _run_jobs(args, list(jobs), progress=not args.no_progress),
         )  # fmt: skip
         print(format_seeds_summary(s))
         return 0
     s = evaluate(
-        args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes
-    )
+        args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes,
+        allow_time_limit_change=args.allow_time_limit_change,
+    )  # fmt: skip
     print(format_summary(s))
     return 0
