@@ -260,11 +260,14 @@ def record_dataset(
     `dataset_id` (``(namespace/)name-vN``); returns it, loaded.
 
     Args:
-        predictor, checkpoint, threshold, fit_n_per_class: the ``threshold`` policy's predictor
-            (a name, fitted on `fit_n_per_class` synthesized reaches per class, or a saved
-            one) and its threshold (top probability to commit).
+        predictor: the ``threshold`` policy's predictor by name (fitted on synthesized reaches
+            of the env's layout and sensor when it needs fitting).
+        checkpoint: or a saved, fitted one (``reach-envs train-predictor``'s ``.npz``).
+        threshold: the ``threshold`` policy's top probability to commit.
+        fit_n_per_class: synthesized reaches per motion class the predictor is fitted on.
         run_dir: the ``run`` policy's run folder.
         record_infos: store the env's infos (the same keys at reset and every step).
+        progress: show a progress bar over the episodes.
     Raises:
         MinariMissingError: Minari or its storage backend is missing.
         ValueError: a bad argument, or a dataset `dataset_id` that already exists.
