@@ -185,3 +185,22 @@ def test_cell_data_keeps_what_pooling_reads() -> None:
     assert np.array_equal(light.test.targets, data.test.targets)
     assert light.test.layout.name == data.test.layout.name
     assert len(json.dumps(light.primary.tolist())) < 10_000
+
+
+def test_a_sealed_runs_jobs_carry_no_key() -> None:
+    """What a sealed run sends its workers (pool or Ray task arguments) holds the cell's hidden
+    seeds, never the seal or its key."""
+    import pickle
+
+    from leaderboard.runner import _job
+
+    seal = Seal.from_secret("an official secret of 32 chars!!")
+    cells = make_cells(builtin_entries(["random"]), two_seed_suite(), online=True, seal=seal)
+    key_bytes = pickle.encode_long(seal.key)  # how a pickle holds the int
+    for i, cell in enumerate(cells):
+        args = _job(i, cell, True, seal).args
+        blob = pickle.dumps(args)
+        assert key_bytes not in blob and str(seal.key).encode() not in blob
+        (cs,) = [a for a in args if isinstance(a, Seal)]
+        assert isinstance(cs, CellSeal) and cs.key == 0
+        assert data_seeds(cell.seed, cs) == data_seeds(cell.seed, seal)
