@@ -209,6 +209,17 @@ def test_formats_page_lists_the_members_of_a_saved_dataset(tmp_path):
         assert sorted(listed) == sorted(npz.files)
 
 
+GETTING_STARTED = ROOT / "docs" / "getting_started.md"
+
+
+@pytest.mark.parametrize(
+    "code", re.findall(r"```python\n(.*?)```", GETTING_STARTED.read_text(), flags=re.S)
+)
+def test_getting_started_python_blocks_run(code, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    exec(compile(code, str(GETTING_STARTED), "exec", dont_inherit=True), {"__name__": "__doc__"})
+
+
 def test_readme_names_the_docs_build_command():
     assert "mkdocs build --strict" in (ROOT / "README.md").read_text()
 
@@ -216,7 +227,6 @@ def test_readme_names_the_docs_build_command():
 # -- the build ----------------------------------------------------------------------------------
 
 
-@pytest.mark.slow
 def test_site_builds_strict_without_external_assets(tmp_path):
     """`mkdocs build --strict` (warnings are errors), then every generated page is there and no
     page loads anything from another host (no fonts, no analytics)."""
