@@ -107,6 +107,18 @@ def test_importing_the_packages_reads_no_version() -> None:
     assert out.stdout.split() == ["False", "True"]
 
 
+def test_version_option_imports_no_package() -> None:
+    """``--version`` runs `human_models.version` from its file: no numpy, no human_models."""
+    code = (
+        "import sys\n"
+        "from leaderboard.cli.envs import main\n"
+        "try:\n    main(['--version'])\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in ('human_models', 'numpy') if m in sys.modules))\n"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.split("\n")[:2] == [f"reach-envs {metadata.version('reach-envs')}", "[]"]
+
+
 def test_a_source_tree_that_is_not_installed_reads_its_pyproject(tmp_path, monkeypatch) -> None:
     from human_models import version as v
 

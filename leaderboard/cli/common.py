@@ -3,9 +3,11 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 Command = Callable[[argparse.Namespace], int]
@@ -72,10 +74,27 @@ class _Version(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kwargs)
 
     def __call__(self, parser: argparse.ArgumentParser, *_: Any) -> None:
-        from human_models.version import __version__
-
-        print(f"{parser.prog} {__version__}")  # on stdout, as argparse's own version action
+        print(f"{parser.prog} {_version()}")  # on stdout, as argparse's own version action
         parser.exit()
+
+
+def _version() -> str:
+    """`human_models.version.distribution_version()`, run from its file when `human_models` is
+    not imported yet (importing the package would load numpy and scipy: ~1 s for a version)."""
+    if "human_models" in sys.modules:
+        from human_models.version import distribution_version
+
+        return distribution_version()
+    spec = importlib.util.find_spec("human_models")  # a top-level name: imports nothing
+    if spec is None or spec.origin is None:
+        raise RuntimeError("the human_models package is not installed: pip install reach-envs")
+    path = Path(spec.origin).with_name("version.py")
+    module_spec = importlib.util.spec_from_file_location("_reach_envs_version", path)
+    if module_spec is None or module_spec.loader is None:
+        raise RuntimeError(f"cannot load {path}: reinstall reach-envs")
+    module = importlib.util.module_from_spec(module_spec)
+    module_spec.loader.exec_module(module)
+    return module.distribution_version()
 
 
 class LazyChoices(Sequence[str]):
