@@ -5,8 +5,9 @@ Usage::
     python benchmarks/startup.py [--repeats 5]
     python benchmarks/startup.py --compare /tmp/startup_base [--repeats 5]
 
-Times fresh processes of ``python -c pass`` (the reference), ``python -c "import reach_envs"``
-and ``reach-envs --help`` (the console script's ``main`` run by ``python -c``), each `--repeats`
+Times fresh processes of ``python -c pass`` (the reference), ``python -c "import reach_envs"``,
+``reach-envs --help`` and ``reach-envs --version`` (the console script's ``main`` run by
+``python -c``), each `--repeats`
 times after one discarded warm-up, the commands taken in turn so that they share the same load.
 Prints per command the median wall time and the median CPU time (user + system of the child,
 less sensitive to other jobs on a shared machine), both in ms, and their ratio to the
@@ -33,6 +34,7 @@ COMMANDS = {
     "python -c pass": ["-c", "pass"],
     'python -c "import reach_envs"': ["-c", "import reach_envs"],
     "reach-envs --help": ["-c", HELP, "--help"],
+    "reach-envs --version": ["-c", HELP, "--version"],
 }
 
 
