@@ -42,7 +42,7 @@ from leaderboard.offline import evaluate_offline
 from leaderboard.realism import early_accuracy
 from leaderboard.suites import STANDARD
 
-#: the pretraining budget of every variant (the shipped network: 120 sets, 150 reaches, 2000)
+#: the pretraining budget of every variant (the shipped network: 240 sets, 150 reaches, 6000)
 BUDGET = {"pretrain_sets": 36, "pretrain_reaches": 120, "steps": 600}
 ON_TASK_STEPS = 300
 VARIANTS: dict[str, dict[str, object]] = {

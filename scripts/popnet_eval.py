@@ -129,9 +129,10 @@ def main(argv: Sequence[str] | None = None) -> None:
     tasks = [t for t in STANDARD.tasks if args.tasks is None or t.name in args.tasks]
     factories: dict[str, Callable[[TaskData], Predictor]] = {}
     for path in args.checkpoint or [shipped_path()]:
-        factories[f"popnet:{path.stem}"] = pretrained(path, calibrate=True)
+        tag = f"popnet:{path.parent.name}/{path.stem}"
+        factories[tag] = pretrained(path, calibrate=True)
         if args.uncalibrated:
-            factories[f"popnet:{path.stem} T=1"] = pretrained(path, calibrate=False)
+            factories[f"{tag} T=1"] = pretrained(path, calibrate=False)
     for name in args.baselines:
         factories[name] = builtin(name)
     results = evaluate(factories, tasks, args.seeds, args.max_reaches)

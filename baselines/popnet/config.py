@@ -40,7 +40,7 @@ class PopNetConfig(PredictorConfig):
             `max_rejects` frames in a row).
         max_rejects: consecutive rejected frames after which the filter accepts again.
         calibrate: fit a temperature on the training reaches in `fit` (weights frozen).
-        steps: gradient steps when ``weights="train"``.
+        steps: gradient steps of `PopNet.pretrain` and of ``weights="train"``.
         batch_size: reaches per step; frames_per_reach: frames per reach in the loss.
         lr: Adam learning rate (cosine-decayed to 5 % over `steps`).
         seed: seed of the weight initialization and the batches.
@@ -65,13 +65,13 @@ class PopNetConfig(PredictorConfig):
     gate_chi2: float = 16.27
     max_rejects: int = 3
     calibrate: bool = True
-    steps: int = 2000
+    steps: int = 6000
     batch_size: int = 32
     frames_per_reach: int = 16
     lr: float = 3e-3
     seed: int = 0
     progress: bool = False
-    pretrain_sets: int = 120
+    pretrain_sets: int = 240
     pretrain_reaches: int = 150
 
     def __post_init__(self) -> None:
