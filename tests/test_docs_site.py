@@ -242,7 +242,8 @@ def test_site_builds_strict_without_external_assets(tmp_path):
     assert run.returncode == 0, run.stderr[-4000:]
     pages = [f"envs/{s.layout}" for s in SCENES] + [f"predictors/{n}" for n in available()]
     pages += [f"api/{m}" for m in api_pages.public_modules(ROOT)]
-    pages += [p.stem for p in (ROOT / "docs").glob("*.md")] + ["changelog", "board/LEADERBOARD"]
+    pages += [p.stem for p in (ROOT / "docs").glob("*.md") if p.stem != "index"]
+    pages += [".", "changelog", "board/LEADERBOARD"]  # the home page is site/index.html
     missing = [p for p in pages if not (site / p / "index.html").is_file()]
     assert not missing
     external = re.compile(r"<(?:link|script|img)[^>]+(?:href|src)=\"(?:https?:)?//", re.I)
