@@ -154,3 +154,17 @@ def test_the_shipped_network_finds_the_target_of_a_straight_reach() -> None:
         traj = ReachTrajectory(t=1.2 * s, hand=hand, target=k, layout=layout.name)
         probs = _stream(pred, layout, traj)
         assert probs[-1].argmax() == k and probs[-1, k] > 0.5
+
+
+def test_the_frame_rate_does_not_change_the_clock(scene_free) -> None:
+    layout = LAYOUTS["grid_2x2"]
+    p0, target = layout.starts[0], layout.targets[2]
+    encs, finals = [], []
+    for rate in (30.0, 120.0):
+        t = np.arange(round(1.2 * rate) + 1) / rate
+        hand = minimum_jerk(p0, target, t / t[-1])
+        probs = _stream(scene_free, layout, ReachTrajectory(t=t, hand=hand, target=2))
+        encs.append(scene_free._enc.n_ticks)
+        finals.append(probs[-1])
+    assert encs[0] == encs[1] == 37  # ticks at 0, 1/30, ..., 1.2 s
+    assert np.allclose(finals[0], finals[1], atol=0.05)
