@@ -19,6 +19,7 @@ sys.path.insert(0, str(HOOKS))
 
 import api_pages  # noqa: E402  (the hook's modules, as MkDocs loads them)
 import docstring_sections as ds  # noqa: E402
+import env_pages  # noqa: E402
 import predictor_pages as pp  # noqa: E402
 import reach_docs  # noqa: E402
 
@@ -94,6 +95,40 @@ def test_env_docstring_documents_every_observation_key_and_reward_term():
     rewards = secs["Rewards"].items
     weights = {n: float(p) for i in rewards for n, p in zip(i.names, i.parens, strict=True)}
     assert weights == DEFAULT_REWARD_WEIGHTS
+
+
+def test_env_page_shows_stale_docs_beside_the_env(tmp_path):
+    """Titles in another case, a key the env lacks, a key and a term the docstring lacks, a new
+    section and a missing GIF all still give a page that says so."""
+    import gymnasium as gym
+
+    import reach_envs  # noqa: F401
+    from human_models.layouts import SCENES, get_layout
+
+    doc = """Summary.
+
+        ## observation space
+          - ``hand`` (W, 3): hand.
+          - ``gone`` (2,): removed from the env.
+        ## REWARDS
+          - ``correct`` (1.0): right.
+          - ``bonus`` (2.0): not in the code.
+        ## New Section
+          - ``x`` (int): a new key.
+        """
+    scene = SCENES[0]
+    facts = env_pages.EnvFacts(
+        scene.env_id, get_layout(scene.layout), scene, gym.spec(scene.env_id),
+        {"hand": ((10, 3), "float32"), "extra": ((1,), "float32")}, 31, 5, 120.0, "vicon120",
+    )  # fmt: skip
+    page = env_pages.env_page(facts, doc, {"correct": 1.0, "early": 0.5}, tmp_path)
+    assert "| `hand` | `(W, 3)` | `(10, 3)` float32 | hand. |" in page
+    assert "| `gone` | `(2,)` | absent in this scene | removed from the env. |" in page
+    assert "| `extra` | not documented | `(1,)` float32 |  |" in page
+    assert "| `bonus` | 2.0 | not a term | not in the code. |" in page
+    assert "| `early` | not documented | `0.5` |  |" in page
+    assert "## New Section" in page and "| `x` | int | a new key. |" in page
+    assert f"No episode GIF yet: `reach-envs render {scene.env_id}" in page
 
 
 # -- predictor pages ----------------------------------------------------------------------------

@@ -190,16 +190,16 @@ def env_page(f: EnvFacts, doc: str | None, weights: dict[str, float], docs_dir: 
     out += ["```python", "import gymnasium as gym", "import reach_envs  # registers the ids", "",
             f'env = gym.make("{f.env_id}", render_mode="rgb_array")', "```", ""]  # fmt: skip
     render = {
-        ACTION: lambda s: action_table(s, f),
-        OBSERVATION: lambda s: observation_table(s, f),
-        REWARDS: lambda s: reward_table(s, weights),
-        ARGUMENTS: argument_table,
+        ACTION.lower(): lambda s: action_table(s, f),
+        OBSERVATION.lower(): lambda s: observation_table(s, f),
+        REWARDS.lower(): lambda s: reward_table(s, weights),
+        ARGUMENTS.lower(): argument_table,
     }
     for title, sec in secs.items():
         if title in ("", "Description"):
             continue
         out += [f"## {title}", ""]
-        out += render.get(title, generic_section)(sec)
+        out += render.get(title.lower(), generic_section)(sec)  # titles in any case
     return "\n".join(out)
 
 
