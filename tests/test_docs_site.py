@@ -292,6 +292,16 @@ def test_site_builds_strict_without_external_assets(tmp_path):
     assert 'src="../handover.gif"' in gif and (site / "envs" / "handover.gif").is_file()
 
 
+def test_one_small_episode_gif_per_scene():
+    from human_models.layouts import SCENES
+
+    gifs = {p.stem: p.stat().st_size for p in (ROOT / "docs" / "envs").glob("*.gif")}
+    assert set(gifs) == {s.layout for s in SCENES}
+    assert max(gifs.values()) < 300_000  # bytes: a few hundred KB at most
+    for name in gifs:
+        assert (ROOT / "docs" / "envs" / f"{name}.gif").read_bytes()[:6] in (b"GIF87a", b"GIF89a")
+
+
 def test_docs_sources_hold_no_generated_page():
     """The hook refuses a source file at a generated path; none is checked in."""
     generated = ("envs/index.md", "predictors/index.md", "api/index.md", "changelog.md")
