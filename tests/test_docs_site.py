@@ -211,6 +211,19 @@ def test_public_modules_skip_private_names_and_folders_without_init(tmp_path):
         api_pages.public_modules(tmp_path, ("missing",))
 
 
+def test_link_modules_links_module_spans_outside_code_blocks_and_links():
+    text = (
+        "See `pkg.mod`, `pkg.mod.attr`, ``pkg.mod`` and [`pkg.mod`](x.md).\n"
+        "```python\nimport pkg.mod  # `pkg.mod`\n```\nThen `pkg`.\n"
+    )
+    out = api_pages.link_modules(text, {"pkg", "pkg.mod"}, "envs/page.md")
+    assert out == (
+        "See [`pkg.mod`](../api/pkg.mod.md), `pkg.mod.attr`, ``pkg.mod`` and [`pkg.mod`](x.md).\n"
+        "```python\nimport pkg.mod  # `pkg.mod`\n```\nThen [`pkg`](../api/pkg.md).\n"
+    )
+    assert api_pages.link_modules("`pkg`", {"pkg"}, "index.md") == "[`pkg`](api/pkg.md)"
+
+
 def test_nav_expands_sections_and_patterns(tmp_path):
     (tmp_path / "results_b.md").write_text("# Bee\n")
     (tmp_path / "results_a.md").write_text("no heading\n")

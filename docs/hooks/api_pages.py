@@ -6,6 +6,8 @@ source tree, so a new module gets its page without an edit here.
 
 from __future__ import annotations
 
+import posixpath
+import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -80,3 +82,27 @@ def api_index(pages: list[ApiPage]) -> str:
         lines += [f"- [`{p.module}`]({p.module}.md)" for p in pages if p.package == pkg]
         lines.append("")
     return "\n".join(lines)
+
+
+_FENCE = re.compile(r"^(```|~~~).*?^\1[ \t]*$", re.S | re.M)
+#: a single-backtick code span holding a dotted name, not already the text of a link
+_SPAN = re.compile(r"(?<![`\[\w])`(?P<name>[A-Za-z_][\w.]*)`(?![`\]])")
+
+
+def link_modules(markdown: str, modules: set[str], src_uri: str) -> str:
+    """`markdown` with each code span that names a public module (`` `leaderboard.jail` ``)
+    linked to that module's reference page, relative to the page at `src_uri`; fenced code
+    blocks and double-backtick spans are left as they are."""
+    here = posixpath.dirname(src_uri)
+
+    def link(m: re.Match[str]) -> str:
+        name = m["name"]
+        if name not in modules:
+            return m[0]
+        return f"[`{name}`]({posixpath.relpath(f'api/{name}.md', here or '.')})"
+
+    out, last = [], 0
+    for fence in _FENCE.finditer(markdown):
+        out += [_SPAN.sub(link, markdown[last : fence.start()]), fence[0]]
+        last = fence.end()
+    return "".join([*out, _SPAN.sub(link, markdown[last:])])

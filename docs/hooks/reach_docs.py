@@ -28,6 +28,8 @@ from mkdocs.structure.files import File, Files
 _PAGES: dict[str, str] = {}
 #: section index page -> the nav entries (``{title: path or entries}``) of its other pages
 _SECTIONS: dict[str, list[dict[str, Any]]] = {}
+#: the public modules, each with its reference page
+_MODULES: set[str] = set()
 
 
 def _root(config: Any) -> Path:
@@ -49,6 +51,8 @@ def _generate(root: Path) -> None:
         _SECTIONS[section] = [{_first_heading(text): path} for path, text in generated.items()
                               if path != section]  # fmt: skip
     pages = api_pages.api_pages(root)
+    _MODULES.clear()
+    _MODULES.update(p.module for p in pages)
     _PAGES["api/index.md"] = api_pages.api_index(pages)
     _PAGES.update({p.src_uri: p.markdown() for p in pages})
     _SECTIONS["api/index.md"] = [
@@ -123,8 +127,9 @@ MARKERS = {"<!-- suites-table -->": suites_table}
 
 
 def on_page_markdown(markdown: str, page: Any, config: Any, files: Files) -> str:
-    """Replace the markers of `MARKERS` in a page by their generated Markdown."""
+    """Replace the markers of `MARKERS` in a page by their generated Markdown, and link every
+    code span naming a public module to its reference page."""
     for marker, make in MARKERS.items():
         if marker in markdown:
             markdown = markdown.replace(marker, make())
-    return markdown
+    return api_pages.link_modules(markdown, _MODULES, page.file.src_uri)
