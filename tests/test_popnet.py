@@ -168,3 +168,14 @@ def test_the_frame_rate_does_not_change_the_clock(scene_free) -> None:
         finals.append(probs[-1])
     assert encs[0] == encs[1] == 37  # ticks at 0, 1/30, ..., 1.2 s
     assert np.allclose(finals[0], finals[1], atol=0.05)
+
+
+def test_train_predictor_all_layouts_writes_a_scene_free_checkpoint(tmp_path) -> None:
+    from leaderboard.cli.envs import main
+
+    opts = ["pretrain_sets=2", "pretrain_reaches=10", "steps=2", "hidden=8", "scorer_sizes=[8]"]
+    argv = ["train-predictor", "popnet", "--layout", "all", "--out", str(tmp_path)]
+    assert main(argv + [a for o in opts for a in ("--set", o)]) == 0
+    pred = PopNet.load(tmp_path / "popnet_default.npz")
+    assert pred.fitted_layout is None and pred.config.hidden == 8
+    assert pred.train_meta["first_seed"] >= 1_000_000
