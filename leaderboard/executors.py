@@ -204,10 +204,9 @@ class RayExecutor:
         self._dropped: set[str] = set()
         self.parallelism = max(1, int(ray.cluster_resources().get("CPU", 1)))
 
-    def _check_feasible(self, job: Job) -> None:
-        """`ValueError` when no node of the cluster has the CPUs and memory `job` asks for (Ray
-        would otherwise wait for such a node for ever)."""
-        nodes = [n["Resources"] for n in self._ray.nodes() if n.get("Alive")]
+    def _check_feasible(self, job: Job, nodes: list[dict[str, float]]) -> None:
+        """`ValueError` when no node of `nodes` (resources of the cluster's live nodes) has the
+        CPUs and memory `job` asks for (Ray would otherwise wait for such a node for ever)."""
         need_mem = job.memory_mb * 2**20
         if any(r.get("CPU", 0) >= job.num_cpus and r.get("memory", 0) >= need_mem for r in nodes):
             return
@@ -228,8 +227,9 @@ class RayExecutor:
     def run(self, jobs: Sequence[Job]) -> Iterator[tuple[Job, Any]]:
         """Submit as many jobs as the cluster runs at once (twice its CPUs), more as they end, so
         that `cancel` still finds the rest unsubmitted."""
+        nodes = [n["Resources"] for n in self._ray.nodes() if n.get("Alive")]
         for job in jobs:
-            self._check_feasible(job)
+            self._check_feasible(job, nodes)
         self._pending = list(jobs)
         running: dict[Any, Job] = {}
         while self._pending or running:
