@@ -204,3 +204,17 @@ def test_a_sealed_runs_jobs_carry_no_key() -> None:
         (cs,) = [a for a in args if isinstance(a, Seal)]
         assert isinstance(cs, CellSeal) and cs.key == 0
         assert data_seeds(cell.seed, cs) == data_seeds(cell.seed, seal)
+
+
+def test_a_job_no_ray_node_can_hold_is_refused_up_front() -> None:
+    """Ray would wait for ever for a node with the memory a task asks for: refused, naming the
+    largest node and the fix."""
+    from leaderboard.executors import Job, RayExecutor
+
+    nodes = [{"CPU": 2.0, "memory": 2.0 * 2**30}, {"CPU": 1.0, "memory": 4.0 * 2**30}]
+    ex = RayExecutor.__new__(RayExecutor)  # the check needs no running instance
+    ex._check_feasible(Job("fits", print, num_cpus=1, memory_mb=4096), nodes)
+    with pytest.raises(ValueError, match=r"largest memory: 4096 MiB.*ray start --memory"):
+        ex._check_feasible(Job("big", print, num_cpus=1, memory_mb=8192), nodes)
+    with pytest.raises(ValueError, match="3 CPU"):
+        ex._check_feasible(Job("wide", print, num_cpus=3), nodes)
