@@ -26,10 +26,11 @@ from leaderboard.entries import builtin_entries  # noqa: E402
 from leaderboard.runner import run_suite  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
+from _procs import live  # noqa: E402
 from test_cells import KEY, PREDICTORS, scores, two_seed_suite  # noqa: E402
 
 RAY = str(Path(sys.executable).with_name("ray"))
-pytestmark = pytest.mark.slow  # ~40 s on 2 idle cores: two node starts, 8 cells
+pytestmark = pytest.mark.slow  # ~30 s on the shared 2 cores: two node starts, 8 cells
 
 
 def _free_ports(n: int) -> list[int]:
@@ -79,7 +80,7 @@ def _cluster_pids(temp_dir: str) -> set[int]:
             with contextlib.suppress(OSError):
                 if temp_dir.encode() in (d / "cmdline").read_bytes():
                     roots.add(int(d.name))
-    return _descendants(roots) - {os.getpid()}
+    return live(_descendants(roots) - {os.getpid()})  # zombies are gone already
 
 
 def _teardown(temp_dir: str) -> None:
