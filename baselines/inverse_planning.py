@@ -384,7 +384,8 @@ class InversePlanning(Predictor):
     config_cls: ClassVar[type[PredictorConfig]] = InversePlanningConfig
     config: InversePlanningConfig
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        "tiny": {"frames_per_reach": 6, "max_fit_cells": 4000, "n_horizons": 12}
+        # the model is as small at every size; tiny only fits on fewer frames
+        "tiny": {"max_fit_cells": 20_000}
     }
 
     def _fit(self, dataset: ReachDataset) -> None:
