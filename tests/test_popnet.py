@@ -40,9 +40,9 @@ def _stream(pred: PopNet, layout, traj: ReachTrajectory, prior=None) -> np.ndarr
     return np.stack([pred.update(f).probs for f in frames_of(traj)])
 
 
-def test_tiny_fits_and_gives_valid_beliefs_with_dropouts(data) -> None:
+def test_scratch_fits_and_gives_valid_beliefs_with_dropouts(data) -> None:
     train, test = data
-    pred = make("popnet", preset="tiny").fit(train)
+    pred = make("popnet", preset="scratch").fit(train)
     res = evaluate_offline(pred, test)  # validates every belief
     assert res.n_reaches == len(test)
     frames = frames_of(test[0])
@@ -54,7 +54,7 @@ def test_tiny_fits_and_gives_valid_beliefs_with_dropouts(data) -> None:
 
 def test_checkpoint_round_trip_gives_the_exact_beliefs(data, tmp_path) -> None:
     train, test = data
-    pred = make("popnet", preset="tiny", seed=3).fit(train)
+    pred = make("popnet", preset="scratch", seed=3).fit(train)
     back = PopNet.load(pred.save(tmp_path / "p.npz"))
     assert back.temperature == pred.temperature and back.config == pred.config
     for traj in list(test)[:3]:

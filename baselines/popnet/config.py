@@ -24,7 +24,7 @@ class PopNetConfig(PredictorConfig):
         weights: ``shipped``: `fit` loads the population-trained network shipped with the
             package (``baselines/weights/popnet_default.npz``) and only calibrates it on the
             given reaches; ``train``: `fit` trains a new network on the given reaches for
-            `steps` steps (the ``tiny`` preset; ablations), then calibrates it.
+            `steps` steps (the ``scratch`` preset; ablations), then calibrates it.
         hidden: units of the GRU over the hand's motion.
         scorer_sizes: widths of the tanh layers of the per-target scorer.
         head: ``tokens``: one shared scorer reads every target's geometry (any K, any layout);

@@ -48,8 +48,10 @@ class PopNet(Predictor):
     name: ClassVar[str] = "popnet"
     config_cls: ClassVar[type[PredictorConfig]] = PopNetConfig
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
-        # a very small network trained for a few steps on the given reaches (tests, quick suite)
-        "tiny": {
+        # the shipped network is as cheap at every size: the quick suite scores it as it is
+        "tiny": {},
+        # a very small network trained for a few steps on the given reaches (tests of training)
+        "scratch": {
             "weights": "train",
             "hidden": 8,
             "scorer_sizes": (8,),
