@@ -29,13 +29,13 @@ import shutil
 import warnings
 from collections.abc import Mapping
 from dataclasses import dataclass, field
-from importlib import metadata as importlib_metadata
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
 from human_models.fileio import to_jsonable
+from human_models.version import UNKNOWN, distribution_version
 from reach_envs.policies import SCRIPTED_POLICIES, Policy, ScriptedPolicy
 from reach_envs.recording import Episode, StepRecorder, run_episode, under_stack
 
@@ -237,6 +237,31 @@ def _stacked(items: list[Any]) -> Any:
     return list(items)
 
 
+def _new_dataset_path(dataset_id: str) -> Path:
+    """Where Minari will store the new dataset `dataset_id`.
+
+    Raises:
+        ValueError: the id is not of the form ``(namespace/)name-vN``, or the dataset exists.
+    """
+    from minari.dataset.minari_dataset import parse_dataset_id
+    from minari.storage.datasets_root_dir import get_dataset_path
+
+    try:
+        parse_dataset_id(dataset_id)
+    except (ValueError, TypeError):  # Minari's TypeError: no version
+        raise ValueError(
+            f"bad Minari dataset id {dataset_id!r}: the form is (namespace/)name-vN, "
+            "e.g. reach-envs/handover-oracle-v0"
+        ) from None
+    path = Path(get_dataset_path(dataset_id))
+    if path.exists():
+        raise ValueError(
+            f"the Minari dataset {dataset_id!r} already exists ({path}); choose another name or "
+            f"version, or delete it (minari delete {dataset_id})"
+        )
+    return path
+
+
 def record_dataset(
     policy: str,
     episodes: int,
@@ -274,24 +299,10 @@ def record_dataset(
     """
     fmt = storage_format()
     import minari
-    from minari.dataset.minari_dataset import parse_dataset_id
-    from minari.storage.datasets_root_dir import get_dataset_path
 
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
-    try:
-        parse_dataset_id(dataset_id)
-    except (ValueError, TypeError):  # Minari's TypeError: no version
-        raise ValueError(
-            f"bad Minari dataset id {dataset_id!r}: the form is (namespace/)name-vN, "
-            "e.g. reach-envs/handover-oracle-v0"
-        ) from None
-    path = get_dataset_path(dataset_id)
-    if path.exists():
-        raise ValueError(
-            f"the Minari dataset {dataset_id!r} already exists ({path}); choose another name or "
-            f"version, or delete it (minari delete {dataset_id})"
-        )
+    path = _new_dataset_path(dataset_id)
     setup = setup_policy(policy, env_id, env_kwargs, seed=seed, predictor=predictor,
                          checkpoint=checkpoint, threshold=threshold,
                          fit_n_per_class=fit_n_per_class, run_dir=run_dir)  # fmt: skip
@@ -335,7 +346,6 @@ def _play(
 
 
 def _version() -> str | None:
-    try:
-        return importlib_metadata.version("reach-envs")
-    except importlib_metadata.PackageNotFoundError:
-        return None
+    """reach-envs' version for the dataset's requirements (None when it is not known)."""
+    version = distribution_version()
+    return None if version == UNKNOWN else version
