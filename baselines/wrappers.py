@@ -5,8 +5,9 @@ Env contract used (`reach_envs`): ``reset()`` and every ``step()`` return
 ``info["sensor_frames"]``, a dict with ``t`` (n,) seconds since the reach start, ``hand`` (n, 3)
 observed hand positions in metres, world frame (NaN on dropouts) and optionally ``joints``
 (n, 13, 3); the info (the same keys at reset and step) has ``layout`` (name), ``start`` (index or
--1), ``task_prior`` ((K,), uniform in scenes without task sequences) and ``n_targets``; ``env.unwrapped.layout`` is the `Layout`; actions are ``Discrete(K+1)``:
-0 waits, k commits to target k-1. The observation is a ``Dict`` (with ``elapsed`` (1,) in [0, 1])
+-1), ``task_prior`` ((K,), uniform in scenes without task sequences) and ``n_targets``;
+``env.unwrapped.layout`` is the `Layout`; actions are ``Discrete(K+1)``: 0 waits, k commits to
+target k-1. The observation is a ``Dict`` (with ``elapsed`` (1,) in [0, 1])
 or, with ``flatten=True``, a ``Box``.
 """
 
