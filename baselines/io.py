@@ -69,6 +69,30 @@ def _join_state(obj: Any, arrays: dict[str, np.ndarray]) -> Any:
     return obj
 
 
+def load_weights(net: Any, weights: dict[str, Any]) -> None:
+    """Put `weights` (name -> array, as a checkpoint stores a torch module's state dict) into
+    the module `net` (float32, exact) and set it to evaluation mode.
+
+    Raises:
+        ValueError: a weight is missing, extra or of the wrong shape (the message names it).
+    """
+    import torch
+
+    expected = net.state_dict()
+    if set(weights) != set(expected):
+        raise ValueError(
+            f"weights {sorted(weights)} do not match the config's network {sorted(expected)}"
+        )
+    loaded = {}
+    for k, ref in expected.items():
+        arr = np.asarray(weights[k])
+        if tuple(arr.shape) != tuple(ref.shape):
+            raise ValueError(f"weight {k!r} has shape {arr.shape}, expected {tuple(ref.shape)}")
+        loaded[k] = torch.from_numpy(arr.astype(np.float32, copy=True))
+    net.load_state_dict(loaded, strict=True)
+    net.eval()
+
+
 def save_predictor(predictor: Predictor, path: Path) -> Path:
     """Write `predictor` (name, config, fitted layout, state) to `path` atomically; a missing
     ``.npz`` suffix is added. Returns the path written."""

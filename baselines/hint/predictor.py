@@ -17,6 +17,7 @@ from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_
 from baselines.features import targets_origin
 from baselines.hint.config import HintConfig
 from baselines.hint.net import HintNet, precision_average, precision_average_step
+from baselines.io import load_weights
 from baselines.registry import register
 from human_models import Layout, ReachDataset
 
@@ -280,20 +281,7 @@ class HintPredictor(Predictor):
     def set_state(self, state: dict[str, Any]) -> None:
         """Inverse of `get_state`; a weight missing or of the wrong shape raises `ValueError`."""
         net = HintNet(self.config)
-        expected = net.state_dict()
-        weights = state["weights"]
-        if set(weights) != set(expected):
-            raise ValueError(
-                f"weights {sorted(weights)} do not match the config's network {sorted(expected)}"
-            )
-        loaded = {}
-        for k, ref in expected.items():
-            arr = np.asarray(weights[k])
-            if tuple(arr.shape) != tuple(ref.shape):
-                raise ValueError(f"weight {k!r} has shape {arr.shape}, expected {tuple(ref.shape)}")
-            loaded[k] = torch.from_numpy(arr.astype(np.float32, copy=True))
-        net.load_state_dict(loaded, strict=True)
-        net.eval()
+        load_weights(net, state["weights"])
         origin = np.asarray(state["origin"], dtype=np.float64)
         if origin.shape != (3,):
             raise ValueError(f"origin must have shape (3,), got {origin.shape}")

@@ -241,18 +241,7 @@ class PopNet(Predictor):
         """Inverse of `get_state`; weights missing or of the wrong shape raise `ValueError`."""
         self.n_fixed = None if state.get("n_fixed") is None else int(state["n_fixed"])
         net = PopNetModule(self.config, self.n_fixed)
-        expected = net.state_dict()
-        weights = state["weights"]
-        if set(weights) != set(expected):
-            raise ValueError(f"weights {sorted(weights)} do not match the config's network")
-        loaded = {}
-        for k, ref in expected.items():
-            arr = np.asarray(weights[k])
-            if tuple(arr.shape) != tuple(ref.shape):
-                raise ValueError(f"weight {k!r} has shape {arr.shape}, expected {tuple(ref.shape)}")
-            loaded[k] = torch.from_numpy(arr.astype(np.float32, copy=True))
-        net.load_state_dict(loaded, strict=True)
-        net.eval()
+        io.load_weights(net, state["weights"])
         temperature = float(state["temperature"])
         if not (np.isfinite(temperature) and temperature > 0):
             raise ValueError(f"temperature must be > 0, got {temperature!r}")

@@ -277,17 +277,24 @@ def baseline_rows(
     return out
 
 
-def format_summary(s: Mapping[str, Any]) -> str:
-    """A plain-text table of an `evaluate` summary: every metric's mean [95 % CI] per row."""
-    names = [n for n in SUMMARY_ROWS if n in s]
-    lines = [f"{s['env_id']}  {s['episodes']} test episodes  (mean [95 % CI])"]
-    lines.append(f"{'metric':18s}" + "".join(f"{n:>28s}" for n in names))
+def metric_lines(s: Mapping[str, Any], names: list[str]) -> list[str]:
+    """The header and one line per metric of a summary `s`: each row of `names`'s mean
+    [95 % CI] (`evaluate` and `baselines.rl.seeds` summaries alike)."""
+    lines = [f"{'metric':18s}" + "".join(f"{n:>28s}" for n in names)]
     for m in METRICS:
         cells = "".join(
             f"{s[n][m]['mean']:>10.3f} [{s[n][m]['lo']:.3f}, {s[n][m]['hi']:.3f}]".rjust(28)
             for n in names
         )
         lines.append(f"{m:18s}{cells}")
+    return lines
+
+
+def format_summary(s: Mapping[str, Any]) -> str:
+    """A plain-text table of an `evaluate` summary: every metric's mean [95 % CI] per row."""
+    names = [n for n in SUMMARY_ROWS if n in s]
+    lines = [f"{s['env_id']}  {s['episodes']} test episodes  (mean [95 % CI])"]
+    lines += metric_lines(s, names)
     if "threshold_rule" in s:
         tr = s["threshold_rule"]
         lines.append(

@@ -240,16 +240,12 @@ def _ci_dict(ci: MeanCI) -> dict[str, float]:
 
 def format_seeds_summary(s: Mapping[str, Any]) -> str:
     """A plain-text table of an `evaluate_seeds` summary."""
+    from baselines.rl.evaluate import metric_lines
+
     names = [n for n in (*POLICY_ROWS, "threshold_rule", "oracle") if n in s]
     lines = [f"{s['env_id']}  seeds {s['seeds']}  {s.get('episodes', '?')} test episodes each  "
              f"({s['aggregate']})"]  # fmt: skip
-    lines.append(f"{'metric':18s}" + "".join(f"{n:>28s}" for n in names))
-    for m in METRICS:
-        cells = "".join(
-            f"{s[n][m]['mean']:>10.3f} [{s[n][m]['lo']:.3f}, {s[n][m]['hi']:.3f}]".rjust(28)
-            for n in names
-        )
-        lines.append(f"{m:18s}{cells}")
+    lines += metric_lines(s, names)
     for n, vals in s["per_seed"].items():
         lines.append(f"per-seed reward, {n}: " + ", ".join(f"{v:.3f}" for v in vals))
     if "threshold_rule" in s and "threshold" in s["threshold_rule"]:
