@@ -28,15 +28,18 @@ from human_models import Layout, get_layout
 
 
 def frames_from_info(info: dict[str, Any]) -> list[Frame]:
-    """The `Frame`s of ``info["sensor_frames"]`` (empty when absent or empty)."""
+    """The `Frame`s of ``info["sensor_frames"]`` (empty when absent or empty), without the
+    placeholders the env sends after the reach's end (``recorded`` False): a predictor is fed
+    the recorded frames only."""
     sf = info.get("sensor_frames")
     if not sf:
         return []
     t = np.asarray(sf["t"], dtype=np.float64)
     hand = np.asarray(sf["hand"], dtype=np.float64).reshape(len(t), 3)
     joints = sf.get("joints")
+    recorded = np.asarray(sf.get("recorded", np.ones(len(t), dtype=bool)), dtype=bool)
     out = []
-    for i in range(len(t)):
+    for i in np.flatnonzero(recorded):
         out.append(
             Frame(
                 t=float(t[i]),

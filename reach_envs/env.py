@@ -163,8 +163,9 @@ class ReachEnv(gym.Env):
       - ``reward_terms`` (dict term -> float) and ``r_<term>`` (float): this step's terms.
       - ``hand_path_m`` (float): the true hand's path so far (m).
       - ``sensor_frames`` (dict): the frame that arrived with this step, ``t`` (1,) s since
-        the reach start, ``hand`` (1, 3) m (NaN on dropouts) and, with a skeleton, ``joints``
-        (1, 13, 3) m; after the reach's last frame, frames without data (NaN) at the step's time.
+        the reach start, ``hand`` (1, 3) m (NaN on dropouts), ``recorded`` (1,) bool and, with
+        a skeleton, ``joints`` (1, 13, 3) m; after the reach's last frame, placeholders without
+        data (NaN, ``recorded`` False) at the step's time, which predictors are not fed.
 
     ## Starting State
     The robot rests at a ready pose above the scene's robot goals; the person is at the first

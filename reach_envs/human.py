@@ -160,13 +160,16 @@ class HumanAgent:
 
     def deliver(self, k: int, with_joints: bool) -> dict[str, np.ndarray]:
         """Sensor frames arriving at step `k` (one per step): ``t`` (1,) s, ``hand`` (1, 3) m
-        (NaN on dropouts) and, `with_joints` and observed, ``joints`` (1, 13, 3) m. After the
-        reach's last frame the recording has ended: the frame is one without data (NaN
-        positions, as a dropout) at the step's time, one frame period after the last. Copies."""
+        (NaN on dropouts), ``recorded`` (1,) bool and, `with_joints` and observed, ``joints``
+        (1, 13, 3) m. After the reach's last frame the recording has ended: the frame is a
+        placeholder without data (NaN positions, ``recorded`` False) at the step's time, one
+        frame period after the last, which keeps the info's shapes the same at every step;
+        predictors are not fed it (`baselines.wrappers.frames_from_info`). Copies."""
         with_joints = with_joints and self.observed_joints is not None
         n = self.n_frames
         if k < n:
-            frames = {"t": self.t[k : k + 1].copy(), "hand": self.observed_hand[k : k + 1].copy()}
+            frames = {"t": self.t[k : k + 1].copy(), "hand": self.observed_hand[k : k + 1].copy(),
+                      "recorded": np.ones(1, dtype=bool)}  # fmt: skip
             if with_joints:
                 frames["joints"] = self.observed_joints[k : k + 1].copy()
             return frames
@@ -174,6 +177,7 @@ class HumanAgent:
         frames = {
             "t": np.array([self.t[-1] + (k - n + 1) * period]),
             "hand": np.full((1, 3), np.nan),
+            "recorded": np.zeros(1, dtype=bool),
         }
         if with_joints:
             frames["joints"] = np.full((1, N_JOINTS, 3), np.nan)
