@@ -263,3 +263,22 @@ def test_robot_belief_wrapper_on_the_real_parallel_env() -> None:
     env.close()
     with pytest.raises(ValueError, match="reach-envs parallel env"):
         RobotBelief(SimpleNamespace(possible_agents=["human", "robot"]), NearestDirection())
+
+
+def test_predictors_are_fed_the_recorded_frames_only() -> None:
+    # after the reach's end the env sends placeholder frames (NaN, recorded False) to keep the
+    # info's shapes; they are not frames a predictor should see
+    env = gym.make("ReachEnvs/Handover-v0")
+    try:
+        _, info = env.reset(seed=3)
+        n = env.unwrapped.n_frames
+        fed, steps, done = len(frames_from_info(info)), 1, False
+        while not done:  # a commit at the reach's last frame: the robot moves on after it
+            _, _, term, trunc, info = env.step(1 if steps == n - 1 else 0)
+            fed += len(frames_from_info(info))
+            steps += 1
+            done = term or trunc
+        assert steps > n  # the episode ran past the reach's end
+        assert fed == n
+    finally:
+        env.close()
