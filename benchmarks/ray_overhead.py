@@ -23,10 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from leaderboard.results import without_timings
+
 ROOT = Path(__file__).resolve().parents[1]
-#: record fields holding wall-clock measurements (left out of the score comparison)
-TIMING = frozenset({"wall_s", "phases_s", "fit_s", "latency_ms", "created_utc", "environment",
-                    "suite_wall_s"})  # fmt: skip
 
 _RUN = """
 import json, sys, time
@@ -44,14 +43,6 @@ if __name__ == "__main__":
     n = len(make_cells(entries, suite, online=True, seal=None))
     json.dump({"wall_s": wall, "cells": n, "records": recs}, open(out, "w"))
 """
-
-
-def _scores(value: object) -> object:
-    if isinstance(value, dict):
-        return {k: _scores(v) for k, v in value.items() if k not in TIMING}
-    if isinstance(value, list):
-        return [_scores(v) for v in value]
-    return value
 
 
 def measure(backend: str, workers: int, suite: str, names: list[str]) -> dict:
@@ -80,7 +71,8 @@ def main(argv: list[str] | None = None) -> int:
             walls[b].append(r["wall_s"])
             print(f"{b:5s}: {r['wall_s']:.1f} s", flush=True)
         cells = runs["local"]["cells"]
-        same &= _scores(runs["local"]["records"]) == _scores(runs["ray"]["records"])
+        local, ray = (without_timings(runs[k]["records"]) for k in ("local", "ray"))
+        same &= local == ray
     med = {b: float(np.median(v)) for b, v in walls.items()}
     ratio = med["ray"] / med["local"]
     print(f"{args.suite} suite, {cells} cells, {args.workers} CPUs: local pool "

@@ -165,6 +165,29 @@ def import_ray() -> Any:
     return ray
 
 
+#: the environment variable naming the file that holds a cluster's authentication token
+RAY_TOKEN_PATH_ENV = "RAY_AUTH_TOKEN_PATH"
+
+
+def _init_ray(ray: Any, address: str, num_cpus: int | None) -> None:
+    """``ray.init`` on a new local instance or the cluster at `address`; a cluster whose token
+    this machine lacks (Ray's token authentication, on by default) raises `BackendUnavailable`
+    naming where the token goes."""
+    kwargs: dict[str, Any] = {"address": address, "include_dashboard": False}
+    kwargs["log_to_driver"] = False
+    if address == "local" and num_cpus is not None:
+        kwargs["num_cpus"] = int(num_cpus)
+    try:
+        ray.init(**kwargs)
+    except ray.exceptions.AuthenticationError as exc:
+        raise BackendUnavailable(
+            f"the Ray cluster at {address} uses token authentication and this machine has no "
+            f"matching token ({str(exc).splitlines()[0]}): copy the token the cluster was started "
+            f"with (`ray get-auth-token` on the head node) to ~/.ray/auth_token, or set "
+            f"{RAY_TOKEN_PATH_ENV}=FILE naming a file that holds it, then run again"
+        ) from exc
+
+
 class RayExecutor:
     """Jobs as Ray tasks on a local instance or a cluster (see the module docstring).
 
@@ -192,11 +215,7 @@ class RayExecutor:
         address = address or os.environ.get(RAY_ADDRESS_ENV) or "local"
         self._started = not ray.is_initialized()
         if self._started:
-            kwargs: dict[str, Any] = {"address": address, "include_dashboard": False,
-                                      "log_to_driver": False}  # fmt: skip
-            if address == "local" and num_cpus is not None:
-                kwargs["num_cpus"] = int(num_cpus)
-            ray.init(**kwargs)
+            _init_ray(ray, address, num_cpus)
         self._setup = (setup, tuple(setup_args)) if setup is not None else None
         self._remote = ray.remote(_call_with_setup)
         self._max_retries = int(max_retries)

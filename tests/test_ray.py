@@ -95,14 +95,32 @@ def _teardown(temp_dir: str) -> None:
             time.sleep(0.2)
 
 
+def _auth_env(private: Path) -> dict[str, str]:
+    """This process's environment with a new cluster token: ``ray get-auth-token --generate``
+    writes it below a private home (never the user's ``~/.ray``), and ``RAY_AUTH_TOKEN_PATH``
+    names it for every node and driver. Token authentication stays on (Ray's default)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env["RAY_USAGE_STATS_ENABLED"] = "0"
+    done = subprocess.run([RAY, "get-auth-token", "--generate"], env={**env, "HOME": str(private)},
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert done.returncode == 0, done.stderr
+    token = private / ".ray" / "auth_token"
+    assert token.stat().st_mode & 0o077 == 0, oct(token.stat().st_mode)  # private to its user
+    assert done.stdout.strip() == token.read_text().strip()
+    return {**env, "RAY_AUTH_TOKEN_PATH": str(token)}
+
+
 @pytest.fixture(scope="module")
 def cluster() -> Iterator[str]:
-    """A head (1 CPU) and a worker node (1 CPU, resource ``second_node``); its address."""
+    """A head (1 CPU) and a worker node (1 CPU, resource ``second_node``) with token
+    authentication on, both given the same generated token; its address. The test process
+    joins with that token too (``RAY_AUTH_TOKEN_PATH`` set while the module runs)."""
     temp_dir = tempfile.mkdtemp(prefix="rt", dir="/tmp")  # short: sockets live below it
     port, client, dash, *rest = _free_ports(3 + 2 * 16)
     address = f"127.0.0.1:{port}"
-    env = {**os.environ, "RAY_USAGE_STATS_ENABLED": "0"}
-    env.pop("RAY_ADDRESS", None)
+    env = _auth_env(Path(tempfile.mkdtemp(prefix="rtok")))
+    saved = os.environ.get("RAY_AUTH_TOKEN_PATH")
+    os.environ["RAY_AUTH_TOKEN_PATH"] = env["RAY_AUTH_TOKEN_PATH"]
     common = ["--disable-usage-stats", "--num-cpus=1"]
     head = [RAY, "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
             f"--ray-client-server-port={client}", f"--dashboard-port={dash}",
@@ -126,6 +144,11 @@ def cluster() -> Iterator[str]:
     finally:
         _teardown(temp_dir)
         shutil.rmtree(temp_dir, ignore_errors=True)
+        shutil.rmtree(Path(env["RAY_AUTH_TOKEN_PATH"]).parents[1], ignore_errors=True)
+        if saved is None:
+            os.environ.pop("RAY_AUTH_TOKEN_PATH", None)
+        else:
+            os.environ["RAY_AUTH_TOKEN_PATH"] = saved
 
 
 def test_a_two_node_cluster_gives_the_local_pools_records(cluster: str, tmp_path: Path) -> None:
@@ -139,3 +162,21 @@ def test_a_two_node_cluster_gives_the_local_pools_records(cluster: str, tmp_path
     assert len(cache.writes) == 4
     assert scores(on_ray) == scores(local)
     assert not ray.is_initialized()  # the driver left the cluster; the cluster runs on
+
+
+def test_a_driver_without_the_token_is_refused_with_the_fix(cluster: str, tmp_path: Path) -> None:
+    """Authentication is on: a driver with no token (an empty home, no ``RAY_AUTH_TOKEN_PATH``)
+    cannot join, and the leaderboard's ``--address`` path says where the token goes (no
+    traceback)."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
+    env["HOME"] = str(tmp_path)
+    cmd = [str(Path(sys.executable).with_name("reach-leaderboard")), "run", "--suite", "quick",
+           "--predictors", "random", "--tasks", "sort_bins", "--backend", "ray",
+           "--address", cluster, "--no-cache"]  # fmt: skip
+    env["REACH_LEADERBOARD_HOME"] = str(tmp_path / "board")
+    done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
+    assert done.returncode == 2, done.stdout + done.stderr
+    assert "RAY_AUTH_TOKEN_PATH" in done.stderr and "Traceback" not in done.stderr, done.stderr
+    assert not (tmp_path / "board" / "results").exists() or not any(
+        (tmp_path / "board" / "results").iterdir()
+    )
