@@ -4,6 +4,8 @@ the wrappers that put them into the environments.
 `available()` lists the predictors and `make(name, preset=None, **config)` builds one; the
 registry (`baselines.registry`) imports a predictor's module only when it is first asked for,
 and the other names below are imported on first use, so ``import baselines`` loads no torch.
+It pins torch's CPU kernels first (`baselines.determinism`), so that a network trained here
+gives the same numbers on another machine.
 
 The functions of the registry module are bound here by name, so `baselines.registry` is the
 function `registry()`; import the module's table as ``from baselines.registry import BUILTINS``.
@@ -11,8 +13,11 @@ function `registry()`; import the module's table as ``from baselines.registry im
 
 from __future__ import annotations
 
+from baselines.determinism import pin_kernels
 from baselines.registry import available, builtin_modules, get, make, register, registry
 from human_models.names import lazy_exports
+
+pin_kernels()  # before any torch import: the same kernels on every x86-64 CPU with AVX2
 
 _EXPORTS = {
     "Belief": "baselines.base",

@@ -1,17 +1,19 @@
-"""FST-Trans: the Fast Spatial–Temporal Transformer for human assembly motion (FST-Trans paper,
+r"""FST-Trans: the Fast Spatial–Temporal Transformer for human assembly motion (FST-Trans paper,
 "An Accurate Prediction Method of Human Assembly Motion for Human–Robot Collaboration"),
 implemented equation by equation.
 
 Pipeline (Sec. 3):
 
-1. The history X_{1:H} (H, 13, 3) is padded with its last frame to H + F frames and projected on
-   the first L rows of the orthonormal DCT-II basis: Y = D_L X̃ (Eqs. 1–2; `dct_matrix`).
-2. H_0 = Linear(Y) + E_S + E_T (Eq. 3): one linear layer 3 -> d per (coefficient, joint) and
-   learnable joint (J, d) and temporal (L, d) position encodings.
+1. The history $X_{1:H}$ (H, 13, 3) is padded with its last frame to $H + F$ frames and
+   projected on the first $L$ rows of the orthonormal DCT-II basis: $Y = D_L \tilde X$
+   (Eqs. 1–2; `dct_matrix`).
+2. $H_0 = \mathrm{Linear}(Y) + E_S + E_T$ (Eq. 3): one linear layer 3 -> d per (coefficient,
+   joint) and learnable joint (J, d) and temporal (L, d) position encodings.
 3. N FST blocks (Eqs. 5–14, `FstBlock`): LN, spatial (J×J per coefficient) and temporal (L×L per
    joint) multi-head attention that SHARE the Value projection V, residual, LN, a GELU
    feed-forward network of width 1024, residual.
-4. Ŷ = Linear(H_N) (Eq. 4), X̂ = D_Lᵀ Ŷ (Eq. 2); X̂_{H+1:H+F} is the forecast.
+4. $\hat Y = \mathrm{Linear}(H_N)$ (Eq. 4), $\hat X = D_L^\top \hat Y$ (Eq. 2);
+   $\hat X_{H+1:H+F}$ is the forecast.
 5. Training loss = reconstruction + α · velocity–acceleration (Eqs. 15–19, `fst_loss`).
 
 Coordinates: metres, local to the neck of the last history frame (see
@@ -107,13 +109,13 @@ class SharedValueAttention(nn.Module):
 
 
 class FstBlock(nn.Module):
-    """One FST-Trans block (Eqs. 5–11).
+    r"""One FST-Trans block (Eqs. 5–11).
 
-    - Ĥ = LN_1(H_{i-1})                                        (Eq. 5)
-    - Ĥ' = SM(A_T) SM(A_S) (Ĥ V)                               (Eqs. 6–8)
-    - M = LN_2(Ĥ' + H_{i-1})                                   (Eq. 9)
-    - M̂ = GELU(M W_1 + b_1) W_2 + b_2, width 1024              (Eq. 10)
-    - H_i = M̂ + H_{i-1}                                        (Eq. 11)
+    - $\hat H = \mathrm{LN}_1(H_{i-1})$ (Eq. 5)
+    - $\hat H' = \mathrm{SM}(A_T)\,\mathrm{SM}(A_S)\,(\hat H V)$ (Eqs. 6–8)
+    - $M = \mathrm{LN}_2(\hat H' + H_{i-1})$ (Eq. 9)
+    - $\hat M = \mathrm{GELU}(M W_1 + b_1) W_2 + b_2$, width 1024 (Eq. 10)
+    - $H_i = \hat M + H_{i-1}$ (Eq. 11)
 
     Eq. 11 reads "H_i = LN_2(M̂) + H_{i-1}" in the machine-converted text; the prose says only that
     "the output of feed forward neural network M̂ is added to the layer input H_{i-1}" and that the
@@ -259,10 +261,10 @@ def reconstruction_loss(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor
 
 
 def velocity_acceleration(x: torch.Tensor, eps: float = 0.0) -> torch.Tensor:
-    """(B, T-2, J, 2) c_{n,j} = (v_{n,j}, a_{n,j}) for n = 3..T (where both exist).
+    r"""(B, T-2, J, 2) $c_{n,j} = (v_{n,j}, a_{n,j})$ for $n = 3..T$ (where both exist).
 
-    v_{n,j} = ‖x_{n,j} − x_{n−1,j}‖₂ (Eq. 16, a speed in metres per frame) and
-    a_{n,j} = v_{n,j} − v_{n−1,j} (Eq. 17). ``eps`` goes under the square root (see
+    $v_{n,j} = \lVert x_{n,j} - x_{n-1,j} \rVert_2$ (Eq. 16, a speed in metres per frame) and
+    $a_{n,j} = v_{n,j} - v_{n-1,j}$ (Eq. 17). ``eps`` goes under the square root (see
     `velocity_acceleration_loss`).
     """
     v = torch.sqrt(((x[:, 1:] - x[:, :-1]) ** 2).sum(-1) + eps)  # (B, T-1, J)

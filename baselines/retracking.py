@@ -40,6 +40,7 @@ from typing import Any
 import numpy as np
 from scipy.ndimage import gaussian_filter1d, median_filter
 
+from baselines.determinism import deterministic
 from baselines.features import fill_gaps
 
 #: scale of the input position relative to the reach's first re-tracked position (m)
@@ -170,6 +171,7 @@ def lstm_weights(net: Any) -> dict[str, np.ndarray]:
     return {k: v.detach().cpu().numpy().astype(np.float64) for k, v in net.state_dict().items()}
 
 
+@deterministic()
 def train_lstm(
     paths: Sequence[np.ndarray],
     *,

@@ -14,7 +14,6 @@ hi]}``.
 from __future__ import annotations
 
 import datetime as _dt
-import platform
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
 from typing import TYPE_CHECKING, Any, ClassVar
@@ -39,6 +38,21 @@ RESULT_SCHEMA_VERSION = 1
 RECORD_DIGITS = 5
 #: one frame at 120 Hz (the Vicon rate of PFT), milliseconds
 LATENCY_BUDGET_MS = 1000.0 / 120.0
+#: record fields that hold wall-clock measurements, dates or the machine, and the signature
+#: over them: the only ones two runs of the same code, suite and seeds may differ in
+TIMING_FIELDS = frozenset(
+    {"wall_s", "phases_s", "fit_s", "latency_ms", "suite_wall_s", "created_utc", "environment"}
+    | {"signature"}
+)
+
+
+def without_timings(value: Any) -> Any:
+    """`value` (a record, or records) without the fields of `TIMING_FIELDS`, recursively."""
+    if isinstance(value, dict):
+        return {k: without_timings(v) for k, v in value.items() if k not in TIMING_FIELDS}
+    if isinstance(value, list):
+        return [without_timings(v) for v in value]
+    return value
 
 
 def mean_ci(values: ArrayLike, groups: ArrayLike | None, scale: float = 1.0) -> MeanCI:
@@ -370,7 +384,9 @@ class SuiteResult:
         """The stored record (`leaderboard.store`): JSON types, floats rounded to
         `RECORD_DIGITS`. The overall score is computed from the rounded per-reach values, so
         it can be recomputed from the record alone."""
+        from baselines.determinism import kernel_pins
         from baselines.io import package_versions
+        from human_models.provenance import environment
 
         tasks = to_jsonable({n: t.as_dict() for n, t in self.tasks.items()}, digits=RECORD_DIGITS)
         ok = [b for b in tasks.values() if b["status"] == "ok"]
@@ -398,11 +414,7 @@ class SuiteResult:
             "sealed": self.seal is not None,
             "secret_sha256": None if self.seal is None else self.seal.fingerprint,
             "isolation": isolation_held(tasks.values()),
-            "environment": {
-                "python": platform.python_version(),
-                "platform": platform.platform(),
-                "packages": package_versions(),
-            },
+            "environment": environment(package_versions(), kernel_pins()),
             "primary_score": COMMIT_DOC,
             "early_accuracy": PRIMARY_DOC,
             "task_order": list(tasks),

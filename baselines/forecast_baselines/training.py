@@ -10,12 +10,15 @@ import numpy as np
 import torch
 from torch import nn
 
+from baselines.determinism import deterministic
+
 
 def joint_mpjpe_loss(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
     """Mean L2 distance over every frame and joint (LTD's training loss). (B, T, J, 3)."""
     return torch.linalg.vector_norm(pred - truth, dim=-1).mean()
 
 
+@deterministic()
 def train_forecaster(
     net: nn.Module,
     windows: np.ndarray,

@@ -14,6 +14,7 @@ import torch
 from torch import nn
 
 from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log
+from baselines.determinism import deterministic
 from baselines.features import targets_origin
 from baselines.hint.config import HintConfig
 from baselines.hint.net import HintNet, precision_average, precision_average_step
@@ -119,6 +120,7 @@ class HintPredictor(Predictor):
             torch.manual_seed(self.config.seed)
             return HintNet(self.config)
 
+    @deterministic()
     def _fit(self, dataset: ReachDataset) -> None:
         """Train on `dataset` (deterministic for `config.seed`).
 

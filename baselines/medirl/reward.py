@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from baselines.determinism import deterministic
 from baselines.medirl.feature_maps import N_FEATURES
 from baselines.medirl.mdp import (
     Grid,
@@ -124,6 +125,7 @@ def irl_gradient(
     return grad, float(np.abs(grad).sum()), ll / max(n_demo, 1)
 
 
+@deterministic()
 def train_reward(
     features: np.ndarray,
     succ: np.ndarray,

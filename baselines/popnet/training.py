@@ -18,6 +18,7 @@ import torch
 from scipy.optimize import minimize_scalar
 from torch import nn
 
+from baselines.determinism import deterministic
 from baselines.popnet.net import PopNetModule
 from baselines.popnet.stream import Example
 
@@ -46,6 +47,7 @@ def batch_logits(net: PopNetModule, batch: Sequence[Example], frames: np.ndarray
     return net.score(h, t0, d, v)
 
 
+@deterministic()
 def train_network(
     net: PopNetModule,
     groups: Sequence[Sequence[Example]],
