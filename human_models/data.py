@@ -423,10 +423,12 @@ def _read_arrays(path: Path) -> dict[str, np.ndarray]:
 
 def _read_header(path: Path, arrays: dict[str, np.ndarray]) -> tuple[dict[str, Any], Layout]:
     """The JSON header (format and version checked) and its layout."""
-    try:
-        header = json.loads(arrays["header"].tobytes().decode("utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise RecordedDataError(path, "header", f"not valid JSON ({exc})") from exc
+    from human_models.fileio import BoundedReadError, loads_bounded
+
+    try:  # nesting checked before the parser recurses
+        header = loads_bounded(arrays["header"].tobytes(), "header", "re-save the dataset")
+    except BoundedReadError as exc:
+        raise RecordedDataError(path, "header", str(exc)) from None
     if header.get("format") != DATASET_FORMAT:
         raise RecordedDataError(
             path, "header.format", f"expected {DATASET_FORMAT!r}, got {header.get('format')!r}"

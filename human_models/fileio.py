@@ -10,6 +10,7 @@ board's page), and a file written over keeps its permission bits.
 from __future__ import annotations
 
 import hashlib
+import json
 import math
 import os
 import stat
@@ -50,7 +51,12 @@ def new_file_mode(path: str | os.PathLike[str]) -> int:
 
 @contextmanager
 def atomic_open(
-    path: str | os.PathLike[str], mode: str = "wb", *, overwrite: bool = True, fsync: bool = False
+    path: str | os.PathLike[str],
+    mode: str = "wb",
+    *,
+    overwrite: bool = True,
+    fsync: bool = False,
+    file_mode: int | None = None,
 ) -> Iterator[IO[Any]]:
     """Open a temporary file beside `path` for writing; on a clean exit it becomes `path`.
 
@@ -61,9 +67,10 @@ def atomic_open(
             two writers racing for the same name cannot both win (a hard link is used where
             the file system has them).
         fsync: flush the data to disk before the move.
+        file_mode: the file's permission bits (e.g. ``0o600`` for a private cache file).
 
-    The file's mode is `new_file_mode(path)`. On an exception inside the block the temporary
-    file is removed and `path` is untouched.
+    The file's mode is `file_mode`, else `new_file_mode(path)`. On an exception inside the
+    block the temporary file is removed and `path` is untouched.
     """
     if mode not in ("wb", "w"):
         raise ValueError(f"atomic_open mode must be 'wb' or 'w', not {mode!r}")
@@ -72,7 +79,7 @@ def atomic_open(
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as fh:
-            os.fchmod(fh.fileno(), new_file_mode(path))
+            os.fchmod(fh.fileno(), new_file_mode(path) if file_mode is None else file_mode)
             yield fh
             if fsync:
                 fh.flush()
@@ -96,13 +103,17 @@ def _place_new(tmp: Path, path: Path) -> None:
 
 
 def atomic_write(
-    path: str | os.PathLike[str], data: str | bytes, *, overwrite: bool = True, fsync: bool = False
+    path: str | os.PathLike[str],
+    data: str | bytes,
+    *,
+    overwrite: bool = True,
+    fsync: bool = False,
+    file_mode: int | None = None,
 ) -> Path:
     """Write `data` (text as UTF-8, or bytes) to `path` atomically; returns the path.
-    `overwrite` and `fsync` as in `atomic_open`."""
-    with atomic_open(
-        path, "w" if isinstance(data, str) else "wb", overwrite=overwrite, fsync=fsync
-    ) as fh:
+    `overwrite`, `fsync` and `file_mode` as in `atomic_open`."""
+    kind = "w" if isinstance(data, str) else "wb"
+    with atomic_open(path, kind, overwrite=overwrite, fsync=fsync, file_mode=file_mode) as fh:
         fh.write(data)
     return Path(path)
 
@@ -152,3 +163,104 @@ def file_sha256(path: str | os.PathLike[str]) -> str:
         while block := fh.read(1 << 20):
             h.update(block)
     return h.hexdigest()
+
+
+# -- bounded reads of files a submitter controls ----------------------------------------------
+
+#: deepest nesting of JSON read from a submitted file (run configs, NPZ headers)
+MAX_JSON_DEPTH = 64
+
+
+class BoundedReadError(ValueError):
+    """A file refused before (or instead of) reading it whole: too large, too deep, or a path
+    that leaves its folder. The message names the file and the fix."""
+
+
+def check_size(path: str | os.PathLike[str], cap: int, fix: str) -> int:
+    """The size (bytes) of the regular file `path`, or `BoundedReadError` when it is larger
+    than `cap` bytes (its size as declared by the file system: a sparse file counts whole)."""
+    st = os.stat(path)
+    if not stat.S_ISREG(st.st_mode):
+        raise BoundedReadError(f"{path}: not a regular file; {fix}")
+    if st.st_size > cap:
+        raise BoundedReadError(
+            f"{path}: {st.st_size} bytes, more than the {cap}-byte limit for this file; {fix}"
+        )
+    return int(st.st_size)
+
+
+def confined(root: str | os.PathLike[str], rel: str, fix: str) -> Path:
+    """The file `rel` inside the folder `root`: refused (`BoundedReadError`) when `rel` is
+    absolute, holds ``..``, or resolves (through symbolic links) outside `root`."""
+    parts = Path(rel).parts
+    if Path(rel).is_absolute() or ".." in parts or not parts:
+        raise BoundedReadError(
+            f"{rel!r}: a path in a run folder must be relative and stay inside it; {fix}"
+        )
+    base = Path(root).resolve()
+    path = (base / rel).resolve()
+    if base not in path.parents:
+        raise BoundedReadError(f"{rel!r}: leads outside {base} (a symbolic link?); {fix}")
+    return path
+
+
+def json_depth(text: str | bytes) -> int:
+    """The deepest nesting of ``[`` and ``{`` in the JSON `text` (strings skipped)."""
+    raw = text.encode() if isinstance(text, str) else text
+    depth = deepest = 0
+    in_str = esc = False
+    for byte in raw:
+        if in_str:
+            if esc:
+                esc = False
+            elif byte == 0x5C:
+                esc = True
+            elif byte == 0x22:
+                in_str = False
+        elif byte == 0x22:
+            in_str = True
+        elif byte in (0x5B, 0x7B):
+            depth += 1
+            deepest = max(deepest, depth)
+        elif byte in (0x5D, 0x7D):
+            depth -= 1
+    return deepest
+
+
+def loads_bounded(text: str | bytes, where: str, fix: str, max_depth: int = MAX_JSON_DEPTH) -> Any:
+    """`json.loads(text)` refusing (`BoundedReadError`) more than `max_depth` levels of
+    nesting, before the parser recurses."""
+    if json_depth(text) > max_depth:
+        raise BoundedReadError(f"{where}: JSON nested deeper than {max_depth} levels; {fix}")
+    try:
+        return json.loads(text)
+    except (UnicodeDecodeError, ValueError, RecursionError) as exc:
+        raise BoundedReadError(f"{where}: corrupted JSON ({exc}); {fix}") from None
+
+
+def read_json_bounded(path: str | os.PathLike[str], cap: int, fix: str) -> Any:
+    """The JSON file `path`, its size checked against `cap` bytes first and its nesting
+    against `MAX_JSON_DEPTH` (`BoundedReadError` naming the file and the fix)."""
+    check_size(path, cap, fix)
+    with open(path, "rb") as fh:
+        raw = fh.read(cap + 1)
+    return loads_bounded(raw, str(path), fix)
+
+
+def check_folder(path: str | os.PathLike[str], max_bytes: int, max_files: int, fix: str) -> int:
+    """The total size (bytes) of the regular files below `path` (symbolic links not
+    followed); `BoundedReadError` as soon as it exceeds `max_bytes` or the count of entries
+    exceeds `max_files` (the walk stops there: a huge folder costs no more than the caps)."""
+    total = entries = 0
+    for here, dirs, files in os.walk(path):
+        for name in dirs + files:
+            entries += 1
+            if entries > max_files:
+                raise BoundedReadError(f"{path}: more than {max_files} files and folders; {fix}")
+            full = os.path.join(here, name)
+            st = os.lstat(full)
+            if stat.S_ISREG(st.st_mode):
+                total += st.st_size
+                if total > max_bytes:
+                    raise BoundedReadError(f"{path}: more than {max_bytes} bytes of files; {fix}")
+    return total

@@ -11,7 +11,8 @@ entry's factory target, options and kind, the seed, the online switch, the seal'
 this code's version (`code_version`: the sources of the four packages and the versions of the
 libraries that compute scores) and, for a submission or a policy, the digest of its code or run
 folder (`entry_code`). A finished cell is stored in the cache (`CellCache`, under
-``<leaderboard home>/cells/``) as one file named by its key, written atomically and signed with
+``<leaderboard home>/cells/``, a folder of mode 0700, files 0600: a cell holds test targets) as
+one file named by its key, written atomically and signed with
 the leaderboard's key (HMAC-SHA256, `leaderboard.store.signing_key`), so a re-run of the same
 cells skips them (a killed run resumes) and a cached cell is never used across a code, suite,
 seal or submission change, nor after its file was edited (a bad signature is a miss).
@@ -36,7 +37,7 @@ from typing import Any
 
 import numpy as np
 
-from human_models.fileio import atomic_write
+from human_models.fileio import BoundedReadError, atomic_write, check_folder
 from leaderboard.entries import Entry
 from leaderboard.seal import SPLIT_TAG, SYNTHESIS_TAG, Seal
 from leaderboard.suites import Suite, Task
@@ -136,9 +137,24 @@ class Cell:
 
 
 def _digest_files(paths: Iterable[Path], root: Path, h: Any) -> None:
+    """Each regular file of `paths` (its path relative to `root`, its size and its bytes, read
+    in 1 MiB blocks) into `h`; symbolic links by their target text (never followed),
+    ``__pycache__`` skipped, a file over `MAX_HASHED_BYTES` by its size only."""
     for p in sorted(paths):
-        if p.is_file() and "__pycache__" not in p.parts and p.stat().st_size <= MAX_HASHED_BYTES:
-            h.update(str(p.relative_to(root)).encode() + b"\0" + p.read_bytes() + b"\0")
+        if "__pycache__" in p.parts:
+            continue
+        rel = str(p.relative_to(root)).encode()
+        if p.is_symlink():
+            h.update(b"L" + rel + b"\0" + os.readlink(p).encode() + b"\0")
+            continue
+        if not p.is_file():
+            continue
+        size = p.stat().st_size
+        h.update(b"F" + rel + b"\0" + str(size).encode() + b"\0")
+        if size <= MAX_HASHED_BYTES:
+            with open(p, "rb") as fh:
+                while block := fh.read(1 << 20):
+                    h.update(block)
 
 
 @lru_cache(maxsize=1)
@@ -174,19 +190,28 @@ def _module_path(module: str) -> Path | None:
 
 def entry_code(entry: Entry) -> str | None:
     """Digest of the code `entry` runs beyond this package: '' for a built-in (covered by
-    `code_version`), the files of a submission's package or module file or a policy's run
-    folder otherwise; None when they cannot be found (such cells are never cached)."""
+    `code_version`), the files of a submission's package, of a file submission's whole folder
+    (the helpers it imports) or of a policy's run folder otherwise; None when they cannot be
+    found (such cells are never cached)."""
     if entry.kind == "builtin":
         return ""
     module = entry.spec.target.rpartition(":")[0]
     path = Path(module) if entry.kind == "policy" else _module_path(module)
     if path is None or not path.exists():
         return None
+    if path.is_file() and (module.endswith(".py") or "/" in module or os.sep in module):
+        path = path.resolve().parent  # a file submission may import anything of its folder
     h = hashlib.sha256()
     if path.is_dir():
+        from leaderboard.sandbox import MAX_FOLDER_BYTES, MAX_FOLDER_FILES
+
+        try:  # a folder beyond the caps is refused by the sandbox: never cached
+            check_folder(path, MAX_FOLDER_BYTES * 4, MAX_FOLDER_FILES, "")
+        except (BoundedReadError, OSError):
+            return None
         _digest_files(path.rglob("*"), path, h)
     else:
-        h.update(path.read_bytes())
+        _digest_files([path], path.parent, h)
     return h.hexdigest()
 
 
@@ -277,6 +302,10 @@ class CellCache:
         if cell.key is None:
             return None
         body = pickle.dumps(value, protocol=pickle.HIGHEST_PROTOCOL)
-        path = atomic_write(self.path(cell.key), _MAGIC + self._mac(body) + body)
+        for folder in (self.folder, self.path(cell.key).parent):  # the owner's only
+            folder.mkdir(mode=0o700, parents=True, exist_ok=True)
+            os.chmod(folder, 0o700)
+        blob = _MAGIC + self._mac(body) + body
+        path = atomic_write(self.path(cell.key), blob, file_mode=0o600)
         self.writes.append(cell.key)
         return path

@@ -7,7 +7,6 @@ and a submission cannot take a name another target already holds (`check_submiss
 
 from __future__ import annotations
 
-import re
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -97,9 +96,11 @@ def builtin_entries(names: Sequence[str] | None = None) -> list[Entry]:
 
 
 def name_key(name: str) -> str:
-    """`name` as compared for collisions: lower case, letters and digits only (``PFT``,
-    ``p-f-t`` and ``pft`` are one name)."""
-    return re.sub(r"[^a-z0-9]+", "", name.lower())
+    """`name` as compared for collisions: its confusables skeleton (`leaderboard.names`:
+    ``PFT``, ``p-f-t``, ``рft`` with a Cyrillic р and ``pft`` are one name)."""
+    from leaderboard.names import skeleton
+
+    return skeleton(name)
 
 
 def reserved_names() -> frozenset[str]:
@@ -111,15 +112,17 @@ def reserved_names() -> frozenset[str]:
     return frozenset(name_key(n) for n in names)
 
 
-def check_submission_name(
-    name: str, target: str, records: Iterable[Mapping[str, Any]] = ()
-) -> None:
-    """Refuse a submission `name` that is a built-in's, or that stored `records` hold for
-    another factory target (a row's key is name plus target).
+def check_submission_name(name: str, target: str, records: Iterable[Mapping[str, Any]] = ()) -> str:
+    """`name` NFKC-normalised (`leaderboard.names.clean_name`); refused when it holds control,
+    format or bidi characters, is a built-in's (compared on the confusables skeleton), or
+    stored `records` hold it for another factory target (a row's key is name plus target).
 
     Raises:
-        ValueError: naming the clash and the fix.
+        ValueError: naming the problem and the fix.
     """
+    from leaderboard.names import clean_name
+
+    name = clean_name(name)
     key = name_key(name)
     if not key:
         raise ValueError(f"submission name {name!r} needs at least one letter or digit")
@@ -136,3 +139,4 @@ def check_submission_name(
                 f"(stored in {rec.get('_file', 'the store')}); a name keeps its factory: submit "
                 f"{target!r} under another name"
             )
+    return name

@@ -10,10 +10,12 @@ into a size-capped file, and a socket to the parent. Before any other import the
    parent where the kernel allows: cgroup v2 ``memory.max``/``pids.max`` or v1
    ``memory.limit_in_bytes``/``pids.max``);
 2. enters new mount, network, PID, IPC and UTS namespaces (``unshare`` via ctypes; as non-root
-   with a new user namespace): no network, and every mount is remounted read-only except the
-   working directory and a private ``/dev/shm``; directories others may not enter (``/root``)
-   show only what the child must read (the interpreter, ``sys.path``), and the paths given to
-   `hide` (the leaderboard's key and secret files) are covered;
+   with a new user namespace): no network, and a file system by allow-list (``pivot_root``
+   into a fresh tmpfs): the interpreter, ``sys.path``, the project's packages and the system
+   libraries read-only, a read-only snapshot of the submission's folder, ``/proc`` of its PID
+   namespace, four devices, a private ``/dev/shm`` and a size-capped tmpfs as its working
+   folder; the paths given to `hide` (key and secret files, the leaderboard home) are covered
+   where they fall inside an allowed folder. It fails closed when that root cannot be built;
 3. forks the process that will serve the parent: PID 1 of the new PID namespace, so when it
    dies the kernel kills every process the submission started, ``setsid`` or not. It drops to
    the unprivileged uid ``nobody`` (65534) when started as root (in a nested user namespace
@@ -23,6 +25,7 @@ into a size-capped file, and a socket to the parent. Before any other import the
 
 `Jail.kill` kills the group (``killpg``), every process of the cgroups and the namespace's
 init; without a memory cgroup the parent watches the summed resident memory of the tree instead.
+`Jail.arm` sets the watchdog that kills the tree at the cell's wall-clock limit.
 `Jail.isolation` says which of these held. Only the standard library is imported here.
 """
 
@@ -45,13 +48,43 @@ import time
 from pathlib import Path
 from typing import Any
 
+from leaderboard.jail_procs import _cgroups, _own_cgroup, _rss_mb, tree
+
 #: the facts `Jail.isolation` reports, in order
 ISOLATION_KEYS: tuple[str, ...] = (
     "session", "pidns", "userns", "netns", "uid_drop", "readonly_fs",
-    "memory_tree", "pids_cap", "output_cap", "secrets_hidden",
+    "memory_tree", "pids_cap", "output_cap", "secrets_hidden", "allowlist_fs", "work_tmpfs",
+    "watchdog",
 )  # fmt: skip
+#: the facts an official run needs (``userns`` is only needed by a non-root parent, which
+#: cannot get the others without it)
+REQUIRED_KEYS: tuple[str, ...] = tuple(k for k in ISOLATION_KEYS if k != "userns")
 #: environment variables never passed to the child
 SECRET_ENV: tuple[str, ...] = ("REACH_LEADERBOARD_SECRET",)
+#: the parent's variables the child gets, by allow-list (an operator's tokens, credentials and
+#: settings in the environment never reach a submission): the search path and locale, and the
+#: numerical libraries' own knobs (threads; the kernel pins of `baselines.determinism`)
+CHILD_ENV_NAMES = tuple(
+    "PATH LANG LANGUAGE TZ TERM LD_LIBRARY_PATH PYTHONHASHSEED PYTHONUTF8 PYTHONIOENCODING".split()
+)
+CHILD_ENV_PREFIXES = tuple("LC_ OMP_ KMP_ MKL_ OPENBLAS_ ATEN_ ONEDNN_".split())
+#: a comma-separated list of further variable names the operator passes to the child
+CHILD_ENV_EXTRA = "REACH_LEADERBOARD_CHILD_ENV"
+#: variables naming a folder to write in, all set to the child's working folder (a parent's
+#: torch sets its compile cache's folder in the environment its children inherit)
+HOME_ENV: tuple[str, ...] = (
+    "HOME",
+    "TMPDIR",
+    "TMP",
+    "TEMP",
+    "MPLCONFIGDIR",
+    "XDG_CACHE_HOME",
+    "XDG_CONFIG_HOME",
+    "XDG_DATA_HOME",
+    "TORCHINDUCTOR_CACHE_DIR",
+    "TRITON_CACHE_DIR",
+    "TORCH_HOME",
+)
 #: the unprivileged uid/gid the child runs as when the parent is root
 NOBODY = 65534
 #: processes and threads of one jail (cgroup ``pids.max`` and ``RLIMIT_NPROC``)
@@ -62,8 +95,15 @@ DEFAULT_FSIZE_MB = 512
 OUTPUT_CAP_BYTES = 256 << 10
 #: size of the child's private ``/dev/shm``, MiB
 SHM_MB = 64
+#: size of the child's working folder (its ``$HOME`` and temporary files, a tmpfs), MiB
+DEFAULT_WORK_MB = 512
+#: largest snapshot of a submission's folder in its child (a read-only tmpfs), MiB
+COPY_MB = 256
+#: the project's packages, bound read-only into every child (an editable install maps them
+#: outside ``sys.path``)
+PACKAGES: tuple[str, ...] = ("leaderboard", "baselines", "human_models", "reach_envs")
 #: seconds between two checks of the tree's memory when no memory cgroup could be made
-WATCH_S = 0.2
+WATCH_S = 0.05
 
 _PR_SET_PDEATHSIG = 1
 _BOOT = (
@@ -91,99 +131,16 @@ def die_with_parent(sig: int = signal.SIGTERM) -> None:
         _prctl(_PR_SET_PDEATHSIG, int(sig))
 
 
-# -- the parent ----------------------------------------------------------------------------------
-
-
-def _own_cgroup(controller: str) -> str | None:
-    """This process's cgroup path in `controller`'s hierarchy ("" names cgroup v2)."""
-    try:
-        lines = Path("/proc/self/cgroup").read_text().splitlines()
-    except OSError:
-        return None
-    for line in lines:
-        _, ctrls, path = line.split(":", 2)
-        if (controller == "" and ctrls == "") or controller in ctrls.split(","):
-            return path
-    return None
-
-
-def _make_group(root: str, controller: str, name: str, settings: dict[str, str]) -> Path | None:
-    """A new cgroup below this process's own one with `settings` written, or None."""
-    rel = _own_cgroup(controller)
-    base = Path(root) / (rel or "/").lstrip("/")
-    if rel is None or not (base / "cgroup.procs").exists():
-        return None
-    path = base / name
-    try:
-        path.mkdir()
-    except OSError:
-        return None
-    try:
-        for key, value in settings.items():
-            (path / key).write_text(value)
-    except OSError:
-        with contextlib.suppress(OSError):
-            path.rmdir()
-        return None
-    return path
-
-
-def _cgroups(memory_mb: int, nproc: int, name: str) -> dict[str, Path]:
-    """The jail's cgroups: ``memory`` and ``pids`` (v2 where its controllers are delegated to
-    this process's cgroup, else v1), each only where one can be made."""
-    out: dict[str, Path] = {}
-    v2 = "/sys/fs/cgroup/unified" if Path("/sys/fs/cgroup/unified").is_dir() else "/sys/fs/cgroup"
-    rel = _own_cgroup("")
-    try:
-        delegated = (Path(v2) / (rel or "/").lstrip("/") / "cgroup.subtree_control").read_text()
-    except OSError:
-        delegated = ""
-    want = {"memory": str(memory_mb << 20), "pids": str(nproc)}
-    for ctrl, limit in want.items():
-        if ctrl == "memory" and memory_mb <= 0:
-            continue
-        key = "memory.max" if ctrl == "memory" else "pids.max"
-        group = None
-        if ctrl in delegated.split():
-            group = _make_group(v2, "", f"{name}-{ctrl}", {key: limit})
-        if group is None:
-            key = "memory.limit_in_bytes" if ctrl == "memory" else "pids.max"
-            group = _make_group(f"/sys/fs/cgroup/{ctrl}", ctrl, name, {key: limit})
-        if group is not None:
-            out[ctrl] = group
-    return out
-
-
-def _children(pid: int) -> list[int]:
-    out: list[int] = []
-    for task in Path(f"/proc/{pid}/task").glob("*/children"):
-        with contextlib.suppress(OSError, ValueError):
-            out += [int(c) for c in task.read_text().split()]
-    return out
-
-
-def tree(pid: int) -> list[int]:
-    """`pid` and all its live descendants (from ``/proc``)."""
-    seen, frontier = [pid], [pid]
-    while frontier:
-        frontier = [c for p in frontier for c in _children(p) if c not in seen]
-        seen += frontier
-    return seen
-
-
-def _rss_mb(pids: list[int]) -> float:
-    page = os.sysconf("SC_PAGE_SIZE") if hasattr(os, "sysconf") else 4096
-    total = 0
-    for p in pids:
-        with contextlib.suppress(OSError, ValueError, IndexError):
-            total += int(Path(f"/proc/{p}/statm").read_text().split()[1])
-    return total * page / 2**20
-
-
 _HIDDEN: set[str] = set()
-#: covered in every child besides the paths given to `hide`: the leaderboard's configuration
-#: folder (key and secret files) and the key file named by the environment
-DEFAULT_HIDDEN: tuple[str, ...] = ("~/.config/reach-envs", "$REACH_LEADERBOARD_KEY")
+#: covered in every child besides the paths given to `hide` (where they fall inside a folder the
+#: child may read): the leaderboard's configuration folder (key and secret files), the key file
+#: named by the environment, the leaderboard's home (results, cell cache)
+DEFAULT_HIDDEN: tuple[str, ...] = (
+    "~/.config/reach-envs",
+    "$REACH_LEADERBOARD_KEY",
+    "$REACH_LEADERBOARD_HOME",
+    "reach-leaderboard",
+)
 
 
 def hide(path: str | os.PathLike[str]) -> None:
@@ -199,6 +156,18 @@ def _default_hidden() -> set[str]:
         path = os.path.expandvars(os.path.expanduser(p))
         if path and "$" not in path and os.path.exists(path):
             out.add(os.path.realpath(path))
+    return out
+
+
+def _package_dirs() -> list[str]:
+    """The folders of the project's packages (`PACKAGES`), found without importing them."""
+    import importlib.util
+
+    out: list[str] = []
+    for name in PACKAGES:
+        with contextlib.suppress(ImportError, ValueError):
+            spec = importlib.util.find_spec(name)
+            out += list(spec.submodule_search_locations or []) if spec else []
     return out
 
 
@@ -255,12 +224,20 @@ def sweep_stale(force: bool = False) -> None:
 
 
 def child_env(home: str) -> dict[str, str]:
-    """The child's environment: the parent's without `SECRET_ENV`, home and temp files in the
-    working directory `home`, one BLAS/OpenMP thread, no bytecode writes."""
-    env = {k: v for k, v in os.environ.items() if k not in SECRET_ENV}
+    """The child's environment: the parent's variables of `CHILD_ENV_NAMES` and
+    `CHILD_ENV_PREFIXES` and those `CHILD_ENV_EXTRA` lists (never `SECRET_ENV`), home, temporary
+    files and every cache folder (`HOME_ENV`) in the working directory `home` (the only folder
+    the child may write), one BLAS/OpenMP thread, no bytecode writes."""
+    extra = {n.strip() for n in os.environ.get(CHILD_ENV_EXTRA, "").split(",") if n.strip()}
+    env = {
+        k: v
+        for k, v in os.environ.items()
+        if (k in CHILD_ENV_NAMES or k.startswith(CHILD_ENV_PREFIXES) or k in extra)
+        and k not in SECRET_ENV
+    }
     env.setdefault("OMP_NUM_THREADS", "1")
     env.setdefault("MKL_NUM_THREADS", "1")
-    for key in ("HOME", "TMPDIR", "TMP", "TEMP", "MPLCONFIGDIR"):
+    for key in HOME_ENV:
         env[key] = home
     env["PYTHONDONTWRITEBYTECODE"] = "1"
     return env
@@ -274,6 +251,8 @@ class Jail:
         proc: the child (`subprocess.Popen`) once started.
         output_bytes: bytes the child wrote to stdout/stderr (all of them, kept or not).
         memory_exceeded: the parent's watch killed the tree for memory beyond `memory_mb`.
+        work_mb: size of the child's working folder (a tmpfs), MiB.
+        watchdog_fired: the watchdog (`arm`) killed the tree at its deadline.
     """
 
     def __init__(
@@ -283,9 +262,14 @@ class Jail:
         nproc: int = DEFAULT_NPROC,
         fsize_mb: int = DEFAULT_FSIZE_MB,
         output_cap: int = OUTPUT_CAP_BYTES,
+        work_mb: int = DEFAULT_WORK_MB,
     ) -> None:
         self.memory_mb, self.nproc, self.fsize_mb = int(memory_mb), int(nproc), int(fsize_mb)
-        self.output_cap = int(output_cap)
+        self.output_cap, self.work_mb = int(output_cap), int(work_mb)
+        self.watchdog_fired = False
+        self._kill_at: float | None = None
+        self._wake = threading.Event()
+        self._watchdog: threading.Thread | None = None
         self.proc: subprocess.Popen[bytes] | None = None
         self.output_bytes = 0
         self.memory_exceeded = False
@@ -299,15 +283,16 @@ class Jail:
         return None if self._dir is None else self._dir / "work"
 
     def start(self, expose: tuple[str, ...] = ()) -> socket.socket:
-        """Start the child; returns the parent's end of the socket to it. `expose`: paths the
-        child must be able to read (besides the interpreter and ``sys.path``) even when a
-        parent directory is closed to others (as ``/root`` is): they are bind-mounted into an
-        otherwise empty view of that directory."""
+        """Start the child; returns the parent's end of the socket to it. `expose`: folders
+        the child must read besides the interpreter, ``sys.path`` and the project's packages
+        (a submission's own folder, a run folder): each is a read-only snapshot of at most
+        `COPY_MB` MiB in the child, whatever the modes of the folders above it."""
         if sys.platform.startswith("linux"):
             sweep_stale()
         self._dir = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-"))
         work = self._dir / "work"
         work.mkdir()
+        (self._dir / "root").mkdir()
         root = hasattr(os, "geteuid") and os.geteuid() == 0
         if root:
             os.chown(work, NOBODY, NOBODY)
@@ -318,7 +303,12 @@ class Jail:
         out_r, out_w = os.pipe()
         cfg = {
             "path": [os.path.abspath(p) if os.path.exists(p) else p for p in sys.path],
-            "expose": [*expose, sys.base_prefix, sys.prefix, *sys.path],
+            "expose": [sys.base_prefix, sys.prefix, *sys.path, *_package_dirs()],
+            "copy": [str(p) for p in expose],
+            "copy_mb": COPY_MB,
+            "root": str(self._dir / "root"),
+            "work": os.path.realpath(work),
+            "work_mb": self.work_mb,
             "hide": sorted(_HIDDEN | _default_hidden()),
             "fd": theirs.fileno(),
             "parent": os.getpid(),
@@ -347,6 +337,25 @@ class Jail:
         self._drain.start()
         return ours
 
+    def arm(self, deadline: float | None) -> None:
+        """Kill the whole tree at `deadline` (``time.monotonic`` seconds; None disarms),
+        whatever the child does with signals; arming again moves the deadline."""
+        self._kill_at = deadline
+        if self._watchdog is None and deadline is not None:
+            self._watchdog = threading.Thread(target=self._watch, daemon=True)
+            self._watchdog.start()
+        self._wake.set()
+
+    def _watch(self) -> None:
+        while self.proc is not None and self.proc.poll() is None:
+            at = self._kill_at
+            if at is not None and time.monotonic() >= at:
+                self.watchdog_fired = True
+                self._kill_all()
+                return
+            self._wake.wait(1.0 if at is None else min(1.0, max(0.0, at - time.monotonic())))
+            self._wake.clear()
+
     def _drain_output(self, fd: int, watch: bool) -> None:
         """Keep the first `output_cap` bytes of the child's output in ``output.log``, drop the
         rest; without a memory cgroup, kill the tree when its resident memory exceeds the
@@ -363,7 +372,7 @@ class Jail:
                     if keep > 0:
                         log.write(chunk[:keep])
                     self.output_bytes += len(chunk)
-                elif watch and _rss_mb(tree(self.proc.pid)) > self.memory_mb:
+                if watch and _rss_mb(tree(self.proc.pid)) > self.memory_mb:  # output or not
                     self.memory_exceeded = True
                     self._kill_all()
         os.close(fd)
@@ -484,4 +493,5 @@ class Jail:
         facts["memory_tree"] = self.memory_mb > 0  # a memory cgroup, or the parent's watch
         facts["pids_cap"] = facts["pids_cap"] or "pids" in self.groups
         facts["output_cap"] = self._drain is not None
+        facts["watchdog"] = self._watchdog is not None
         return facts

@@ -1,10 +1,10 @@
 """The jailed child's first steps, before any import of the submission or of numpy.
 
 `boot` is run by `leaderboard.jail.Jail.start` in a fresh interpreter: it joins the jail's
-cgroups, enters new namespaces with a read-only view of the file system, forks the init of the
-new PID namespace, drops privileges, sets the resource limits and hands the socket to
-`leaderboard.child.child_main` (see `leaderboard.jail` for the whole picture). Only the
-standard library is imported here.
+cgroups, enters new namespaces, forks the init of the new PID namespace, moves into an
+allow-listed, read-only root (`_build_root`; it fails closed), drops privileges, sets the
+resource limits and hands the socket to `leaderboard.child.child_main` (see `leaderboard.jail`
+for the whole picture). Only the standard library is imported here.
 """
 
 from __future__ import annotations
@@ -31,6 +31,18 @@ _KEEP = (
     (os.ST_RELATIME, _MS_RELATIME),
 ) if sys.platform.startswith("linux") else ()  # fmt: skip
 _PR_SET_CHILD_SUBREAPER, _PR_SET_NO_NEW_PRIVS = 36, 38
+#: the ``pivot_root`` system call's number per machine
+_PIVOT_ROOT = {"x86_64": 155, "aarch64": 41, "i686": 217, "ppc64le": 203, "s390x": 217}
+#: host paths every child sees read-only besides the interpreter and ``sys.path``: the system
+#: programs and shared libraries, the loader's cache, the time zone and the CPU list
+SYSTEM_PATHS: tuple[str, ...] = (
+    "/usr",
+    "/etc/ld.so.cache",
+    "/etc/ld.so.conf",
+    "/etc/ld.so.conf.d",
+    "/etc/localtime",
+    "/sys/devices/system/cpu",
+)
 
 
 def _unshare(flags: int) -> bool:
@@ -84,13 +96,10 @@ def _mount_points() -> list[str]:
     return out
 
 
-def _readonly_mounts(work: str) -> bool:
-    """Every mount read-only except `work` (bind-mounted on itself) and a private /dev/shm;
-    True when all of them are."""
-    if not _mount(work, work, None, _MS_BIND | _MS_REC, None):
-        return False
+def _readonly_rest(writable: set[str]) -> bool:
+    """Every mount of the (new) root read-only except `writable`; True when all of them are."""
     for mp in _mount_points():
-        if mp == work:
+        if mp in writable:
             continue
         try:
             st = os.statvfs(mp)
@@ -100,58 +109,139 @@ def _readonly_mounts(work: str) -> bool:
             continue
         keep = sum(ms for st_flag, ms in _KEEP if st.f_flag & st_flag)
         _mount(None, mp, None, _MS_REMOUNT | _MS_BIND | _MS_RDONLY | keep, None)
-    if os.path.isdir("/dev/shm"):
-        _mount("tmpfs", "/dev/shm", "tmpfs", _MS_NOSUID | _MS_NODEV, f"size={SHM_MB}m,mode=1777")
     ok = True
     for mp in _mount_points():
         with contextlib.suppress(OSError):
-            if mp != work and mp != "/dev/shm" and not os.statvfs(mp).f_flag & os.ST_RDONLY:
+            if mp not in writable and not os.statvfs(mp).f_flag & os.ST_RDONLY:
                 ok = False
     return ok
 
 
-def _blocker(path: str) -> str | None:
-    """The outermost directory above `path` that others may not search (e.g. ``/root``)."""
-    parts = Path(path).parents
-    for d in reversed(parts):
-        with contextlib.suppress(OSError):
-            if not os.stat(d).st_mode & 0o001:
-                return str(d)
-    return None
+def _bind(src: str, root: str) -> bool:
+    """Bind `src` (a file or a folder of the host) at the same path below `root`."""
+    dst = root + src
+    try:
+        if os.path.isdir(src):
+            os.makedirs(dst, exist_ok=True)
+        else:
+            os.makedirs(os.path.dirname(dst), exist_ok=True)
+            open(dst, "a").close()
+    except OSError:
+        return False
+    return _mount(src, dst, None, _MS_BIND | _MS_REC, None)
 
 
-def _expose(paths: list[str]) -> None:
-    """Make each of `paths` reachable for an unprivileged uid: a directory above it that others
-    cannot search is covered with an empty tmpfs into which only `paths` are bind-mounted (the
-    rest of that directory stays hidden)."""
-    needed: dict[str, list[str]] = {}
-    for p in sorted({os.path.realpath(p) for p in paths if p and os.path.exists(p)}):
-        b = _blocker(p)
-        if b is not None and not any(p.startswith(q + os.sep) for q in needed.get(b, [])):
-            needed.setdefault(b, []).append(p)
-    for b, inner in needed.items():
-        if any(b.startswith(other + os.sep) for other in needed):
-            continue  # inside another blocked directory: exposed with it
-        fds = [os.open(p, os.O_PATH) for p in inner]
-        if not _mount("tmpfs", b, "tmpfs", _MS_NOSUID | _MS_NODEV, "mode=755,size=1m"):
-            continue
-        ok = True
-        for p, fd in zip(inner, fds, strict=True):
-            try:
-                if os.path.isdir(f"/proc/self/fd/{fd}"):
-                    os.makedirs(p, exist_ok=True)
-                else:
-                    os.makedirs(os.path.dirname(p), exist_ok=True)
-                    open(p, "a").close()
-                ok = _mount(f"/proc/self/fd/{fd}", p, None, _MS_BIND | _MS_REC, None)
-            except OSError:
-                ok = False
-            if not ok:
-                break
-        for fd in fds:
-            os.close(fd)
-        if not ok:  # back to the directory as it was (MNT_DETACH)
-            _libc().umount2(b.encode(), 2)
+def _copy_in(src: str, root: str, cap_mb: int) -> bool:
+    """A read-only snapshot of the folder `src` at the same path below `root`: a tmpfs of
+    `cap_mb` MiB holding a copy of its files (readable by the child's unprivileged uid whatever
+    their modes on the host; symbolic links copied as links, never followed)."""
+    dst = root + src
+    if not os.path.isdir(src) or not _tmpfs(dst, cap_mb, "755"):
+        return False
+    try:
+        for here, dirs, files in os.walk(src):
+            out = dst + here[len(src) :]
+            for name in dirs + files:
+                s_path, d_path = os.path.join(here, name), os.path.join(out, name)
+                if os.path.islink(s_path):
+                    os.symlink(os.readlink(s_path), d_path)
+                elif os.path.isdir(s_path):
+                    os.mkdir(d_path, 0o755)
+                elif os.path.isfile(s_path):
+                    _copy_file(s_path, d_path)
+            dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(here, d))]
+    except OSError:
+        return False
+    return _mount(None, dst, None, _MS_REMOUNT | _MS_RDONLY | _MS_NOSUID | _MS_NODEV, None)
+
+
+def _copy_file(src: str, dst: str) -> None:
+    fd = os.open(dst, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    try:
+        with open(src, "rb") as f:
+            while chunk := f.read(1 << 20):
+                os.write(fd, chunk)
+    finally:
+        os.close(fd)
+
+
+def _allowed(paths: list[str]) -> list[str]:
+    """The existing real paths of `paths`, without those inside another one, sorted."""
+    real = sorted({os.path.realpath(p) for p in paths if p and os.path.exists(p)})
+    out: list[str] = []
+    for p in real:
+        if not any(p == q or p.startswith(q.rstrip("/") + "/") for q in out):
+            out.append(p)
+    return out
+
+
+def _links(root: str) -> None:
+    """The host's top-level symbolic links into the allowed folders (``/lib -> usr/lib``...)."""
+    for name in ("bin", "sbin", "lib", "lib32", "lib64", "libx32"):
+        host = f"/{name}"
+        if os.path.islink(host) and not os.path.lexists(root + host):
+            with contextlib.suppress(OSError):
+                os.symlink(os.readlink(host), root + host)
+
+
+def _tmpfs(path: str, mb: int, mode: str) -> bool:
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError:
+        return False
+    return _mount("tmpfs", path, "tmpfs", _MS_NOSUID | _MS_NODEV, f"size={mb}m,mode={mode}")
+
+
+def _pivot(root: str) -> bool:
+    """Make `root` the process's ``/`` and detach the host's tree that was below it."""
+    nr = _PIVOT_ROOT.get(os.uname().machine)
+    if nr is None:
+        return False
+    os.chdir(root)
+    if _libc().syscall(nr, b".", b".") != 0:
+        return False
+    _libc().umount2(b".", 2)  # the old root, stacked on "." by pivot_root(".", ".") (MNT_DETACH)
+    os.chdir("/")
+    return True
+
+
+def _build_root(facts: dict[str, bool], c: dict[str, Any]) -> None:
+    """The child's whole file system, by allow-list: a small tmpfs root into which only the
+    paths of ``c["expose"]`` (the interpreter, ``sys.path``, the project's packages) and
+    `SYSTEM_PATHS`, a snapshot of each folder of ``c["copy"]`` (the submission's own),
+    ``/dev/null|zero|urandom|random`` and this PID namespace's ``/proc`` go, all read-only;
+    a private ``/dev/shm`` and the working folder (``$HOME``) are size-capped tmpfs. The
+    paths of ``c["hide"]`` are covered where they fall inside an allowed folder. Records
+    ``allowlist_fs``, ``work_tmpfs``, ``secrets_hidden`` and ``readonly_fs`` in `facts`;
+    exits (`_refuse`) when any part cannot be made."""
+    root, work = c["root"], c["work"]
+    if not _mount("tmpfs", root, "tmpfs", _MS_NOSUID | _MS_NODEV, "mode=755,size=4m"):
+        _refuse("cannot mount its root tmpfs")
+    ok = all(_bind(p, root) for p in _allowed([*c["expose"], *SYSTEM_PATHS]))
+    for p in c["copy"]:
+        if not _copy_in(os.path.realpath(p), root, int(c["copy_mb"])):
+            _refuse(
+                f"cannot snapshot {p} (more than {c['copy_mb']} MiB, or unreadable); put the "
+                "submission and the files it needs in a folder of their own"
+            )
+    for dev in ("null", "zero", "urandom", "random"):
+        ok &= _bind(f"/dev/{dev}", root)
+    ok &= _bind("/proc", root) and _tmpfs(root + "/dev/shm", SHM_MB, "1777")
+    facts["work_tmpfs"] = _tmpfs(root + work, int(c["work_mb"]), "1777")
+    _links(root)
+    facts["secrets_hidden"] = _hide([root + p for p in c["hide"] if os.path.lexists(root + p)])
+    if not (ok and facts["work_tmpfs"] and _pivot(root)):
+        _refuse("cannot bind the runtime, the devices or its working folder into its root")
+    facts["allowlist_fs"] = True
+    facts["readonly_fs"] = _readonly_rest({work, "/dev/shm"})
+    os.chdir(work)
+
+
+def _refuse(why: str) -> None:
+    """Fail closed: in its own mount namespace the child runs on the allow-listed root or not
+    at all (the parent reports the exit with this line of output)."""
+    os.write(2, f"the jail could not build the child's file system: {why}\n".encode())
+    os._exit(70)
 
 
 def _hide(paths: list[str]) -> bool:
@@ -166,25 +256,19 @@ def _hide(paths: list[str]) -> bool:
     return ok
 
 
-def _enter_namespaces(facts: dict[str, bool], root: bool, c: dict[str, Any]) -> None:
-    """New mount, network, PID, IPC and UTS namespaces (and a user namespace when not root);
-    the paths of ``c["expose"]`` made readable, those of ``c["hide"]`` covered, every mount
-    read-only but the working directory. Records what held in `facts`."""
+def _enter_namespaces(facts: dict[str, bool], root: bool) -> bool:
+    """New mount, network, PID, IPC and UTS namespaces (and a user namespace when not root),
+    every mount private. Records what held in `facts`; True when the mount namespace is ours."""
     base = _NEWNS | _NEWNET | _NEWPID | _NEWIPC | _NEWUTS
     if not root:
         if _unshare_user(base, 0):
             facts["userns"] = True
         elif not _unshare(base):  # without a user namespace a non-root user cannot unshare
-            return
+            return False
     elif not _unshare(base):
-        return
+        return False
     facts["netns"] = facts["pidns"] = True
-    if _mount(None, "/", None, _MS_REC | _MS_PRIVATE, None):
-        _expose(list(c["expose"]))
-        facts["secrets_hidden"] = _hide(list(c["hide"]))
-    work = os.path.realpath(os.getcwd())
-    facts["readonly_fs"] = _readonly_mounts(work)
-    os.chdir(work)  # onto the writable bind mount (the old cwd is the read-only one below it)
+    return _mount(None, "/", None, _MS_REC | _MS_PRIVATE, None)
 
 
 def _drop_privileges(facts: dict[str, bool], root: bool) -> None:
@@ -246,7 +330,7 @@ def boot(c: dict[str, Any]) -> None:
         for procs in c["cgroups"]:
             _write(procs, str(os.getpid()))
         root = os.geteuid() == 0
-        _enter_namespaces(facts, root, c)
+        own_mounts = _enter_namespaces(facts, root)
         die_with_parent(signal.SIGKILL)  # (a new user namespace clears it)
         if os.getppid() != c["parent"]:
             os._exit(1)
@@ -259,6 +343,8 @@ def boot(c: dict[str, Any]) -> None:
                 _wait_and_exit(pid)
             os.close(alive_w)
             _mount("proc", "/proc", "proc", _MS_NOSUID | _MS_NODEV | _MS_NOEXEC, None)
+            if own_mounts:
+                _build_root(facts, c)
         else:
             _prctl(_PR_SET_CHILD_SUBREAPER, 1)  # orphans stay in reach of `Jail.kill`
         _drop_privileges(facts, root)

@@ -9,6 +9,7 @@ files; the weights are loaded in the child (`baselines.rl.runs.load_policy`: wei
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import shlex
@@ -35,12 +36,25 @@ def check_run_folder(run_dir: str | Path) -> dict[str, Any]:
     """The run folder's config after checking, without loading any of it, that it holds what
     scoring needs (config, policy weights, predictor checkpoint). Raises
     `baselines.rl.runs.RunFolderError` naming the problem and the fix."""
-    from baselines.rl.runs import MODEL_FILE, POLICY_FILE, RunFolderError, read_run_config
+    from baselines.rl.runs import (
+        MAX_RUN_FILE_BYTES,
+        MODEL_FILE,
+        POLICY_FILE,
+        RunFolderError,
+        read_run_config,
+    )
+    from human_models.fileio import BoundedReadError, check_size
 
     run_dir = Path(run_dir)
     cfg = read_run_config(run_dir)
     fix = f"re-create it with `reach-envs train ... --out {run_dir}`"
     zpath, own = run_dir / MODEL_FILE, run_dir / POLICY_FILE
+    for path in (own, zpath):  # sizes as declared (a sparse file counts whole), before reading
+        try:
+            if path.is_file():
+                check_size(path, MAX_RUN_FILE_BYTES, fix)
+        except BoundedReadError as exc:
+            raise RunFolderError(str(exc)) from None
     if not own.is_file():
         if not zpath.is_file():
             raise RunFolderError(f"{zpath}: missing (training did not finish?); {fix}")
@@ -57,17 +71,23 @@ def check_run_folder(run_dir: str | Path) -> dict[str, Any]:
 
 def run_sha256(run_dir: str | Path, cfg: dict[str, Any]) -> str:
     """SHA-256 (hex) over the files that decide the run's actions: ``config.json``, the policy
-    weights (``policy.pth``, else ``model.zip``) and the predictor checkpoint."""
-    from baselines.rl.runs import CONFIG_FILE, MODEL_FILE, POLICY_FILE
+    weights (``policy.pth``, else ``model.zip``) and the predictor checkpoint, each confined to
+    the run folder, its size checked first and its bytes hashed in 1 MiB blocks
+    (`human_models.fileio.BoundedReadError` otherwise)."""
+    from baselines.rl.runs import CONFIG_FILE, MAX_RUN_FILE_BYTES, MODEL_FILE, POLICY_FILE
+    from human_models.fileio import check_size, confined, file_sha256
 
     run_dir = Path(run_dir)
     weights = run_dir / POLICY_FILE if (run_dir / POLICY_FILE).is_file() else run_dir / MODEL_FILE
     names = [CONFIG_FILE, weights.name]
     if cfg["predictor"].get("checkpoint"):
         names.append(str(cfg["predictor"]["checkpoint"]))
+    fix = "keep the run folder as `reach-envs train` wrote it"
     h = hashlib.sha256()
     for name in names:
-        h.update(name.encode() + b"\0" + hashlib.sha256((run_dir / name).read_bytes()).digest())
+        path = confined(run_dir, name, fix)
+        check_size(path, MAX_RUN_FILE_BYTES, fix)
+        h.update(name.encode() + b"\0" + bytes.fromhex(file_sha256(path)))
     return h.hexdigest()
 
 
@@ -154,7 +174,8 @@ def submit_policy(
     from leaderboard.store import load_results, save_result
 
     entry = policy_entry(run_dir, name)
-    check_submission_name(entry.name, entry.spec.target, load_results(results_dir)[0])
+    clean = check_submission_name(entry.name, entry.spec.target, load_results(results_dir)[0])
+    entry = dataclasses.replace(entry, name=clean)
     cmd = command or f"reach-leaderboard submit-policy {shlex.quote(str(run_dir))}"
     rec = score_policy(entry, suite, command=cmd, seal=seal, workers=workers, online=online)
     blocks = rec["tasks"].values()

@@ -71,9 +71,18 @@ class SandboxedPolicy(SandboxedPredictor):
 
     def start(self) -> SandboxedPolicy:
         """Start the jailed child (the run folder readable in it) and load the run there."""
+        from human_models.fileio import BoundedReadError, check_folder
+        from leaderboard.sandbox import MAX_FOLDER_BYTES, MAX_FOLDER_FILES
+
+        fix = "move checkpoints/ and tb/ out of the run folder (scoring reads none of them)"
+        try:  # the child sees a snapshot of the run folder: bounded before it is made
+            check_folder(self.run_dir, MAX_FOLDER_BYTES, MAX_FOLDER_FILES, fix)
+        except (BoundedReadError, OSError) as exc:
+            raise SubmissionFailure("factory", f"{self.run_dir}: {exc}") from None
         self._deadline = time.monotonic() + self.limits.wall_s
         self._jail = Jail(self.limits.memory_mb)
         self._conn = Connection(self._jail.start((str(self.run_dir),)).detach())
+        self._jail.arm(self._deadline)
         hello = self._recv("start").value
         facts = hello.get("isolation") if isinstance(hello, dict) else None
         self.isolation = self._jail.isolation(facts if isinstance(facts, dict) else {})

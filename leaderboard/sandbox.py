@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import os
 import time
-from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from typing import Any
 
@@ -33,79 +32,21 @@ import numpy as np
 
 from baselines.base import Belief, Frame, frames_of
 from human_models import Layout, ReachDataset
+from human_models.fileio import BoundedReadError, check_folder
 from leaderboard import wire
 from leaderboard.failures import FAILURE_CAUSES, SubmissionFailure
 from leaderboard.jail import Jail
+from leaderboard.public import public_view
+from leaderboard.spec import DEFAULT_MEMORY_MB, DEFAULT_WALL_S, FactorySpec, Limits
 
-#: default limits of one (submission, task) run
-DEFAULT_WALL_S = 600.0
-DEFAULT_MEMORY_MB = 3072
-
-
-@dataclass(frozen=True)
-class FactorySpec:
-    """How to build a predictor: an import path, or a built-in registry name with options.
-
-    Attributes:
-        target: ``module:attr``, ``path/to/file.py:attr`` or ``builtin:NAME``.
-        options: keyword options of a built-in predictor (`baselines.make`).
-        tiny: built-ins only: start from the predictor class's ``"tiny"`` preset (small CPU
-            configuration), then apply ``options``.
-    """
-
-    target: str
-    options: dict[str, Any] = field(default_factory=dict)
-    tiny: bool = False
-
-    def __post_init__(self) -> None:
-        mod, sep, attr = self.target.rpartition(":")
-        if not sep or not mod or not attr:
-            raise ValueError(
-                f"factory {self.target!r} must look like 'package.module:factory' or "
-                "'path/to/file.py:factory' (a module path, a colon, a callable's name)"
-            )
-        if (self.options or self.tiny) and not self.is_builtin:
-            raise ValueError("options and tiny apply to builtin:NAME factories only")
-
-    @classmethod
-    def builtin(cls, name: str, **options: Any) -> FactorySpec:
-        """The registered predictor `name` (`baselines.make(name, **options)`)."""
-        return cls(f"builtin:{name}", dict(options))
-
-    @property
-    def is_builtin(self) -> bool:
-        """A ``builtin:NAME`` factory (trusted code)."""
-        return self.target.startswith("builtin:")
-
-    @property
-    def builtin_name(self) -> str | None:
-        """NAME of a ``builtin:NAME`` factory, else None."""
-        return self.target.split(":", 1)[1] if self.is_builtin else None
-
-    def to_dict(self) -> dict[str, Any]:
-        """``{target, options, tiny}`` (part of a record's ``predictor`` field)."""
-        return {"target": self.target, "options": dict(self.options), "tiny": self.tiny}
-
-
-@dataclass(frozen=True)
-class Limits:
-    """Limits of one sandboxed run.
-
-    Attributes:
-        wall_s: wall-clock seconds from the child's start to the last call.
-        memory_mb: memory of the child's whole process tree (a memory cgroup, else the
-            parent's watch) and the address-space limit (RLIMIT_AS) of each of its processes,
-            MiB; 0 = none.
-    """
-
-    wall_s: float = DEFAULT_WALL_S
-    memory_mb: int = DEFAULT_MEMORY_MB
-
-    def __post_init__(self) -> None:
-        if not self.wall_s > 0:
-            raise ValueError(f"wall_s must be > 0 seconds, got {self.wall_s}")
-        if self.memory_mb < 0:
-            raise ValueError(f"memory_mb must be >= 0 MiB (0 = no limit), got {self.memory_mb}")
+__all__ = [
+    "DEFAULT_MEMORY_MB",
+    "DEFAULT_WALL_S",
+    "FactorySpec",
+    "Limits",
+    "SandboxedPredictor",
+    "validate_factory",
+]
 
 
 def _child_spec(spec: FactorySpec) -> dict[str, Any]:
@@ -119,6 +60,26 @@ def _child_spec(spec: FactorySpec) -> dict[str, Any]:
 
 
 # -- the parent ------------------------------------------------------------------------------------
+
+
+#: most bytes and entries of a file submission's folder (its snapshot in the child and its
+#: part of the cell key; the child's tmpfs for it is `leaderboard.jail.COPY_MB`)
+MAX_FOLDER_BYTES, MAX_FOLDER_FILES = 200 << 20, 10_000
+
+
+def _exposed(mod: str) -> tuple[str, ...]:
+    """What the child must read of a submission besides ``sys.path``: a file submission's own
+    folder (read-only; nothing else of the host's folders), checked against
+    `MAX_FOLDER_BYTES` and `MAX_FOLDER_FILES` (`SubmissionFailure` otherwise)."""
+    if not os.path.isabs(mod):
+        return ()
+    folder = os.path.dirname(mod)
+    fix = "put the submission and the files it needs in a folder of their own"
+    try:
+        check_folder(folder, MAX_FOLDER_BYTES, MAX_FOLDER_FILES, fix)
+    except (BoundedReadError, OSError) as exc:
+        raise SubmissionFailure("import", f"{mod}: {exc}") from None
+    return (folder,)
 
 
 class _Config:
@@ -179,7 +140,8 @@ class SandboxedPredictor:
         self._jail = Jail(self.limits.memory_mb)
         spec = _child_spec(self.spec)
         mod = spec["target"].rpartition(":")[0]
-        self._conn = Connection(self._jail.start((mod,) if os.path.isabs(mod) else ()).detach())
+        self._conn = Connection(self._jail.start(_exposed(mod)).detach())
+        self._jail.arm(self._deadline)
         hello = self._recv("start").value
         facts = hello.get("isolation") if isinstance(hello, dict) else None
         self.isolation = self._jail.isolation(facts if isinstance(facts, dict) else {})
@@ -223,6 +185,8 @@ class SandboxedPredictor:
             raise PermissionError("only built-in predictors share a warm sandbox")
         self.spec, self.limits = spec, limits
         self._deadline = time.monotonic() + limits.wall_s
+        if self._jail is not None:
+            self._jail.arm(self._deadline)
         self.update_ms, self.traces, self.forecasts = [], [], []
         self._prefetch, self.layout, self.fit_s = None, None, float("nan")
         self.info = wire.describe_fields(self._call("build", _child_spec(spec)).value)
@@ -260,6 +224,13 @@ class SandboxedPredictor:
             self._jail.kill()
         return SubmissionFailure(cause, detail)
 
+    def _timeout(self, phase: str) -> SubmissionFailure:
+        return self._fail(
+            "timeout",
+            f"{self.spec.target} exceeded the wall-clock limit of {self.limits.wall_s:g} s "
+            f"during {phase}() (its whole process tree was killed)",
+        )
+
     def _died(self, phase: str) -> SubmissionFailure:
         """The failure of a child that closed its pipe: memory, a signal or an exit."""
         assert self._jail is not None
@@ -270,19 +241,16 @@ class SandboxedPredictor:
         `wire.Message`; an error reply, a timeout, a dead child or a malformed message is a
         `SubmissionFailure`."""
         assert self._conn is not None and self._jail is not None, "sandbox not started"
-        left = self.time_left_s
-        if left <= 0 or not self._conn.poll(left):
-            raise self._fail(
-                "timeout",
-                f"{self.spec.target} exceeded the wall-clock limit of {self.limits.wall_s:g} s "
-                f"during {phase}()",
-            )
         cap = wire.message_cap() if cap is None else cap
         try:
-            raw = self._conn.recv_bytes(maxlength=cap)
-        except (EOFError, OSError) as exc:
-            if "bad message length" not in str(exc):
-                raise self._died(phase) from None
+            raw = wire.read_frame(self._conn.fileno(), cap, self._deadline)
+        except TimeoutError:
+            raise self._timeout(phase) from None
+        except (EOFError, OSError):
+            if self._jail.watchdog_fired:
+                raise self._timeout(phase) from None
+            raise self._died(phase) from None
+        except wire.FrameTooLarge:
             cause = "invalid_belief" if phase in ("update", "reset") else "protocol"
             raise self._fail(
                 cause,
@@ -323,6 +291,8 @@ class SandboxedPredictor:
         try:
             self._conn.send((op, *args))
         except (OSError, ValueError) as exc:
+            if self._jail is not None and self._jail.watchdog_fired:
+                raise self._timeout(op) from None
             raise self._fail("crash", f"cannot reach the child during {op}() ({exc})") from exc
         return time.perf_counter()
 
@@ -354,10 +324,11 @@ class SandboxedPredictor:
         return self._allow_label and bool(self.info.get("uses_label"))
 
     def fit(self, dataset: ReachDataset) -> SandboxedPredictor:
-        """Fit the child's predictor on `dataset` (sent through the pipe); ``fit_s`` is the
+        """Fit the child's predictor on `dataset` (its `leaderboard.public.public_view` is what
+        crosses the pipe: no seed, no profile, opaque person ids); ``fit_s`` is the
         parent's measure of it, from the moment the dataset is sent to the reply (a value outside
         [0, wall-clock limit] is a contract error)."""
-        _, fit_s = self._timed("fit", dataset, from_sent=True)
+        _, fit_s = self._timed("fit", public_view(dataset), from_sent=True)
         if not 0.0 <= fit_s <= self.limits.wall_s + 1.0:
             raise self._fail("fit", f"{self.spec.target}: fit took an impossible {fit_s!r} s")
         self.fit_s = fit_s

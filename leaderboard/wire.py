@@ -3,8 +3,9 @@
 A message is ``uint32 header length | JSON header | buffers``. The header is
 ``{"s": status, "v": value, "a": [[name, shape], ...]}``: ``status`` is ``"ok"`` or
 ``"error"``, ``value`` plain JSON, and each named array is a little-endian float64 buffer of
-that shape, in order. The parent reads a message with ``Connection.recv_bytes(maxlength)``
-(a message over the cap is refused before its body is read) and `decode` rebuilds the arrays
+that shape, in order. The parent reads a message with `read_frame`: a deadline on every
+byte (a partial frame is a timeout) and a cap (a message over it is refused before its body is
+read); `decode` rebuilds the arrays
 with `np.frombuffer`: nothing the child sends is ever unpickled, so no object of the child can
 run code in the parent. `belief_parts` then checks the arrays of one belief against the
 contract's fixed, bounded shapes (`baselines.base.Belief`).
@@ -15,7 +16,10 @@ The parent → child direction stays pickled (the parent is trusted).
 from __future__ import annotations
 
 import json
+import os
+import select
 import struct
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
@@ -33,6 +37,8 @@ DETAIL_CAP = 4000
 #: the largest (K) a belief may have (far above every layout)
 MAX_TARGETS = 1024
 _LEN = struct.Struct("<I")
+#: the frame headers of `multiprocessing.connection` (a big-endian int32, -1 then a uint64)
+_FRAME, _FRAME_LONG = struct.Struct("!i"), struct.Struct("!Q")
 _PARTS = ("probs", "mean", "precision", "forecast")
 
 
@@ -53,6 +59,39 @@ class Message:
     status: str
     value: Any
     arrays: dict[str, np.ndarray]
+
+
+class FrameTooLarge(WireError):
+    """A frame announces more bytes than the reply may have (refused before its body)."""
+
+
+def _read_exact(fd: int, n: int, deadline: float) -> bytes:
+    """`n` bytes from `fd` by `deadline` (``time.monotonic``); `TimeoutError` when it
+    passes first (a partial read included), `EOFError` when the peer closes."""
+    parts: list[bytes] = []
+    while n > 0:
+        left = deadline - time.monotonic()
+        if left <= 0 or not select.select([fd], [], [], left)[0]:
+            raise TimeoutError("the deadline passed before the reply was complete")
+        chunk = os.read(fd, min(n, 1 << 20))
+        if not chunk:
+            raise EOFError("the child closed its end")
+        parts.append(chunk)
+        n -= len(chunk)
+    return b"".join(parts)
+
+
+def read_frame(fd: int, cap: int, deadline: float) -> bytes:
+    """The next frame a `multiprocessing.connection.Connection` sent on socket `fd`, of at most
+    `cap` bytes, complete by `deadline` (``time.monotonic`` seconds). Raises `TimeoutError`
+    (a partial frame counts: a child that announces 100 bytes and sends 10 times out),
+    `EOFError` (closed) or `FrameTooLarge` (refused before the body is read)."""
+    (size,) = _FRAME.unpack(_read_exact(fd, _FRAME.size, deadline))
+    if size == -1:
+        (size,) = _FRAME_LONG.unpack(_read_exact(fd, _FRAME_LONG.size, deadline))
+    if size < 0 or size > cap:
+        raise FrameTooLarge(f"a frame of {size} bytes exceeds the {cap}-byte cap")
+    return _read_exact(fd, size, deadline)
 
 
 def header_cap(n_beliefs: int = 0) -> int:

@@ -13,13 +13,13 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 import pytest
 
 from leaderboard.cells import CellCache, CellSeal, cell_key, code_version, make_cells
 from leaderboard.entries import builtin_entries
+from leaderboard.results import without_timings
 from leaderboard.runner import run_suite
 from leaderboard.seal import SPLIT_TAG, SYNTHESIS_TAG, Seal, data_seeds
 
@@ -29,8 +29,6 @@ import bad_predictors as bad  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[1]
 KEY = b"0123456789abcdef" * 4
-#: record fields that hold wall-clock measurements (the only ones allowed to differ)
-TIMING = frozenset({"wall_s", "phases_s", "fit_s", "latency_ms", "created_utc", "environment"})
 PREDICTORS = ["random", "nearest_direction"]
 
 
@@ -41,13 +39,7 @@ def two_seed_suite():
     return dataclasses.replace(suite, tasks=(task,))
 
 
-def scores(value: Any) -> Any:
-    """`value` (records) without the fields of `TIMING`, recursively."""
-    if isinstance(value, dict):
-        return {k: scores(v) for k, v in value.items() if k not in TIMING}
-    if isinstance(value, list):
-        return [scores(v) for v in value]
-    return value
+scores = without_timings  # records up to their wall-clock fields
 
 
 @pytest.fixture(scope="module")

@@ -198,27 +198,27 @@ def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
     assert not _with_cmdline(_load("double_fork").MARK)
 
 
-def test_the_secret_is_not_in_the_child(monkeypatch) -> None:
+def test_the_secret_is_not_in_the_child(monkeypatch, tmp_path) -> None:
     import leaderboard.jail
 
     monkeypatch.setenv("REACH_LEADERBOARD_SECRET", "s3cret-value-xyz")
     report = validate_factory(_spec("reads_secret"), timeout_s=60)
     assert report["predictor"]["name"].startswith("found:")
     assert "s3cret-value-xyz" not in report["predictor"]["name"]
-    # a key file anyone may read: visible to the child until the leaderboard hides it
-    key = Path("/tmp") / f"reach-test-key-{os.getpid()}"
+    # a key file anyone may read, in the submission's own folder (the one host folder the
+    # child sees): visible to the child until the leaderboard hides it
+    shutil.copy(ATTACKS / "reads_secret.py", tmp_path / "reads_secret.py")
+    spec = FactorySpec(f"{tmp_path / 'reads_secret.py'}:make")
+    key = tmp_path / "reach-test-key"
     key.write_text("file-secret-abc")
     key.chmod(0o644)
     monkeypatch.setenv("REACH_ATTACK_SECRET_FILE", str(key))
     monkeypatch.setattr(leaderboard.jail, "_HIDDEN", set())
-    try:
-        assert "file-secret-abc" in validate_factory(_spec("reads_secret"))["predictor"]["name"]
-        leaderboard.jail.hide(key)
-        report = validate_factory(_spec("reads_secret"))
-        assert "file-secret-abc" not in report["predictor"]["name"]
-        assert report["isolation"]["secrets_hidden"]
-    finally:
-        key.unlink()
+    assert "file-secret-abc" in validate_factory(spec)["predictor"]["name"]
+    leaderboard.jail.hide(key)
+    report = validate_factory(spec)
+    assert "file-secret-abc" not in report["predictor"]["name"]
+    assert report["isolation"]["secrets_hidden"]
 
 
 def test_no_process_survives_validate() -> None:

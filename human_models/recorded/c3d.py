@@ -34,6 +34,10 @@ from human_models.recorded.raw import SCALE_TO_M, UNITS, RawReach
 _Segment = tuple[int, int, str, str]
 
 
+#: largest C3D file read, bytes (checked before ezc3d reads it whole)
+MAX_C3D_BYTES = 256 << 20
+
+
 def read_c3d(
     path: Path,
     scale_default: float,
@@ -54,8 +58,17 @@ def read_c3d(
     Raises:
         ImportError: ezc3d is not installed.
         ValueError: a bad `marker_map` or ``segments`` entry.
-        RecordedDataError: a malformed file or a time outside the recording.
+        RecordedDataError: a malformed file, one over `MAX_C3D_BYTES`, or a time outside
+            the recording.
     """
+    size = path.stat().st_size
+    if size > MAX_C3D_BYTES:
+        raise RecordedDataError(
+            path,
+            "file",
+            f"{size} bytes, more than the {MAX_C3D_BYTES}-byte limit of a C3D "
+            "recording; cut the capture into shorter trials",
+        )
     ezc3d = _import_ezc3d()
     markers = _check_marker_map(marker_map)
     has_joints = any(role != "hand" for role in markers.values())

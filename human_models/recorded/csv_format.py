@@ -44,6 +44,10 @@ from human_models.recorded.raw import RawReach
 CSV_REQUIRED: tuple[str, ...] = ("trajectory", "t", "hand_x", "hand_y", "hand_z", "target")
 CSV_JOINT_COLUMNS: tuple[str, ...] = tuple(f"{j}_{a}" for j in JOINT_NAMES for a in "xyz")
 CSV_OPTIONAL: tuple[str, ...] = ("start", "subject")
+#: largest CSV file read, bytes (checked before it is opened)
+MAX_CSV_BYTES = 64 << 20
+#: most data rows read from one CSV file (the parsed rows take memory in proportion)
+MAX_CSV_ROWS = 1_000_000
 
 
 def read_csv(
@@ -56,8 +60,17 @@ def read_csv(
         ignore: extra columns to skip.
 
     Raises:
-        RecordedDataError: a malformed file (names the line and column).
+        RecordedDataError: a malformed file (names the line and column), one over
+            `MAX_CSV_BYTES` or `MAX_CSV_ROWS`.
     """
+    size = path.stat().st_size
+    if size > MAX_CSV_BYTES:
+        raise RecordedDataError(
+            path,
+            "file",
+            f"{size} bytes, more than the {MAX_CSV_BYTES}-byte limit of a CSV "
+            "recording; split it into files of fewer reaches, or convert it to .npz",
+        )
     try:
         with open(path, encoding="utf-8-sig", newline="") as fh:
             reader = csv.reader(fh)
@@ -273,10 +286,16 @@ class _Frames:
 def _read_rows(cols: _Columns, reader: Any, hline: int, default_subject: str) -> list[RawReach]:
     reaches: dict[str, _Frames] = {}
     line = hline
+    n_rows = 0
     for row in reader:
         line = reader.line_num
         if _skip(row):
             continue
+        n_rows += 1
+        if n_rows > MAX_CSV_ROWS:
+            raise RecordedDataError(
+                cols.path, _where(line), f"more than {MAX_CSV_ROWS} data rows; split the file"
+            )
         key = cols.key(row, line, default_subject)
         r = reaches.get(key.rid)
         if r is None:

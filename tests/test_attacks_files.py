@@ -1,0 +1,162 @@
+"""Attacks on the parent through the files it reads before any jail exists: a run folder's
+sparse weights, a checkpoint path out of the folder, deep JSON, junk weights, a huge CSV, and
+a file submission whose helper module changes under a cached cell. Each refusal must be a
+message naming the fix (never a traceback) and keep the parent's memory bounded."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from baselines.rl.runs import (
+    CONFIG_FILE,
+    POLICY_FILE,
+    RUN_FORMAT,
+    RUN_VERSION,
+    RunFolderError,
+    load_policy,
+    read_run_config,
+)
+from human_models.data import ReachDataset
+from human_models.errors import RecordedDataError
+from human_models.fileio import BoundedReadError
+from human_models.recorded import csv_format, load_recorded
+from leaderboard.cells import entry_code
+from leaderboard.entries import Entry
+from leaderboard.policy_entry import check_run_folder, run_sha256
+from leaderboard.sandbox import FactorySpec
+
+ROOT = Path(__file__).resolve().parents[1]
+DEEP = 100_000
+
+
+def _config(**predictor: object) -> dict:
+    return {
+        "format": RUN_FORMAT, "version": RUN_VERSION, "env_id": "ReachEnvs/Handover-v0",
+        "env_kwargs": {}, "algo": "ppo", "seed": 0, "env_spec": {},
+        "predictor": {"name": "none", "config": None, "checkpoint": None, **predictor},
+    }  # fmt: skip
+
+
+def _run(tmp_path: Path, cfg: dict | str) -> Path:
+    run = tmp_path / "run"
+    run.mkdir(exist_ok=True)
+    (run / CONFIG_FILE).write_text(cfg if isinstance(cfg, str) else json.dumps(cfg))
+    return run
+
+
+def test_a_sparse_3_gib_policy_is_refused_before_it_is_read(tmp_path: Path) -> None:
+    """``submit-policy`` on a run folder whose ``policy.pth`` is a 3 GiB sparse file: a one-line
+    refusal, and the parent's peak memory stays far below the file's size."""
+    run = _run(tmp_path, _config())
+    with open(run / POLICY_FILE, "wb") as f:
+        f.truncate(3 << 30)
+    with pytest.raises(RunFolderError, match="limit"):
+        check_run_folder(run)
+    with pytest.raises(BoundedReadError, match="limit"):
+        run_sha256(run, _config())
+    script = (
+        "import resource, sys\n"
+        "from leaderboard.cli.board import main\n"
+        "try:\n"
+        f"    code = main(['submit-policy', {str(run)!r}, '--suite', 'quick', '--tasks', "
+        "'handover', '--no-online'])\n"
+        "except SystemExit as exc:\n"
+        "    code = exc.code\n"
+        "print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss >> 10, code)\n"
+    )
+    env = {**os.environ, "REACH_LEADERBOARD_HOME": str(tmp_path / "home")}
+    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
+                         text=True, timeout=300)  # fmt: skip
+    peak_mb, code = out.stdout.split("PEAK")[-1].split()
+    assert int(peak_mb) < 1024, out.stdout
+    assert code not in ("0", "None") and "Traceback" not in out.stderr, out.stderr[-2000:]
+    assert "limit" in out.stderr + out.stdout
+
+
+@pytest.mark.parametrize("where", ["../secret", "ABS", "link"])
+def test_a_checkpoint_path_cannot_leave_the_run_folder(tmp_path: Path, where: str) -> None:
+    secret = tmp_path / "secret"
+    secret.write_bytes(b"private")
+    secret.chmod(0o600)
+    run = tmp_path / "run"
+    run.mkdir()
+    (run / POLICY_FILE).write_bytes(b"weights")
+    if where == "link":
+        (run / "ckpt.npz").symlink_to(secret)
+        where = "ckpt.npz"
+    elif where == "ABS":
+        where = str(secret)
+    _run(tmp_path, _config(name="pft", checkpoint=where))
+    with pytest.raises(RunFolderError, match=r"relative and stay inside|leads outside"):
+        read_run_config(run)
+    with pytest.raises(BoundedReadError):
+        run_sha256(run, _config(name="pft", checkpoint=where))
+
+
+def test_deep_json_in_a_run_config_is_a_message(tmp_path: Path) -> None:
+    run = _run(tmp_path, '{"a": ' + "[" * DEEP + "]" * DEEP + "}")
+    with pytest.raises(RunFolderError, match="nested deeper"):
+        read_run_config(run)
+
+
+def test_a_deep_npz_header_is_a_message(tmp_path: Path) -> None:
+    path = tmp_path / "deep.npz"
+    header = np.frombuffer(("[" * DEEP + "]" * DEEP).encode(), dtype=np.uint8)
+    empty = np.zeros(0)
+    np.savez(path, header=header, lengths=empty, has_joints=empty, has_angles=empty,
+             t=empty, hand=empty)  # fmt: skip
+    with pytest.raises(RecordedDataError, match="nested deeper"):
+        ReachDataset.load(path)
+
+
+def test_junk_policy_weights_are_a_message(tmp_path: Path) -> None:
+    run = _run(tmp_path, _config())
+    (run / POLICY_FILE).write_bytes(os.urandom(4096))
+    with pytest.raises(RunFolderError, match="do not load"):
+        load_policy(run, _config())
+
+
+def _csv_header() -> str:
+    return ",".join(csv_format.CSV_REQUIRED) + "\n"
+
+
+def test_a_huge_csv_is_refused_before_it_is_parsed(tmp_path: Path) -> None:
+    """An 82 MiB CSV: refused from its size, before a row is parsed."""
+    path = tmp_path / "big.csv"
+    with open(path, "w") as f:
+        f.write(_csv_header())
+        f.truncate(82 << 20)
+    with pytest.raises(RecordedDataError, match="limit of a CSV"):
+        load_recorded(path, layout="sort_bins")
+
+
+def test_a_csv_with_too_many_rows_is_refused(tmp_path: Path, monkeypatch) -> None:
+    monkeypatch.setattr(csv_format, "MAX_CSV_ROWS", 10)
+    path = tmp_path / "rows.csv"
+    rows = [f"r{i // 5},{(i % 5) * 0.01:.2f},0.1,0.2,0.3,0" for i in range(20)]
+    path.write_text(_csv_header() + "\n".join(rows) + "\n")
+    with pytest.raises(RecordedDataError, match="more than 10 data rows"):
+        load_recorded(path, layout="sort_bins")
+
+
+def test_the_cache_key_covers_a_file_submissions_helpers(tmp_path: Path) -> None:
+    """``main.py`` imports ``helper.py``: changing the helper changes the cell key."""
+    (tmp_path / "main.py").write_text("from helper import make\n")
+    (tmp_path / "helper.py").write_text("def make():\n    return 1\n")
+    entry = Entry("mine", FactorySpec(f"{tmp_path / 'main.py'}:make"), "submission")
+    before = entry_code(entry)
+    (tmp_path / "helper.py").write_text("def make():\n    return 2\n")
+    assert entry_code(entry) != before
+    outside = tmp_path.parent / f"{tmp_path.name}-outside.txt"
+    outside.write_text("x")
+    (tmp_path / "link").symlink_to(outside)
+    linked = entry_code(entry)
+    outside.write_text("y" * 10)  # a link is hashed by its target's name, never followed
+    assert entry_code(entry) == linked
