@@ -110,6 +110,8 @@ class Population:
             the rest start).
         log_speed_sd: SD of log speed factor (movement-time scale, log-normal), our choice:
             movement times of different people differ by ~15 % for the same reach.
+        log_speed_mean: mean log speed factor (0: Fitts' law's movement times); not scaled by
+            ``spread`` (it is where people are, not how much they differ).
         lateral_habit_sd: SD of the sideways path bow (fraction of the reach distance), our
             choice.
         arc_habit_m: (mean, uniform half-width) of the extra via-point height (m), our choice.
@@ -136,6 +138,7 @@ class Population:
     base_offset_max_m: float = 0.15
     turn_sd_rad: float = 0.07
     log_speed_sd: float = 0.15
+    log_speed_mean: float = 0.0
     lateral_habit_sd: float = 0.05
     arc_habit_m: tuple[float, float] = (0.04, 0.02)
     via_time: tuple[float, float] = (0.5, 0.04)
@@ -191,7 +194,7 @@ class Population:
         return SubjectProfile(
             subject_id=subject_id,
             height_m=float(np.clip(height, *self.stature_range_m)),
-            speed_factor=float(np.exp(s * self.log_speed_sd * z[3])),
+            speed_factor=float(np.exp(self.log_speed_mean + s * self.log_speed_sd * z[3])),
             lateral_habit=float(s * self.lateral_habit_sd * z[4]),
             arc_habit_m=float(max(self.arc_habit_m[0] + s * self.arc_habit_m[1] * u, 0.0)),
             via_time=float(np.clip(via, *self.via_time_range)),
@@ -204,11 +207,25 @@ class Population:
         )
 
 
-#: Named populations: identical people, the published spreads, twice as diverse.
+#: The population fitted to the registered recordings (``kinect_intent``, ``roag``) by
+#: `human_models.calibration.calibrate` (``python -m human_models.calibration``; values rounded;
+#: docs/results_population.md): every other value is the default population's.
+RECORDED_POPULATION = Population(
+    log_speed_sd=0.10,  # fitted: between-person SD of mean log duration
+    log_speed_mean=-0.16,  # fitted: recorded / twin durations (the files' rates are assumed)
+    base_offset_sd_m=(0.070, 0.053),  # fitted: between-person start SD (1.75 x the defaults)
+    turn_sd_rad=0.123,  # fitted with base_offset_sd_m (same scale)
+    lateral_habit_sd=0.21,  # fitted: mean straightness of the twins (4.2 x the default)
+    arc_habit_m=(0.04, 0.085),  # fitted with lateral_habit_sd (same scale of the half-width)
+)
+
+#: Named populations: identical people, the published spreads, twice as diverse, and the
+#: spreads fitted to the recordings.
 POPULATIONS: dict[str, Population] = {
     "identical": Population(spread=0.0),
     "published": Population(),
     "diverse": Population(spread=2.0),
+    "recorded": RECORDED_POPULATION,
 }
 
 

@@ -257,6 +257,17 @@ def people_interval(
         return np.nanquantile(np.array(reps), [a, 1.0 - a], axis=0)
 
 
+def first_hand_points(ds: ReachDataset) -> tuple[np.ndarray, list[str]]:
+    """(N, 3) the first finite hand point (m) of every reach that has one, and its person."""
+    starts, people = [], []
+    for tr in ds:
+        ok = np.flatnonzero(np.all(np.isfinite(tr.hand), axis=1))
+        if ok.size:
+            starts.append(tr.hand[ok[0]])
+            people.append(tr.subject)
+    return np.array(starts).reshape(-1, 3), people
+
+
 def _free_starts(ds: ReachDataset) -> np.ndarray:
     """(N,) True where a reach starts from a start position (not where the last one ended)."""
     chained = bool(ds.layout.sequences) and scene_rules(ds.layout).chained_starts

@@ -99,10 +99,10 @@ def split_task(ds: ReachDataset, task: Task, seed: int) -> SplitIndices:
     idx = np.arange(len(ds))
     unseen = np.zeros(len(ds), dtype=bool)
     if sp.unseen_people > 0:
-        if np.unique(subj).size < 3:
+        if np.unique(subj).size < 2:
             raise ValueError(
                 f"task {task.name!r} holds people out but its data has "
-                f"{np.unique(subj).size} people; it needs at least 3 (raise `subjects`)"
+                f"{np.unique(subj).size} person; it needs at least 2 (raise `subjects`)"
             )
         unseen = np.isin(subj, _people(subj, sp.unseen_people, rng))
     val = np.zeros(len(ds), dtype=bool)

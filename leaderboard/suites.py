@@ -25,8 +25,9 @@ protocol scores those new people; the seen people's test reaches are a second co
 - ``standard`` — the papers' protocols: PFT's 1-axis and 2-axes tasks with 10 training reaches per
   class and repeated random sub-sampling, PFT's task-prior sequences, HINT's 176-target grid with
   held-out targets, MEDIRL's handover with MediaPipe-like tracking, FST-Trans's assembly.
-- ``recorded`` — one new-people task per public dataset of `human_models.datasets`
-  (``kinect_intent``, ``roag``), offline; runnable once the user has fetched the files.
+- ``recorded`` — one task per public dataset of `human_models.datasets` (``kinect_intent``,
+  ``roag``), offline: new people held out whole and the seen people's own held-out reaches beside
+  them; runnable once the user has fetched the files.
 """
 
 from __future__ import annotations
@@ -357,14 +358,17 @@ def _recorded(name: str, split: SplitSpec, description: str) -> Task:
 
 RECORDED = Suite(
     name="recorded",
-    version="1",
-    description="public recordings, new people (fetch each file first: reach-envs fetch NAME)",
+    version="2",
+    description="public recordings, new people held out whole and the seen people's own "
+    "held-out reaches (fetch each file first: reach-envs fetch NAME)",
     tasks=(
-        _recorded("kinect_intent", SplitSpec("subject", test_fraction=0.5),
-                  "Kinect card making: 6 reach-and-take targets, one actor trains, the other "
-                  "tests"),
+        # seed 0 holds actor A out (fitted on B), seed 1 actor B (fitted on A)
+        _recorded("kinect_intent", SplitSpec("random", test_fraction=0.25, unseen_people=0.5),
+                  "Kinect card making: 6 reach-and-take targets, one actor held out per seed, "
+                  "a quarter of the other's reaches per class tested (seen people)"),
         _recorded("roag", SplitSpec("random", test_fraction=0.2, unseen_people=2 / 7),
-                  "ROAG reaching: 49 goals, 7 participants, 2 held out whole"),
+                  "ROAG reaching: 49 goals, 7 participants, 2 held out whole, one reach per "
+                  "goal of the other five tested (seen people)"),
     ),
 )  # fmt: skip
 

@@ -27,7 +27,7 @@ from human_models.datasets import (
     load_dataset,
     verify,
 )
-from human_models.datasets.cards import cards_markdown
+from human_models.datasets.cards import SUMMARIES_HEADING, cards_markdown
 from human_models.datasets.kinect import KINECT_RATE_HZ, REACH_ACTIONS
 from human_models.datasets.roag import ROAG_RATE_HZ
 from human_models.errors import RecordedDataError
@@ -88,28 +88,37 @@ def fake_kinect(tmp_path: Path) -> bytes:
 
 #: Fake goals (mm) by interval_label, and the fake participants' rows.
 GOALS_MM = {1: (400.0, -50.0, 100.0), 2: (400.0, 0.0, 100.0), 3: (400.0, 50.0, 150.0)}
-HEADER = "h_Sh_x,h_Sh_y,h_Sh_z,h_Wrist_x,h_Wrist_y,h_Wrist_z,h_Wrist_Mid_x,h_Wrist_Mid_y,"
-HEADER += "h_Wrist_Mid_z,h_Elbow_Angle_rad,interval_label,goal_x,goal_y,goal_z"
+#: The real files' columns, in their order: p01 adds the goal columns, p02-p07 end at the label.
+HEADER = ",".join(
+    [f"h_{m}_{a}" for m in ("Elbow", "Sh", "Wrist") for a in "xyz"]
+    + ["h_Elbow_Angle_x", *(f"h_Shoulder_Angle_{a}" for a in "xyz")]
+    + [*(f"h_Wrist_Angle_{a}" for a in "xyz"), *(f"h_Wrist_Mid_{a}" for a in "xyz")]
+    + ["interval_label"]
+)
+GOAL_HEADER = HEADER + ",goal_x,goal_y,goal_z"
+REST_MM = np.array([100.0, 0.0, 50.0])
 
 
-def roag_csv(labels: list[int], n: int = 8) -> str:
-    """A participant's CSV: a reach of `n` frames per label (mid-wrist ending at the goal, the
-    wrist 30 mm off), 3 rows of label 0 between reaches."""
-    lines = [HEADER]
+def roag_csv(labels: list[int], n: int = 8, goals: bool = True, gap: int = 0) -> str:
+    """A participant's CSV laid out as the real files: a reach of `n` frames per label, back to
+    back (mid-wrist from the rest to the goal, the wrist marker 30 mm off), the goal columns only
+    when `goals` (as in p01), `gap` rows of label 0 after each reach."""
+    lines = [GOAL_HEADER if goals else HEADER]
     for lab in labels:
         goal = np.array(GOALS_MM[lab])
         for s in np.linspace(0.0, 1.0, n):
-            mid = np.array([100.0, 0.0, 50.0]) + s * (goal - np.array([100.0, 0.0, 50.0]))
-            row = [0, 200, 300, *(mid + 30.0), *mid, 1.2, lab, *goal]
+            mid = REST_MM + s * (goal - REST_MM)
+            row = [0, 250, 300, 0, 200, 550, *(mid + 30.0), 30.0, -50, 14, 51, -6, 0.3, 0.3]
+            row += [*mid, lab, *(goal if goals else ())]
             lines.append(",".join(f"{v:g}" for v in row))
-        lines += ["0,0,0,0,0,0,0,0,0,0,0,,,"] * 3
+        lines += [",".join(["0"] * 20 + [""] * (3 if goals else 0))] * gap
     return "\n".join(lines) + "\n"
 
 
 def fake_roag(tmp_path: Path, members: dict[str, str] | None = None) -> bytes:
     members = members or {
         "all/p01_h_complete_data.csv": roag_csv([1, 2, 3]),
-        "all/p02_h_complete_data.csv": roag_csv([2, 1, 3, 1]),
+        "all/p02_h_complete_data.csv": roag_csv([2, 1, 3, 1], goals=False),
         "all/readme.txt": "not a participant file",
         "__MACOSX/all/._p01_h_complete_data.csv": "a resource fork, not a participant file",
     }
@@ -153,7 +162,12 @@ def test_data_folder_follows_the_environment(data_home, monkeypatch) -> None:
 
 def test_docs_page_is_the_generated_cards() -> None:
     page = (ROOT / "docs" / "datasets.md").read_text(encoding="utf-8")
-    assert page == cards_markdown(), "run: python -m human_models.datasets.cards docs/datasets.md"
+    fix = "run: python -m human_models.datasets.cards docs/datasets.md --summaries"
+    cards, measured = page.split(SUMMARIES_HEADING)
+    assert cards == cards_markdown() + "\n", fix
+    for name in DATASETS:  # each dataset's --summary, measured on the real file
+        assert f"reach-envs fetch {name} --from FILE --summary" in measured
+    assert "343 reaches, 49 targets" in measured and "356 reaches, 6 targets" in measured
     assert f"{ROAG_RATE_HZ:g} Hz, an ASSUMPTION" in page and "kinect_intent" in page
 
 
@@ -302,6 +316,7 @@ def test_kinect_converter_names_a_malformed_part(tmp_path, monkeypatch) -> None:
 
 
 def test_roag_converter_reaches_goals_subjects_units(tmp_path, monkeypatch) -> None:
+    """p01 has goal columns, p02 (as p02-p07 of the real files) only the labels."""
     data = fake_roag(tmp_path)
     pin(monkeypatch, "roag", data)
     place(data, "roag")
@@ -313,24 +328,56 @@ def test_roag_converter_reaches_goals_subjects_units(tmp_path, monkeypatch) -> N
     assert [tr.target for tr in ds] == [lab - 1 for lab in labels]
     for tr in ds:
         goal_m = np.array(GOALS_MM[tr.meta["interval_label"]]) / 1000.0
-        np.testing.assert_allclose(tr.meta["goal_m"], goal_m)
+        if tr.subject == "p01":
+            np.testing.assert_allclose(tr.meta["goal_m"], goal_m)
+        else:
+            assert tr.meta["goal_m"] is None  # no goal columns in the file
         np.testing.assert_allclose(tr.hand[-1], goal_m, atol=1e-12)  # mid-wrist, mm -> m
-        np.testing.assert_allclose(tr.hand[0], [0.1, 0.0, 0.05], atol=1e-12)
+        np.testing.assert_allclose(tr.hand[0], REST_MM / 1000.0, atol=1e-12)
         np.testing.assert_allclose(np.diff(tr.t), 1.0 / ROAG_RATE_HZ)
         assert len(tr) == 8 and tr.joints is None
     goals = np.array([GOALS_MM[k] for k in (1, 2, 3)]) / 1000.0
     np.testing.assert_allclose(ds.layout.meta["goals_m"], goals)
     np.testing.assert_allclose(ds.layout.targets, goals, atol=1e-12)  # the hands end there
     assert ds.meta["rate_assumed"] and ds.meta["hand_markers"] == ["h_Wrist_Mid"]
+    assert ds.meta["n_reaches_with_goal"] == 3
     assert ds.meta["median_end_to_goal_m"] == pytest.approx(0.0, abs=1e-12)
-    assert ds[1].meta["t0_s"] == pytest.approx(11 / ROAG_RATE_HZ)  # 8 rows + 3 gap rows before
+    assert ds[1].meta["t0_s"] == pytest.approx(8 / ROAG_RATE_HZ)  # back to back
     fast = load_dataset("roag", rate_hz=200.0)
     np.testing.assert_allclose(np.diff(fast[0].t), 0.005)
     assert not fast.meta["rate_assumed"]
 
 
+def test_roag_targets_are_the_labels_fitted_at_the_mean_end_points(tmp_path, monkeypatch) -> None:
+    """Without any goal column, reaches are grouped by label across participants and each
+    target sits at the mean end point of its reaches (people end in different places)."""
+    members = {
+        "p02_h_complete_data.csv": roag_csv([3, 1, 2], goals=False, gap=2),
+        "p03_h_complete_data.csv": roag_csv([1, 3], goals=False).replace(
+            ",400,-50,100,1\n", ",400,-30,100,1\n"
+        ),
+    }
+    data = fake_roag(tmp_path, members)
+    pin(monkeypatch, "roag", data)
+    place(data, "roag")
+    ds = load_dataset("roag")
+    assert ds.subjects == ("p02", "p03") and ds.layout.target_names == (
+        "goal_1",
+        "goal_2",
+        "goal_3",
+    )
+    assert [tr.target for tr in ds] == [2, 0, 1, 0, 2]
+    assert ds.layout.meta["goals_m"] == [None, None, None] and ds.meta["n_reaches_with_goal"] == 0
+    assert ds.meta["median_end_to_goal_m"] is None
+    ends = {k: [tr.hand[-1] for tr in ds if tr.target == k] for k in range(3)}
+    for k, pts in ends.items():
+        np.testing.assert_allclose(ds.layout.targets[k], np.mean(pts, axis=0), atol=1e-12)
+    np.testing.assert_allclose(ds.layout.targets[0], [0.4, -0.04, 0.1], atol=1e-12)
+    assert ds[1].meta["t0_s"] == pytest.approx(10 / ROAG_RATE_HZ)  # 8 rows + 2 gap rows
+
+
 def test_roag_converter_falls_back_to_the_wrist_marker(tmp_path, monkeypatch) -> None:
-    text = roag_csv([1, 2]).replace("h_Wrist_Mid_", "h_Other_")
+    text = roag_csv([1, 2], goals=False).replace("h_Wrist_Mid_", "h_Other_")
     data = fake_roag(tmp_path, {"p03_h_complete_data.csv": text})
     pin(monkeypatch, "roag", data)
     place(data, "roag")
@@ -339,20 +386,39 @@ def test_roag_converter_falls_back_to_the_wrist_marker(tmp_path, monkeypatch) ->
     np.testing.assert_allclose(ds[0].hand[-1], (np.array(GOALS_MM[1]) + 30.0) / 1000.0)
 
 
+def _with_cell(text: str, line: int, column: str, value: str) -> str:
+    """`text` with the cell of `column` on (1-based) `line` replaced by `value`."""
+    lines = text.splitlines()
+    i = lines[0].split(",").index(column)
+    cells = lines[line - 1].split(",")
+    lines[line - 1] = ",".join([*cells[:i], value, *cells[i + 1 :]])
+    return "\n".join(lines) + "\n"
+
+
 def test_roag_converter_names_the_bad_cell(tmp_path, monkeypatch) -> None:
     good = roag_csv([1, 2])
-    lines = good.splitlines()
-    cells = lines[3].split(",")
-    bad_cell = "\n".join([*lines[:3], ",".join([*cells[:6], "oops", *cells[7:]]), *lines[4:]])
-    goal_moves = good.splitlines()
-    goal_moves[2] = goal_moves[2].replace("400,-50,100", "410,-50,100")
-    for text, match in (
-        (bad_cell, r"p01_h_complete_data\.csv, line 4, column 'h_Wrist_Mid_x'.*'oops'"),
-        ("\n".join(goal_moves), r"lines 2-9: goal_x/y/z changes by 10 mm"),
-        (good.replace("interval_label", "label"), r"missing columns \['interval_label'\]"),
-        (good.replace(",1.2,2,", ",1.2,2.5,", 1), r"line 13, column 'interval_label'.*got 2\.5"),
+    no_goal = roag_csv([1, 2], goals=False)
+    for member, text, match in (
+        (
+            "p01",
+            _with_cell(good, 4, "h_Wrist_Mid_x", "oops"),
+            r"p01_h_complete_data\.csv, line 4, column 'h_Wrist_Mid_x'.*'oops'",
+        ),
+        ("p01", _with_cell(good, 3, "goal_x", "410"), r"lines 2-9: goal_x/y/z changes by 10 mm"),
+        (
+            "p02",
+            no_goal.replace("interval_label", "label"),
+            r"missing columns \['interval_label'\]",
+        ),
+        (
+            "p02",
+            _with_cell(no_goal, 10, "interval_label", "2.5"),
+            r"line 10, column 'interval_label'.*got 2\.5",
+        ),
+        ("p01", good.replace(",goal_z", ",goal_w"), r"missing columns \['goal_z'\]: goal_x/y/z go"),
+        ("p02", no_goal.replace("h_Wrist", "h_Hand"), r"need interval_label and h_Wrist_Mid"),
     ):
-        data = fake_roag(tmp_path, {"p01_h_complete_data.csv": text})
+        data = fake_roag(tmp_path, {f"{member}_h_complete_data.csv": text})
         pin(monkeypatch, "roag", data)
         place(data, "roag")
         with pytest.raises(RecordedDataError, match=match):
@@ -373,6 +439,25 @@ def test_roag_converter_names_the_bad_cell(tmp_path, monkeypatch) -> None:
         load_dataset("roag")
 
 
+def test_summary_measures_durations_and_start_spreads(tmp_path, monkeypatch) -> None:
+    from human_models.datasets.summary import summarize
+
+    data = fake_kinect(tmp_path)
+    pin(monkeypatch, "kinect_intent", data)
+    place(data, "kinect_intent")
+    ds = load_dataset("kinect_intent")
+    s = summarize(ds)
+    assert (s.n_reaches, s.n_targets, s.n_people, s.reaches_per_person) == (30, 6, 2, (12, 18))
+    frames = np.array([len(tr) for tr in ds])
+    assert s.duration_s[0] == pytest.approx(np.median(frames - 1) / KINECT_RATE_HZ)
+    starts = {p: np.array([tr.hand[0] for tr in ds if tr.subject == p]) for p in ("A", "B")}
+    dev = np.concatenate([v - v.mean(axis=0) for v in starts.values()])
+    within = np.sqrt((dev**2).sum(axis=0) / (len(dev) - 2))
+    np.testing.assert_allclose(s.start_within_cm, 100.0 * within, rtol=1e-9)
+    means = np.array([v.mean(axis=0) for v in starts.values()])
+    np.testing.assert_allclose(s.start_between_cm, 100.0 * means.std(axis=0, ddof=1), rtol=1e-9)
+
+
 # -- the command -------------------------------------------------------------------------------
 
 
@@ -385,6 +470,8 @@ def test_fetch_command_end_to_end(tmp_path, monkeypatch, capsys) -> None:
     out = capsys.readouterr().out
     assert str(dataset_path("kinect_intent")) in out and "Respect the owners' terms" in out
     assert "30 reaches, 6 targets (card, red_sharpie" in out and "['A', 'B']" in out
+    assert "reaches per person: 12-18; reach duration: median" in out
+    assert "start spread (SD x / y / z): within people" in out
     assert dataset_path("kinect_intent").read_bytes() == data
 
     def offline(url: str, timeout: float):

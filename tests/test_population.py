@@ -187,3 +187,62 @@ def test_bad_populations_are_rejected_with_the_fix():
         SubjectProfile("x", speed_factor=0.0)
     assert get_population("diverse") is POPULATIONS["diverse"]
     assert Population().scaled(2.0) == POPULATIONS["diverse"]
+
+
+# -- calibration to recordings -------------------------------------------------------------------
+
+
+def _recording(pop: Population, people: int = 10, per_target: int = 3) -> hm.ReachDataset:
+    """A stand-in 'recording' of `people` drawn from `pop` on the handover layout, hand only."""
+    ds = synthesize("handover", per_target * people, people, None, seed=5, population=pop)
+    trajs = [tr.replace(joints=None, arm_angles=None) for tr in ds]
+    return hm.ReachDataset(trajs, ds.layout, {**ds.meta, "dataset": "stand-in"})
+
+
+def test_log_speed_mean_moves_every_person_and_defaults_to_nothing():
+    rng = np.random.default_rng(0)
+    slow = Population(log_speed_mean=0.4)
+    base = [p.speed_factor for p in make_subjects(50, np.random.default_rng(0))]
+    moved = [slow.sample(rng, f"s{i}", "right").speed_factor for i in range(50)]
+    np.testing.assert_allclose(moved, np.exp(0.4) * np.array(base), rtol=1e-12)
+    assert Population().log_speed_mean == 0.0
+    again = Population.from_dict({k: v for k, v in slow.to_dict().items()})
+    assert again == slow
+
+
+def test_calibration_recovers_a_known_population():
+    """People drawn with known spreads: the fit finds them back (with 10 people's sampling
+    error), and a population fitted to default people stays near the defaults."""
+    from human_models.calibration import calibrate, with_path_scale, with_place_scale
+
+    base = Population()
+    truth = with_place_scale(with_path_scale(base, 3.0, base), 2.5, base)
+    truth = dataclasses.replace(truth, log_speed_sd=0.35, log_speed_mean=0.0)
+    rec = _recording(truth)
+    fitted, rows = calibrate({"stand-in": rec})
+    assert fitted.log_speed_sd == pytest.approx(0.35, rel=0.4)
+    assert fitted.base_offset_sd_m[0] / base.base_offset_sd_m[0] == pytest.approx(2.5, rel=0.4)
+    assert fitted.lateral_habit_sd / base.lateral_habit_sd == pytest.approx(3.0, rel=0.4)
+    drawn = np.mean([np.log(p["speed_factor"]) for p in rec.meta["subject_profiles"]])
+    assert fitted.log_speed_mean == pytest.approx(drawn, abs=0.1)  # these people's mean
+    assert {r.name for r in rows} >= {"log_speed_sd", "base_offset_sd_m", "lateral_habit_sd"}
+    with pytest.raises(ValueError, match="at least two people"):
+        calibrate({"one": _recording(truth, people=1)})
+
+
+def test_the_recorded_preset_differs_from_the_default_only_where_fitted():
+    from human_models.population import RECORDED_POPULATION
+
+    assert get_population("recorded") is RECORDED_POPULATION
+    fitted = {
+        "log_speed_sd",
+        "log_speed_mean",
+        "base_offset_sd_m",
+        "turn_sd_rad",
+        "lateral_habit_sd",
+        "arc_habit_m",
+    }
+    default, preset = Population().to_dict(), RECORDED_POPULATION.to_dict()
+    assert {k for k in default if default[k] != preset[k]} == fitted
+    ds = synthesize("handover", 2, 2, None, seed=0, population="recorded")
+    assert ds.meta["population"] == RECORDED_POPULATION.to_dict()

@@ -31,7 +31,8 @@ def _fake_roag_seven(tmp_path: Path) -> bytes:
     path = tmp_path / "roag7.zip"
     with zipfile.ZipFile(path, "w") as zf:
         for p in range(1, 8):
-            zf.writestr(f"all/p{p:02d}_h_complete_data.csv", roag_csv([1, 2, 3, 1, 2, 3]))
+            text = roag_csv([1, 2, 3, 1, 2, 3], goals=p == 1)  # as the real files: p01 only
+            zf.writestr(f"all/p{p:02d}_h_complete_data.csv", text)
     return path.read_bytes()
 
 
@@ -42,11 +43,15 @@ def test_recorded_suite_scores_new_people_on_the_fakes(tmp_path, monkeypatch) ->
     place(kin, "kinect_intent")
     place(roag, "roag")
     kt, rt = RECORDED.tasks
-    d = prepare_task(kt, 0)
-    assert set(d.test.subjects).isdisjoint(d.train.subjects)  # one actor trains, one tests
-    d = prepare_task(rt, 0)
-    new = {tr.subject for tr, s in zip(d.test, d.person_seen, strict=True) if not s}
-    assert len(new) == 2 and new.isdisjoint(d.train.subjects) and new.isdisjoint(d.val.subjects)
+    held = []
+    for task, n_new in ((kt, 1), (kt, 1), (rt, 2)):
+        d = prepare_task(task, len(held) % 2)
+        new = {tr.subject for tr, s in zip(d.test, d.person_seen, strict=True) if not s}
+        seen = {tr.subject for tr, s in zip(d.test, d.person_seen, strict=True) if s}
+        assert len(new) == n_new and new.isdisjoint(d.train.subjects) and len(d.val) == 0
+        assert seen and seen <= set(d.train.subjects)  # the seen column: their other reaches
+        held.append(new)
+    assert held[0] != held[1]  # each Kinect actor is the new person of one seed
     recs = run_suite(builtin_entries(["nearest_direction", "random"]), RECORDED, progress=False)
     by = {r["name"]: r for r in recs}
     assert all(r["status"] == "ok" for r in recs), [r["failures"] for r in recs]

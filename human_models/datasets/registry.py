@@ -160,21 +160,26 @@ _ROAG_CARD = DatasetCard(
     people="7 participants (one CSV `pNN_h_complete_data.csv` each; subjects `p01`, `p02`, ...)",
     reaches=(
         "one per run of consecutive rows with the same `interval_label` (label 0 or empty: "
-        "between reaches). `reach-envs fetch roag --summary` prints the counts"
+        "between reaches); the pinned files hold one reach per goal and participant, back to "
+        "back, each from the rest position to the goal (the return motions are not in the "
+        "files). `reach-envs fetch roag --summary` prints the counts"
     ),
     targets=(
-        "the 49 goals: reaches are grouped by their recorded goal (`goal_x/y/z`, equal to 1 mm), "
-        "named `goal_<interval_label>`; target positions are fitted at the mean end points of the "
-        "hand marker (`fit_layout`), the recorded goal positions are kept in "
-        "`layout.meta['goals_m']` and each reach's `meta['goal_m']`"
+        "the 49 goals: one target per `interval_label` (1-49) across all participants, named "
+        "`goal_<label>`; target positions are fitted at the mean end points of the hand marker "
+        "(`fit_layout`). Only `p01`'s file has the recorded goal columns (`goal_x/y/z`, constant "
+        "within a reach to 1 mm, checked); they are kept in `layout.meta['goals_m']` (None for a "
+        "goal no file records) and each reach's `meta['goal_m']`"
     ),
     rate=(
-        f"{ROAG_RATE_HZ:g} Hz, an ASSUMPTION: neither the CSVs, the README nor the "
-        "repository's scripts state the sampling rate (its `Project Information.pdf` was not "
-        "checked), so durations and speeds scale with it "
-        "(`load_dataset('roag', rate_hz=...)` sets the true rate)"
+        f"{ROAG_RATE_HZ:g} Hz, an ASSUMPTION: neither the CSVs, the README, the repository's "
+        "scripts nor its `1-Project Information.pdf` state the sampling rate, so durations and "
+        "speeds scale with it (`load_dataset('roag', rate_hz=...)` sets the true rate)"
     ),
-    units="positions in mm in the files (hand `h_Wrist_Mid_*`, goals `goal_*`), converted to m",
+    units=(
+        "positions in mm in the files (hand `h_Wrist_Mid_*`, identical to `h_Wrist_*` in the "
+        "pinned files; goals `goal_*`), converted to m"
+    ),
     axes="as in the files (motion-capture frame, not re-oriented)",
     split='by participant: `ds.split("subject", test_subjects=[...])`',
     notes=(
@@ -182,6 +187,9 @@ _ROAG_CARD = DatasetCard(
         "The shoulder, elbow and wrist markers are not kept: `ReachTrajectory.joints` is the "
         "full 13-joint skeleton, and the nine joints the files lack would be all-NaN, which the "
         "env's replay and the skeleton forecasters cannot use. Joint angles are not read.",
+        "The goals are a 7 × 7 grid in the files' x-z plane spanning about 1.7 m × 1.7 m "
+        "(neighbours about 25 cm apart): the whole body moves, the shoulder marker by up to a "
+        "metre, so these reaches are much longer than a seated person's at a table.",
     ),
 )
 

@@ -7,13 +7,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from leaderboard.cli.common import LazyChoices, add_command
-
-
-def _names() -> tuple[str, ...]:
-    from human_models.datasets import DATASETS
-
-    return tuple(DATASETS)
+from leaderboard.cli import names
+from leaderboard.cli.common import add_command
 
 
 def add_commands(commands: Any) -> None:
@@ -21,7 +16,7 @@ def add_commands(commands: Any) -> None:
     f = add_command(commands, "fetch", run_fetch,
                     "download a public recorded dataset to $REACH_ENVS_DATA "
                     "(default ~/.cache/reach-envs), SHA-256 verified")  # fmt: skip
-    f.add_argument("name", choices=LazyChoices(_names), metavar="NAME",
+    f.add_argument("name", choices=names.DATASETS, metavar="NAME",
                    help="the dataset, one of %(choices)s (cards: docs/datasets.md)")  # fmt: skip
     f.add_argument("--from", dest="source", type=Path, default=None, metavar="PATH",
                    help="a file downloaded by hand: verified and copied, no network")  # fmt: skip
@@ -32,18 +27,22 @@ def add_commands(commands: Any) -> None:
 def run_fetch(args: argparse.Namespace) -> int:
     """``reach-envs fetch``: the verified file's path, its licence status and (``--summary``)
     what the converted dataset holds."""
-    from human_models.datasets import fetch, get_entry, load_dataset
+    from human_models.datasets import dataset_path, fetch, get_entry, load_dataset
 
     entry = get_entry(args.name)
-    path = fetch(args.name, source=args.source)
+    folders = [dataset_path(args.name).parent, dataset_path(args.name).parents[1]]
+    made = [f for f in folders if not f.exists()]  # data/<name>/, data/
+    try:
+        path = fetch(args.name, source=args.source)
+    except BaseException:
+        for folder in made:  # a failed fetch leaves no empty folder it made
+            if folder.is_dir() and not any(folder.iterdir()):
+                folder.rmdir()
+        raise
     print(f"{args.name}: {path} (SHA-256 {entry.sha256[:12]}... verified)")
     print(f"licence: {entry.card.licence}")
     if args.summary:
-        ds = load_dataset(args.name)
-        lay = ds.layout
-        names = ", ".join(lay.target_names[:8]) + (", ..." if lay.n_targets > 8 else "")
-        print(
-            f"{len(ds)} reaches, {lay.n_targets} targets ({names}), "
-            f"subjects {list(ds.subjects)}, {lay.rate_hz:g} Hz"
-        )
+        from human_models.datasets.summary import summary_text
+
+        print(summary_text(load_dataset(args.name)))
     return 0

@@ -6,32 +6,14 @@ import argparse
 from pathlib import Path
 from typing import Any
 
+from leaderboard.cli import names
 from leaderboard.cli.common import (
     LAYOUT_CHOICES,
     PREDICTOR_CHOICES,
     SENSOR_CHOICES,
-    LazyChoices,
     add_command,
     positive_int,
 )
-
-
-def _formats() -> tuple[str, ...]:
-    from human_models.recorded import FORMATS
-
-    return FORMATS
-
-
-def _units() -> tuple[str, ...]:
-    from human_models.recorded import UNITS
-
-    return UNITS
-
-
-def _dataset_names() -> tuple[str, ...]:
-    from human_models.datasets import DATASETS
-
-    return tuple(DATASETS)
 
 
 def add_commands(commands: Any) -> None:
@@ -61,13 +43,13 @@ def add_commands(commands: Any) -> None:
     p.add_argument(
         "--dataset",
         default=None,
-        choices=LazyChoices(_dataset_names),
+        choices=names.DATASETS,
         metavar="NAME",
         help="a public dataset fetched by `reach-envs fetch`, instead of --data",
     )
-    p.add_argument("--format", default="auto", choices=LazyChoices(_formats), metavar="FORMAT",
+    p.add_argument("--format", default="auto", choices=names.FORMATS, metavar="FORMAT",
                    help="--data format, auto: by the file's suffix")  # fmt: skip
-    p.add_argument("--units", default="m", choices=LazyChoices(_units), metavar="UNIT",
+    p.add_argument("--units", default="m", choices=names.UNITS, metavar="UNIT",
                    help="--data length unit of a CSV or C3D file")  # fmt: skip
     p.add_argument(
         "--out",
@@ -100,6 +82,9 @@ def add_commands(commands: Any) -> None:
         "(human_models.population; 0 identical, 1 default, > 1 more diverse)",
     )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(
+        flags={"layout": "--layout NAME", "units": "--units UNIT", "format": "--format FORMAT"}
+    )
 
 
 def _synthesis_arguments(p: argparse.ArgumentParser) -> None:
@@ -159,8 +144,14 @@ def _datasets(args: argparse.Namespace) -> list[tuple[str, Any, dict[str, Any]]]
         )
         synth = synthesize_like(rec, sensor=args.sensor, seed=args.seed, population_spread=spread)
         return [("synthesized", synth, synth_meta), ("recorded", rec, {"file": str(args.data)})]
+    import sys
+
+    from tqdm import tqdm
+
     out = []
-    for name in args.layout or LAYOUT_NAMES:
+    names = list(args.layout or LAYOUT_NAMES)
+    bar = tqdm(names, desc="synthesizing", unit="scene", file=sys.stderr, disable=args.no_progress)
+    for name in bar:
         layout = get_layout(name)
         classes = layout.n_targets * (1 if layout.free_start else layout.n_starts)
         n = max(1, min(args.n_per_class, args.max_reaches // classes))
