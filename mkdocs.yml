@@ -40,6 +40,13 @@ markdown_extensions:
   - toc:
       permalink: true
   - pymdownx.superfences
+  - pymdownx.arithmatex:
+      generic: true
+extra_javascript:
+  - javascripts/mathjax.js
+  - assets/mathjax/tex-svg.js
+extra_css:
+  - stylesheets/reach.css
 validation:
   omitted_files: warn
   absolute_links: warn
@@ -48,11 +55,16 @@ validation:
 nav:
   - Home: index.md
   - Getting started: getting_started.md
+  - Training with RL Baselines3 Zoo: rl_zoo.md
   - Environments: envs/index.md
   - Predictors: predictors/index.md
   - Leaderboard:
       - Submitting: leaderboard_guide.md
       - The committed board: board/LEADERBOARD.md
+      - The recorded board: board/recorded/LEADERBOARD.md
+      - Twins of the recordings: board/recorded_twin/LEADERBOARD.md
+      - Twins, calibrated people: board/recorded_twin_calibrated/LEADERBOARD.md
+      - Security of an official run: security.md
   - Data:
       - Data formats: formats.md
       - Public datasets: datasets.md

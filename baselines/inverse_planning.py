@@ -1,22 +1,23 @@
-"""Bayesian goal inference by inverse planning with a minimum-jerk cost (``inverse_planning``).
+r"""Bayesian goal inference by inverse planning with a minimum-jerk cost (``inverse_planning``).
 
 The posterior over targets follows Dragan & Srinivasa's legibility formulation ("Generating
-legible motion", RSS 2013, Eq. 3–4): a person moving from S to Q toward goal g is assumed to be
-(Boltzmann-)rational in a cost C,
+legible motion", RSS 2013, Eq. 3–4): a person moving from $S$ to $Q$ toward goal $g$ is assumed
+to be (Boltzmann-)rational in a cost $C$,
 
-    P(g | ξ_{S→Q}) ∝ P(g) · exp(−β[C(ξ_{S→Q}) + V_g(Q)]) / exp(−β V_g(S)),
+$$P(g \mid \xi_{S\to Q}) \propto P(g)\,
+  \frac{\exp\big(-\beta\,[C(\xi_{S\to Q}) + V_g(Q)]\big)}{\exp\big(-\beta\,V_g(S)\big)},$$
 
-where V_g(x) is the cost of the best continuation from x to g. The cost C(ξ_{S→Q}) of the path
-already travelled is the same for every goal and cancels in the normalisation, so the
-log-posterior is log P(g) − β (V_g(Q) − V_g(S)).
+where $V_g(x)$ is the cost of the best continuation from $x$ to $g$. The cost
+$C(\xi_{S\to Q})$ of the path already travelled is the same for every goal and cancels in the
+normalisation, so the log-posterior is $\log P(g) - \beta\,(V_g(Q) - V_g(S))$.
 
 Here the cost is grounded in human reaching: the integrated squared jerk of the hand plus a
-price ρ per second of movement (minimum-jerk reaching, Flash & Hogan 1985; the time price
-makes the duration free, so fast and slow people are judged alike). V_g(Q) is the cost of
+price $\rho$ per second of movement (minimum-jerk reaching, Flash & Hogan 1985; the time price
+makes the duration free, so fast and slow people are judged alike). $V_g(Q)$ is the cost of
 the best minimum-jerk continuation from the hand's current *state* (position, velocity and
-acceleration) to rest at g, minimised over the remaining time T:
+acceleration) to rest at $g$, minimised over the remaining time $T$:
 
-    V_g(Q) = min_T  Σ_axes w_a ∫_0^T x⃛_a(t)² dt + ρ T,
+$$V_g(Q) = \min_T \sum_{a} w_a \int_0^T \dddot{x}_a(t)^2\,dt + \rho\,T,$$
 
 with the closed-form quintic that joins (p, v, a) to (g, 0, 0) in time T. A hand that moves fast
 past a near target is expensive to stop there, and a hand already moving toward g is cheap to

@@ -1,13 +1,17 @@
-"""PFT: a library of motions with online DTW (Pérez-D'Arpino & Shah, ICRA 2015).
+r"""PFT: a library of motions with online DTW (Pérez-D'Arpino & Shah, ICRA 2015).
 
-Library (Sec. III, Eqs. 3–4): for every motion class t (start × target, `ReachDataset.
+Library (Sec. III, Eqs. 3–4): for every motion class $t$ (start × target, `ReachDataset.
 motion_classes`; one class per target with free starts) the training reaches are aligned with
-full DTW to the class medoid, and each library step k stores the mean μ_t[k] and the covariance
-Σ_t[k] of the aligned features (Eq. 4, plus a ridge ``reg_covar``·I so that Σ is invertible with
-few demonstrations). The quantities of Eq. 7 known in advance are precomputed: g = log((2π)^{N_f/2}
-|Σ|^{1/2}) and h = Σ⁻¹ (Sec. IV). For speed the Gaussian negative log-likelihood of a frame f at
-every library step of every class is one matrix–vector product: ½ δᵀΣ⁻¹δ + g with δ = f − μ
-expands to ½ Σ⁻¹:ffᵀ − (Σ⁻¹μ)·f + (½ μᵀΣ⁻¹μ + g).
+full DTW to the class medoid, and each library step $k$ stores the mean $\mu_t[k]$ and the
+covariance $\Sigma_t[k]$ of the aligned features (Eq. 4, plus a ridge ``reg_covar``·I so that
+$\Sigma$ is invertible with few demonstrations). The quantities of Eq. 7 known in advance are
+precomputed: $g = \log\big((2\pi)^{N_f/2}\,|\Sigma|^{1/2}\big)$ and $h = \Sigma^{-1}$ (Sec. IV).
+For speed the Gaussian negative log-likelihood of a frame $f$ at every library step of every
+class is one matrix–vector product: with $\delta = f - \mu$,
+
+$$\tfrac12\,\delta^\top\Sigma^{-1}\delta + g
+  = \tfrac12\,\Sigma^{-1} : f f^\top - (\Sigma^{-1}\mu)\cdot f
+  + \big(\tfrac12\,\mu^\top\Sigma^{-1}\mu + g\big).$$
 
 Online (Sec. IV, Eqs. 5–7): an incremental open-end DTW (asymmetric step pattern: every observed
 frame matched to one library step, the library advancing 0..``max_step`` steps per frame) aligns

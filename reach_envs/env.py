@@ -121,27 +121,31 @@ class ReachEnv(gym.Env):
     ## Observation Space
     ``Dict`` (float32; world frame, metres, radians; ``flatten=True`` gives the same values
     concatenated in this key order as a ``Box``):
-      - ``commitment`` (K+1,): one-hot of the current commitment (index 0 = none).
-      - ``elapsed`` (1,): time since the reach started / the time limit, in [0, 1].
-      - ``hand`` (W, 3): the last W observed hand positions, oldest first. Dropouts (NaN frames)
-        are filled with the last valid observation (before any: the layout's nominal start).
-      - ``hand_valid`` (W,): 1 where the row is a real observation, 0 where it was filled.
-      - ``joints`` (13, 3): the latest observed skeleton (dropouts filled the same way); only
-        when the human source has a skeleton.
-      - ``robot_q`` (7,), ``robot_qd`` (7,): Panda joint positions (rad) and velocities (rad/s).
+
+    - ``commitment`` (K+1,): one-hot of the current commitment (index 0 = none).
+    - ``elapsed`` (1,): time since the reach started / the time limit, in [0, 1].
+    - ``hand`` (W, 3): the last W observed hand positions, oldest first. Dropouts (NaN frames)
+      are filled with the last valid observation (before any: the layout's nominal start).
+    - ``hand_valid`` (W,): 1 where the row is a real observation, 0 where it was filled.
+    - ``joints`` (13, 3): the latest observed skeleton (dropouts filled the same way); only
+      when the human source has a skeleton.
+    - ``robot_q`` (7,), ``robot_qd`` (7,): Panda joint positions (rad) and velocities (rad/s).
+
     ``info["sensor_frames"]`` carries the raw frames received since the previous call (see Info).
 
     ## Rewards
     Weights (argument ``reward_weights``, defaults in `reach_envs.task.DEFAULT_REWARD_WEIGHTS`):
-      - ``correct`` (1.0): +w for a correct final commitment, -w for a wrong one or none by the
-        deadline; given at the episode's end.
-      - ``early`` (0.5): if correct, w·(1 - decision_fraction), with the decision fraction = time
-        of the commit to the final target / reach duration; at the end.
-      - ``conflict`` (1.0): -w once, when the separation first falls below ``safety_margin_m``.
-      - ``recommit`` (0.1): -w per change of commitment.
-      - ``ergo`` (0.2): -w·TI/100 at the end, TI = 0.569·PWL + MWL (MEDIRL Eq. 12;
-        `human_models.ergonomics`), PWL from the executed reach, MWL from wrong commits,
-        re-commits, waiting and near misses.
+
+    - ``correct`` (1.0): +w for a correct final commitment, -w for a wrong one or none by the
+      deadline; given at the episode's end.
+    - ``early`` (0.5): if correct, w·(1 - decision_fraction), with the decision fraction = time
+      of the commit to the final target / reach duration; at the end.
+    - ``conflict`` (1.0): -w once, when the separation first falls below ``safety_margin_m``.
+    - ``recommit`` (0.1): -w per change of commitment.
+    - ``ergo`` (0.2): -w·TI/100 at the end, TI = 0.569·PWL + MWL (MEDIRL Eq. 12;
+      `human_models.ergonomics`), PWL from the executed reach, MWL from wrong commits,
+      re-commits, waiting and near misses.
+
     Each term is in ``info["reward_terms"]`` and as ``info["r_<term>"]``. The spec's
     ``reward_threshold`` is 1.2: 80 % of the best return with the default weights (a correct
     commit at the reach's first frame, nothing lost to conflict, re-commit or workload:
@@ -150,22 +154,23 @@ class ReachEnv(gym.Env):
     ## Info
     ``reset`` and every ``step`` return the same keys, each with the same type and shape (so
     Minari's ``DataCollector(record_infos=True)`` records them):
-      - ``layout`` (str), ``n_targets`` (int), ``sensor`` (str), ``dt_s`` (float, s): the scene.
-      - ``start`` (int): the reach's start index (-1 for free starts).
-      - ``task_prior`` (K,) float64: the task prior of the reach's history in sequence scenes,
-        uniform otherwise.
-      - ``reach_duration_s`` (float): the reach's duration (s).
-      - ``true_target``, ``commitment`` (int, -1 = none), ``correct``, ``conflict`` (bool).
-      - ``decision_time_s``, ``decision_fraction`` (float, -1.0 before any commit).
-      - ``min_separation_m`` (float): so far, capped at the distance-query range.
-      - ``recommits``, ``near_misses`` (int).
-      - ``pwl``, ``mwl``, ``ti`` (float, -1.0 until the episode's last step).
-      - ``reward_terms`` (dict term -> float) and ``r_<term>`` (float): this step's terms.
-      - ``hand_path_m`` (float): the true hand's path so far (m).
-      - ``sensor_frames`` (dict): the frame that arrived with this step, ``t`` (1,) s since
-        the reach start, ``hand`` (1, 3) m (NaN on dropouts), ``recorded`` (1,) bool and, with
-        a skeleton, ``joints`` (1, 13, 3) m; after the reach's last frame, placeholders without
-        data (NaN, ``recorded`` False) at the step's time, which predictors are not fed.
+
+    - ``layout`` (str), ``n_targets`` (int), ``sensor`` (str), ``dt_s`` (float, s): the scene.
+    - ``start`` (int): the reach's start index (-1 for free starts).
+    - ``task_prior`` (K,) float64: the task prior of the reach's history in sequence scenes,
+      uniform otherwise.
+    - ``reach_duration_s`` (float): the reach's duration (s).
+    - ``true_target``, ``commitment`` (int, -1 = none), ``correct``, ``conflict`` (bool).
+    - ``decision_time_s``, ``decision_fraction`` (float, -1.0 before any commit).
+    - ``min_separation_m`` (float): so far, capped at the distance-query range.
+    - ``recommits``, ``near_misses`` (int).
+    - ``pwl``, ``mwl``, ``ti`` (float, -1.0 until the episode's last step).
+    - ``reward_terms`` (dict term -> float) and ``r_<term>`` (float): this step's terms.
+    - ``hand_path_m`` (float): the true hand's path so far (m).
+    - ``sensor_frames`` (dict): the frame that arrived with this step, ``t`` (1,) s since
+      the reach start, ``hand`` (1, 3) m (NaN on dropouts), ``recorded`` (1,) bool and, with
+      a skeleton, ``joints`` (1, 13, 3) m; after the reach's last frame, placeholders without
+      data (NaN, ``recorded`` False) at the step's time, which predictors are not fed.
 
     ## Starting State
     The robot rests at a ready pose above the scene's robot goals; the person is at the first
@@ -183,6 +188,7 @@ class ReachEnv(gym.Env):
     ``max_episode_steps=`` to pass to ``gym.make``.
 
     ## Arguments
+
     - ``layout``: scene layout name (`human_models.layouts.LAYOUT_NAMES`) or a `Layout`.
     - ``sensor``: sensor preset (`human_models.sensors.SENSOR_NAMES`); default the layout's.
     - ``human_source``: ``"synth"`` (default), a `ReachDataset` or a path to a saved one.
@@ -199,6 +205,7 @@ class ReachEnv(gym.Env):
       ``metadata["render_modes"]`` lists only ``"rgb_array"``).
 
     ## Version History
+
     - v0: initial release.
     """
 

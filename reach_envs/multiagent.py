@@ -5,6 +5,9 @@ it does not know the target. The human knows its target and either follows the s
 recorded reach (``human="scripted"``, its action is ignored) or moves its hand with a velocity
 command (``human="velocity"``: (3,) m/s, world frame, clipped to `HUMAN_MAX_SPEED_M_S`).
 Both get the cooperative team reward (the env's reward); the individual terms are in ``info``.
+``max_cycles`` truncates an episode after that many steps (PettingZoo's convention); ``state()``
+is the global state (`ReachParallelEnv.state_space`: the human's and the robot's observations).
+`parallel_env` and `env` are PettingZoo's module-level constructors.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ from typing import Any, Literal
 
 import numpy as np
 from gymnasium import spaces
-from pettingzoo import ParallelEnv
+from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from human_models.layouts import LAYOUT_NAMES
@@ -32,6 +35,8 @@ class ReachParallelEnv(ParallelEnv):
     Args:
         scene: layout name (`human_models.layouts.LAYOUT_NAMES`).
         human: ``scripted`` or ``velocity``.
+        max_cycles: truncate every agent after this many steps (None: the env's own episode
+            end only).
         **env_kwargs: passed to `ReachEnv` (sensor, reward_weights, ...; ``flatten`` is forced).
     """
 
@@ -41,8 +46,11 @@ class ReachParallelEnv(ParallelEnv):
         self,
         scene: str = "handover",
         human: Literal["scripted", "velocity"] = "scripted",
+        max_cycles: int | None = None,
         **env_kwargs: Any,
     ) -> None:
+        if max_cycles is not None and max_cycles < 1:
+            raise ValueError(f"max_cycles must be >= 1 step (or None), got {max_cycles}")
         if scene not in LAYOUT_NAMES:
             raise ValueError(f"unknown scene {scene!r}; expected one of {LAYOUT_NAMES}")
         if human not in HUMAN_MODES:
@@ -50,6 +58,8 @@ class ReachParallelEnv(ParallelEnv):
         env_kwargs["flatten"] = True
         self.env = ReachEnv(scene, **env_kwargs)
         self.human_mode = human
+        self.max_cycles = max_cycles
+        self._cycles = 0
         self.render_mode = self.env.render_mode
         self.possible_agents = list(AGENTS)
         self.agents: list[str] = []
@@ -65,12 +75,25 @@ class ReachParallelEnv(ParallelEnv):
             "human": spaces.Box(-v, v, (3,), np.float32),
             "robot": self.env.action_space,
         }
+        human_box, robot_box = self._spaces_obs["human"], self.env.observation_space
+        #: the global state: the human's observation, then the robot's (`state`)
+        self.state_space = spaces.Box(
+            np.concatenate([human_box.low, robot_box.low]),
+            np.concatenate([human_box.high, robot_box.high]),
+            dtype=np.float32,
+        )
+        self._robot_obs = np.zeros(robot_box.shape, np.float32)
 
     def observation_space(self, agent: str) -> spaces.Space:
         return self._spaces_obs[agent]
 
     def action_space(self, agent: str) -> spaces.Space:
         return self._spaces_act[agent]
+
+    def state(self) -> np.ndarray:
+        """The global state (`state_space`): the human's observation (its true hand and
+        target) followed by the robot's, float32."""
+        return np.concatenate([self._human_obs(), self._robot_obs]).astype(np.float32)
 
     def _human_obs(self) -> np.ndarray:
         """The human's observation: its true hand (3,) m, its target's centre (3,) m, the
@@ -93,6 +116,7 @@ class ReachParallelEnv(ParallelEnv):
     ) -> tuple[dict[str, Any], dict[str, dict]]:
         obs, info = self.env.reset(seed=seed, options=options)
         self.agents = list(AGENTS)
+        self._cycles, self._robot_obs = 0, obs
         for agent in AGENTS:
             self._spaces_act[agent].seed(None if seed is None else seed + AGENTS.index(agent))
         return {"human": self._human_obs(), "robot": obs}, {"human": dict(info), "robot": info}
@@ -108,6 +132,9 @@ class ReachParallelEnv(ParallelEnv):
         if self.human_mode == "velocity" and "human" in actions:
             self._move_hand(actions["human"])
         obs, reward, term, trunc, info = self.env.step(int(actions.get("robot", 0)))
+        self._cycles += 1
+        self._robot_obs = obs
+        trunc = trunc or (self.max_cycles is not None and self._cycles >= self.max_cycles)
         observations = {"human": self._human_obs(), "robot": obs}
         rewards = dict.fromkeys(self.agents, float(reward))
         terminations = dict.fromkeys(self.agents, bool(term))
@@ -124,6 +151,15 @@ class ReachParallelEnv(ParallelEnv):
         self.env.close()
 
 
-def aec_env(scene: str = "handover", **kwargs: Any):
+def aec_env(scene: str = "handover", **kwargs: Any) -> AECEnv:
     """The AEC version of `ReachParallelEnv` via `pettingzoo.utils.conversions.parallel_to_aec`."""
     return parallel_to_aec(ReachParallelEnv(scene=scene, **kwargs))
+
+
+def parallel_env(scene: str = "handover", **kwargs: Any) -> ReachParallelEnv:
+    """PettingZoo's module-level parallel constructor: `ReachParallelEnv`."""
+    return ReachParallelEnv(scene=scene, **kwargs)
+
+
+#: PettingZoo's module-level AEC constructor (`aec_env`).
+env = aec_env

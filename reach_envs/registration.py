@@ -12,6 +12,11 @@ Each id's spec carries:
 - ``reward_threshold`` (`REWARD_THRESHOLD`, the same for every scene: the rewards are the
   same): 80 % of the best return of the default weights, a correct commit at the reach's first
   frame without conflict, re-commit or workload (``correct + early`` = 1.5), i.e. 1.2.
+
+Every scene also has a flat variant, ``ReachEnvs/<Scene>Flat-v0`` (`FLAT_ENV_IDS`,
+`flat_env_id`): the same env with ``flatten=True``, whose observation is one 1-D ``Box`` (the
+Dict's values concatenated in key order), as SB3's MLP policies and RL Baselines3 Zoo take it
+without a wrapper; same spec limits, same episodes for a seed.
 """
 
 from __future__ import annotations
@@ -30,9 +35,24 @@ from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_REWARD_WEIGHTS
 
 #: Every env id, in the scene table's order.
 ENV_IDS: tuple[str, ...] = tuple(s.env_id for s in SCENES)
-#: env id -> layout name.
-ENV_LAYOUTS: dict[str, str] = {s.env_id: s.layout for s in SCENES}
 ENTRY_POINT = "reach_envs.env:ReachEnv"
+
+
+def flat_env_id(env_id: str) -> str:
+    """The flat variant of `env_id`: ``ReachEnvs/Handover-v0`` -> ``ReachEnvs/HandoverFlat-v0``."""
+    name, sep, version = env_id.rpartition("-v")
+    if not sep or not version.isdigit():
+        raise ValueError(f"{env_id!r} is not an id of the form Namespace/Name-vN")
+    return f"{name}Flat-v{version}"
+
+
+#: The flat variant of every id (``flatten=True``: a 1-D ``Box`` observation), same order.
+FLAT_ENV_IDS: tuple[str, ...] = tuple(flat_env_id(i) for i in ENV_IDS)
+#: env id (and its flat variant) -> layout name.
+ENV_LAYOUTS: dict[str, str] = {
+    **{s.env_id: s.layout for s in SCENES},
+    **{flat_env_id(s.env_id): s.layout for s in SCENES},
+}
 
 #: Fraction of the best return (`REWARD_THRESHOLD`).
 REWARD_THRESHOLD_FRACTION = 0.8
@@ -125,15 +145,18 @@ def registered_step_limit(layout: Layout) -> int | None:
 
 
 def register_envs() -> None:
-    """Register every id with a string entry point, ``layout=...`` kwargs, its
-    ``max_episode_steps`` and ``reward_threshold`` (idempotent)."""
+    """Register every id and its flat variant with a string entry point, ``layout=...`` kwargs
+    (the flat one with ``flatten=True``), its ``max_episode_steps`` and ``reward_threshold``
+    (idempotent)."""
     for spec in SCENES:
-        if spec.env_id in gym.registry:
-            continue
-        gym.register(
-            id=spec.env_id,
-            entry_point=ENTRY_POINT,
-            kwargs={"layout": spec.layout},
-            max_episode_steps=episode_step_bound(spec.layout),
-            reward_threshold=REWARD_THRESHOLD,
-        )
+        ids = {spec.env_id: {}, flat_env_id(spec.env_id): {"flatten": True}}
+        todo = [(env_id, extra) for env_id, extra in ids.items() if env_id not in gym.registry]
+        limit = episode_step_bound(spec.layout) if todo else 0
+        for env_id, extra in todo:
+            gym.register(
+                id=env_id,
+                entry_point=ENTRY_POINT,
+                kwargs={"layout": spec.layout, **extra},
+                max_episode_steps=limit,
+                reward_threshold=REWARD_THRESHOLD,
+            )

@@ -71,16 +71,18 @@ class EpisodeState:
 
 
 class ReachTask:
-    """Reward and episode logic of a commit-to-a-target task.
+    r"""Reward and episode logic of a commit-to-a-target task.
 
-    Reward terms (weights ``w``; each reported in ``info``):
-      - ``correct``: at the episode's end, ``+w`` if the final commitment is the true target,
-        ``-w`` if it is wrong or there was none by the deadline (the reach's end).
-      - ``early``: at the end, if correct, ``w · (1 - decision_fraction)`` where the decision
-        fraction is the time of the commit to the final target over the reach duration.
-      - ``conflict``: ``-w`` once, at the first moment the separation falls below the margin.
-      - ``recommit``: ``-w`` for each change of commitment.
-      - ``ergo``: at the end, ``-w · TI / 100`` with the tolerance-index proxy TI = α·PWL + MWL.
+    Reward terms (weights $w$; each reported in ``info``):
+
+    - ``correct``: at the episode's end, $+w$ if the final commitment is the true target,
+      $-w$ if it is wrong or there was none by the deadline (the reach's end).
+    - ``early``: at the end, if correct, $w\,(1 - f_d)$ where the decision fraction $f_d$ is
+      the time of the commit to the final target over the reach duration.
+    - ``conflict``: $-w$ once, at the first moment the separation falls below the margin.
+    - ``recommit``: $-w$ for each change of commitment.
+    - ``ergo``: at the end, $-w \cdot \mathrm{TI} / 100$ with the tolerance-index proxy
+      $\mathrm{TI} = \alpha \cdot \mathrm{PWL} + \mathrm{MWL}$.
     """
 
     def __init__(

@@ -20,6 +20,7 @@ sys.path.insert(0, str(HOOKS))
 import api_pages  # noqa: E402  (the hook's modules, as MkDocs loads them)
 import docstring_sections as ds  # noqa: E402
 import env_pages  # noqa: E402
+import maths  # noqa: E402
 import predictor_pages as pp  # noqa: E402
 import reach_docs  # noqa: E402
 
@@ -275,19 +276,25 @@ def test_readme_names_the_docs_build_command():
 # -- the build ----------------------------------------------------------------------------------
 
 
-def test_site_builds_strict_without_external_assets(tmp_path):
-    """`mkdocs build --strict` (warnings are errors), then every generated page is there and no
-    page loads anything from another host (no fonts, no analytics)."""
-    from baselines import available
-    from human_models.layouts import SCENES
-
-    site = tmp_path / "site"
+@pytest.fixture(scope="module")
+def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The site, built once with ``mkdocs build --strict`` (warnings are errors)."""
+    site = tmp_path_factory.mktemp("docs") / "site"
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
     run = subprocess.run(
         [str(MKDOCS), "build", "--strict", "--site-dir", str(site)],
         cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
     )  # fmt: skip
     assert run.returncode == 0, run.stderr[-4000:]
+    return site
+
+
+def test_site_builds_strict_without_external_assets(site: Path) -> None:
+    """Every generated page is there and no page loads anything from another host (no fonts,
+    no analytics, the maths renderer served from the site)."""
+    from baselines import available
+    from human_models.layouts import SCENES
+
     pages = [f"envs/{s.layout}" for s in SCENES] + [f"predictors/{n}" for n in available()]
     pages += [f"api/{m}" for m in api_pages.public_modules(ROOT)]
     pages += [p.stem for p in (ROOT / "docs").glob("*.md") if p.stem != "index"]
@@ -297,6 +304,9 @@ def test_site_builds_strict_without_external_assets(tmp_path):
     external = re.compile(r"<(?:link|script|img)[^>]+(?:href|src)=\"(?:https?:)?//", re.I)
     offenders = [p for p in site.rglob("*.html") if external.search(p.read_text(errors="ignore"))]
     assert not offenders
+    if maths.mathjax_root() is not None:
+        assert (site / "assets" / "mathjax" / "tex-svg.js").stat().st_size > 1_000_000
+    assert not (ROOT / "docs" / "assets" / "mathjax").exists()  # copied at build time only
     versioning = (site / "versioning" / "index.html").read_text()
     from leaderboard.suites import SUITES
 
@@ -319,3 +329,119 @@ def test_docs_sources_hold_no_generated_page():
     """The hook refuses a source file at a generated path; none is checked in."""
     generated = ("envs/index.md", "predictors/index.md", "api/index.md", "changelog.md")
     assert not [g for g in generated if (ROOT / "docs" / g).exists()]
+
+
+# -- the built pages in a browser ---------------------------------------------------------------
+
+CHROMIUM = Path("/usr/bin/chromium")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    """The system chromium, headless (Playwright drives it; no browser download)."""
+    if not CHROMIUM.exists():
+        pytest.skip(f"no system chromium at {CHROMIUM} (apt-get install chromium)")
+    sync_api = pytest.importorskip("playwright.sync_api")
+    with sync_api.sync_playwright() as pw:
+        chromium = pw.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=["--no-sandbox"]
+        )
+        yield chromium
+        chromium.close()
+
+
+def _open(browser, site: Path, page: str, typeset: bool = False):
+    """A page of the built site (with `typeset`: once its maths is typeset); (page, its console
+    errors and failed or outside requests)."""
+    pg = browser.new_page(viewport={"width": 1280, "height": 900})
+    errors: list[str] = []
+    pg.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    pg.on("pageerror", lambda e: errors.append(str(e)))
+    pg.on("requestfailed", lambda r: errors.append(f"failed {r.url}"))
+    pg.on("request", lambda r: None if r.url.startswith("file:") else errors.append(r.url))
+    pg.goto((site / page / "index.html").as_uri())
+    pg.wait_for_load_state("load")
+    if typeset:
+        pg.wait_for_function("() => window.MathJax && MathJax.startup && MathJax.startup.promise")
+        pg.evaluate("() => MathJax.startup.promise")
+    return pg, errors
+
+
+#: Each list item's first code span, in the docstring's order (document order).
+ITEMS_JS = """sel => Array.from(document.querySelectorAll(sel)).map(li => {
+    const c = li.querySelector('code'); return c ? c.textContent : ''; })"""
+
+
+def test_env_api_page_lists_are_lists(browser, site: Path) -> None:
+    """On the API page of `reach_envs.env` the class docstring's Observation Space, Rewards and
+    Info items are list items (no run-on paragraph with literal " - "), in order."""
+    from reach_envs.env import ReachEnv
+
+    pg, errors = _open(browser, site, "api/reach_envs.env")
+    try:
+        items = pg.evaluate(ITEMS_JS, '[id="reach_envs.env.ReachEnv"] ~ .doc-contents li')
+        secs = ds.sections(ReachEnv.__doc__)
+        for title in ("Observation Space", "Rewards", "Info", "Arguments"):
+            names = [i.names[0] for i in secs[title].items if i.names]
+            assert names and all(n in items for n in names), (title, names, items)
+        assert len(items) >= 23 + 11
+        text = pg.evaluate("() => document.querySelector('.md-content').innerText")
+        assert not re.search(r"\s- `?`?\w+`?`? \(", text)  # no bullet left as text
+    finally:
+        pg.close()
+    assert errors == []
+
+
+@pytest.mark.parametrize(("page", "formulas"), [("predictors/pft", 5), ("api/reach_envs.task", 5)])
+def test_maths_is_typeset_offline(browser, site: Path, page: str, formulas: int) -> None:
+    """Every maths span of the PFT page and of `reach_envs.task`'s API page is typeset by the
+    site's own MathJax (an SVG each; no TeX source left; nothing loaded from another host)."""
+    if maths.mathjax_root() is None:
+        pytest.skip(f"the maths renderer is not installed: {maths.INSTALL}")
+    pg, errors = _open(browser, site, page, typeset=True)
+    try:
+        spans = pg.evaluate(
+            "() => Array.from(document.querySelectorAll('.arithmatex')).map(e => "
+            "[!!e.querySelector('mjx-container svg'), e.innerText])"
+        )
+        assert len(spans) >= formulas and all(typeset for typeset, _ in spans), spans
+        text = pg.evaluate("() => document.querySelector('.md-content').innerText")
+        assert "^{" not in text and "\\(" not in text and "$" not in text
+        src = pg.evaluate(
+            "() => Array.from(document.scripts).map(s => s.src).filter(s => /mathjax/i.test(s))"
+        )
+        assert src and all(s.startswith("file:") for s in src)
+    finally:
+        pg.close()
+    assert errors == []
+
+
+def test_tables_keep_identifiers_whole_and_the_board_fits(browser, site: Path) -> None:
+    """A code span in a table cell is never split over lines (``commitment``, not ``commitmen
+    t``); the committed board's wide tables keep each row on one line, full width, scrolling."""
+    pg, errors = _open(browser, site, "envs/handover")
+    try:
+        split = pg.evaluate(
+            "() => Array.from(document.querySelectorAll('td code'))"
+            ".filter(c => c.getClientRects().length > 1).map(c => c.textContent)"
+        )
+        assert split == []
+    finally:
+        pg.close()
+    pg, errors2 = _open(browser, site, "board/LEADERBOARD")
+    try:
+        rows = pg.evaluate(
+            "() => Array.from(document.querySelectorAll('table')).filter(t => "
+            "t.querySelectorAll('th').length >= 9).map(t => [t.querySelectorAll('th').length, "
+            "Math.max(...Array.from(t.querySelectorAll('tbody tr')).map(r => r.clientHeight)), "
+            "parseFloat(getComputedStyle(t.querySelector('td')).lineHeight)])"
+        )
+        assert rows and all(height < 2 * line + 12 for _, height, line in rows), rows
+        sidebars = pg.evaluate(
+            "() => ['.md-sidebar--primary', '.md-sidebar--secondary'].map(s => "
+            "document.querySelector(s)).filter(e => e && e.offsetParent !== null).length"
+        )
+        assert sidebars == 0
+    finally:
+        pg.close()
+    assert errors == errors2 == []

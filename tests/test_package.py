@@ -8,7 +8,6 @@ import datetime as dt
 import importlib
 import os
 import re
-import shutil
 import stat
 import subprocess
 import sys
@@ -18,14 +17,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _wheel import PACKAGES, ROOT, build_wheel
 
 from human_models import fileio
 from human_models.fileio import atomic_open, atomic_write, new_file_mode
 
 tomllib = pytest.importorskip("tomllib")  # Python >= 3.11
 
-ROOT = Path(__file__).resolve().parents[1]
-PACKAGES = ("human_models", "reach_envs", "baselines", "leaderboard")
 PYPROJECT = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
 #: commands whose options other modules own (their help is checked there)
 OTHERS = {"render", "train-predictor", "record-dataset", "train", "evaluate"}
@@ -144,15 +142,7 @@ def test_a_source_tree_that_is_not_installed_reads_its_pyproject(tmp_path, monke
 def test_the_wheel_holds_py_typed_templates_weights_and_license(tmp_path) -> None:
     """A wheel built from a copy of the tree (the tree itself is not written to) holds every
     package's py.typed, the board's templates, any shipped weights and the license."""
-    src = tmp_path / "src"
-    src.mkdir()
-    for name in ("pyproject.toml", "README.md", "LICENSE"):
-        shutil.copy(ROOT / name, src / name)
-    for pkg in PACKAGES:
-        shutil.copytree(ROOT / pkg, src / pkg, ignore=shutil.ignore_patterns("__pycache__"))
-    cmd = [sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q"]
-    subprocess.run([*cmd, "-w", str(tmp_path / "dist"), str(src)], check=True, timeout=300)
-    (wheel,) = (tmp_path / "dist").glob("reach_envs-*.whl")
+    wheel = build_wheel(tmp_path)
     names = set(zipfile.ZipFile(wheel).namelist())
     expected = {f"{pkg}/py.typed" for pkg in PACKAGES}
     for pattern in ("leaderboard/templates/*.j2", "baselines/weights/*.npz"):

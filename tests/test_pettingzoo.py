@@ -1,12 +1,23 @@
-"""PettingZoo human + robot env: PettingZoo's own API and seed tests, both human modes, AEC."""
+"""PettingZoo human + robot env: PettingZoo's whole test set (API, seed, max_cycles, state,
+render), both human modes, AEC."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from pettingzoo.test import parallel_api_test, parallel_seed_test
+from pettingzoo.test import (
+    api_test,
+    max_cycles_test,
+    parallel_api_test,
+    parallel_seed_test,
+    render_test,
+    seed_test,
+    state_test,
+)
 
 import reach_envs
+from reach_envs import multiagent
+from reach_envs.sim import has_display
 
 
 @pytest.mark.parametrize("human", ["scripted", "velocity"])
@@ -70,3 +81,65 @@ def test_bad_scene_and_mode():
         reach_envs.parallel_env("kitchen")
     with pytest.raises(ValueError, match="scripted"):
         reach_envs.parallel_env("handover", human="ghost")
+
+
+def test_aec_api_and_seed():
+    env = reach_envs.aec_env("grid_2x2")
+    try:
+        api_test(env, num_cycles=40)
+    finally:
+        env.close()
+    seed_test(lambda: reach_envs.aec_env("sort_bins"), num_cycles=20)
+
+
+def test_max_cycles_truncates_every_agent():
+    """PettingZoo's `max_cycles_test` on the module's `parallel_env` and `env` (4 cycles), and
+    the truncation flag itself."""
+    max_cycles_test(multiagent)
+    env = multiagent.parallel_env("sort_bins", max_cycles=3)
+    try:
+        env.reset(seed=0)
+        for _ in range(2):
+            *_, trunc, _ = env.step({"robot": 0})
+            assert not any(trunc.values())
+        *_, trunc, _ = env.step({"robot": 0})
+        assert all(trunc.values()) and env.agents == []
+    finally:
+        env.close()
+    with pytest.raises(ValueError, match="max_cycles"):
+        multiagent.parallel_env("sort_bins", max_cycles=0)
+
+
+def test_state_is_both_observations():
+    aec, par = reach_envs.aec_env("handover"), reach_envs.parallel_env("handover")
+    try:
+        state_test(aec, par, num_cycles=10)
+        obs, _ = par.reset(seed=3)
+        state = par.state()
+        assert state.dtype == np.float32 and par.state_space.contains(state)
+        np.testing.assert_array_equal(state, np.concatenate([obs["human"], obs["robot"]]))
+        obs, *_ = par.step({"robot": 0, "human": np.zeros(3)})
+        np.testing.assert_array_equal(par.state(), np.concatenate([obs["human"], obs["robot"]]))
+    finally:
+        aec.close()
+        par.close()
+
+
+def test_render_rgb_array_headless():
+    """PettingZoo's `render_test`: its first env (``render_mode="human"``) only reads the
+    metadata; headless, it is built without a renderer, and every listed mode is rendered."""
+    made = []
+
+    def env_fn(render_mode=None):
+        if render_mode == "human" and not has_display():
+            render_mode = None
+        e = reach_envs.aec_env("sort_bins", render_mode=render_mode)
+        made.append(e)
+        return e
+
+    try:
+        render_test(env_fn)
+    finally:
+        for e in made:
+            e.close()
+    assert made[-1].render_mode == "rgb_array"

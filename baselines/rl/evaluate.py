@@ -47,10 +47,12 @@ def run_episodes(
     policy: EpisodePolicy,
     seeds: Sequence[int],
     reset_policy: Callable[[dict[str, Any]], None] | None = None,
+    bar: Any | None = None,
 ) -> dict[str, np.ndarray]:
     """Roll out `policy(obs, info) -> action` for one episode per env seed; per-episode arrays of
     return, correctness, decision time (s; NaN without a commit), decision fraction, conflict,
-    tolerance-index proxy and whether any commit was made (the keys of `METRICS`)."""
+    tolerance-index proxy and whether any commit was made (the keys of `METRICS`). `bar` (a
+    tqdm bar) advances by one per episode."""
     rows: dict[str, list[float]] = {k: [] for k in METRICS}
     for s in seeds:
         obs, info = env.reset(seed=int(s))
@@ -75,6 +77,8 @@ def run_episodes(
         rows["conflict_rate"].append(float(bool(info["conflict"])))
         rows["ti"].append(float(info["ti"]))
         rows["commit_rate"].append(float(committed))
+        if bar is not None:
+            bar.update(1)
     return {k: np.asarray(v) for k, v in rows.items()}
 
 
@@ -90,13 +94,15 @@ def tune_threshold_rule(
     seeds: Sequence[int],
     thresholds: Sequence[float] = THRESHOLDS,
     min_fractions: Sequence[float] = MIN_FRACTIONS,
+    bar: Any | None = None,
 ) -> tuple[dict[str, float], list[dict[str, float]]]:
     """The `ThresholdCommit` rule (threshold, min_fraction) with the highest mean return over the
-    training-seed episodes `seeds`; returns (best, every grid point's mean return)."""
+    training-seed episodes `seeds`; returns (best, every grid point's mean return). `bar`
+    advances by one per episode."""
     grid = []
     for th in thresholds:
         for mf in min_fractions:
-            rows = threshold_rows(env, predictor_path, seeds, th, mf)
+            rows = threshold_rows(env, predictor_path, seeds, th, mf, bar)
             grid.append(
                 {"threshold": th, "min_fraction": mf, "reward": float(rows["reward"].mean())}
             )
@@ -110,6 +116,7 @@ def threshold_rows(
     seeds: Sequence[int],
     threshold: float,
     min_fraction: float,
+    bar: Any | None = None,
 ) -> dict[str, np.ndarray]:
     """`run_episodes` of the `ThresholdCommit` rule on the predictor saved at `predictor_path`."""
     from baselines.io import load_predictor
@@ -118,7 +125,7 @@ def threshold_rows(
     rule = ThresholdCommit(
         load_predictor(Path(predictor_path)), threshold=threshold, min_fraction=min_fraction
     )
-    return run_episodes(env, rule, seeds, reset_policy=rule.reset)
+    return run_episodes(env, rule, seeds, reset_policy=rule.reset, bar=bar)
 
 
 def evaluate(
@@ -132,6 +139,7 @@ def evaluate(
     plot: bool = True,
     baselines: bool = True,
     allow_time_limit_change: bool = False,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """Score the run's policy on `episodes` test episodes next to the best threshold rule for the
     same predictor (tuned on `tune_episodes` training-seed episodes) and the oracle; writes
@@ -149,7 +157,8 @@ def evaluate(
     per seed, scoring those once for all seeds). ``allow_time_limit_change`` scores a run
     whose env spec differs from the recorded one only in the registered TimeLimit
     (`TIME_LIMIT_KEYS`; other differences still raise), recording the difference as
-    ``spec_change``.
+    ``spec_change``. ``progress`` shows a bar per phase on stderr (`phase_bar`: each phase's
+    episodes cost alike, so each bar's ETA holds).
     """
     import torch
 
@@ -164,7 +173,7 @@ def evaluate(
     test_seeds = [TEST_SEED_BASE + seed * 100_000 + i for i in range(episodes)]
     tune_seeds = [TUNE_SEED_BASE + i for i in range(tune_episodes)]
     t0 = time.perf_counter()
-    policy_rows, sampled_rows = _policy_rows(model, env, test_seeds, seed)
+    policy_rows, sampled_rows = _policy_rows(model, env, test_seeds, seed, progress)
     out: dict[str, Any] = {
         "run_dir": str(run_dir),
         "env_id": cfg["env_id"],
@@ -179,7 +188,9 @@ def evaluate(
         out["spec_change"] = change
     if baselines:
         out.update(
-            baseline_rows(run_dir, cfg, test_seeds, tune_seeds, thresholds, min_fractions, seed)
+            baseline_rows(
+                run_dir, cfg, test_seeds, tune_seeds, thresholds, min_fractions, seed, progress
+            )
         )
     out["eval_wall_s"] = time.perf_counter() - t0
     if "threshold_rule" in out:
@@ -207,8 +218,17 @@ def _time_limit_change(run_dir: Path) -> dict[str, list[Any]]:
     return change
 
 
+def phase_bar(desc: str, total: int, enabled: bool) -> Any:
+    """A tqdm bar on stderr of one evaluation phase (`total` episodes; off unless `enabled`)."""
+    import sys
+
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="episode", file=sys.stderr, disable=not enabled)
+
+
 def _policy_rows(
-    model: Any, env: gym.Env, test_seeds: Sequence[int], seed: int
+    model: Any, env: gym.Env, test_seeds: Sequence[int], seed: int, progress: bool = False
 ) -> tuple[dict[str, np.ndarray], dict[str, np.ndarray]]:
     """`run_episodes` of the SB3 `model` in `env` (closed at the end) on `test_seeds`: by its
     most probable actions, then sampling its actions (torch seeded by `seed`)."""
@@ -222,10 +242,13 @@ def _policy_rows(
         a, _ = model.predict(obs, deterministic=False)
         return int(a)
 
+    n = len(test_seeds)
     try:
-        policy_rows = run_episodes(env, act, test_seeds)
+        with phase_bar("policy (argmax)", n, progress) as bar:
+            policy_rows = run_episodes(env, act, test_seeds, bar=bar)
         torch.manual_seed(seed)  # the sampled actions are reproducible
-        sampled_rows = run_episodes(env, sample, test_seeds)
+        with phase_bar("policy (sampled)", n, progress) as bar:
+            sampled_rows = run_episodes(env, sample, test_seeds, bar=bar)
     finally:
         env.close()
     return policy_rows, sampled_rows
@@ -239,9 +262,11 @@ def baseline_rows(
     thresholds: Sequence[float],
     min_fractions: Sequence[float],
     seed: int,
+    progress: bool = False,
 ) -> dict[str, Any]:
     """The summary rows ``threshold_rule`` (with a predictor: tuned on `tune_seeds`) and
-    ``oracle`` on `test_seeds`, for the run folder `run_dir` with config `cfg`."""
+    ``oracle`` on `test_seeds`, for the run folder `run_dir` with config `cfg` (``progress``:
+    a bar per phase)."""
     base = gym.make(cfg["env_id"], **cfg["env_kwargs"])
     ckpt = cfg["predictor"]["checkpoint"]
     # the threshold rule reads obs["elapsed"] (min_fraction): the same env with Dict observations
@@ -253,12 +278,14 @@ def baseline_rows(
     out: dict[str, Any] = {}
     try:
         if rule_env is not None:
-            best, grid = tune_threshold_rule(
-                rule_env, run_dir / ckpt, tune_seeds, thresholds, min_fractions
-            )
-            rule_rows = threshold_rows(
-                rule_env, run_dir / ckpt, test_seeds, best["threshold"], best["min_fraction"]
-            )
+            n_grid = len(thresholds) * len(min_fractions) * len(tune_seeds)
+            with phase_bar("tuning the threshold rule", n_grid, progress) as bar:
+                best, grid = tune_threshold_rule(
+                    rule_env, run_dir / ckpt, tune_seeds, thresholds, min_fractions, bar
+                )
+            with phase_bar("threshold rule", len(test_seeds), progress) as bar:
+                th, mf = best["threshold"], best["min_fraction"]
+                rule_rows = threshold_rows(rule_env, run_dir / ckpt, test_seeds, th, mf, bar)
             out["threshold_rule"] = {
                 **summarize(rule_rows, seed),
                 "threshold": best["threshold"],
@@ -267,9 +294,9 @@ def baseline_rows(
                 "grid": grid,
             }
         oracle = base.unwrapped
-        out["oracle"] = summarize(
-            run_episodes(base, lambda o, i: oracle.oracle_action(), test_seeds), seed
-        )
+        with phase_bar("oracle", len(test_seeds), progress) as bar:
+            rows = run_episodes(base, lambda o, i: oracle.oracle_action(), test_seeds, bar=bar)
+        out["oracle"] = summarize(rows, seed)
     finally:
         base.close()
         if rule_env is not None:

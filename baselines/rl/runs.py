@@ -27,8 +27,10 @@ use env seeds ``TEST_SEED_BASE + 100_000 * seed + i``. The three ranges never ov
 from __future__ import annotations
 
 import io
+import itertools
 import json
 import os
+import pickle
 import warnings
 import zipfile
 from collections.abc import Mapping
@@ -36,10 +38,20 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
+import numpy as np
 
 from baselines.rl.algos import algo_class
 from baselines.rl.stack import stack_factory
-from human_models.fileio import atomic_write, to_jsonable
+from human_models.errors import RecordedDataError
+from human_models.fileio import (
+    BoundedReadError,
+    atomic_write,
+    check_size,
+    confined,
+    loads_bounded,
+    read_json_bounded,
+    to_jsonable,
+)
 
 if TYPE_CHECKING:
     from stable_baselines3.common.base_class import BaseAlgorithm
@@ -53,6 +65,13 @@ PLOT_FILE = "summary.png"
 POLICY_FILE = "policy.pth"
 RUN_FORMAT = "reach-envs/rl-run"
 RUN_VERSION = 1
+#: largest ``config.json`` (and ``model.zip``'s ``data``) read from a run folder, bytes
+MAX_CONFIG_BYTES = 1 << 20
+#: largest weights or checkpoint file read from a run folder, bytes (the parameters of an
+#: SB3 MLP policy and of the shipped predictors are a few MiB)
+MAX_RUN_FILE_BYTES = 256 << 20
+#: most parameters of a policy network rebuilt from a run folder's hyperparameters
+MAX_POLICY_PARAMS = 20_000_000
 #: Env-seed offsets of threshold tuning and test episodes (far from the training seeds).
 TUNE_SEED_BASE = 500_000
 TEST_SEED_BASE = 1_000_000
@@ -143,9 +162,9 @@ def read_run_config(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
     if not path.is_file():
         raise RunFolderError(f"{path}: missing; this is not a complete run folder ({fix})")
     try:
-        cfg = json.loads(path.read_text())
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise RunFolderError(f"{path}: corrupted JSON ({exc}); {fix}") from exc
+        cfg = read_json_bounded(path, MAX_CONFIG_BYTES, fix)
+    except BoundedReadError as exc:
+        raise RunFolderError(str(exc)) from None
     if not isinstance(cfg, dict) or cfg.get("format") != RUN_FORMAT:
         raise RunFolderError(
             f"{path}: not a reach-envs RL run config (format {RUN_FORMAT!r}); {fix}"
@@ -157,9 +176,19 @@ def read_run_config(run_dir: str | os.PathLike[str]) -> dict[str, Any]:
         raise RunFolderError(
             f"{path}: run format v{cfg.get('version')!r}, this package reads v{RUN_VERSION}; {fix}"
         )
-    ckpt = cfg["predictor"].get("checkpoint")
-    if ckpt is not None and not (run_dir / ckpt).is_file():
-        raise RunFolderError(f"{run_dir / ckpt}: predictor checkpoint missing; {fix}")
+    ckpt = cfg["predictor"].get("checkpoint") if isinstance(cfg["predictor"], dict) else None
+    if ckpt is not None:
+        try:
+            ckpt_path = confined(run_dir, str(ckpt), fix)
+            if not ckpt_path.is_file():
+                raise RunFolderError(f"{run_dir / ckpt}: predictor checkpoint missing; {fix}")
+            check_size(ckpt_path, MAX_RUN_FILE_BYTES, fix)
+            if ckpt_path.suffix == ".npz":  # what its members inflate to, from the zip directory
+                from human_models.recorded.npz import check_npz_size
+
+                check_npz_size(ckpt_path, MAX_RUN_FILE_BYTES)
+        except (BoundedReadError, RecordedDataError) as exc:
+            raise RunFolderError(str(exc)) from None
     return cfg
 
 
@@ -230,9 +259,18 @@ def load_model(
         ) from exc
 
 
+def _member(zf: zipfile.ZipFile, name: str, cap: int, fix: str) -> bytes:
+    """Member `name` of `zf`, its declared size checked against `cap` bytes first."""
+    size = zf.getinfo(name).file_size
+    if size > cap:
+        raise BoundedReadError(f"{name}: {size} bytes, more than the {cap}-byte limit; {fix}")
+    return zf.read(name)
+
+
 def _policy_bytes(run_dir: Path) -> tuple[bytes, dict[str, Any]]:
     """The bytes of ``policy.pth`` (the run folder's, else ``model.zip``'s) and the plain JSON
-    values of ``model.zip``'s ``data`` (nothing pickled is read)."""
+    values of ``model.zip``'s ``data`` (nothing pickled is read); every size checked against
+    `MAX_RUN_FILE_BYTES` before it is read."""
     zpath, own = run_dir / MODEL_FILE, run_dir / POLICY_FILE
     fix = f"re-run `reach-envs train ... --out {run_dir}` (or copy a checkpoint to {zpath})"
     if not zpath.is_file() and not own.is_file():
@@ -240,14 +278,52 @@ def _policy_bytes(run_dir: Path) -> tuple[bytes, dict[str, Any]]:
     data: dict[str, Any] = {}
     try:
         if zpath.is_file():
+            check_size(zpath, MAX_RUN_FILE_BYTES, fix)
             with zipfile.ZipFile(zpath) as zf:
-                raw = json.loads(zf.read("data")) if "data" in zf.namelist() else {}
+                raw = {}
+                if "data" in zf.namelist():
+                    raw = loads_bounded(_member(zf, "data", MAX_CONFIG_BYTES, fix), "data", fix)
                 data = {k: v for k, v in raw.items() if isinstance(v, int | float)}
                 if not own.is_file():
-                    return zf.read(POLICY_FILE), data
+                    return _member(zf, POLICY_FILE, MAX_RUN_FILE_BYTES, fix), data
+        check_size(own, MAX_RUN_FILE_BYTES, fix)
         return own.read_bytes(), data
-    except (zipfile.BadZipFile, KeyError, OSError, ValueError) as exc:
+    except BoundedReadError as exc:
+        raise RunFolderError(str(exc)) from None
+    except (zipfile.BadZipFile, KeyError, OSError, ValueError, AttributeError) as exc:
         raise RunFolderError(f"{zpath}: corrupted or not an SB3 model ({exc}); {fix}") from exc
+
+
+def _widths(net_arch: Any) -> list[list[int]]:
+    """The hidden-layer widths of each network an SB3 ``net_arch`` names."""
+    if net_arch is None:
+        return [[64, 64]]
+    if isinstance(net_arch, dict):
+        return [list(v) for v in net_arch.values()]
+    return [list(net_arch)]
+
+
+def check_policy_size(run_dir: Path, hyper: Mapping[str, Any], env: gym.Env) -> None:
+    """Refuse (`RunFolderError`) a policy whose ``policy_kwargs.net_arch`` would have more
+    than `MAX_POLICY_PARAMS` parameters, before the model is built in this process."""
+    kwargs = hyper.get("policy_kwargs") or {}
+    arch = kwargs.get("net_arch") if isinstance(kwargs, Mapping) else None
+    n_in = int(np.prod(getattr(env.observation_space, "shape", None) or (1,)))
+    total = 0
+    try:
+        for widths in _widths(arch):
+            sizes = [n_in, *(int(w) for w in widths), 64]
+            total += sum((a + 1) * b for a, b in itertools.pairwise(sizes))
+    except (TypeError, ValueError):
+        raise RunFolderError(
+            f"{run_dir / CONFIG_FILE}: policy_kwargs.net_arch {arch!r} is not a list of layer "
+            "widths; retrain"
+        ) from None
+    if total > MAX_POLICY_PARAMS:
+        raise RunFolderError(
+            f"{run_dir / CONFIG_FILE}: the policy's net_arch has about {total:,} parameters, "
+            f"more than the {MAX_POLICY_PARAMS:,} a run folder may ask for; retrain smaller"
+        )
 
 
 def load_policy(
@@ -264,14 +340,18 @@ def load_policy(
     blob, data = _policy_bytes(run_dir)
     try:
         state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
-        model = algo_class(cfg["algo"])(
-            "MlpPolicy",
-            rebuild_env(run_dir, check=check),
-            device="cpu",
-            **cfg.get("hyperparams", {}),
-        )
+        env = rebuild_env(run_dir, check=check)
+        hyper = dict(cfg.get("hyperparams") or {})
+        try:
+            check_policy_size(run_dir, hyper, env)
+        except RunFolderError:
+            env.close()
+            raise
+        model = algo_class(cfg["algo"])("MlpPolicy", env, device="cpu", **hyper)
         model.policy.load_state_dict(state)
-    except (RuntimeError, TypeError, ValueError, KeyError, EOFError) as exc:
+    except RunFolderError:
+        raise
+    except (RuntimeError, TypeError, ValueError, KeyError, EOFError, pickle.UnpicklingError) as exc:
         raise RunFolderError(
             f"{run_dir}: the policy weights do not load into the model rebuilt from "
             f"{CONFIG_FILE} ({exc}); retrain, or load the full model of a trusted run folder "

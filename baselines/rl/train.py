@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import os
+import shutil
+import tempfile
 import time
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import gymnasium as gym
 
 from baselines.rl.algos import DEFAULT_HYPERPARAMS, TOP_HYPERPARAMS, algo_class, check_algo_fits
+from baselines.rl.checks import check_hyperparams
 from baselines.rl.runs import (
     CONFIG_FILE,
     MODEL_FILE,
@@ -89,7 +93,8 @@ def train(
             scene's layout (`checkpoint_path`), put in the observation with
             `PredictorObservation`; or ``"none"`` for raw observations.
         steps: total env steps of training (summed over the parallel envs).
-        out: the run folder (created; an existing ``model.zip`` in it is overwritten).
+        out: the run folder, written in a temporary folder moved into place when training ends
+            (`staged_folder`: a failed run leaves nothing; files of an existing `out` replaced).
         n_envs: parallel envs (``SubprocVecEnv`` when > 1 and ``vec_env="auto"``).
         seed: seed of the algorithm and of the training envs (seeds ``seed .. seed+n_envs-1``).
         env_kwargs: ``gym.make`` kwargs (default ``{"flatten": True}`` for reach-envs ids).
@@ -114,27 +119,48 @@ def train(
         actions = "targets" if str(predictor) == PREDICTOR_NONE else "top"
     _check_options(env_id, str(predictor), actions, steps, n_envs, action_repeat, vec_env)
     key = algo.lower()
-    if env_kwargs is None:  # reach-envs scenes: the flat Box observation (same values)
-        env_kwargs = {"flatten": True} if env_id in _reach_ids() else {}
-    env_kwargs = dict(env_kwargs)
-    sensor = _probe_sensor(env_id, env_kwargs, key)
-    run_dir = Path(out)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    pred_info = _fit_and_save_predictor(run_dir, env_id, str(predictor), predictor_config,
-                                        predictor_n_per_class, predictor_seed, sensor)  # fmt: skip
-    cfg = _run_config(env_id, env_kwargs, pred_info, key, steps, n_envs, seed, action_repeat)
-    cfg.update(hyperparams=_hyperparams(key, actions, hyperparams), actions=actions)
-    factory = stack_factory(cfg, run_dir)
-    cfg.update(_stack_record(factory))
-    write_record(run_dir / CONFIG_FILE, cfg)
-    cfg.update(
-        _learn(
-            cfg, factory, run_dir, vec_env, eval_freq, eval_episodes, checkpoint_freq,
-            max_wall_s, progress_bar, verbose,
-        )
-    )  # fmt: skip
-    write_record(run_dir / CONFIG_FILE, cfg)
-    return run_dir
+    check_hyperparams(key, hyperparams)
+    env_kwargs, sensor = _env_setup(env_id, env_kwargs, key)
+    with staged_folder(Path(out)) as run_dir:
+        pred_info = _fit_and_save_predictor(
+            run_dir, env_id, str(predictor), predictor_config, predictor_n_per_class,
+            predictor_seed, sensor,
+        )  # fmt: skip
+        cfg = _run_config(env_id, env_kwargs, pred_info, key, steps, n_envs, seed, action_repeat)
+        cfg.update(hyperparams=_hyperparams(key, actions, hyperparams), actions=actions)
+        factory = stack_factory(cfg, run_dir)
+        cfg.update(_stack_record(factory))
+        write_record(run_dir / CONFIG_FILE, cfg)
+        cfg.update(
+            _learn(
+                cfg, factory, run_dir, vec_env, eval_freq, eval_episodes, checkpoint_freq,
+                max_wall_s, progress_bar, verbose,
+            )
+        )  # fmt: skip
+        write_record(run_dir / CONFIG_FILE, cfg)
+    return Path(out)
+
+
+@contextmanager
+def staged_folder(out: Path) -> Iterator[Path]:
+    """A temporary folder beside `out` to write a run into, moved to `out` when the block ends
+    (else each entry replaces its namesake in `out`); removed when the block raises."""
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    try:
+        yield tmp
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if not out.exists():
+        tmp.rename(out)
+        return
+    for entry in tmp.iterdir():
+        dest = out / entry.name
+        if dest.is_dir() and not dest.is_symlink():
+            shutil.rmtree(dest)
+        os.replace(entry, dest)
+    tmp.rmdir()
 
 
 def _check_options(
@@ -177,10 +203,27 @@ def _hyperparams(algo: str, actions: str, hyperparams: Mapping[str, Any] | None)
     return {**DEFAULT_HYPERPARAMS[algo], **top, **dict(hyperparams or {})}
 
 
+def _env_setup(
+    env_id: str, env_kwargs: Mapping[str, Any] | None, algo: str
+) -> tuple[dict[str, Any], str | None]:
+    """The run's env kwargs (default: ``flatten=True`` for reach-envs ids, the flat ``Box``
+    observation with the same values) and its env's sensor (`_probe_sensor`)."""
+    if env_kwargs is None:
+        env_kwargs = {"flatten": True} if env_id in _reach_ids() else {}
+    env_kwargs = dict(env_kwargs)
+    return env_kwargs, _probe_sensor(env_id, env_kwargs, algo)
+
+
 def _probe_sensor(env_id: str, env_kwargs: Mapping[str, Any], algo: str) -> str | None:
     """The env's sensor name (None when it has none), after checking that `algo` is known and
     fits its action space."""
-    probe = gym.make(env_id, **env_kwargs)
+    try:
+        probe = gym.make(env_id, **env_kwargs)
+    except TypeError as exc:  # an unknown keyword of the env's constructor
+        raise ValueError(
+            f"gym.make({env_id!r}) does not take env kwargs {sorted(env_kwargs)} (--env-kwarg): "
+            f"{exc}"
+        ) from exc
     try:
         check_algo_fits(algo, probe.action_space)
         return getattr(getattr(probe.unwrapped, "sensor", None), "name", None)
@@ -326,10 +369,7 @@ def _learn(
     callbacks = _callbacks(run_dir, n_envs, eval_venv, eval_freq, eval_episodes,
                            checkpoint_freq, max_wall_s, verbose)  # fmt: skip
     try:
-        model = algo_class(cfg["algo"])(
-            "MlpPolicy", venv, seed=seed, verbose=verbose, tensorboard_log=str(run_dir / "tb"),
-            device="cpu", **cfg["hyperparams"],
-        )  # fmt: skip
+        model = _make_model(cfg, venv, run_dir, verbose)
         t0 = time.perf_counter()
         with warnings.catch_warnings():
             # SubprocVecEnv for training, one in-process env for evaluation: intended
@@ -352,6 +392,19 @@ def _learn(
         "max_wall_s": max_wall_s,
         "train_steps_per_s": model.num_timesteps / max(wall_s, 1e-9),
     }
+
+
+def _make_model(cfg: Mapping[str, Any], venv: Any, run_dir: Path, verbose: int) -> Any:
+    """The run's SB3 model on `venv`; SB3's refusal of a hyperparameter value as `ValueError`."""
+    try:
+        return algo_class(cfg["algo"])(
+            "MlpPolicy", venv, seed=cfg["seed"], verbose=verbose,
+            tensorboard_log=str(run_dir / "tb"), device="cpu", **cfg["hyperparams"],
+        )  # fmt: skip
+    except (AssertionError, TypeError) as exc:
+        raise ValueError(
+            f"{cfg['algo']} refused the hyperparameters {cfg['hyperparams']} (--hp): {exc}"
+        ) from exc
 
 
 def _callbacks(

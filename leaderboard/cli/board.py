@@ -35,11 +35,12 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
+from leaderboard.cli import names
 from leaderboard.cli.common import (
     LAYOUT_CHOICES,
     PREDICTOR_CHOICES,
-    LazyChoices,
     add_command,
+    check_output,
     make_parser,
     positive_int,
     run,
@@ -56,20 +57,15 @@ def _add_store_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--html", type=Path, default=None, help="index.html path (default: the board's)")
 
 
-def _suite_names() -> tuple[str, ...]:
-    from leaderboard.suites import SUITE_NAMES
-
-    return tuple(SUITE_NAMES)
-
-
 def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
     """The suite, the tasks run in parallel, an extra recorded dataset and the online switch."""
-    p.add_argument("--suite", choices=LazyChoices(_suite_names), default=default,
+    p.add_argument("--suite", choices=names.SUITES, default=default,
                    metavar="SUITE", help="suite name")  # fmt: skip
     p.add_argument("--workers", type=positive_int, default=1, help="tasks scored in parallel")
     p.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
     p.add_argument("--data-layout", default=None, choices=LAYOUT_CHOICES, metavar="LAYOUT",
                    help="layout of --data (default: fitted to the data)")  # fmt: skip
+    p.set_defaults(flags={"layout": "--data-layout LAYOUT"})  # what errors call `layout=`
     p.add_argument("--no-online", action="store_true", help="skip the env rollouts")
     p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
                    help="only these tasks of the suite (a derived suite version)")  # fmt: skip
@@ -78,6 +74,12 @@ def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
         help="official run: hidden test sets from this file's secret (else "
         "$REACH_LEADERBOARD_SECRET; neither: public seeds)",
     )  # fmt: skip
+    p.add_argument(
+        "--allow-weak-isolation",
+        action="store_true",
+        help="official run on a machine whose jail lacks some isolation (the records and the "
+        "board name what is missing)",
+    )
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
@@ -160,10 +162,15 @@ def _suite(args: argparse.Namespace) -> Any:
 
 
 def _seal(args: argparse.Namespace) -> Any:
-    """The run's `Seal` (None: public seeds)."""
+    """The run's `Seal` (None: public seeds); a sealed run is refused on a machine whose jail
+    lacks some isolation unless ``--allow-weak-isolation``."""
+    from leaderboard.isolation import check_official_isolation
     from leaderboard.seal import load_seal
 
-    return load_seal(getattr(args, "secret_file", None))
+    seal = load_seal(getattr(args, "secret_file", None))
+    if seal is not None:  # an official run starts only with the whole jail (or told so)
+        check_official_isolation(bool(getattr(args, "allow_weak_isolation", False)))
+    return seal
 
 
 def _print_table(results: list[dict[str, Any]]) -> None:
@@ -277,8 +284,8 @@ def submit(
     from leaderboard import Entry, FactorySpec, get_suite, load_results, run_suite
     from leaderboard.entries import check_submission_name
 
+    name = check_submission_name(name, factory, load_results(results_dir)[0])
     entry = Entry(name, FactorySpec(factory), "submission")
-    check_submission_name(name, factory, load_results(results_dir)[0])
     results = run_suite(
         [entry],
         get_suite(suite),
@@ -331,6 +338,10 @@ def _cmd_submit_policy(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     from leaderboard import render
 
+    if args.results is not None and not args.results.is_dir():
+        raise ValueError(f"--results {str(args.results)!r}: no such results folder")
+    check_output(args.md, "--md")
+    check_output(args.html, "--html")
     md, ht, skipped = render(args.results, args.md, args.html, plots=not args.no_plots)
     for s in skipped:
         print(f"warning: {s}", file=sys.stderr)

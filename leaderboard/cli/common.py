@@ -5,10 +5,13 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import json
+import re
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+from leaderboard.cli import names
 
 Command = Callable[[argparse.Namespace], int]
 """A command function: the parsed arguments -> exit status."""
@@ -118,29 +121,11 @@ class LazyChoices(Sequence[str]):
         return len(self._get())
 
 
-def _layout_names() -> tuple[str, ...]:
-    from human_models.layouts import LAYOUT_NAMES
-
-    return LAYOUT_NAMES
-
-
-def _sensor_names() -> tuple[str, ...]:
-    from human_models.sensors import SENSOR_NAMES
-
-    return SENSOR_NAMES
-
-
-def _predictor_names() -> list[str]:
-    from baselines.registry import available
-
-    return available()
-
-
-LAYOUT_CHOICES = LazyChoices(_layout_names)
+LAYOUT_CHOICES = names.LAYOUTS
 """The layout names (`human_models.LAYOUT_NAMES`), as option choices."""
-SENSOR_CHOICES = LazyChoices(_sensor_names)
+SENSOR_CHOICES = names.SENSORS
 """The sensor presets (`human_models.SENSOR_NAMES`), as option choices."""
-PREDICTOR_CHOICES = LazyChoices(_predictor_names)
+PREDICTOR_CHOICES = names.PREDICTORS
 """The registered predictors (`baselines.available()`), as option choices."""
 
 
@@ -163,14 +148,59 @@ def positive_int(text: str) -> int:
     return value
 
 
+#: What a command raises for a mistake in its input (the project's errors are `ValueError`s:
+#: `RecordedDataError`, `DatasetError`, `CheckpointError`, `RunFolderError`, ...; a missing or
+#: unwritable file is an `OSError` of these kinds).
+USER_ERRORS: tuple[type[BaseException], ...] = (
+    ValueError,
+    FileNotFoundError,
+    FileExistsError,
+    IsADirectoryError,
+    NotADirectoryError,
+    PermissionError,
+)
+
+
+def error_message(exc: BaseException, flags: Mapping[str, str] | None = None) -> str:
+    """The message of a user error `exc`; a library keyword ``name=`` it names is given as the
+    command's option (`flags`: keyword -> option, e.g. ``{"layout": "--data-layout LAYOUT"}``)."""
+    if isinstance(exc, FileExistsError | NotADirectoryError) and exc.filename is not None:
+        text = f"{exc.filename}: a file is in the way of a folder there; give another path"
+    elif isinstance(exc, OSError) and exc.filename is not None:
+        text = f"{exc.filename}: {exc.strerror or exc}"
+    else:
+        text = str(exc) or type(exc).__name__
+    for keyword, flag in (flags or {}).items():
+        text = re.sub(rf"(?<![\w-]){re.escape(keyword)}=(?=\W|$)", flag, text)
+    return text
+
+
+def check_output(path: Path | None, flag: str) -> None:
+    """`ValueError` when the output `path` of option `flag` cannot be written because a file is
+    where one of its folders would be (checked before any work, so nothing is half-written)."""
+    if path is None:
+        return
+    for folder in Path(path).parents:
+        if folder.exists():
+            if not folder.is_dir():
+                raise ValueError(f"{flag} {str(path)!r}: {folder} is a file, not a folder")
+            return
+
+
 def run(parser: argparse.ArgumentParser, argv: Sequence[str] | None) -> int:
-    """Parse `argv` (default: ``sys.argv[1:]``; kept as ``args.argv``) and run the command; a
-    `ValueError` is printed as ``<prog> <command>: error: ...`` and exits with status 2."""
+    """Parse `argv` (default: ``sys.argv[1:]``; kept as ``args.argv``) and run the command. The
+    one place a command's error becomes a message: a `USER_ERRORS` exception is printed as
+    ``<prog> <command>: error: ...`` (library keywords named as the command's options:
+    ``args.flags``) and exits with status 2; Ctrl-C exits with status 130."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
     args.argv = argv
     try:
         return int(args.func(args))
-    except ValueError as exc:
-        print(f"{parser.prog} {args.command}: error: {exc}", file=sys.stderr)
+    except USER_ERRORS as exc:
+        message = error_message(exc, getattr(args, "flags", None))
+        print(f"{parser.prog} {args.command}: error: {message}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f"{parser.prog} {args.command}: interrupted", file=sys.stderr)
+        return 130

@@ -8,7 +8,7 @@ import argparse
 from collections.abc import Sequence
 from pathlib import Path
 
-from leaderboard.cli import datasets, realism, record, rl
+from leaderboard.cli import datasets, realism, record, rl, twin
 from leaderboard.cli.common import (
     LAYOUT_CHOICES,
     SENSOR_CHOICES,
@@ -213,6 +213,7 @@ def build_parser() -> argparse.ArgumentParser:
     realism.add_commands(commands)
     datasets.add_commands(commands)
     record.add_commands(commands)
+    twin.add_commands(commands)
     return p
 
 

@@ -8,37 +8,18 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from leaderboard.cli import names
 from leaderboard.cli.common import (
     PREDICTOR_CHOICES,
-    LazyChoices,
     add_command,
     parse_key_value,
     positive_int,
 )
 
-
-def _env_ids() -> tuple[str, ...]:
-    from reach_envs.registration import ENV_IDS
-
-    return ENV_IDS
-
-
-def _policies() -> tuple[str, ...]:
-    from baselines.minari_record import POLICIES
-
-    return POLICIES
-
-
-def _scripted() -> tuple[str, ...]:
-    from reach_envs.policies import SCRIPTED_POLICIES
-
-    return SCRIPTED_POLICIES
-
-
 #: The env ids (`reach_envs.ENV_IDS`), as option choices.
-ENV_CHOICES = LazyChoices(_env_ids)
+ENV_CHOICES = names.ENV_IDS
 #: The scripted policies (`reach_envs.policies.SCRIPTED_POLICIES`), as option choices.
-SCRIPTED_CHOICES = LazyChoices(_scripted)
+SCRIPTED_CHOICES = names.SCRIPTED_POLICIES
 
 
 def add_commands(commands: Any) -> None:
@@ -47,7 +28,7 @@ def add_commands(commands: Any) -> None:
                     "record a robot policy's episodes as a Minari dataset")  # fmt: skip
     r.add_argument("--env", choices=ENV_CHOICES, metavar="ID", default=None,
                    help="env id (with --run: the run's)")  # fmt: skip
-    r.add_argument("--policy", choices=LazyChoices(_policies), metavar="POLICY", default=None,
+    r.add_argument("--policy", choices=names.RECORD_POLICIES, metavar="POLICY", default=None,
                    help="the robot policy (default: run with --run)")  # fmt: skip
     r.add_argument("--predictor", choices=PREDICTOR_CHOICES, metavar="NAME", default=None,
                    help="--policy threshold: a registered predictor, fitted on synthesized "
@@ -80,6 +61,8 @@ def run_record(args: argparse.Namespace) -> int:
     policy = args.policy or ("run" if args.run is not None else None)
     if policy is None:
         raise ValueError("choose a robot policy: --policy NAME or --run RUN")
+    if args.run is not None and not args.run.is_dir():  # before Minari makes its folders
+        raise ValueError(f"--run {str(args.run)!r}: no such run folder (`reach-envs train`)")
     try:
         ds = record_dataset(
             policy, args.episodes, args.out, args.env, dict(args.env_kwarg), seed=args.seed,

@@ -6,22 +6,8 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from leaderboard.cli.common import LazyChoices, add_command, parse_key_value
-
-
-def _discrete_algos() -> list[str]:
-    """The algorithms that fit the scenes' ``Discrete`` action spaces."""
-    from gymnasium import spaces
-
-    from baselines.rl import algos_for
-
-    return algos_for(spaces.Discrete(2))
-
-
-def _action_modes() -> tuple[str, ...]:
-    from baselines.rl import ACTION_MODES, ACTIONS_AUTO
-
-    return (ACTIONS_AUTO, *ACTION_MODES)
+from leaderboard.cli import names
+from leaderboard.cli.common import add_command, parse_key_value
 
 
 def add_commands(commands: Any) -> None:
@@ -57,7 +43,7 @@ def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str) -> None
 def _train_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``reach-envs train`` (see `baselines.rl.train`)."""
     p.add_argument("--env", required=True, help="env id, e.g. ReachEnvs/Handover-v0")
-    p.add_argument("--algo", default="ppo", choices=LazyChoices(_discrete_algos),
+    p.add_argument("--algo", default="ppo", choices=names.DISCRETE_ALGOS,
                    metavar="ALGO", help="SB3 algorithm, one of %(choices)s")  # fmt: skip
     p.add_argument("--predictor", default="pft",
                    help="registered predictor name, 'none', or a `reach-envs train-predictor` "
@@ -78,7 +64,7 @@ def _train_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument(
-        "--actions", choices=LazyChoices(_action_modes), default="auto", metavar="ACTIONS",
+        "--actions", choices=names.ACTION_MODES, default="auto", metavar="ACTIONS",
         help="one of %(choices)s; targets: the env's wait/commit-to-k; top: wait/commit to the "
         "belief's top target; auto: top with a predictor, else targets",
     )  # fmt: skip
@@ -125,8 +111,10 @@ def run_train(args: argparse.Namespace) -> int:
                     **options)  # fmt: skip
         print(f"wrote {run}")
         return 0
+    from baselines.rl.checks import check_hyperparams
     from baselines.rl.seeds import train_one_seed, write_seeds_manifest
 
+    check_hyperparams(args.algo, options["hyperparams"])  # before the seeds folder is made
     options["predictor"] = str(options["predictor"])
     write_seeds_manifest(args.out, args.env, args.seeds, options)
     jobs = [(train_one_seed, (args.env, s, str(args.out), options)) for s in args.seeds]
@@ -138,10 +126,11 @@ def run_train(args: argparse.Namespace) -> int:
 
 def _run_jobs(
     args: argparse.Namespace, jobs: list, num_cpus: float = 1.0, unit: str = "jobs",
-    progress: bool = True,
+    progress: bool = True, sizes: list[int] | None = None,
 ) -> list[Any]:  # fmt: skip
     """Run ``(function, args)`` `jobs` on ``args.backend`` (`leaderboard.executors`) with a
-    progress bar; their results in order; the first job that raised is raised."""
+    progress bar; their results in order; the first job that raised is raised. With `sizes`
+    (each job's work in `unit`s) the bar counts those, so its ETA weighs a long job as long."""
     import sys
 
     from tqdm import tqdm
@@ -150,14 +139,16 @@ def _run_jobs(
 
     ex = make_executor(args.backend, workers=args.workers, address=args.address)
     todo = [Job(str(i), fn, a, num_cpus=num_cpus) for i, (fn, a) in enumerate(jobs)]
+    size = dict(zip((j.key for j in todo), sizes or [1] * len(todo), strict=True))
     out: dict[str, Any] = {}
     try:
-        with tqdm(total=len(todo), unit=unit, file=sys.stderr, disable=not progress) as bar:
+        total = sum(size.values())
+        with tqdm(total=total, unit=unit, file=sys.stderr, disable=not progress) as bar:
             for job, result in ex.run(todo):
                 if isinstance(result, BaseException):
                     raise result
                 out[job.key] = result
-                bar.update(1)
+                bar.update(size[job.key])
     finally:
         ex.close()
     return [out[j.key] for j in todo]
@@ -183,13 +174,31 @@ def run_evaluate(args: argparse.Namespace) -> int:
         s = evaluate_seeds(
             args.run_dir, episodes=args.episodes, seed=args.seed,
             tune_episodes=args.tune_episodes, allow_time_limit_change=args.allow_time_limit_change,
-            run_jobs=lambda jobs: _run_jobs(args, list(jobs), progress=not args.no_progress),
+            run_jobs=lambda jobs: _run_jobs(
+                args, list(jobs), unit="episode", progress=not args.no_progress,
+                sizes=[_episodes_of(fn, a) for fn, a in jobs],
+            ),
         )  # fmt: skip
         print(format_seeds_summary(s))
         return 0
     s = evaluate(
         args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes,
-        allow_time_limit_change=args.allow_time_limit_change,
+        allow_time_limit_change=args.allow_time_limit_change, progress=not args.no_progress,
     )  # fmt: skip
     print(format_summary(s))
     return 0
+
+
+def _episodes_of(fn: Any, job_args: tuple[Any, ...]) -> int:
+    """The episodes a job of `baselines.rl.seeds.evaluate_seeds` plays: a seed's policy rows
+    (argmax and sampled: 2 × episodes), or the baselines (with a predictor the threshold grid
+    × tune episodes and the rule's episodes; the oracle's episodes)."""
+    from baselines.rl.evaluate import MIN_FRACTIONS, THRESHOLDS
+    from baselines.rl.runs import read_run_config
+
+    episodes = int(job_args[1])
+    if fn.__name__ != "baselines_of":
+        return 2 * episodes
+    if read_run_config(job_args[0])["predictor"]["checkpoint"] is None:
+        return episodes
+    return len(THRESHOLDS) * len(MIN_FRACTIONS) * int(job_args[3]) + 2 * episodes
