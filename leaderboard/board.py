@@ -49,6 +49,7 @@ from leaderboard.board_tables import (
     tables,
     task_names,
 )
+from leaderboard.names import md_text, md_unescape
 from leaderboard.store import default_home, load_results
 
 __all__ = [
@@ -270,17 +271,23 @@ def write_plots(figures: Sequence[BoardPlot], folder: str | os.PathLike[str]) ->
 # -- the two pages --------------------------------------------------------------------------------
 
 
+_EMPHASIS = re.compile(r"(?<![\w*])\*(?=\S)([^*]+?)(?<=\S)\*(?![\w*])")
+
+
 def inline_markdown(text: str) -> Markup:
     """`text` as safe HTML: Markdown code spans (backticks) become ``<code>``, ``*emphasis*``
-    ``<em>``; everything else is escaped."""
+    ``<em>``; the entities of user text (`leaderboard.names.md_text`) are decoded, then
+    everything is escaped."""
     parts = re.split(r"`([^`]+)`", str(text))
     out = []
     for i, part in enumerate(parts):
         if i % 2:
             out.append(f"<code>{escape(part)}</code>")
-        else:
-            out.append(re.sub(r"(?<![\w*])\*(?=\S)([^*]+?)(?<=\S)\*(?![\w*])", r"<em>\1</em>",
-                              str(escape(part))))  # fmt: skip
+            continue
+        pieces = _EMPHASIS.split(part)  # emphasis of trusted text (user text has no raw `*`)
+        for j, piece in enumerate(pieces):
+            html_ = str(escape(md_unescape(piece)))  # `md_text`'s entities back to characters
+            out.append(f"<em>{html_}</em>" if j % 2 else html_)
     return Markup("".join(out))
 
 
@@ -317,7 +324,7 @@ def render_markdown(
         if cmds:
             lines += ["Produced by: " + "; ".join(f"`{c}`" for c in cmds), ""]
     if skipped:
-        lines += ["## Skipped files", ""] + [f"- {s}" for s in skipped] + [""]
+        lines += ["## Skipped files", ""] + [f"- {md_text(s)}" for s in skipped] + [""]
     return "\n".join(lines)
 
 

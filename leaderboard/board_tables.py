@@ -23,6 +23,8 @@ from typing import Any
 import numpy as np
 
 from leaderboard.commit_score import COMMIT_SCORE, normalised
+from leaderboard.jail import REQUIRED_KEYS
+from leaderboard.names import md_text
 from leaderboard.store import SIGNED
 from leaderboard.suites import PRIMARY_SCORE
 
@@ -55,18 +57,24 @@ def fmt_ci(block: Mapping[str, Any] | None, nd: int = 1, key: str = "mean") -> s
 def label(rec: Record) -> str:
     """The row's name, its reference role in italics and a ⚠ when it is not signed."""
     ref = (rec.get("predictor") or {}).get("reference")
-    text = f"{rec['name']} *({ref})*" if ref else str(rec["name"])
+    name = md_text(rec["name"])
+    text = f"{name} *({md_text(ref)})*" if ref else name
     sig = rec.get("_signature", SIGNED)
-    return text if sig == SIGNED else f"{text} ⚠ {sig}"
+    return text if sig == SIGNED else f"{text} ⚠ {md_text(sig)}"
 
 
 def provenance(rec: Record) -> str:
-    """How far a row can be trusted: sealed or public seeds, its signature, network isolation."""
+    """How far a row can be trusted: sealed or public seeds, its signature, network isolation
+    and every other part of the jail that did not hold (`leaderboard.jail.REQUIRED_KEYS`)."""
     fp = str(rec.get("secret_sha256") or "")
     parts = [f"sealed (secret {fp[:8]})" if rec.get("sealed") else "public seeds, self-reported"]
-    parts.append(str(rec.get("_signature", SIGNED)))
-    if not (rec.get("isolation") or {}).get("netns"):
+    parts.append(md_text(rec.get("_signature", SIGNED)))
+    iso = rec.get("isolation") or {}
+    if not iso.get("netns"):
         parts.append("no network isolation")
+    missing = [k for k in REQUIRED_KEYS if k in iso and not iso[k] and k != "netns"]
+    if missing:
+        parts.append("weak isolation: no " + ", ".join(missing))
     return "; ".join(parts)
 
 
@@ -127,7 +135,7 @@ def rule_text(stats: Mapping[str, Any]) -> str:
             return next(iter(by))
         return "; ".join(f"seed {','.join(s)}: {d}" for d, s in by.items())
     if stats.get("policy") and "score" in stats:
-        return f"policy {str(stats['policy']).rsplit('.', 1)[-1]}"
+        return f"policy {md_text(str(stats['policy']).rsplit('.', 1)[-1])}"
     if "threshold" in stats:
         return f"p≥{fmt(stats['threshold'], 2)} (the suite's operating point)"
     return DASH
@@ -310,8 +318,9 @@ OFFLINE_HEADER: list[str] = [
 
 
 def _failed_row(rec: Record, b: Mapping[str, Any], width: int) -> list[str]:
-    msg = str(b.get("message") or b.get("status") or "failed").splitlines()[0][:160]
-    return [label(rec), f"{b.get('status', 'failed')}: {msg}"] + [""] * (width - 2)
+    msg = (str(b.get("message") or b.get("status") or "failed").splitlines() or [""])[0][:160]
+    status = md_text(b.get("status", "failed"))
+    return [label(rec), f"{status}: {md_text(msg)}"] + [""] * (width - 2)
 
 
 def commit_row(rec: Record, b: Mapping[str, Any]) -> list[str]:
@@ -320,7 +329,7 @@ def commit_row(rec: Record, b: Mapping[str, Any]) -> list[str]:
         return _failed_row(rec, b, len(COMMIT_HEADER))
     st = online_stats(b)
     if not st:
-        note = str(b.get("online_note") or "no online part")
+        note = md_text(b.get("online_note") or "no online part")
         return [label(rec), *[DASH] * len(_ONLINE_COLUMNS), note]
     return [label(rec), *(fmt_ci(st.get(k), nd) for k, _, nd in _ONLINE_COLUMNS), rule_text(st)]
 

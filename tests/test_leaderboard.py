@@ -209,6 +209,7 @@ def test_bootstrap_ci_is_seeded_and_covers_mean() -> None:
 
 
 def test_cli_render_and_validate(tmp_path: Path, capsys) -> None:
+    (tmp_path / "r").mkdir()  # an empty results folder renders an empty board
     code = main(
         ["render", "--results", str(tmp_path / "r"), "--md", str(tmp_path / "L.md"),
          "--html", str(tmp_path / "i.html"), "--no-plots"]
