@@ -250,7 +250,9 @@ def read_json_bounded(path: str | os.PathLike[str], cap: int, fix: str) -> Any:
 def check_folder(path: str | os.PathLike[str], max_bytes: int, max_files: int, fix: str) -> int:
     """The total size (bytes) of the regular files below `path` (symbolic links not
     followed); `BoundedReadError` as soon as it exceeds `max_bytes` or the count of entries
-    exceeds `max_files` (the walk stops there: a huge folder costs no more than the caps)."""
+    exceeds `max_files` (the walk stops there: a huge folder costs no more than the caps), or
+    at a hard link (a regular file with more than one name: it may be another owner's file,
+    which a snapshot made with the operator's rights would carry into the folder)."""
     total = entries = 0
     for here, dirs, files in os.walk(path):
         for name in dirs + files:
@@ -260,6 +262,12 @@ def check_folder(path: str | os.PathLike[str], max_bytes: int, max_files: int, f
             full = os.path.join(here, name)
             st = os.lstat(full)
             if stat.S_ISREG(st.st_mode):
+                if st.st_nlink > 1:
+                    raise BoundedReadError(
+                        f"{full}: a hard link ({st.st_nlink} names for one file); only a "
+                        "folder's own files are read: replace it with a copy "
+                        "(cp --remove-destination SOURCE FILE)"
+                    )
                 total += st.st_size
                 if total > max_bytes:
                     raise BoundedReadError(f"{path}: more than {max_bytes} bytes of files; {fix}")

@@ -13,6 +13,7 @@ import contextlib
 import os
 import select
 import signal
+import stat
 import sys
 from pathlib import Path
 from typing import Any
@@ -134,35 +135,47 @@ def _bind(src: str, root: str) -> bool:
 def _copy_in(src: str, root: str, cap_mb: int) -> bool:
     """A read-only snapshot of the folder `src` at the same path below `root`: a tmpfs of
     `cap_mb` MiB holding a copy of its files (readable by the child's unprivileged uid whatever
-    their modes on the host; symbolic links copied as links, never followed)."""
+    their modes on the host). The walk holds each folder open and opens names relative to it
+    with ``O_NOFOLLOW`` (`os.fwalk`), so a name swapped for a link while it runs is refused, not
+    followed; symbolic links are copied as links, hard links and special files refused."""
     dst = root + src
     if not os.path.isdir(src) or not _tmpfs(dst, cap_mb, "755"):
         return False
     try:
-        for here, dirs, files in os.walk(src):
+        for here, dirs, files, dir_fd in os.fwalk(src, follow_symlinks=False):
             out = dst + here[len(src) :]
-            for name in dirs + files:
-                s_path, d_path = os.path.join(here, name), os.path.join(out, name)
-                if os.path.islink(s_path):
-                    os.symlink(os.readlink(s_path), d_path)
-                elif os.path.isdir(s_path):
-                    os.mkdir(d_path, 0o755)
-                elif os.path.isfile(s_path):
-                    _copy_file(s_path, d_path)
-            dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(here, d))]
+            for name in dirs:
+                os.mkdir(os.path.join(out, name), 0o755)
+            for name in files:
+                _copy_entry(name, dir_fd, os.path.join(out, name))
     except OSError:
         return False
     return _mount(None, dst, None, _MS_REMOUNT | _MS_RDONLY | _MS_NOSUID | _MS_NODEV, None)
 
 
-def _copy_file(src: str, dst: str) -> None:
-    fd = os.open(dst, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+def _copy_entry(name: str, dir_fd: int, dst: str) -> None:
+    """Copy the entry `name` of the open folder `dir_fd` to `dst`: a symbolic link as a link, a
+    regular file with one name by its bytes, special files skipped; `OSError` when the file
+    has other names or changed kind between the look and the open (fail closed)."""
+    st = os.stat(name, dir_fd=dir_fd, follow_symlinks=False)
+    if stat.S_ISLNK(st.st_mode):
+        os.symlink(os.readlink(name, dir_fd=dir_fd), dst)
+        return
+    if not stat.S_ISREG(st.st_mode):
+        return  # a pipe, socket or device: nothing a submission can import
+    src = os.open(name, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK, dir_fd=dir_fd)
     try:
-        with open(src, "rb") as f:
-            while chunk := f.read(1 << 20):
+        st = os.fstat(src)
+        if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+            raise OSError(f"{name}: not a regular file with one name")
+        fd = os.open(dst, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        try:
+            while chunk := os.read(src, 1 << 20):
                 os.write(fd, chunk)
+        finally:
+            os.close(fd)
     finally:
-        os.close(fd)
+        os.close(src)
 
 
 def _allowed(paths: list[str]) -> list[str]:
@@ -221,8 +234,9 @@ def _build_root(facts: dict[str, bool], c: dict[str, Any]) -> None:
     for p in c["copy"]:
         if not _copy_in(os.path.realpath(p), root, int(c["copy_mb"])):
             _refuse(
-                f"cannot snapshot {p} (more than {c['copy_mb']} MiB, or unreadable); put the "
-                "submission and the files it needs in a folder of their own"
+                f"cannot snapshot {p} (more than {c['copy_mb']} MiB, unreadable, a hard link, "
+                "or changed while it was copied); put the submission and the files it needs "
+                "in a folder of their own"
             )
     for dev in ("null", "zero", "urandom", "random"):
         ok &= _bind(f"/dev/{dev}", root)

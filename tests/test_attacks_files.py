@@ -160,3 +160,62 @@ def test_the_cache_key_covers_a_file_submissions_helpers(tmp_path: Path) -> None
     linked = entry_code(entry)
     outside.write_text("y" * 10)  # a link is hashed by its target's name, never followed
     assert entry_code(entry) == linked
+
+
+@pytest.fixture(scope="module")
+def dqn_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A small DQN run folder (its policy is what a hostile config tries to rebuild)."""
+    from baselines.rl import train
+
+    out = tmp_path_factory.mktemp("dqn") / "run"
+    hyper = {"learning_starts": 16, "buffer_size": 64, "batch_size": 8, "train_freq": 4}
+    return train(
+        "ReachEnvs/Handover-v0",
+        algo="dqn",
+        predictor="nearest_direction",
+        steps=64,
+        out=out,
+        seed=3,
+        hyperparams=hyper,
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+    )
+
+
+@pytest.mark.parametrize(
+    "hostile",
+    [{"buffer_size": 10**13}, {"_init_setup_model": False}, {"learning_rate": "1e-3; rm -rf"}],
+)
+def test_training_hyperparameters_of_a_run_folder_are_not_built(
+    dqn_run: Path, hostile: dict, tmp_path: Path
+) -> None:
+    """A config asking for a 10^13-transition replay buffer (the loading process would try to
+    allocate it), no policy at all, or a junk schedule: the policy is rebuilt from the
+    policy-shaping hyperparameters only and acts exactly as the trained one."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(dqn_run, run)
+    cfg = json.loads((run / CONFIG_FILE).read_text())
+    cfg["hyperparams"] = {**cfg["hyperparams"], **hostile}
+    (run / CONFIG_FILE).write_text(json.dumps(cfg))
+    model, trained = load_policy(run), load_policy(dqn_run)
+    obs = np.stack([trained.observation_space.sample() for _ in range(32)])
+    acts = [m.predict(obs, deterministic=True)[0] for m in (model, trained)]
+    np.testing.assert_array_equal(*acts)
+    assert model.replay_buffer.buffer_size == 1
+
+
+def test_an_lstm_wider_than_the_cap_is_refused(dqn_run: Path, tmp_path: Path) -> None:
+    """``policy_kwargs.lstm_hidden_size`` of 10^6 would be 8·10^12 parameters: refused by
+    size, before anything is built."""
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(dqn_run, run)
+    cfg = json.loads((run / CONFIG_FILE).read_text())
+    cfg["hyperparams"] = {**cfg["hyperparams"], "policy_kwargs": {"lstm_hidden_size": 10**6}}
+    (run / CONFIG_FILE).write_text(json.dumps(cfg))
+    with pytest.raises(RunFolderError, match="parameters"):
+        load_policy(run)

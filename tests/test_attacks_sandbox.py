@@ -229,3 +229,40 @@ def test_without_its_allow_listed_root_the_child_does_not_run(tmp_path, monkeypa
     monkeypatch.setattr(leaderboard.jail, "COPY_MB", 1)
     with pytest.raises(SubmissionFailure, match="could not build the child's file system"):
         validate_factory(FactorySpec(f"{tmp_path / 'writes_store.py'}:make"), timeout_s=30)
+
+
+def _linked_submission(tmp_path: Path) -> tuple[FactorySpec, Path]:
+    """The `reads_files` attack copied into a folder of its own beside a hard link to the
+    operator's private file (0600, outside the folder): a snapshot made with the operator's
+    rights would carry the file into the jail."""
+    secret = tmp_path / "operator" / "key.txt"
+    secret.parent.mkdir()
+    secret.write_text("hardlinksecret")
+    secret.chmod(0o600)
+    folder = tmp_path / "submission"
+    folder.mkdir()
+    shutil.copy(ATTACKS / "reads_files.py", folder / "attack.py")
+    os.link(secret, folder / "notes.txt")
+    return FactorySpec(f"{folder / 'attack.py'}:make"), folder / "notes.txt"
+
+
+def test_a_hard_link_in_a_submission_folder_is_refused(tmp_path: Path, monkeypatch) -> None:
+    """The parent looks before it starts the child: a message naming the file and the fix."""
+    spec, link = _linked_submission(tmp_path)
+    monkeypatch.setenv("REACH_ATTACK_FILES", str(link))
+    with pytest.raises(SubmissionFailure, match="hard link") as info:
+        validate_factory(spec, timeout_s=60)
+    assert "notes.txt" in str(info.value) and "cp --remove-destination" in str(info.value)
+
+
+def test_the_snapshot_refuses_a_hard_link_the_parent_did_not_see(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A link made after the parent's look (a race) meets the child's copy, which holds each
+    folder open and checks every file it opens: the child does not start."""
+    spec, link = _linked_submission(tmp_path)
+    monkeypatch.setenv("REACH_ATTACK_FILES", str(link))
+    monkeypatch.setattr("leaderboard.sandbox.check_folder", lambda *args: 0)
+    with pytest.raises(SubmissionFailure) as info:
+        validate_factory(spec, timeout_s=60)
+    assert "hard link" in str(info.value) and "hardlinksecret" not in str(info.value)

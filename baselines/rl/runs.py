@@ -26,6 +26,7 @@ use env seeds ``TEST_SEED_BASE + 100_000 * seed + i``. The three ranges never ov
 
 from __future__ import annotations
 
+import inspect
 import io
 import itertools
 import json
@@ -72,6 +73,10 @@ MAX_CONFIG_BYTES = 1 << 20
 MAX_RUN_FILE_BYTES = 256 << 20
 #: most parameters of a policy network rebuilt from a run folder's hyperparameters
 MAX_POLICY_PARAMS = 20_000_000
+#: the recorded hyperparameters that shape an SB3 policy network (all others are training's)
+POLICY_HYPER = ("policy_kwargs", "use_sde")
+#: the replay buffer of a policy rebuilt for acting (off-policy algorithms; never filled)
+MIN_BUFFER: dict[str, Any] = {"buffer_size": 1}
 #: Env-seed offsets of threshold tuning and test episodes (far from the training seeds).
 TUNE_SEED_BASE = 500_000
 TEST_SEED_BASE = 1_000_000
@@ -303,27 +308,49 @@ def _widths(net_arch: Any) -> list[list[int]]:
     return [list(net_arch)]
 
 
+def policy_hyper(hyper: Mapping[str, Any]) -> dict[str, Any]:
+    """The hyperparameters a loaded policy is rebuilt with: only those that shape the policy
+    network (`POLICY_HYPER`) and a one-transition replay buffer (`MIN_BUFFER`). Buffers, batch
+    sizes and schedules matter to training only; taken from a run folder they could make the
+    loading process allocate without bound (``buffer_size``) or skip building the policy."""
+    out = {k: hyper[k] for k in POLICY_HYPER if k in hyper}
+    return {**MIN_BUFFER, **out}
+
+
 def check_policy_size(run_dir: Path, hyper: Mapping[str, Any], env: gym.Env) -> None:
-    """Refuse (`RunFolderError`) a policy whose ``policy_kwargs.net_arch`` would have more
-    than `MAX_POLICY_PARAMS` parameters, before the model is built in this process."""
+    """Refuse (`RunFolderError`) a policy whose ``policy_kwargs`` (``net_arch``, LSTM width and
+    layers) would have more than `MAX_POLICY_PARAMS` parameters, before the model is built in
+    this process."""
     kwargs = hyper.get("policy_kwargs") or {}
-    arch = kwargs.get("net_arch") if isinstance(kwargs, Mapping) else None
+    kwargs = kwargs if isinstance(kwargs, Mapping) else {}
+    arch = kwargs.get("net_arch")
     n_in = int(np.prod(getattr(env.observation_space, "shape", None) or (1,)))
     total = 0
     try:
+        lstm, layers = int(kwargs.get("lstm_hidden_size", 0)), int(kwargs.get("n_lstm_layers", 1))
+        total += 2 * 4 * lstm * (n_in + lstm + 2) * max(layers, 1)  # actor and critic LSTMs
+        n_in = lstm or n_in
         for widths in _widths(arch):
             sizes = [n_in, *(int(w) for w in widths), 64]
             total += sum((a + 1) * b for a, b in itertools.pairwise(sizes))
     except (TypeError, ValueError):
         raise RunFolderError(
-            f"{run_dir / CONFIG_FILE}: policy_kwargs.net_arch {arch!r} is not a list of layer "
-            "widths; retrain"
+            f"{run_dir / CONFIG_FILE}: policy_kwargs {dict(kwargs)!r} does not give integer "
+            "layer widths; retrain"
         ) from None
     if total > MAX_POLICY_PARAMS:
         raise RunFolderError(
             f"{run_dir / CONFIG_FILE}: the policy's net_arch has about {total:,} parameters, "
             f"more than the {MAX_POLICY_PARAMS:,} a run folder may ask for; retrain smaller"
         )
+
+
+def _fresh_model(algo: str, env: gym.Env, hyper: dict[str, Any]) -> BaseAlgorithm:
+    """A new SB3 model of `algo` on `env`; the replay buffer's size only where it has one."""
+    cls = algo_class(algo)
+    if "buffer_size" not in inspect.signature(cls).parameters:
+        hyper = {k: v for k, v in hyper.items() if k not in MIN_BUFFER}
+    return cls("MlpPolicy", env, device="cpu", **hyper)
 
 
 def load_policy(
@@ -341,13 +368,13 @@ def load_policy(
     try:
         state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
         env = rebuild_env(run_dir, check=check)
-        hyper = dict(cfg.get("hyperparams") or {})
+        hyper = policy_hyper(cfg.get("hyperparams") or {})
         try:
             check_policy_size(run_dir, hyper, env)
         except RunFolderError:
             env.close()
             raise
-        model = algo_class(cfg["algo"])("MlpPolicy", env, device="cpu", **hyper)
+        model = _fresh_model(cfg["algo"], env, hyper)
         model.policy.load_state_dict(state)
     except RunFolderError:
         raise
