@@ -219,3 +219,42 @@ def test_an_lstm_wider_than_the_cap_is_refused(dqn_run: Path, tmp_path: Path) ->
     (run / CONFIG_FILE).write_text(json.dumps(cfg))
     with pytest.raises(RunFolderError, match="parameters"):
         load_policy(run)
+
+
+def _declare(raw: bytearray, name: bytes, value: int) -> None:
+    """Set the int16 C3D parameter `name` (a scalar) in the file bytes `raw`."""
+    at = raw.index(name) + len(name)
+    assert raw[at + 2 : at + 4] == bytes([2, 0])  # type int16, no dimensions
+    raw[at + 4 : at + 6] = int(value).to_bytes(2, "little", signed=True)
+
+
+def test_a_c3d_declaring_more_than_it_holds_costs_its_size(tmp_path: Path) -> None:
+    """A 2 KiB C3D whose parameters declare 32767 markers over 32767 frames (4·10^9 points):
+    the reader allocates by what the file holds, not by what it declares, and the answer is
+    a message naming the file."""
+    ezc3d = pytest.importorskip("ezc3d")
+    c = ezc3d.c3d()
+    c["parameters"]["POINT"]["RATE"]["value"] = [100]
+    c["parameters"]["POINT"]["LABELS"]["value"] = ("RFIN", "X")
+    c["data"]["points"] = np.ones((4, 2, 10))
+    c.write(str(tmp_path / "ok.c3d"))
+    raw = bytearray((tmp_path / "ok.c3d").read_bytes())
+    _declare(raw, b"FRAMES", 32767)
+    _declare(raw, b"USED", 32767)
+    (tmp_path / "big.c3d").write_bytes(raw)
+    script = (
+        "import resource\n"
+        "from human_models.errors import RecordedDataError\n"
+        "from human_models.recorded import load_recorded\n"
+        "try:\n"
+        f"    load_recorded({str(tmp_path / 'big.c3d')!r}, marker_map={{'RFIN': 'hand'}},"
+        " target='bin_1', layout='sort_bins')\n"
+        "    print('LOADED')\n"
+        "except RecordedDataError as exc:\n"
+        "    print('REFUSED', exc)\n"
+        "print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss >> 10)\n"
+    )
+    out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
+    assert "Traceback" not in out.stderr, out.stderr[-2000:]
+    assert "REFUSED" in out.stdout and "big.c3d" in out.stdout, out.stdout
+    assert int(out.stdout.split("PEAK")[-1]) < 512, out.stdout
