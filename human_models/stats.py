@@ -54,12 +54,36 @@ def bootstrap_replicates(
     if not members:
         return out
     rng = np.random.default_rng(seed)
+    if len({m.size for m in members}) == 1:
+        _equal_groups(np.stack(members), rng, out)
+        return out
     for b in range(n_boot):
         pick = rng.integers(len(members), size=len(members))
         out[b] = np.concatenate(
             [members[i][rng.integers(members[i].size, size=members[i].size)] for i in pick]
         ).mean()
     return out
+
+
+#: most items drawn at once by `_equal_groups` (bounds its memory: 8 bytes each)
+_BLOCK_ITEMS = 1 << 20
+
+
+def _equal_groups(table: np.ndarray, rng: np.random.Generator, out: np.ndarray) -> None:
+    """`bootstrap_replicates` of a (groups, items) `table` into `out`, with the same draws in
+    the same order as its loop: consecutive draws from one range are one call, and a draw from
+    one value (a single group, or single items) takes nothing from `rng`; so one group's
+    replicates are drawn in blocks, several groups' one replicate per call."""
+    g, s = table.shape
+    if g == 1:
+        step = max(1, _BLOCK_ITEMS // s)
+        for b0 in range(0, out.size, step):
+            idx = rng.integers(s, size=(min(step, out.size - b0), s))
+            out[b0 : b0 + idx.shape[0]] = table[0][idx].mean(axis=1)
+        return
+    for b in range(out.size):
+        pick = rng.integers(g, size=g)
+        out[b] = table[pick[:, None], rng.integers(s, size=(g, s))].mean()
 
 
 def bootstrap_ci(
