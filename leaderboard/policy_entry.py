@@ -9,11 +9,7 @@ files; the weights are loaded in the child (`baselines.rl.runs.load_policy`: wei
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
-import json
-import shlex
-import sys
 import zipfile
 from pathlib import Path
 from typing import Any
@@ -136,67 +132,3 @@ def policy_entry(run_dir: str | Path, name: str | None = None) -> Entry:
     cfg = check_run_folder(run_dir)
     label = name if name is not None else f"{cfg['algo']}-{run_dir.name}"
     return Entry(label, FactorySpec(f"{run_dir}:{POLICY_ATTR}"), POLICY_KIND)
-
-
-def score_policy(
-    entry: Entry, suite: Any, *, command: str = "", seal: Any = None, progress: bool = True,
-    workers: int = 1, online: bool = True,
-) -> dict[str, Any]:  # fmt: skip
-    """The record of policy `entry` on `suite` (every task; not applicable ones skipped)."""
-    from leaderboard.runner import run_suite
-
-    return run_suite([entry], suite, command=command, progress=progress, seal=seal,
-                     workers=workers, online=online)[0]  # fmt: skip
-
-
-def submit_policy(
-    run_dir: str | Path,
-    suite: Any,
-    *,
-    name: str | None = None,
-    results_dir: Path | None = None,
-    md_path: Path | None = None,
-    html_path: Path | None = None,
-    command: str = "",
-    seal: Any = None,
-    workers: int = 1,
-    online: bool = True,
-) -> int:
-    """Score the run folder on `suite` and store the record when no task failed and at least
-    one applied; returns the exit status (0 stored, 1 failed or nothing applied).
-
-    Raises:
-        RunFolderError: the run folder is malformed (nothing is run).
-        ValueError: `name` is a built-in's, or the store holds it for another factory.
-    """
-    from leaderboard.board import render
-    from leaderboard.entries import check_submission_name
-    from leaderboard.store import load_results, save_result
-
-    entry = policy_entry(run_dir, name)
-    clean = check_submission_name(entry.name, entry.spec.target, load_results(results_dir)[0])
-    entry = dataclasses.replace(entry, name=clean)
-    cmd = command or f"reach-leaderboard submit-policy {shlex.quote(str(run_dir))}"
-    rec = score_policy(entry, suite, command=cmd, seal=seal, workers=workers, online=online)
-    blocks = rec["tasks"].values()
-    if rec["failures"] or not any(b["status"] == "ok" for b in blocks):
-        why = {n: b.get("message") for n, b in rec["tasks"].items() if b["status"] != "ok"}
-        print(json.dumps({"submission": entry.name, "status": rec["status"],
-                          "failures": rec["failures"], "not_scored": why}, indent=1))  # fmt: skip
-        print("policy not stored: a result is stored when no task failed and at least one "
-              "applies (see above)", file=sys.stderr)  # fmt: skip
-        return 1
-    path = save_result(rec, results_dir)
-    print(f"wrote {path}")
-    for n, b in rec["tasks"].items():
-        score = (b.get("online") or {}).get("score", {})
-        print(f"  {n}: {b['status']}" + (f", commit score {score['mean']:.1f} "
-              f"[{score['ci'][0]:.1f}, {score['ci'][1]:.1f}]" if score else
-              f" ({b.get('message')})"))  # fmt: skip
-    try:
-        md, ht, _ = render(results_dir, md_path, html_path)
-        print(f"board: {md}, {ht}")
-    except Exception as exc:  # the record is stored; the board is re-rendered by `render`
-        print(f"warning: the board was not re-rendered ({exc!r}); the record is stored",
-              file=sys.stderr)  # fmt: skip
-    return 0

@@ -6,6 +6,8 @@ from __future__ import annotations
 import ast
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("human_models", "reach_envs", "baselines", "leaderboard")  # left to right
 MAX_FILE_LINES = 500
@@ -46,16 +48,19 @@ def _imported(node: ast.AST, module: str, is_package: bool) -> set[str]:
     return {m for m in map(_resolve, found) if m is not None}
 
 
-def _import_graph() -> dict[str, set[str]]:
+def _import_graph(run_time: bool = False) -> dict[str, set[str]]:
     """Module -> the project modules it imports at import time (function bodies and
-    ``if TYPE_CHECKING:`` blocks excluded)."""
+    ``if TYPE_CHECKING:`` blocks excluded), or with `run_time` also those its functions and
+    methods import when they run (``TYPE_CHECKING`` blocks still excluded)."""
     graph = {}
     for module, path in MODULES.items():
         deps: set[str] = set()
         for node in ast.parse(path.read_text(encoding="utf-8")).body:
-            if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef):
-                continue
             if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+                continue
+            if not run_time and isinstance(
+                node, ast.FunctionDef | ast.AsyncFunctionDef | ast.ClassDef
+            ):
                 continue
             deps |= _imported(node, module, path.name == "__init__.py")
         graph[module] = deps - {module}
@@ -92,12 +97,16 @@ def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
 
 
 def test_dependencies_point_one_way() -> None:
-    wrong = _wrong_direction(_import_graph())
+    wrong = _wrong_direction(_import_graph(run_time=True))
     assert not wrong, f"a package imports one to its right (move the code left): {wrong}"
 
 
-def test_no_import_cycle() -> None:
-    cycle = _cycle(_import_graph())
+@pytest.mark.parametrize("run_time", [False, True], ids=["import-time", "run-time"])
+def test_no_import_cycle(run_time: bool) -> None:
+    """No cycle among the imports made at import time, nor among all imports including those
+    inside functions (a function-level import hides a cycle from the interpreter, not from the
+    design)."""
+    cycle = _cycle(_import_graph(run_time))
     assert cycle is None, f"import cycle: {' -> '.join(cycle or [])}"
 
 
@@ -110,6 +119,9 @@ def test_the_checks_can_fail() -> None:
     assert _cycle(planted) is not None
     planted = {**graph, "human_models.data": graph["human_models.data"] | {"leaderboard.store"}}
     assert _wrong_direction(planted) == ["human_models.data imports leaderboard.store"]
+    # an import inside a function is seen by the run-time graph only
+    assert "leaderboard.runner" not in graph["leaderboard.cli.board"]
+    assert "leaderboard.runner" in _import_graph(run_time=True)["leaderboard.cli.board"]
 
 
 def _source_files() -> list[Path]:

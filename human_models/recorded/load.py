@@ -9,11 +9,11 @@ from pathlib import Path
 from typing import Any, Literal
 
 from human_models.data import ReachDataset
+from human_models.errors import RecordedDataError
 from human_models.layouts import Layout, get_layout
 from human_models.recorded.c3d import read_c3d
 from human_models.recorded.csv_format import read_csv
 from human_models.recorded.dataset import build_dataset
-from human_models.recorded.npz import load_npz
 from human_models.recorded.raw import SCALE_TO_M, UNITS, Units
 
 Format = Literal["auto", "csv", "npz", "c3d"]
@@ -99,7 +99,7 @@ def load_recorded(
         _check_kw(kw, (), "npz")
         if units != "m":
             raise ValueError("a reach-envs .npz is in metres; units= applies to CSV and C3D")
-        return load_npz(path, layout)
+        return _load_npz(path, layout)
     if fmt == "csv":
         _check_kw(kw, ("subject", "ignore_columns"), "csv")
         subject = str(kw.get("subject", "s0"))
@@ -108,3 +108,25 @@ def load_recorded(
         _check_kw(kw, ("target", "segments", "start", "subject"), "c3d")
         reaches, rate_hz = read_c3d(path, SCALE_TO_M[units], marker_map, rate_hz, hand_side, kw)
     return build_dataset(path, fmt, units, reaches, layout, rate_hz, hand_side, name)
+
+
+def _load_npz(path: Path, layout: Layout | None) -> ReachDataset:
+    """The dataset saved at `path`; with `layout`, its targets are checked against it and the
+    reaches and the dataset take that layout.
+
+    Raises:
+        RecordedDataError: a malformed file or a target outside `layout`.
+    """
+    ds = ReachDataset.load(path)
+    if layout is None:
+        return ds
+    k = layout.n_targets
+    for i, tr in enumerate(ds):
+        if not 0 <= tr.target < k:
+            raise RecordedDataError(
+                path,
+                f"trajectory {i}, field 'target'",
+                f"target {tr.target} out of range for layout {layout.name!r} with {k} targets "
+                f"(0..{k - 1})",
+            )
+    return ReachDataset([tr.replace(layout=layout.name) for tr in ds], layout, ds.meta)

@@ -1,11 +1,11 @@
-"""Reading the package's own ``.npz`` datasets (`ReachDataset.save`) as recorded data, and the
-checks every recorded file passes before and after it is read."""
+"""The checks every recorded file passes before and after it is read: an ``.npz`` archive's
+inflated size and the physical bounds of its coordinates (this module imports no dataset code,
+so `human_models.data` may call it)."""
 
 from __future__ import annotations
 
 import os
 import zipfile
-from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -14,7 +14,6 @@ from human_models.errors import RecordedDataError
 
 if TYPE_CHECKING:
     from human_models.data import ReachDataset
-    from human_models.layouts import Layout
 
 #: the most bytes the members of an ``.npz`` file may inflate to (read from the zip directory
 #: before anything is decompressed), bytes
@@ -69,27 +68,3 @@ def check_physical_bounds(ds: ReachDataset, path: str | os.PathLike[str]) -> Non
                     f"a coordinate of {worst:.3g} m is beyond the physical bound of "
                     f"{MAX_COORDINATE_M:g} m; are the units metres (not millimetres)?",
                 )
-
-
-def load_npz(path: Path, layout: Layout | None) -> ReachDataset:
-    """The dataset saved at `path`; with `layout`, its targets are checked against it and the
-    reaches and the dataset take that layout.
-
-    Raises:
-        RecordedDataError: a malformed file or a target outside `layout`.
-    """
-    from human_models.data import ReachDataset
-
-    ds = ReachDataset.load(path)
-    if layout is None:
-        return ds
-    k = layout.n_targets
-    for i, tr in enumerate(ds):
-        if not 0 <= tr.target < k:
-            raise RecordedDataError(
-                path,
-                f"trajectory {i}, field 'target'",
-                f"target {tr.target} out of range for layout {layout.name!r} with {k} targets "
-                f"(0..{k - 1})",
-            )
-    return ReachDataset([tr.replace(layout=layout.name) for tr in ds], layout, ds.meta)
