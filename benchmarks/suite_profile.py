@@ -17,7 +17,8 @@ inside a stream counts as a sandbox call, not twice):
 - ``paired episodes``: the test episodes under the tuned rule;
 - ``reference episodes``: the never-commit and oracle returns (cached per task and seed);
 - ``sandbox calls``: parent–child round trips (child compute and pipe) not counted above;
-- ``other``: the rest of the cell (start-up of the child, scoring, records);
+- ``other``: the rest of the cell (start-up of the child, the cell's records);
+- ``scoring``: a task's scores and their bootstrap intervals, from its cells;
 - ``rendering``: the board's tables and figures from the run's records (once, not per
   predictor).
 
@@ -52,6 +53,7 @@ PARTS = (
     "reference episodes",
     "sandbox calls",
     "other",
+    "scoring",
 )
 
 
@@ -113,6 +115,14 @@ def instrument(prof: Profile) -> None:
             return cell(entry, *args, **kwargs)
 
     runner.run_seed_cell = per_entry
+    assemble = runner.assemble_task
+
+    def scored(entry: Any, *args: Any, **kwargs: Any) -> Any:
+        prof.predictor = entry.name
+        with prof.part("scoring"):
+            return assemble(entry, *args, **kwargs)
+
+    runner.assemble_task = scored
 
     def stream_label(sb: Any, entry: Any, reaches: Any, priors: Any) -> str:
         data = last.get("data")

@@ -34,6 +34,9 @@ from leaderboard.sandbox import FactorySpec
 
 ROOT = Path(__file__).resolve().parents[1]
 DEEP = 100_000
+#: a child script's expression of its own peak resident memory, MiB (``VmHWM``: the peak of this
+#: process image; ``ru_maxrss`` would also count the parent's memory at the fork)
+PEAK_MB = "int([x for x in open('/proc/self/status') if x.startswith('VmHWM')][0].split()[1]) >> 10"
 
 
 def _config(**predictor: object) -> dict:
@@ -62,14 +65,13 @@ def test_a_sparse_3_gib_policy_is_refused_before_it_is_read(tmp_path: Path) -> N
     with pytest.raises(BoundedReadError, match="limit"):
         run_sha256(run, _config())
     script = (
-        "import resource, sys\n"
         "from leaderboard.cli.board import main\n"
         "try:\n"
         f"    code = main(['submit-policy', {str(run)!r}, '--suite', 'quick', '--tasks', "
         "'handover', '--no-online'])\n"
         "except SystemExit as exc:\n"
         "    code = exc.code\n"
-        "print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss >> 10, code)\n"
+        f"print('PEAK', {PEAK_MB}, code)\n"
     )
     env = {**os.environ, "REACH_LEADERBOARD_HOME": str(tmp_path / "home")}
     out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
@@ -243,7 +245,6 @@ def test_a_c3d_declaring_more_than_it_holds_costs_its_size(tmp_path: Path) -> No
     _declare(raw, b"USED", 32767)
     (tmp_path / "big.c3d").write_bytes(raw)
     script = (
-        "import resource\n"
         "from human_models.errors import RecordedDataError\n"
         "from human_models.recorded import load_recorded\n"
         "try:\n"
@@ -252,7 +253,7 @@ def test_a_c3d_declaring_more_than_it_holds_costs_its_size(tmp_path: Path) -> No
         "    print('LOADED')\n"
         "except RecordedDataError as exc:\n"
         "    print('REFUSED', exc)\n"
-        "print('PEAK', resource.getrusage(resource.RUSAGE_SELF).ru_maxrss >> 10)\n"
+        f"print('PEAK', {PEAK_MB})\n"
     )
     out = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True)
     assert "Traceback" not in out.stderr, out.stderr[-2000:]
