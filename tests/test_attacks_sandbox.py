@@ -158,6 +158,7 @@ def test_a_partial_frame_is_a_timeout() -> None:
         b.close()
 
 
+@pytest.mark.slow
 def test_a_slow_loris_child_times_out_and_leaves_no_process() -> None:
     """In fit the child sends a partial frame, ignores SIGTERM and sleeps: `validate` with a
     10 s limit ends in a ``timeout`` failure within seconds of it (run in a subprocess so that

@@ -27,6 +27,8 @@ FIX = Path(__file__).parent / "fixtures"
 sys.path.insert(0, str(FIX))
 import bad_predictors as bad  # noqa: E402
 
+pytestmark = pytest.mark.slow  # pool runs, killed and resumed
+
 ROOT = Path(__file__).resolve().parents[1]
 KEY = b"0123456789abcdef" * 4
 PREDICTORS = ["random", "nearest_direction"]

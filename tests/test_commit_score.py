@@ -21,6 +21,8 @@ from leaderboard.sandbox import FactorySpec
 from leaderboard.suites import QUICK, OnlineSpec, Suite
 from leaderboard.tuning import tune_rule
 
+pytestmark = pytest.mark.slow  # paired episodes of every scene
+
 FIX = Path(__file__).parent / "fixtures" / "commit_predictors.py"
 
 

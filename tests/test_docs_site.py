@@ -24,6 +24,8 @@ import maths  # noqa: E402
 import predictor_pages as pp  # noqa: E402
 import reach_docs  # noqa: E402
 
+pytestmark = pytest.mark.slow  # builds the site and opens it in Chromium
+
 # -- the docstring parser -----------------------------------------------------------------------
 
 DOC = """Summary line.

@@ -166,6 +166,7 @@ def test_store_and_repo_stay_untouched(tmp_path, monkeypatch) -> None:
     assert not Path("/tmp/pwned_by_submission").exists()
 
 
+@pytest.mark.slow
 def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
     """The same attacks from a parent that is not root (a user namespace in which it is uid
     1000): the child gets its own user namespace and the read-only mounts still hold."""
@@ -269,6 +270,7 @@ def test_a_sigterm_ignoring_child_dies_with_a_killed_parent(parent_kind: str) ->
         sweep_stale(force=True)  # the killed parent's cgroups and folder
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("how", ["cgroup", "watch"])
 def test_memory_of_a_forking_submission_is_capped_for_the_tree(how, monkeypatch) -> None:
     """Three forks of 450 MiB each (each under the 1024 MiB per-process limit, 1350 MiB
@@ -358,6 +360,7 @@ def test_no_network_from_the_child(monkeypatch) -> None:
 # -- the parent's clock, clear exits --------------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_latency_is_timed_by_the_parent() -> None:
     honest = validate_factory(_spec("patches_clock", "honest"), timeout_s=60)
     patched = validate_factory(_spec("patches_clock", "patched"), timeout_s=60)

@@ -154,6 +154,7 @@ def _submit_script(name: str, store: Path) -> str:
     )
 
 
+@pytest.mark.slow
 def test_two_concurrent_submissions_both_land(tmp_path: Path) -> None:
     store = tmp_path / "results"
     env = {**os.environ, "OMP_NUM_THREADS": "1"}

@@ -17,6 +17,8 @@ from leaderboard.sandbox import FactorySpec, validate_factory
 from leaderboard.store import save_result
 from tests._procs import kill_and_collect, live
 
+pytestmark = pytest.mark.slow  # hostile submissions run to their limits in pools
+
 FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
 _spec = importlib.util.spec_from_file_location("bad_predictors", FIX)
 bad = importlib.util.module_from_spec(_spec)

@@ -21,6 +21,8 @@ from baselines.rl.marl import (
     train_alternating,
 )
 
+pytestmark = pytest.mark.slow  # a learned human
+
 torch.set_num_threads(1)
 
 

@@ -21,6 +21,8 @@ from leaderboard.suites import RECORDED
 from leaderboard.twin import NOT_RANKED, compare, twin_suite, write_twin
 from tests.test_datasets import data_home, fake_kinect, pin, place
 
+pytestmark = pytest.mark.slow  # a twin synthesized and scored
+
 __all__ = ["data_home"]  # the autouse fixture: own data folder, no network
 
 

@@ -29,6 +29,8 @@ from baselines.rl import (
     train,
 )
 
+pytestmark = pytest.mark.slow  # training runs
+
 torch.set_num_threads(1)
 
 REVEAL_ID = "RLTest/Reveal-v0"

@@ -20,6 +20,8 @@ from baselines.rl.algos import DEFAULT_HYPERPARAMS
 from reach_envs.hyperparams import ZOO_ALGOS, hyperparams_path
 from reach_envs.registration import ENV_IDS, FLAT_ENV_IDS, flat_env_id
 
+pytestmark = pytest.mark.slow  # RL Zoo training
+
 ROOT = Path(__file__).resolve().parents[1]
 #: Zoo algorithm -> the `reach-envs train` table its values come from
 SOURCE = {"ppo": "ppo", "a2c": "a2c", "dqn": "dqn", "ppo_lstm": "ppo"}

@@ -22,6 +22,9 @@ from leaderboard.sandbox import FactorySpec
 from leaderboard.seal import SECRET_ENV, Seal, data_seeds, load_seal
 from leaderboard.suites import QUICK
 
+# sealed runs of whole tasks (the forgers' test alone takes about 4 min)
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 FORGERS = Path(__file__).parent / "fixtures" / "forgers"
 SECRET = "SEALTEST-" + "5f1d0c7e9a3b4d2c8e6f0a1b"

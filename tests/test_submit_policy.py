@@ -19,7 +19,10 @@ from leaderboard import wire
 from leaderboard.failures import SubmissionFailure
 from leaderboard.suites import OnlineSpec, SplitSpec, Suite, Task
 
-pytestmark = pytest.mark.filterwarnings("ignore::DeprecationWarning")
+pytestmark = [
+    pytest.mark.filterwarnings("ignore::DeprecationWarning"),
+    pytest.mark.slow,  # trains PPO runs and scores them in the jail
+]
 
 
 def _task(name: str, layout: str, sensor: str, **kw: Any) -> Task:
