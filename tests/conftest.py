@@ -2,7 +2,16 @@
 
 from __future__ import annotations
 
+import os
+
 import pytest
+from hypothesis import settings
+
+# Property tests draw the same examples on every run and machine (a failure reproduces, and CI
+# cannot go red by chance); `HYPOTHESIS_PROFILE=explore` searches new examples.
+settings.register_profile("repeatable", derandomize=True, database=None)
+settings.register_profile("explore")
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 #: the variables the hostile fixtures (``tests/fixtures/attacks``) read their targets from; the
 #: jail passes a child only what the operator lists (``leaderboard.jail.CHILD_ENV_EXTRA``)

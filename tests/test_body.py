@@ -202,8 +202,10 @@ def test_segment_lengths_are_constant_and_angles_valid(
         / body.arm_length_m,
         atol=1e-12,
     )
-    # smooth path -> continuous angles and trunk (no jumps between frames)
-    assert np.max(np.abs(np.diff(m.arm_angles, axis=0))) < 0.25
+    # smooth path -> continuous angles and trunk: no branch flip or wrap-around between frames
+    # (those move an angle by pi/2 or more). A smooth sweep may be fast: a hand passing near the
+    # shoulder's polar axis at full reach turns the shoulder angles 0.25 rad per frame (of 90).
+    assert np.max(np.abs(np.diff(m.arm_angles, axis=0))) < 0.5
     assert np.max(np.abs(np.diff(m.trunk_lean_rad))) < 0.1
     assert np.all(m.trunk_lean_rad >= 0.0)
 
