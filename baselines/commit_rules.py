@@ -152,9 +152,12 @@ def proxy_return(rep: Replay, target: int, t: np.ndarray, weights: Mapping[str, 
     wrong = sum(1 for _, k in rep.commits if k != target)
     r = -weights["recommit"] * rep.recommits
     mwl = mental_workload(
-        wrong_commits=wrong, recommits=rep.recommits, wait_s=0.0, near_misses=0,
+        wrong_commits=wrong,
+        recommits=rep.recommits,
+        wait_s=0.0,
+        near_misses=0,
         duration_s=end,
-    )  # fmt: skip
+    )
     r -= weights["ergo"] * mwl / 100.0
     if rep.final == target:
         frac = float(t[rep.final_frame]) / end  # type: ignore[index]

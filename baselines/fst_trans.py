@@ -361,23 +361,54 @@ class FstTransPredictor(NetForecastPredictor):
 
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         # small options for fast tests
-        "tiny": {"history": 5, "horizon": 8, "n_coeffs": 6, "d_model": 8, "n_layers": 2,
-                 "n_heads": 2, "d_ff": 16, "epochs": 1, "progress": False},
+        "tiny": {
+            "history": 5,
+            "horizon": 8,
+            "n_coeffs": 6,
+            "d_model": 8,
+            "n_layers": 2,
+            "n_heads": 2,
+            "d_ff": 16,
+            "epochs": 1,
+            "progress": False,
+        },
         # the paper's sizes and schedule (Sec. 4.3): H = 25, F = 100, L = 20, N = 4, d = 256,
         # 8 heads, FFN 1024, 300 epochs, batch 64, Adam lr 3e-4, γ = 0.9, α = 0.1, dropout 0.2
         # (the decay milestones are not given; every 10 epochs is our choice)
-        "paper": {"history": 25, "horizon": 100, "n_coeffs": 20, "d_model": 256, "n_layers": 4,
-                  "n_heads": 8, "d_ff": 1024, "dropout": 0.2, "epochs": 300, "batch_size": 64,
-                  "lr": 3e-4, "lr_gamma": 0.9, "lr_decay_every": 10, "vel_acc_alpha": 0.1,
-                  "input_residual": False, "standardize": False},
-    }  # fmt: skip
+        "paper": {
+            "history": 25,
+            "horizon": 100,
+            "n_coeffs": 20,
+            "d_model": 256,
+            "n_layers": 4,
+            "n_heads": 8,
+            "d_ff": 1024,
+            "dropout": 0.2,
+            "epochs": 300,
+            "batch_size": 64,
+            "lr": 3e-4,
+            "lr_gamma": 0.9,
+            "lr_decay_every": 10,
+            "vel_acc_alpha": 0.1,
+            "input_residual": False,
+            "standardize": False,
+        },
+    }
 
     def _new_net(self) -> FstTrans:
         c = self.config
         return FstTrans(
-            c.history + c.horizon, c.n_coeffs, c.d_model, c.n_layers, c.n_heads, c.d_ff,
-            c.dropout, c.use_dct, c.input_residual, c.standardize,
-        )  # fmt: skip
+            c.history + c.horizon,
+            c.n_coeffs,
+            c.d_model,
+            c.n_layers,
+            c.n_heads,
+            c.d_ff,
+            c.dropout,
+            c.use_dct,
+            c.input_residual,
+            c.standardize,
+        )
 
     def _loss_fn(self) -> Callable[[torch.Tensor, torch.Tensor], torch.Tensor]:
         """Reconstruction + α · velocity–acceleration loss (Eqs. 15–19)."""

@@ -193,8 +193,9 @@ def measurement_noise_m(dataset: ReachDataset) -> float:
     return max(sigma / np.sqrt(1.0 - 0.524), 5e-4)
 
 
-def process_noise(dataset: ReachDataset, r: float, candidates: np.ndarray, n_reaches: int = 40,
-                  seed: int = 0) -> float:  # fmt: skip
+def process_noise(
+    dataset: ReachDataset, r: float, candidates: np.ndarray, n_reaches: int = 40, seed: int = 0
+) -> float:
     """The white-jerk density q (m²/s⁵) among `candidates` that maximises the filter's
     innovation likelihood on up to `n_reaches` training reaches."""
     rng = np.random.default_rng(seed)
@@ -292,8 +293,9 @@ def values(cfg: InversePlanningConfig, prm: _Params, c: np.ndarray) -> np.ndarra
     return cheapest(c, _grid(cfg), prm.rho, w)
 
 
-def log_posterior(prm: _Params, v_now: np.ndarray, v_start: np.ndarray,
-                  log_prior: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+def log_posterior(
+    prm: _Params, v_now: np.ndarray, v_start: np.ndarray, log_prior: np.ndarray | None = None
+) -> np.ndarray:
     """(..., K) unnormalised log P(g | ξ_{S→Q}) = log P(g) − β (V_g(Q) − V_g(S))."""
     out = -prm.beta * (v_now - v_start)
     return out if log_prior is None else out + log_prior
@@ -306,8 +308,9 @@ def _rest(p: np.ndarray) -> np.ndarray:
     return s
 
 
-def _training_frames(cfg: InversePlanningConfig, dataset: ReachDataset, q: float, r: float
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:  # fmt: skip
+def _training_frames(
+    cfg: InversePlanningConfig, dataset: ReachDataset, q: float, r: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(states (N, 3, 3), starts (N, 3), labels (N,)) of frames spread evenly over every
     training reach, sub-sampled to at most ``max_fit_cells / K`` frames."""
     fracs = np.linspace(0.05, 0.95, cfg.frames_per_reach)
@@ -355,8 +358,9 @@ def fit_params(cfg: InversePlanningConfig, dataset: ReachDataset) -> _Params:
     rho0 = float(np.nanmedian([_rest_to_rest_rho(t.t, t.hand) for t in dataset]))
 
     def unpack(th: np.ndarray) -> _Params:
-        return _Params(float(np.exp(th[0])), float(np.exp(th[1])),
-                       float(1.0 / (1.0 + np.exp(-th[2]))), q, r)  # fmt: skip
+        return _Params(
+            float(np.exp(th[0])), float(np.exp(th[1])), float(1.0 / (1.0 + np.exp(-th[2]))), q, r
+        )
 
     c_now, c_start = costs(cfg, states, goals), costs(cfg, _rest(starts), goals)
 
@@ -371,9 +375,12 @@ def fit_params(cfg: InversePlanningConfig, dataset: ReachDataset) -> _Params:
     scale = np.median(np.abs(values(cfg, unpack(th0), c_start)))
     th0[0] = np.log(2.0 / max(float(scale), 1e-9))
     simplex = th0 + np.vstack([np.zeros(3), np.eye(3)])  # steps of e (β, ρ) and ~0.25 (w_z)
-    res = minimize(nll, th0, method="Nelder-Mead",
-                   options={"maxiter": 150, "xatol": 1e-2, "fatol": 1e-4,
-                            "initial_simplex": simplex})  # fmt: skip
+    res = minimize(
+        nll,
+        th0,
+        method="Nelder-Mead",
+        options={"maxiter": 150, "xatol": 1e-2, "fatol": 1e-4, "initial_simplex": simplex},
+    )
     return unpack(res.x)
 
 
@@ -408,8 +415,9 @@ class InversePlanning(Predictor):
         cfg, prm = self.config, self.params
         if self._v_start is None:
             self._v_start = values(cfg, prm, costs(cfg, _rest(x[:, 0]), goals))
-        lp = log_posterior(prm, values(cfg, prm, costs(cfg, x, goals)), self._v_start,
-                           self._log_prior)  # fmt: skip
+        lp = log_posterior(
+            prm, values(cfg, prm, costs(cfg, x, goals)), self._v_start, self._log_prior
+        )
         self._belief = Belief(normalize_log(lp))
         return self._belief
 

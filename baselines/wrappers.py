@@ -189,8 +189,14 @@ class ThresholdCommit:
         cls, predictor: Predictor | None, rule: CommitRule, layout: Layout | None = None
     ) -> ThresholdCommit:
         """The policy of `rule` (no elapsed-fraction condition)."""
-        return cls(predictor, rule.threshold, 0.0, layout, min_frames=rule.min_frames,
-                   recommit_margin=rule.recommit_margin)  # fmt: skip
+        return cls(
+            predictor,
+            rule.threshold,
+            0.0,
+            layout,
+            min_frames=rule.min_frames,
+            recommit_margin=rule.recommit_margin,
+        )
 
     def reset(self, info: dict[str, Any]) -> None:
         """Start an episode with the info dict returned by ``env.reset``. The frames it holds

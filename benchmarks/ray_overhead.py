@@ -49,8 +49,16 @@ def measure(backend: str, workers: int, suite: str, names: list[str]) -> dict:
     """One `run_suite` in a fresh interpreter: its wall seconds, cell count and records."""
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp) / "run.json"
-        cmd = [sys.executable, "-c", _RUN, backend, str(workers), suite, json.dumps(names),
-               str(out)]  # fmt: skip
+        cmd = [
+            sys.executable,
+            "-c",
+            _RUN,
+            backend,
+            str(workers),
+            suite,
+            json.dumps(names),
+            str(out),
+        ]
         subprocess.run(cmd, check=True, cwd=tmp)
         return json.loads(out.read_text())
 
@@ -75,14 +83,23 @@ def main(argv: list[str] | None = None) -> int:
         same &= local == ray
     med = {b: float(np.median(v)) for b, v in walls.items()}
     ratio = med["ray"] / med["local"]
-    print(f"{args.suite} suite, {cells} cells, {args.workers} CPUs: local pool "
-          f"{med['local']:.1f} s, Ray {med['ray']:.1f} s, ratio {ratio:.3f}; same scores: "
-          f"{same}")  # fmt: skip
+    print(
+        f"{args.suite} suite, {cells} cells, {args.workers} CPUs: local pool "
+        f"{med['local']:.1f} s, Ray {med['ray']:.1f} s, ratio {ratio:.3f}; same scores: "
+        f"{same}"
+    )
     if args.json is not None:
         from human_models.fileio import atomic_write
 
-        record = {"suite": args.suite, "cells": cells, "workers": args.workers, "walls_s": walls,
-                  "median_s": med, "ratio": ratio, "same_scores": same}  # fmt: skip
+        record = {
+            "suite": args.suite,
+            "cells": cells,
+            "workers": args.workers,
+            "walls_s": walls,
+            "median_s": med,
+            "ratio": ratio,
+            "same_scores": same,
+        }
         atomic_write(args.json, json.dumps(record, indent=2))
     return 0
 

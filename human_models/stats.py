@@ -134,8 +134,9 @@ def paired_bootstrap_ci(
         rng = np.random.default_rng(seed)
         for b in range(n_boot):
             pick = rng.integers(len(members), size=len(members))
-            idx = np.concatenate([members[i][rng.integers(members[i].size, size=members[i].size)]
-                                  for i in pick])  # fmt: skip
+            idx = np.concatenate(
+                [members[i][rng.integers(members[i].size, size=members[i].size)] for i in pick]
+            )
             reps[b] = statistic(*(c[idx] for c in cols))
     ok = reps[np.isfinite(reps)]
     if ok.size == 0:

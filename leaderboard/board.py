@@ -53,10 +53,21 @@ from leaderboard.names import md_text, md_unescape
 from leaderboard.store import default_home, load_results
 
 __all__ = [
-    "BoardPlot", "Table", "admissible", "board_plots", "board_rank", "group_results",
-    "inline_markdown", "md_table", "provenance", "render", "render_html", "render_markdown",
-    "styles", "tables",
-]  # fmt: skip
+    "BoardPlot",
+    "Table",
+    "admissible",
+    "board_plots",
+    "board_rank",
+    "group_results",
+    "inline_markdown",
+    "md_table",
+    "provenance",
+    "render",
+    "render_html",
+    "render_markdown",
+    "styles",
+    "tables",
+]
 
 #: the folder of the figures, next to the page
 PLOT_DIR = "plots"
@@ -210,8 +221,11 @@ def _task_plots(key: GroupKey, recs: list[dict], task: str, style: Mapping) -> l
     from leaderboard.plots import commit_figure, reliability_figure, svg_text
 
     stem = _slug(f"{key[0]}-v{key[1]}-{key[2][:8]}-{task}")
-    rows = [(str(r["name"]), b, style[str(r["name"])]) for r in recs
-            if offline_ok(b := r["tasks"].get(task) or {}) or online_stats(b)]  # fmt: skip
+    rows = [
+        (str(r["name"]), b, style[str(r["name"])])
+        for r in recs
+        if offline_ok(b := r["tasks"].get(task) or {}) or online_stats(b)
+    ]
     if not rows:
         return []
     fig, labels = commit_figure(task, rows)
@@ -303,9 +317,11 @@ def _href(folder: Path, page: Path) -> str:
 
 
 def render_markdown(
-    records: list[dict[str, Any]], skipped: list[str], figures: Sequence[BoardPlot] = (),
+    records: list[dict[str, Any]],
+    skipped: list[str],
+    figures: Sequence[BoardPlot] = (),
     plot_href: str = PLOT_DIR,
-) -> str:  # fmt: skip
+) -> str:
     """The LEADERBOARD.md text; `figures` are linked per task from `plot_href`."""
     lines = ["# reach-envs leaderboard", ""]
     groups = group_results(records)
@@ -335,8 +351,12 @@ def _page_table(table: Table, prefix: str) -> dict[str, Any]:
 
 
 def _page_figure(f: BoardPlot, plot_href: str) -> dict[str, Any]:
-    return {"src": f"{plot_href}/{f.name}", "alt": f.alt, "caption": f.caption,
-            "labels": list(f.labels)}  # fmt: skip
+    return {
+        "src": f"{plot_href}/{f.name}",
+        "alt": f.alt,
+        "caption": f.caption,
+        "labels": list(f.labels),
+    }
 
 
 def _page_groups(records: list[dict], figures: Sequence[BoardPlot], plot_href: str) -> list[dict]:
@@ -347,30 +367,49 @@ def _page_groups(records: list[dict], figures: Sequence[BoardPlot], plot_href: s
         overall, per_task = _sections(recs)
         figs = [f for f in figures if f.group == key]
         gid = _slug(f"{key[0]}-v{key[1]}-{key[2][:8]}").lower()
-        out.append({
-            "id": gid, "title": title, "intro": text, "overall": _page_table(overall, gid),
-            "tasks": [{"name": t, "id": f"{gid}-{_slug(t).lower()}",
-                       "tables": [_page_table(tab, gid) for tab in tabs],
-                       "figures": [_page_figure(f, plot_href) for f in figs if f.task == t]}
-                      for t, tabs in per_task],
-            "surfaces": [_page_figure(f, plot_href) for f in figs if f.task is None],
-            "commands": sorted({r.get("command", "") for r in recs if r.get("command")}),
-        })  # fmt: skip
+        out.append(
+            {
+                "id": gid,
+                "title": title,
+                "intro": text,
+                "overall": _page_table(overall, gid),
+                "tasks": [
+                    {
+                        "name": t,
+                        "id": f"{gid}-{_slug(t).lower()}",
+                        "tables": [_page_table(tab, gid) for tab in tabs],
+                        "figures": [_page_figure(f, plot_href) for f in figs if f.task == t],
+                    }
+                    for t, tabs in per_task
+                ],
+                "surfaces": [_page_figure(f, plot_href) for f in figs if f.task is None],
+                "commands": sorted({r.get("command", "") for r in recs if r.get("command")}),
+            }
+        )
     return out
 
 
 def render_html(
-    records: list[dict[str, Any]], skipped: list[str], *, plots: bool = True,
-    figures: Sequence[BoardPlot] | None = None, plot_href: str = PLOT_DIR,
-) -> str:  # fmt: skip
+    records: list[dict[str, Any]],
+    skipped: list[str],
+    *,
+    plots: bool = True,
+    figures: Sequence[BoardPlot] | None = None,
+    plot_href: str = PLOT_DIR,
+) -> str:
     """The index.html text: the template filled with the tables and the figures' references
     (`figures`, default `board_plots` when `plots`; their files are written by `render`)."""
     from jinja2 import Environment, PackageLoader, StrictUndefined
 
     if figures is None:
         figures = board_plots(records) if plots else []
-    env = Environment(loader=PackageLoader("leaderboard", "templates"), autoescape=True,
-                      undefined=StrictUndefined, trim_blocks=True, lstrip_blocks=True)  # fmt: skip
+    env = Environment(
+        loader=PackageLoader("leaderboard", "templates"),
+        autoescape=True,
+        undefined=StrictUndefined,
+        trim_blocks=True,
+        lstrip_blocks=True,
+    )
     env.filters["md"] = inline_markdown
     page = env.get_template("board.html.j2")
     return page.render(groups=_page_groups(records, figures, plot_href), skipped=skipped)

@@ -215,8 +215,9 @@ def _early(rec: Record) -> str:
 
 
 def _latency(rec: Record, tasks: Sequence[str]) -> str:
-    lat = {t: rec["tasks"][t].get("latency_ms") or {} for t in tasks
-           if offline_ok(rec["tasks"].get(t))}  # fmt: skip
+    lat = {
+        t: rec["tasks"][t].get("latency_ms") or {} for t in tasks if offline_ok(rec["tasks"].get(t))
+    }
     p95 = [v["p95"] for v in lat.values() if fmt(v.get("p95")) != DASH]
     if not p95:
         return DASH
@@ -246,10 +247,18 @@ def ece(block: Mapping[str, Any]) -> float | None:
 def _offline_summary(rec: Record, tasks: Sequence[str]) -> list[str]:
     """Early accuracy (new people, seen people), front AUC, M1, M2, M4, NLL, Brier, ECE,
     latency."""
-    m4_keys = next((list(b["m4"]) for t in tasks if offline_ok(b := rec["tasks"].get(t))
-                    and isinstance(b.get("m4"), Mapping)), [])  # fmt: skip
-    m4 = [_mean_over(rec, tasks, lambda b, k=k: ((b.get("m4") or {}).get(k) or {}).get("mean"))
-          for k in m4_keys]  # fmt: skip
+    m4_keys = next(
+        (
+            list(b["m4"])
+            for t in tasks
+            if offline_ok(b := rec["tasks"].get(t)) and isinstance(b.get("m4"), Mapping)
+        ),
+        [],
+    )
+    m4 = [
+        _mean_over(rec, tasks, lambda b, k=k: ((b.get("m4") or {}).get(k) or {}).get("mean"))
+        for k in m4_keys
+    ]
     return [
         _early(rec),
         fmt(_mean_over(rec, tasks, _mean_of("primary_seen_people"))),
@@ -264,9 +273,18 @@ def _offline_summary(rec: Record, tasks: Sequence[str]) -> list[str]:
     ]
 
 
-_OFFLINE_SUMMARY = ["early acc. % (95 % CI)", "early acc. seen people %",
-                    "front AUC %", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL", "Brier", "ECE",
-                    "update ms p95 (worst task)"]  # fmt: skip
+_OFFLINE_SUMMARY = [
+    "early acc. % (95 % CI)",
+    "early acc. seen people %",
+    "front AUC %",
+    "M1 %",
+    "M2 %",
+    "M4 20/40/60/80 %",
+    "NLL",
+    "Brier",
+    "ECE",
+    "update ms p95 (worst task)",
+]
 
 
 def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
@@ -274,8 +292,15 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
     and provenance; the reference rows when any record has a commit score."""
     commit_mode = any(commit_ranked(r) for r in recs)
     score = "commit score" if commit_mode else "score"
-    header = ["#", "predictor", f"{score} (95 % CI)", *tasks, *_OFFLINE_SUMMARY, "status",
-              "provenance"]  # fmt: skip
+    header = [
+        "#",
+        "predictor",
+        f"{score} (95 % CI)",
+        *tasks,
+        *_OFFLINE_SUMMARY,
+        "status",
+        "provenance",
+    ]
     keyed: list[tuple[tuple, bool, list[str]]] = []
     for r in recs:
         ov = r.get("overall") or {}
@@ -288,8 +313,11 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
         per_task = {t: reference_scores(ref) for t, ref in refs.items()}
         for name in (NEVER_COMMIT, ORACLE_COMMIT):
             v = float(np.mean([s[name] for s in per_task.values()]))
-            cells = [name, fmt(v), *[fmt(per_task[t][name]) if t in per_task else DASH
-                                     for t in tasks]]  # fmt: skip
+            cells = [
+                name,
+                fmt(v),
+                *[fmt(per_task[t][name]) if t in per_task else DASH for t in tasks],
+            ]
             cells += [DASH] * len(_OFFLINE_SUMMARY) + ["reference", "definition"]
             order = -v if math.isfinite(v) else math.inf
             keyed.append(((False, 0, order, "\uffff"), True, cells))  # after equal scores
@@ -304,17 +332,31 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
 
 #: online columns of a task's commit table: (stats key, header, decimals)
 _ONLINE_COLUMNS: tuple[tuple[str, str, int], ...] = (
-    ("score", "commit score (95 % CI)", 1), ("reward", "reward", 2), ("correct", "correct %", 0),
-    ("committed", "committed %", 0), ("decision_time_s", "decision time s", 2),
-    ("decision_fraction", "decision fraction", 2), ("conflict", "conflict %", 0),
-    ("ti", "TI", 1), ("recommits", "re-commits", 2),
-)  # fmt: skip
+    ("score", "commit score (95 % CI)", 1),
+    ("reward", "reward", 2),
+    ("correct", "correct %", 0),
+    ("committed", "committed %", 0),
+    ("decision_time_s", "decision time s", 2),
+    ("decision_fraction", "decision fraction", 2),
+    ("conflict", "conflict %", 0),
+    ("ti", "TI", 1),
+    ("recommits", "re-commits", 2),
+)
 COMMIT_HEADER: list[str] = ["predictor", *(h for _, h, _ in _ONLINE_COLUMNS), "tuned rule"]
 OFFLINE_HEADER: list[str] = [
-    "predictor", "early acc. % (95 % CI)", "early acc. seen people % (95 % CI)",
-    "front AUC %", "M1 %", "M2 %", "M4 20/40/60/80 %", "NLL", "Brier", "ECE",
-    "update ms (median / p95)", "extra",
-]  # fmt: skip
+    "predictor",
+    "early acc. % (95 % CI)",
+    "early acc. seen people % (95 % CI)",
+    "front AUC %",
+    "M1 %",
+    "M2 %",
+    "M4 20/40/60/80 %",
+    "NLL",
+    "Brier",
+    "ECE",
+    "update ms (median / p95)",
+    "extra",
+]
 
 
 def _failed_row(rec: Record, b: Mapping[str, Any], width: int) -> list[str]:
@@ -355,8 +397,7 @@ def commit_table(recs: Sequence[Record], task: str) -> Table:
             keyed.append(((v is None, -(v or 0.0), i), commit_row(r, b)))
     if refs := references(recs, task):
         for v, cells in _reference_rows(refs):
-            keyed.append(((not math.isfinite(v), -v if math.isfinite(v) else 0.0, math.inf),
-                          cells))  # fmt: skip
+            keyed.append(((not math.isfinite(v), -v if math.isfinite(v) else 0.0, math.inf), cells))
     rows = [cells for _, cells in sorted(keyed, key=lambda kc: kc[0])]
     return (f"Task `{task}`: online", list(COMMIT_HEADER), rows)
 
@@ -365,8 +406,10 @@ def _extra(b: Mapping[str, Any]) -> str:
     """Seen/unseen targets and forecast errors of a task block, when it has them."""
     extra = []
     if "primary_unseen" in b and "primary_seen" in b:
-        extra.append(f"seen targets {fmt(b['primary_seen'].get('mean'))} / unseen targets "
-                     f"{fmt(b['primary_unseen'].get('mean'))}")  # fmt: skip
+        extra.append(
+            f"seen targets {fmt(b['primary_seen'].get('mean'))} / unseen targets "
+            f"{fmt(b['primary_unseen'].get('mean'))}"
+        )
     if isinstance(fc := b.get("forecast"), Mapping):
         mpjpe, fde = fc.get("mpjpe_m"), fc.get("fde_m")
         cm = [fmt(v * 100 if isinstance(v, int | float) else None) for v in (mpjpe, fde)]

@@ -50,9 +50,15 @@ CELLS_DIR = "cells"
 CODE_PACKAGES: tuple[str, ...] = ("human_models", "reach_envs", "baselines", "leaderboard")
 #: libraries whose versions change scores (part of `code_version`)
 SCORE_LIBRARIES: tuple[str, ...] = (
-    "numpy", "scipy", "scikit-learn", "torch", "pybullet", "gymnasium", "stable-baselines3",
+    "numpy",
+    "scipy",
+    "scikit-learn",
+    "torch",
+    "pybullet",
+    "gymnasium",
+    "stable-baselines3",
     "ruckig",
-)  # fmt: skip
+)
 #: largest file hashed into a submission's or run folder's digest, bytes
 MAX_HASHED_BYTES = 256 * 2**20
 _MAGIC = b"reach-envs-cell\n"
@@ -71,8 +77,9 @@ class CellSeal(Seal):
     @classmethod
     def of(cls, seal: Seal, seeds: Iterable[int]) -> CellSeal:
         """The hidden seeds of `seeds` under `seal` (synthesis and split tags)."""
-        triples = tuple((int(s), t, seal.seed(int(s), t))
-                        for s in seeds for t in (SYNTHESIS_TAG, SPLIT_TAG))  # fmt: skip
+        triples = tuple(
+            (int(s), t, seal.seed(int(s), t)) for s in seeds for t in (SYNTHESIS_TAG, SPLIT_TAG)
+        )
         return cls(0, seal.fingerprint, seal.files, triples)
 
     def seed(self, seed: int, tag: int) -> int:
@@ -103,9 +110,12 @@ class CellData:
     @classmethod
     def of(cls, data: Any) -> CellData:
         """The part of `data` (a `TaskData`) pooling reads."""
-        return cls(np.asarray(data.seen), np.asarray(data.person_seen),
-                   np.asarray(data.primary), CellTest(np.asarray(data.test.targets),
-                                                      data.test.layout))  # fmt: skip
+        return cls(
+            np.asarray(data.seen),
+            np.asarray(data.person_seen),
+            np.asarray(data.primary),
+            CellTest(np.asarray(data.test.targets), data.test.layout),
+        )
 
 
 @dataclass(frozen=True)
@@ -224,12 +234,21 @@ def cell_key(
         return None
     spec = entry.spec_for(task) if entry.kind != "policy" else entry.spec
     blob = json.dumps(
-        {"format": CELL_FORMAT, "suite": [suite.name, suite.content_hash], "task": task.to_dict(),
-         "kind": entry.kind, "spec": spec.to_dict(), "seed": seed, "online": bool(online),
-         "seal": None if seal is None else seal.fingerprint, "code": code_version(),
-         "entry_code": code},
-        sort_keys=True, default=str,
-    )  # fmt: skip
+        {
+            "format": CELL_FORMAT,
+            "suite": [suite.name, suite.content_hash],
+            "task": task.to_dict(),
+            "kind": entry.kind,
+            "spec": spec.to_dict(),
+            "seed": seed,
+            "online": bool(online),
+            "seal": None if seal is None else seal.fingerprint,
+            "code": code_version(),
+            "entry_code": code,
+        },
+        sort_keys=True,
+        default=str,
+    )
     return hashlib.sha256(blob.encode("utf-8")).hexdigest()
 
 
@@ -241,8 +260,9 @@ def make_cells(
     for e in entries:
         for t in suite.tasks:
             seeds: Sequence[int | None] = [None] if e.kind == "policy" else list(t.seeds)
-            out += [Cell(e, t, s, cell_key(e, t, s, suite, online=online, seal=seal))
-                    for s in seeds]  # fmt: skip
+            out += [
+                Cell(e, t, s, cell_key(e, t, s, suite, online=online, seal=seal)) for s in seeds
+            ]
     return out
 
 

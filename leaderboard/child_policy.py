@@ -30,8 +30,15 @@ from leaderboard import wire
 #: the env info keys a policy's wrappers receive (at reset and every step): the sensor frames,
 #: the robot's own commitment, the layout, the reach's start and the task prior
 PUBLIC_INFO: tuple[str, ...] = (
-    "sensor_frames", "commitment", "layout", "start", "task_prior", "n_targets", "sensor", "dt_s",
-)  # fmt: skip
+    "sensor_frames",
+    "commitment",
+    "layout",
+    "start",
+    "task_prior",
+    "n_targets",
+    "sensor",
+    "dt_s",
+)
 
 _END = object()  # the parent moved on: the proxy's episode is over
 

@@ -60,9 +60,15 @@ class Episode:
 
 #: per-episode columns reported with CIs, and their scale (100: in %)
 ONLINE_COLUMNS: dict[str, float] = {
-    "reward": 1.0, "correct": 100.0, "decision_time_s": 1.0, "decision_fraction": 1.0,
-    "conflict": 100.0, "ti": 1.0, "recommits": 1.0, "committed": 100.0,
-}  # fmt: skip
+    "reward": 1.0,
+    "correct": 100.0,
+    "decision_time_s": 1.0,
+    "decision_fraction": 1.0,
+    "conflict": 100.0,
+    "ti": 1.0,
+    "recommits": 1.0,
+    "committed": 100.0,
+}
 
 
 def normalised(r: np.ndarray, r_none: np.ndarray, r_oracle: np.ndarray) -> float:
@@ -117,10 +123,21 @@ class OnlineResult:
 
     def as_dict(self) -> dict[str, Any]:
         """The ``online`` block of a task in a record."""
-        ref = {k: float(np.mean([getattr(e, k) for e in self.episodes]))
-               for k in ("r_none", "r_oracle")}  # fmt: skip
-        cols = ("seed", "reach", "env_seed", "reward", "r_none", "r_oracle", "correct",
-                "decision_fraction", "decision_time_s")  # fmt: skip
+        ref = {
+            k: float(np.mean([getattr(e, k) for e in self.episodes]))
+            for k in ("r_none", "r_oracle")
+        }
+        cols = (
+            "seed",
+            "reach",
+            "env_seed",
+            "reward",
+            "r_none",
+            "r_oracle",
+            "correct",
+            "decision_fraction",
+            "decision_time_s",
+        )
         return {
             "policy": self.policy,
             "rules": list(self.rules),
@@ -153,5 +170,4 @@ def overall_commit_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any] 
     if not scores:
         return None
     lo, hi = np.nanquantile(np.mean(reps, axis=0), [0.025, 0.975])
-    return {"score": float(np.mean(scores)), "ci": [float(lo), float(hi)],
-            "n_tasks": len(scores)}  # fmt: skip
+    return {"score": float(np.mean(scores)), "ci": [float(lo), float(hi)], "n_tasks": len(scores)}

@@ -226,9 +226,16 @@ def _prepare(task: Task, seed: int, seal: Seal | None) -> TaskData:
         priors, val_priors = list(all_priors[te_idx]), list(all_priors[val_idx])
     seen = np.isin(test.targets, np.unique(train.targets))
     return TaskData(
-        train, test, truth.subset(te_idx), priors, seen, person_seen,
-        observed.subset(val_idx), truth.subset(val_idx), val_priors,
-    )  # fmt: skip
+        train,
+        test,
+        truth.subset(te_idx),
+        priors,
+        seen,
+        person_seen,
+        observed.subset(val_idx),
+        truth.subset(val_idx),
+        val_priors,
+    )
 
 
 @lru_cache(maxsize=8)

@@ -68,8 +68,12 @@ class Entry:
 
     def to_dict(self) -> dict[str, Any]:
         """The ``predictor`` field of a record."""
-        return {"name": self.name, "kind": self.kind, "reference": self.reference,
-                **self.spec.to_dict()}  # fmt: skip
+        return {
+            "name": self.name,
+            "kind": self.kind,
+            "reference": self.reference,
+            **self.spec.to_dict(),
+        }
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Entry:

@@ -160,8 +160,9 @@ def import_ray() -> Any:
     try:
         import ray
     except ImportError as exc:
-        raise BackendUnavailable(f"--backend ray needs Ray, which is not installed: "
-                                 f"{RAY_INSTALL_HINT}") from exc  # fmt: skip
+        raise BackendUnavailable(
+            f"--backend ray needs Ray, which is not installed: {RAY_INSTALL_HINT}"
+        ) from exc
     return ray
 
 
@@ -237,8 +238,11 @@ class RayExecutor:
         )
 
     def _submit(self, job: Job) -> Any:
-        opts: dict[str, Any] = {"num_cpus": job.num_cpus, "max_retries": self._max_retries,
-                                "retry_exceptions": False}  # fmt: skip
+        opts: dict[str, Any] = {
+            "num_cpus": job.num_cpus,
+            "max_retries": self._max_retries,
+            "retry_exceptions": False,
+        }
         if job.memory_mb > 0:
             opts["memory"] = int(job.memory_mb * 2**20)
         return self._remote.options(**opts).remote(self._setup, job.fn, *job.args)

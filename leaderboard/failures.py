@@ -11,9 +11,20 @@ from __future__ import annotations
 from typing import Literal, get_args
 
 FailureCause = Literal[
-    "import", "factory", "fit", "reset", "update", "invalid_belief", "timeout", "memory",
-    "exit", "interrupt", "os_exit", "protocol", "crash",
-]  # fmt: skip
+    "import",
+    "factory",
+    "fit",
+    "reset",
+    "update",
+    "invalid_belief",
+    "timeout",
+    "memory",
+    "exit",
+    "interrupt",
+    "os_exit",
+    "protocol",
+    "crash",
+]
 FAILURE_CAUSES: tuple[str, ...] = get_args(FailureCause)
 
 _FIXES: dict[str, str] = {

@@ -192,12 +192,23 @@ class OfflineResult:
         return {
             name: getattr(self, name)
             for name in (
-                "targets", "classes", "duration_s", "final_correct", "time_correct",
-                "curve_time", "curve_distance", "nll", "brier", "update_ms", "grid",
-                "rel_count", "rel_confidence", "rel_correct",
+                "targets",
+                "classes",
+                "duration_s",
+                "final_correct",
+                "time_correct",
+                "curve_time",
+                "curve_distance",
+                "nll",
+                "brier",
+                "update_ms",
+                "grid",
+                "rel_count",
+                "rel_confidence",
+                "rel_correct",
             )
             if getattr(self, name) is not None
-        }  # fmt: skip
+        }
 
     @staticmethod
     def concatenate(results: Sequence[OfflineResult]) -> OfflineResult:
@@ -248,9 +259,17 @@ def _prior_for(priors: PriorSource, i: int, traj: ReachTrajectory) -> np.ndarray
 
 #: the per-reach arrays `_score` fills
 _PER_REACH: tuple[str, ...] = (
-    "final_correct", "time_correct", "curve_time", "curve_distance", "nll", "brier", "duration_s",
-    "rel_count", "rel_confidence", "rel_correct",
-)  # fmt: skip
+    "final_correct",
+    "time_correct",
+    "curve_time",
+    "curve_distance",
+    "nll",
+    "brier",
+    "duration_s",
+    "rel_count",
+    "rel_confidence",
+    "rel_correct",
+)
 
 
 def _pname(predictor: Predictor) -> str:

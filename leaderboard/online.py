@@ -57,8 +57,9 @@ def episode_plan(task: Task, data: TaskData, seed: int) -> Plan:
     primary protocol (the unseen people), evenly spread."""
     n = math.ceil(task.online.n_episodes / len(task.seeds))
     picks = spread(np.flatnonzero(data.primary), n)
-    return Plan(tuple(int(i) for i in picks),
-                tuple(seed * ENV_SEED_STRIDE + e for e in range(len(picks))))  # fmt: skip
+    return Plan(
+        tuple(int(i) for i in picks), tuple(seed * ENV_SEED_STRIDE + e for e in range(len(picks)))
+    )
 
 
 def val_plan(task: Task, data: TaskData, seed: int) -> Plan:
@@ -162,9 +163,13 @@ PolicyFor = Callable[[int], Policy]  # reach index -> the policy of its episode
 
 
 def run_plan(
-    env: Any, policy_for: PolicyFor, plan: Plan, truth: ReachDataset, observed: ReachDataset,
+    env: Any,
+    policy_for: PolicyFor,
+    plan: Plan,
+    truth: ReachDataset,
+    observed: ReachDataset,
     priors: Sequence[np.ndarray] | None,
-) -> list[dict[str, Any]]:  # fmt: skip
+) -> list[dict[str, Any]]:
     """The final infos (with ``reward``) of the episodes of `plan`."""
     out = []
     for i, env_seed in zip(plan.reaches, plan.env_seeds, strict=True):
@@ -205,8 +210,9 @@ def _references(task_json: str, seed: int, seal: Seal | None) -> tuple[tuple[flo
     try:
         never = run_plan(env, lambda i: _Never(), plan, data.test_truth, data.test, data.priors)
         targets = data.test.targets
-        oracle = run_plan(env, lambda i: _Oracle(int(targets[i])), plan, data.test_truth,
-                          data.test, data.priors)  # fmt: skip
+        oracle = run_plan(
+            env, lambda i: _Oracle(int(targets[i])), plan, data.test_truth, data.test, data.priors
+        )
     finally:
         env.close()
     return tuple(i["reward"] for i in never), tuple(i["reward"] for i in oracle)
@@ -219,22 +225,28 @@ def references(task: Task, seed: int, seal: Seal | None) -> tuple[np.ndarray, np
     return np.array(none), np.array(oracle)
 
 
-def record(info: dict[str, Any], reach: int, seed: int, env_seed: int, r_none: float,
-           r_oracle: float) -> Episode:  # fmt: skip
+def record(
+    info: dict[str, Any], reach: int, seed: int, env_seed: int, r_none: float, r_oracle: float
+) -> Episode:
     """The `Episode` of an env's final `info`."""
     dt_s = float(info.get("decision_time_s", -1.0))
     dfrac = float(info.get("decision_fraction", -1.0))
     committed = math.isfinite(dt_s) and dt_s >= 0  # the env reports -1: no commit
     return Episode(
-        reach=reach, seed=seed, env_seed=env_seed,
+        reach=reach,
+        seed=seed,
+        env_seed=env_seed,
         correct=float(bool(info.get("correct", False))),
         conflict=float(bool(info.get("conflict", False))),
         committed=float(committed),
         decision_time_s=dt_s if committed else math.nan,
         decision_fraction=dfrac if committed else math.nan,
-        reward=float(info["reward"]), ti=float(info.get("ti", math.nan)),
-        recommits=float(info.get("recommits", 0)), r_none=r_none, r_oracle=r_oracle,
-    )  # fmt: skip
+        reward=float(info["reward"]),
+        ti=float(info.get("ti", math.nan)),
+        recommits=float(info.get("recommits", 0)),
+        r_none=r_none,
+        r_oracle=r_oracle,
+    )
 
 
 def paired_episodes(
@@ -248,6 +260,9 @@ def paired_episodes(
         infos = run_plan(env, policy_for, plan, data.test_truth, data.test, data.priors)
     finally:
         env.close()
-    return [record(info, i, seed, es, float(n), float(o))
-            for info, i, es, n, o in zip(infos, plan.reaches, plan.env_seeds, r_none, r_oracle,
-                                         strict=True)]  # fmt: skip
+    return [
+        record(info, i, seed, es, float(n), float(o))
+        for info, i, es, n, o in zip(
+            infos, plan.reaches, plan.env_seeds, r_none, r_oracle, strict=True
+        )
+    ]

@@ -167,29 +167,58 @@ def _draw_row(axes: Sequence[Any], b: Mapping[str, Any], style: Style) -> bool:
     """Draw one row's offline front and tuned point (left) and accuracy curve (right); True
     when it has an online point."""
     colour, marker = style
-    fr = [p for p in b.get("front_offline") or []
-          if _finite(p.get("decision_fraction")) and _finite(p.get("accuracy"))]  # fmt: skip
+    fr = [
+        p
+        for p in b.get("front_offline") or []
+        if _finite(p.get("decision_fraction")) and _finite(p.get("accuracy"))
+    ]
     if fr:
         fr.sort(key=lambda p: p["decision_fraction"])
-        axes[0].plot([100 * p["decision_fraction"] for p in fr], [p["accuracy"] for p in fr],
-                     color=colour, lw=1.2, alpha=0.7)  # fmt: skip
+        axes[0].plot(
+            [100 * p["decision_fraction"] for p in fr],
+            [p["accuracy"] for p in fr],
+            color=colour,
+            lw=1.2,
+            alpha=0.7,
+        )
     st = online_stats(b)
     x, y = _mean_err(st.get("decision_fraction"), 100.0), _mean_err(st.get("correct"), 1.0)
     if x is not None and y is not None:
-        axes[0].errorbar(x[0], y[0], xerr=[[x[1][0]], [x[1][1]]], yerr=[[y[1][0]], [y[1][1]]],
-                         fmt=marker, color=colour, mec="k", ms=7, capsize=2, elinewidth=1,
-                         zorder=3)  # fmt: skip
+        axes[0].errorbar(
+            x[0],
+            y[0],
+            xerr=[[x[1][0]], [x[1][1]]],
+            yerr=[[y[1][0]], [y[1][1]]],
+            fmt=marker,
+            color=colour,
+            mec="k",
+            ms=7,
+            capsize=2,
+            elinewidth=1,
+            zorder=3,
+        )
     grid, curve = b.get("curve_grid") or [], b.get("curve_time") or []
     if grid and len(grid) == len(curve):
-        axes[1].plot([100 * g for g in grid], [v if _finite(v) else math.nan for v in curve],
-                     color=colour, lw=1.2)  # fmt: skip
+        axes[1].plot(
+            [100 * g for g in grid],
+            [v if _finite(v) else math.nan for v in curve],
+            color=colour,
+            lw=1.2,
+        )
     return x is not None and y is not None
 
 
 def _legend(fig: Figure, handles: list[Any], labels: list[str]) -> None:
     """The figure's legend, right of the axes, in as many columns as it needs."""
-    fig.legend(handles, labels, loc="center left", bbox_to_anchor=(1.0, 0.5), fontsize=8,
-               frameon=False, ncols=1 + len(labels) // 24)  # fmt: skip
+    fig.legend(
+        handles,
+        labels,
+        loc="center left",
+        bbox_to_anchor=(1.0, 0.5),
+        fontsize=8,
+        frameon=False,
+        ncols=1 + len(labels) // 24,
+    )
 
 
 def commit_figure(task: str, rows: Sequence[Row]) -> tuple[Figure, list[str]]:
@@ -210,8 +239,13 @@ def commit_figure(task: str, rows: Sequence[Row]) -> tuple[Figure, list[str]]:
         ylim=(-2, 102),
         title=f"{task}: tuned commit rule (points) and offline front",
     )
-    axes[1].set(xlabel="% of the reach (time)", ylabel="offline accuracy %", xlim=(0, 100),
-                ylim=(-2, 102), title=f"{task}: accuracy over the reach")  # fmt: skip
+    axes[1].set(
+        xlabel="% of the reach (time)",
+        ylabel="offline accuracy %",
+        xlim=(0, 100),
+        ylim=(-2, 102),
+        title=f"{task}: accuracy over the reach",
+    )
     for ax in axes:
         ax.grid(alpha=0.3)
     _legend(fig, handles, labels)
@@ -234,18 +268,42 @@ def reliability_figure(task: str, rows: Sequence[Row]) -> tuple[Figure, list[str
         conf, acc = rel.get("confidence") or [], rel.get("accuracy") or []
         edges = rel.get("edges") or []
         keep = [i for i, c in enumerate(count) if c > 0 and _finite(conf[i]) and _finite(acc[i])]
-        axes[0].plot([100 * conf[i] for i in keep], [100 * acc[i] for i in keep], color=colour,
-                     marker=marker, mec="k", ms=5, lw=1.2)  # fmt: skip
+        axes[0].plot(
+            [100 * conf[i] for i in keep],
+            [100 * acc[i] for i in keep],
+            color=colour,
+            marker=marker,
+            mec="k",
+            ms=5,
+            lw=1.2,
+        )
         centres = [50 * (edges[i] + edges[i + 1]) for i in range(len(count))]
-        axes[1].plot(centres, [c if c > 0 else math.nan for c in count], color=colour,
-                     marker=marker, mec="k", ms=4, lw=1)  # fmt: skip
+        axes[1].plot(
+            centres,
+            [c if c > 0 else math.nan for c in count],
+            color=colour,
+            marker=marker,
+            mec="k",
+            ms=4,
+            lw=1,
+        )
         handles.append(Line2D([], [], color=colour, marker=marker, mec="k", lw=1.2))
         ece = rel.get("ece")
         labels.append(f"{name} (ECE {ece:.3f})" if _finite(ece) else name)
-    axes[0].set(xlabel="confidence (top probability), %", ylabel="accuracy of the top target %",
-                xlim=(0, 100), ylim=(-2, 102), title=f"{task}: reliability diagram")  # fmt: skip
-    axes[1].set(xlabel="confidence bin, %", ylabel="test frames", xlim=(0, 100), yscale="log",
-                title=f"{task}: frames per confidence bin")  # fmt: skip
+    axes[0].set(
+        xlabel="confidence (top probability), %",
+        ylabel="accuracy of the top target %",
+        xlim=(0, 100),
+        ylim=(-2, 102),
+        title=f"{task}: reliability diagram",
+    )
+    axes[1].set(
+        xlabel="confidence bin, %",
+        ylabel="test frames",
+        xlim=(0, 100),
+        yscale="log",
+        title=f"{task}: frames per confidence bin",
+    )
     for ax in axes:
         ax.grid(alpha=0.3)
     _legend(fig, handles, labels)
@@ -259,8 +317,9 @@ def surface_figure(name: str, surf: Mapping[str, Any]) -> tuple[Figure, list[str
     fig, ax = plt.subplots(figsize=(6.5, 3.6))
     sizes, acc = surf["train_sizes"], np.asarray(surf["accuracy"], dtype=np.float64)
     extent = (0, 100, min(sizes) - 0.5, max(sizes) + 0.5)
-    im = ax.imshow(acc, aspect="auto", origin="lower", vmin=0, vmax=100, extent=extent,
-                   cmap="viridis")  # fmt: skip
+    im = ax.imshow(
+        acc, aspect="auto", origin="lower", vmin=0, vmax=100, extent=extent, cmap="viridis"
+    )
     fig.colorbar(im, ax=ax, label="accuracy %")
     levels = [(50.0, "w", "--"), (80.0, "k", "-")]
     if acc.ndim == 2 and min(acc.shape) > 1:
@@ -271,8 +330,11 @@ def surface_figure(name: str, surf: Mapping[str, Any]) -> tuple[Figure, list[str
     labels = [f"{lvl:.0f} % accuracy" for lvl, _, _ in levels]
     handles = [Line2D([], [], color=c, ls=ls) for _, c, ls in levels]
     ax.legend(handles, labels, fontsize=8, loc="lower right", facecolor="0.7")
-    ax.set(xlabel="% of the reach", ylabel="training reaches per class",
-           title=f"{name} performance surface ({surf.get('layout', '')})")  # fmt: skip
+    ax.set(
+        xlabel="% of the reach",
+        ylabel="training reaches per class",
+        title=f"{name} performance surface ({surf.get('layout', '')})",
+    )
     return fig, labels
 
 

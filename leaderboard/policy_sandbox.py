@@ -148,11 +148,17 @@ class PolicyTaskResult:
     def as_dict(self) -> dict[str, Any]:
         """The task block of a record: no offline fields, the predictors' ``online`` block."""
         return {
-            "status": self.status, "kind": self.kind, "task": self.task, "layout": self.layout,
-            "n_targets": self.n_targets, "seeds": list(self.seeds),
-            "predictor_info": self.predictor_info, "wall_s": self.wall_s,
-            "phases_s": self.phases_s, "online": self.online.as_dict(),
-        }  # fmt: skip
+            "status": self.status,
+            "kind": self.kind,
+            "task": self.task,
+            "layout": self.layout,
+            "n_targets": self.n_targets,
+            "seeds": list(self.seeds),
+            "predictor_info": self.predictor_info,
+            "wall_s": self.wall_s,
+            "phases_s": self.phases_s,
+            "online": self.online.as_dict(),
+        }
 
 
 @dataclass(frozen=True)
@@ -171,10 +177,14 @@ class NotApplicableTask:
         """The task block of a record."""
         fix = "submit a run trained on this task's scene to score it here"
         return {
-            "status": self.status, "kind": self.kind, "task": self.task, "layout": self.layout,
+            "status": self.status,
+            "kind": self.kind,
+            "task": self.task,
+            "layout": self.layout,
             "failure": {"cause": "not_applicable", "detail": self.reason, "fix": fix},
-            "message": f"not applicable: {self.reason}", "predictor_info": self.predictor_info,
-        }  # fmt: skip
+            "message": f"not applicable: {self.reason}",
+            "predictor_info": self.predictor_info,
+        }
 
 
 def _not_applicable(task: Task, info: dict[str, Any], online: bool) -> str | None:
@@ -250,14 +260,22 @@ def run_policy_task(
         phases["start"] = time.monotonic() - t0
         episodes = _episodes(sb, task, seal, phases)
     except Exception as exc:
-        f = (_policy_failure(exc) if isinstance(exc, SubmissionFailure)
-             else SubmissionFailure("crash", f"harness error: {exc!r}"))  # fmt: skip
+        f = (
+            _policy_failure(exc)
+            if isinstance(exc, SubmissionFailure)
+            else SubmissionFailure("crash", f"harness error: {exc!r}")
+        )
         return FailedTask(task.name, task.layout, sb.seed, f, pinfo, time.monotonic() - t_start)
     finally:
         sb.close()
     pinfo["n_steps"] = sb.n_steps
     return PolicyTaskResult(
-        task.name, task.layout, prepare_task(task, task.seeds[0], seal).test.layout.n_targets,
-        tuple(task.seeds), pinfo, time.monotonic() - t_start, phases,
+        task.name,
+        task.layout,
+        prepare_task(task, task.seeds[0], seal).test.layout.n_targets,
+        tuple(task.seeds),
+        pinfo,
+        time.monotonic() - t_start,
+        phases,
         OnlineResult.of(episodes, policy_label(info)),
-    )  # fmt: skip
+    )

@@ -274,9 +274,14 @@ def synthesize_scene(
             )
         kw["population"] = float(population_spread)
     return synthesize(
-        layout, n_per_class=n_per_class, subjects=subjects, sensor=sensor, seed=seed,
-        rate_hz=rate_hz if sensor == "none" else None, **kw,
-    )  # fmt: skip
+        layout,
+        n_per_class=n_per_class,
+        subjects=subjects,
+        sensor=sensor,
+        seed=seed,
+        rate_hz=rate_hz if sensor == "none" else None,
+        **kw,
+    )
 
 
 def synthesize_like(
@@ -293,9 +298,14 @@ def synthesize_like(
     n_per_class = max(1, round(len(recorded) / _n_classes(layout)))
     rate = float(np.median([tr.rate_hz for tr in recorded]))
     return synthesize_scene(
-        layout, n_per_class=n_per_class, subjects=max(len(recorded.subjects), MIN_PEOPLE),
-        sensor=sensor, seed=seed, population_spread=population_spread, rate_hz=rate,
-    )  # fmt: skip
+        layout,
+        n_per_class=n_per_class,
+        subjects=max(len(recorded.subjects), MIN_PEOPLE),
+        sensor=sensor,
+        seed=seed,
+        population_spread=population_spread,
+        rate_hz=rate,
+    )
 
 
 def report_dataset(
@@ -314,9 +324,14 @@ def report_dataset(
     drops: tuple[PredictorDrop, ...] = ()
     if predictors:
         drops = predictor_drops(
-            ds, predictors, folds=folds, seed=seed, n_boot=n_boot, progress=progress,
+            ds,
+            predictors,
+            folds=folds,
+            seed=seed,
+            n_boot=n_boot,
+            progress=progress,
             desc=f"{label} {ds.layout.name}",
-        )  # fmt: skip
+        )
     info = {"n_reaches": len(ds), "people": list(ds.subjects), **dict(ds.meta), **dict(meta or {})}
     return RealismReport(label, ds.layout.name, measures, drops, info)
 

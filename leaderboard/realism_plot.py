@@ -44,18 +44,36 @@ def kinematics_table(reports: Sequence[RealismReport]) -> str:
     """Markdown: people, reaches, duration, time of peak speed, straightness and end-point
     scatter (mean over targets [min, max]) of every dataset."""
     lines = [
-        _row(["data", "people", "reaches", "duration (s)", "peak speed (fraction)",
-              "straightness", "end-point scatter (cm)"]),
+        _row(
+            [
+                "data",
+                "people",
+                "reaches",
+                "duration (s)",
+                "peak speed (fraction)",
+                "straightness",
+                "end-point scatter (cm)",
+            ]
+        ),
         _row(["---"] + ["---:"] * 6),
-    ]  # fmt: skip
+    ]
     for r in reports:
         m = r.measures
         sc = m.endpoint_scatter_m[np.isfinite(m.endpoint_scatter_m)] * 100.0
         scatter = f"{sc.mean():.2f} [{sc.min():.2f}, {sc.max():.2f}]" if sc.size else "–"
         lines.append(
-            _row([_name(r), str(m.n_people), str(m.n_reaches), _ci(m.duration_s),
-                  _ci(m.peak_time_frac), _ci(m.straightness, digits=3), scatter])
-        )  # fmt: skip
+            _row(
+                [
+                    _name(r),
+                    str(m.n_people),
+                    str(m.n_reaches),
+                    _ci(m.duration_s),
+                    _ci(m.peak_time_frac),
+                    _ci(m.straightness, digits=3),
+                    scatter,
+                ]
+            )
+        )
     return "\n".join(lines)
 
 
@@ -93,9 +111,17 @@ def drop_table(reports: Sequence[RealismReport]) -> str:
                     lines.append(_row([name, _name(r), "failed", "failed", d.error[:80], "–"]))
                     continue
                 lines.append(
-                    _row([name, _name(r), _ci(d.seen, digits=1), _ci(d.unseen, digits=1),
-                          _ci(d.drop, digits=1), f"{d.seconds:.0f}"])
-                )  # fmt: skip
+                    _row(
+                        [
+                            name,
+                            _name(r),
+                            _ci(d.seen, digits=1),
+                            _ci(d.unseen, digits=1),
+                            _ci(d.drop, digits=1),
+                            f"{d.seconds:.0f}",
+                        ]
+                    )
+                )
     return "\n".join(lines)
 
 
@@ -132,9 +158,18 @@ def _start_panel(ax, reports: Sequence[RealismReport], labels: list[str]) -> Non
             vals = [100 * getattr(r.measures, f"start_{kind}_m")[a] for r in reports]
             ci = np.array([100 * getattr(r.measures, f"start_{kind}_ci_m")[:, a] for r in reports])
             err = np.abs(np.nan_to_num(ci.T - np.array(vals)[None, :]))
-            ax.bar(x + (3 * j + a - 2.5) * width, vals, width, yerr=err, capsize=2,
-                   color=colors[a], hatch="//" if j else None, edgecolor="k", linewidth=0.4,
-                   label=f"{kind} {AXES[a]}")  # fmt: skip
+            ax.bar(
+                x + (3 * j + a - 2.5) * width,
+                vals,
+                width,
+                yerr=err,
+                capsize=2,
+                color=colors[a],
+                hatch="//" if j else None,
+                edgecolor="k",
+                linewidth=0.4,
+                label=f"{kind} {AXES[a]}",
+            )
     ax.set_xticks(x, labels, rotation=30, ha="right", fontsize=8)
     ax.set_title("start SD per axis (hatched: between people)", fontsize=10)
     ax.set_ylabel("cm")
@@ -155,8 +190,14 @@ def _drop_panel(ax, reports: Sequence[RealismReport], labels: list[str]) -> None
         lo = np.array([by[n].lo if n in by else np.nan for n in names])
         hi = np.array([by[n].hi if n in by else np.nan for n in names])
         err = np.abs(np.nan_to_num(np.vstack([vals - lo, hi - vals])))
-        ax.bar(x + (i - (len(reports) - 1) / 2) * width, vals, width, yerr=err, capsize=2,
-               label=labels[i])  # fmt: skip
+        ax.bar(
+            x + (i - (len(reports) - 1) / 2) * width,
+            vals,
+            width,
+            yerr=err,
+            capsize=2,
+            label=labels[i],
+        )
     ax.axhline(0.0, color="k", lw=0.6)
     ax.set_xticks(x, names, rotation=30, ha="right", fontsize=8)
     ax.set_title("early-accuracy drop, seen → unseen people", fontsize=10)
@@ -180,8 +221,13 @@ def plot_report(reports: Sequence[RealismReport], path: str | Path) -> Path:
     _box(axes[0, 1], [p[:, 1] for p in per], labels, "time of peak speed", "fraction of reach")
     _box(axes[0, 2], [p[:, 2] for p in per], labels, "path straightness", "chord / path length")
     _start_panel(axes[1, 0], reports, labels)
-    _box(axes[1, 1], [100 * r.measures.endpoint_scatter_m for r in reports], labels,
-         "end-point scatter per target", "cm (RMS about the target's mean)")  # fmt: skip
+    _box(
+        axes[1, 1],
+        [100 * r.measures.endpoint_scatter_m for r in reports],
+        labels,
+        "end-point scatter per target",
+        "cm (RMS about the target's mean)",
+    )
     _drop_panel(axes[1, 2], reports, labels)
     fig.suptitle("reach-envs: realism of the reaches (boxes: reaches or targets; bars: 95 % CI)")
     fig.tight_layout()

@@ -113,8 +113,13 @@ class Reliability:
         def floats(key: str) -> tuple[float, ...]:
             return tuple(np.nan if v is None else float(v) for v in block[key])
 
-        out = cls(floats("edges"), tuple(int(c) for c in block["count"]), floats("confidence"),
-                  floats("accuracy"), float(block["ece"]))  # fmt: skip
+        out = cls(
+            floats("edges"),
+            tuple(int(c) for c in block["count"]),
+            floats("confidence"),
+            floats("accuracy"),
+            float(block["ece"]),
+        )
         b = len(out.count)
         if len(out.edges) != b + 1 or len(out.confidence) != b or len(out.accuracy) != b:
             raise ValueError(f"reliability block with {b} counts but other lengths differ")

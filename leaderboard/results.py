@@ -458,11 +458,15 @@ def overall_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
     commit = overall_commit_score(blocks)
     out["commit_score"] = commit
     if commit is not None and (commit["n_tasks"] == len(blocks) or not offline):
-        out.update(score=round(commit["score"], RECORD_DIGITS), ci=commit["ci"],
-                   score_name="commit_score")  # fmt: skip
+        out.update(
+            score=round(commit["score"], RECORD_DIGITS), ci=commit["ci"], score_name="commit_score"
+        )
     else:
-        out.update(score=out["early_accuracy"]["score"], ci=out["early_accuracy"]["ci"],
-                   score_name=PRIMARY_SCORE)  # fmt: skip
+        out.update(
+            score=out["early_accuracy"]["score"],
+            ci=out["early_accuracy"]["ci"],
+            score_name=PRIMARY_SCORE,
+        )
     return out
 
 

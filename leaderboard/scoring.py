@@ -43,9 +43,10 @@ def front(traces: Sequence[np.ndarray], test: ReachDataset) -> list[FrontPoint]:
             frac.append(1.0 if j is None else float(f[j]))
             secs.append(float(t[-1] if j is None else t[j]))
         rows.append(
-            FrontPoint(thr, 100.0 * float(np.mean(corr)), float(np.mean(frac)),
-                       float(np.mean(secs)))
-        )  # fmt: skip
+            FrontPoint(
+                thr, 100.0 * float(np.mean(corr)), float(np.mean(frac)), float(np.mean(secs))
+            )
+        )
     return rows
 
 
@@ -140,8 +141,10 @@ def reliability(runs: Sequence[SeedScores], keep: np.ndarray) -> Reliability | N
     offline results carry no reliability sums or `keep` holds no frame."""
     if any(r.offline.rel_count is None for r in runs):
         return None
-    sums = [np.concatenate([getattr(r.offline, k) for r in runs])[keep]
-            for k in ("rel_count", "rel_confidence", "rel_correct")]  # fmt: skip
+    sums = [
+        np.concatenate([getattr(r.offline, k) for r in runs])[keep]
+        for k in ("rel_count", "rel_confidence", "rel_correct")
+    ]
     return Reliability.of(*sums) if sums[0].sum() > 0 else None
 
 

@@ -97,8 +97,9 @@ def tune_rule(
                 return ThresholdCommit.from_rule(pred, rule)
 
             infos = run_plan(env, policy_for, plan, data.val_truth, data.val, data.val_priors)
-            confirmed.append((rules[k], float(scores[k]),
-                              float(np.mean([i["reward"] for i in infos]))))  # fmt: skip
+            confirmed.append(
+                (rules[k], float(scores[k]), float(np.mean([i["reward"] for i in infos])))
+            )
     finally:
         env.close()
     best = max(confirmed, key=lambda c: (round(c[2], 9), c[1]))

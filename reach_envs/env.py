@@ -440,9 +440,13 @@ class ReachEnv(gym.Env):
         span = abs(lay.robot_base[0] - hb[0])
         w, h = self.render_size
         return self.sim.render(
-            w, h, target=(cx, 0.0, lay.table_height_m + 0.15), distance=1.2 + 0.9 * span,
-            yaw_deg=-35.0, pitch_deg=-28.0,
-        )  # fmt: skip
+            w,
+            h,
+            target=(cx, 0.0, lay.table_height_m + 0.15),
+            distance=1.2 + 0.9 * span,
+            yaw_deg=-35.0,
+            pitch_deg=-28.0,
+        )
 
     def close(self) -> None:
         sim = getattr(self, "sim", None)

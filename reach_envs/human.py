@@ -96,9 +96,12 @@ class HumanAgent:
     def skeleton(self, hand: np.ndarray) -> BodyMotion:
         """The person's skeleton following the hand path `hand` (T, 3) m."""
         return skeleton_from_hand(
-            hand, self.body, self.base, posture=self.layout.posture,
+            hand,
+            self.body,
+            self.base,
+            posture=self.layout.posture,
             elbow_habit_rad=self.elbow_habit_rad,
-        )  # fmt: skip
+        )
 
     # -- changing the motion mid-episode ---------------------------------------------------------
     def retarget(
@@ -168,8 +171,11 @@ class HumanAgent:
         with_joints = with_joints and self.observed_joints is not None
         n = self.n_frames
         if k < n:
-            frames = {"t": self.t[k : k + 1].copy(), "hand": self.observed_hand[k : k + 1].copy(),
-                      "recorded": np.ones(1, dtype=bool)}  # fmt: skip
+            frames = {
+                "t": self.t[k : k + 1].copy(),
+                "hand": self.observed_hand[k : k + 1].copy(),
+                "recorded": np.ones(1, dtype=bool),
+            }
             if with_joints:
                 frames["joints"] = self.observed_joints[k : k + 1].copy()
             return frames

@@ -32,16 +32,24 @@ def build_scene(sim: PyBulletSim, layout: Layout) -> None:
     sim.create_shape("floor", "box", (3.0, 3.0, 0.01), (0.5, 0.0, -0.01), rgba=_GREY)
     sim.create_shape("table", "box", (sx / 2, sy / 2, 0.02), (c[0], c[1], tz - 0.02), rgba=_WOOD)
     sim.create_shape(
-        "table_leg", "box", (0.05, 0.05, (tz - 0.04) / 2), (c[0], c[1], (tz - 0.04) / 2),
-        rgba=_LEG, ghost=True,
-    )  # fmt: skip
+        "table_leg",
+        "box",
+        (0.05, 0.05, (tz - 0.04) / 2),
+        (c[0], c[1], (tz - 0.04) / 2),
+        rgba=_LEG,
+        ghost=True,
+    )
     grid = layout.n_targets > 6
     for i, (pos, r) in enumerate(zip(layout.targets, layout.target_radius_m, strict=True)):
         rgba = _GRID_COLOR if grid else _TARGET_COLORS[i % 4]
         sim.create_shape(
-            f"target/{i}", "cylinder", (float(r) * (0.9 if grid else 1.0), 0.004),
-            (pos[0], pos[1], tz + 0.002), rgba=rgba, ghost=True,
-        )  # fmt: skip
+            f"target/{i}",
+            "cylinder",
+            (float(r) * (0.9 if grid else 1.0), 0.004),
+            (pos[0], pos[1], tz + 0.002),
+            rgba=rgba,
+            ghost=True,
+        )
 
 
 @dataclass(frozen=True)

@@ -29,8 +29,13 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def _models(args: argparse.Namespace) -> dict[str, tuple[str, dict[str, Any]]]:
-    common = {"history": args.history, "horizon": args.horizon, "epochs": args.epochs,
-              "seed": args.seed, "progress": False}  # fmt: skip
+    common = {
+        "history": args.history,
+        "horizon": args.horizon,
+        "epochs": args.epochs,
+        "seed": args.seed,
+        "progress": False,
+    }
     return {
         "zero-velocity": ("zero_velocity", {"history": args.history, "horizon": args.horizon}),
         "LTD-GCN": ("ltd_gcn", dict(common)),
@@ -78,9 +83,15 @@ def _run(job: tuple[str, str, dict[str, Any], argparse.Namespace]) -> dict[str, 
         t = time.perf_counter()
         out[i] = pred.forecast(w[:H])
         lat.append(time.perf_counter() - t)
-    return {"label": label, "pred": out, "truth": windows[:, H:], "fit_s": fit_s,
-            "fit_cpu_s": fit_cpu, "forecast_ms": 1e3 * float(np.median(lat)),
-            "train_loss": list(getattr(pred, "train_loss", []))}  # fmt: skip
+    return {
+        "label": label,
+        "pred": out,
+        "truth": windows[:, H:],
+        "fit_s": fit_s,
+        "fit_cpu_s": fit_cpu,
+        "forecast_ms": 1e3 * float(np.median(lat)),
+        "train_loss": list(getattr(pred, "train_loss", [])),
+    }
 
 
 def _parse_args(argv: list[str] | None) -> argparse.Namespace:

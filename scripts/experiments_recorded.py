@@ -94,11 +94,16 @@ def table6_layout() -> Layout:
     ang = np.radians(np.linspace(-60.0, 60.0, 6))
     targets = start + 0.35 * np.column_stack([np.cos(ang), np.sin(ang), np.zeros(6)])
     return dataclasses.replace(
-        base, name="table6", targets=targets, target_names=tuple(f"t{k}" for k in range(6)),
-        target_radius_m=np.full(6, 0.03), starts=start[None], start_radius_m=0.02,
+        base,
+        name="table6",
+        targets=targets,
+        target_names=tuple(f"t{k}" for k in range(6)),
+        target_radius_m=np.full(6, 0.03),
+        starts=start[None],
+        start_radius_m=0.02,
         human_bases=base.human_bases[1:2],
         robot_goals=clear_goals(targets, start[None], targets, 0.25),
-    )  # fmt: skip
+    )
 
 
 def recorded_dataset(
@@ -111,9 +116,12 @@ def recorded_dataset(
     if frame == "robot":
         return load_recorded(write_recorded_csv(ds, folder / f"{scene}_robot.csv"))
     path = write_recorded_csv(
-        ds, folder / f"{scene}_moved.csv", yaw_rad=MOVED_YAW_RAD, offset_m=MOVED_OFFSET_M,
+        ds,
+        folder / f"{scene}_moved.csv",
+        yaw_rad=MOVED_YAW_RAD,
+        offset_m=MOVED_OFFSET_M,
         scale=100.0,
-    )  # fmt: skip
+    )
     return load_recorded(path, units="cm")
 
 

@@ -116,9 +116,11 @@ def main() -> None:
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument("--tag", default="", help="suffix of the run folder name")
     p.add_argument(
-        "--actions", default="top", choices=("targets", "top"),
+        "--actions",
+        default="top",
+        choices=("targets", "top"),
         help="top: wait / commit to the belief's top target (BeliefRankActions)",
-    )  # fmt: skip
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--episodes", type=int, default=500)
     p.add_argument("--tune-episodes", type=int, default=100)
@@ -127,9 +129,10 @@ def main() -> None:
     p.add_argument("--marl-steps", type=int, default=20_000)
     p.add_argument("--marl-episodes", type=int, default=200)
     p.add_argument(
-        "--marl-predictor", default="nearest_direction",
+        "--marl-predictor",
+        default="nearest_direction",
         help="the robot's belief (RobotBelief; 'none': raw observations, Discrete(K+1))",
-    )  # fmt: skip
+    )
     args = p.parse_args()
     torch.set_num_threads(1)
     if args.marl:

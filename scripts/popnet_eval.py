@@ -77,9 +77,12 @@ def builtin(name: str) -> Callable[[TaskData], Predictor]:
     return build
 
 
-def evaluate(factories: dict[str, Callable[[TaskData], Predictor]], tasks: Sequence[Task],
-             seeds: Sequence[int], max_reaches: int | None = None
-             ) -> dict[str, dict[str, dict[str, float]]]:  # fmt: skip
+def evaluate(
+    factories: dict[str, Callable[[TaskData], Predictor]],
+    tasks: Sequence[Task],
+    seeds: Sequence[int],
+    max_reaches: int | None = None,
+) -> dict[str, dict[str, dict[str, float]]]:
     """row name -> task name -> the measures (mean over `seeds`), plus ``"mean"`` over tasks;
     at most `max_reaches` test reaches per task and seed (a seeded subsample)."""
     out: dict[str, dict[str, dict[str, float]]] = {name: {} for name in factories}
@@ -108,14 +111,21 @@ def print_table(results: dict[str, dict[str, dict[str, float]]]) -> None:
     for name, rows in results.items():
         for task, r in rows.items():
             t = f"{r['T']:.2f}" if "T" in r else "–"
-            print(f"| {name} | {task} | {r['early']:.1f} | {r['nll']:.3f} | {r['brier']:.3f} | "
-                  f"{r['ece']:.1f} | {t} |")  # fmt: skip
+            print(
+                f"| {name} | {task} | {r['early']:.1f} | {r['nll']:.3f} | {r['brier']:.3f} | "
+                f"{r['ece']:.1f} | {t} |"
+            )
 
 
 def main(argv: Sequence[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--checkpoint", type=Path, action="append", default=None,
-                    help="pretrained PopNet file(s) (default: the shipped one)")  # fmt: skip
+    ap.add_argument(
+        "--checkpoint",
+        type=Path,
+        action="append",
+        default=None,
+        help="pretrained PopNet file(s) (default: the shipped one)",
+    )
     ap.add_argument("--seeds", type=int, nargs="+", default=[0], help="public task seeds")
     ap.add_argument("--tasks", nargs="+", default=None, help="standard-suite task names")
     ap.add_argument("--baselines", nargs="*", default=["constant_velocity"])

@@ -125,8 +125,11 @@ def test_the_checks_can_fail() -> None:
 
 
 def _source_files() -> list[Path]:
-    return [*MODULES.values(), *sorted((ROOT / "scripts").glob("*.py")),
-            *sorted((ROOT / "benchmarks").glob("*.py"))]  # fmt: skip
+    return [
+        *MODULES.values(),
+        *sorted((ROOT / "scripts").glob("*.py")),
+        *sorted((ROOT / "benchmarks").glob("*.py")),
+    ]
 
 
 def test_files_and_functions_stay_small() -> None:

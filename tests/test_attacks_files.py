@@ -41,10 +41,15 @@ PEAK_MB = "int([x for x in open('/proc/self/status') if x.startswith('VmHWM')][0
 
 def _config(**predictor: object) -> dict:
     return {
-        "format": RUN_FORMAT, "version": RUN_VERSION, "env_id": "ReachEnvs/Handover-v0",
-        "env_kwargs": {}, "algo": "ppo", "seed": 0, "env_spec": {},
+        "format": RUN_FORMAT,
+        "version": RUN_VERSION,
+        "env_id": "ReachEnvs/Handover-v0",
+        "env_kwargs": {},
+        "algo": "ppo",
+        "seed": 0,
+        "env_spec": {},
         "predictor": {"name": "none", "config": None, "checkpoint": None, **predictor},
-    }  # fmt: skip
+    }
 
 
 def _run(tmp_path: Path, cfg: dict | str) -> Path:
@@ -74,8 +79,9 @@ def test_a_sparse_3_gib_policy_is_refused_before_it_is_read(tmp_path: Path) -> N
         f"print('PEAK', {PEAK_MB}, code)\n"
     )
     env = {**os.environ, "REACH_LEADERBOARD_HOME": str(tmp_path / "home")}
-    out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                         text=True, timeout=300)  # fmt: skip
+    out = subprocess.run(
+        [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=300
+    )
     peak_mb, code = out.stdout.split("PEAK")[-1].split()
     assert int(peak_mb) < 1024, out.stdout
     assert code not in ("0", "None") and "Traceback" not in out.stderr, out.stderr[-2000:]
@@ -112,8 +118,9 @@ def test_a_deep_npz_header_is_a_message(tmp_path: Path) -> None:
     path = tmp_path / "deep.npz"
     header = np.frombuffer(("[" * DEEP + "]" * DEEP).encode(), dtype=np.uint8)
     empty = np.zeros(0)
-    np.savez(path, header=header, lengths=empty, has_joints=empty, has_angles=empty,
-             t=empty, hand=empty)  # fmt: skip
+    np.savez(
+        path, header=header, lengths=empty, has_joints=empty, has_angles=empty, t=empty, hand=empty
+    )
     with pytest.raises(RecordedDataError, match="nested deeper"):
         ReachDataset.load(path)
 

@@ -47,8 +47,10 @@ def sent(tmp_path_factory: pytest.TempPathFactory) -> tuple[list[bytes], Seal]:
     """Every message the parent sent to a child during the run (pickled, as on the pipe)."""
     seal = Seal.from_secret(SECRET)
     suite = QUICK.with_tasks((QUICK.task("sort_bins"),), "flow")
-    entries = [Entry("flow-sub", FactorySpec(f"{FIXTURES / 'bad_predictors.py'}:good")),
-               *builtin_entries(["nearest_direction"])]  # fmt: skip
+    entries = [
+        Entry("flow-sub", FactorySpec(f"{FIXTURES / 'bad_predictors.py'}:good")),
+        *builtin_entries(["nearest_direction"]),
+    ]
     record: list[bytes] = []
     original = Connection._send_bytes
 

@@ -82,12 +82,18 @@ def test_the_mkdocs_site_runs_no_script_and_keeps_its_rows(tmp_path: Path) -> No
         "markdown_extensions:\n  - admonition\n  - attr_list\n  - md_in_html\n  - tables\n"
         "  - toc:\n      permalink: true\n  - pymdownx.superfences\n"
     )
-    run = subprocess.run([str(MKDOCS), "build", "--strict", "-q"], cwd=tmp_path,
-                         capture_output=True, text=True, timeout=120)  # fmt: skip
+    run = subprocess.run(
+        [str(MKDOCS), "build", "--strict", "-q"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert run.returncode == 0, run.stderr[-2000:]
     with sync_api.sync_playwright() as pw:
-        browser = pw.chromium.launch(executable_path=str(CHROMIUM), headless=True,
-                                     args=["--no-sandbox"])  # fmt: skip
+        browser = pw.chromium.launch(
+            executable_path=str(CHROMIUM), headless=True, args=["--no-sandbox"]
+        )
         pg = browser.new_page()
         pg.goto((tmp_path / "site" / "index.html").as_uri())
         pg.wait_for_load_state("load")

@@ -108,8 +108,11 @@ def test_private_files_of_an_unprivileged_operator_stay_private(tmp_path) -> Non
     home, cwd = tmp_path / "home", tmp_path / "work"
     (home / ".ssh").mkdir(parents=True)
     cwd.mkdir()
-    files = {cwd / ".env": "API_TOKEN=envsecret", home / ".netrc": "password netrcsecret",
-             home / ".ssh" / "id_ed25519": "-----BEGIN sshsecret"}  # fmt: skip
+    files = {
+        cwd / ".env": "API_TOKEN=envsecret",
+        home / ".netrc": "password netrcsecret",
+        home / ".ssh" / "id_ed25519": "-----BEGIN sshsecret",
+    }
     for path, text in files.items():
         path.write_text(text)
         path.chmod(0o600)
@@ -120,11 +123,21 @@ def test_private_files_of_an_unprivileged_operator_stay_private(tmp_path) -> Non
         f"r = validate_factory(FactorySpec({_spec('reads_files').target!r}))\n"
         "print(json.dumps([r['predictor'], r['isolation']]))\n"
     )
-    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path]),
-           "HOME": str(home), "PWD": str(cwd),
-           "REACH_ATTACK_FILES": os.pathsep.join(str(p) for p in files)}  # fmt: skip
-    out = subprocess.run([*prefix, sys.executable, "-c", script], cwd=cwd, env=env,
-                         capture_output=True, text=True, timeout=300)  # fmt: skip
+    env = {
+        **os.environ,
+        "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path]),
+        "HOME": str(home),
+        "PWD": str(cwd),
+        "REACH_ATTACK_FILES": os.pathsep.join(str(p) for p in files),
+    }
+    out = subprocess.run(
+        [*prefix, sys.executable, "-c", script],
+        cwd=cwd,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     pred, iso = json.loads(out.stdout.strip().splitlines()[-1])
     assert iso["userns"] and iso["allowlist_fs"], iso
@@ -175,8 +188,9 @@ def test_a_slow_loris_child_times_out_and_leaves_no_process() -> None:
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
     try:
-        out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True,
-                             text=True, timeout=60)  # fmt: skip
+        out = subprocess.run(
+            [sys.executable, "-c", script], env=env, capture_output=True, text=True, timeout=60
+        )
     except subprocess.TimeoutExpired:
         pytest.fail("the parent was still waiting on the child after 60 s")
     cause, elapsed = json.loads(out.stdout.strip().splitlines()[-1])

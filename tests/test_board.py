@@ -27,18 +27,41 @@ REFS = {"sort_bins": (-1.0, 1.5), "handover": (-0.5, 1.0)}  # (R_none, R_oracle)
 
 
 def _rules(*rules: CommitRule) -> list[dict[str, Any]]:
-    return [{"seed": s, **r.to_dict(), "describe": r.describe(), "replay_return": 0.5,
-             "val_return": 0.5, "candidates": []} for s, r in enumerate(rules)]  # fmt: skip
+    return [
+        {
+            "seed": s,
+            **r.to_dict(),
+            "describe": r.describe(),
+            "replay_return": 0.5,
+            "val_return": 0.5,
+            "candidates": [],
+        }
+        for s, r in enumerate(rules)
+    ]
 
 
 def _online(task: str, reward: float, policy: str, rules: list[dict]) -> dict[str, Any]:
     """An online block whose mean return is `reward` on the task's paired episodes (two
     seeds)."""
     r_none, r_oracle = REFS[task]
-    eps = [Episode(reach=i, seed=i % 2, env_seed=i, correct=float(i % 4 != 0), conflict=0.0,
-                   committed=1.0, decision_time_s=0.4, decision_fraction=0.3 + 0.02 * i,
-                   reward=reward + 0.01 * (i - N / 2), ti=50.0, recommits=0.0, r_none=r_none,
-                   r_oracle=r_oracle) for i in range(N)]  # fmt: skip
+    eps = [
+        Episode(
+            reach=i,
+            seed=i % 2,
+            env_seed=i,
+            correct=float(i % 4 != 0),
+            conflict=0.0,
+            committed=1.0,
+            decision_time_s=0.4,
+            decision_fraction=0.3 + 0.02 * i,
+            reward=reward + 0.01 * (i - N / 2),
+            ti=50.0,
+            recommits=0.0,
+            r_none=r_none,
+            r_oracle=r_oracle,
+        )
+        for i in range(N)
+    ]
     return OnlineResult.of(eps, policy, rules).as_dict()
 
 
@@ -48,35 +71,64 @@ def _block(task: str, early: float, reward: float | None, rules: list[dict]) -> 
     ci = {"mean": early, "ci": [early - 5, early + 5]}
     front = [FrontPoint(0.0, 25.0, 0.0, 0.0), FrontPoint(0.8, early, 0.5, 0.6)]
     return {
-        "status": "ok", "task": task, "layout": task, "n_targets": 4, "n_reaches": N,
+        "status": "ok",
+        "task": task,
+        "layout": task,
+        "n_targets": 4,
+        "n_reaches": N,
         "primary": {"name": PRIMARY_SCORE, "doc": PRIMARY_DOC, **ci},
         "primary_seen_people": {"mean": early + 1, "ci": [early - 4, early + 6]},
-        "m1": ci, "m2": ci, "m4": {k: ci for k in ("20%", "40%", "60%", "80%")}, "nll": ci,
-        "brier": ci, "latency_ms": {"median": 0.1, "p95": 0.2, "flag": False},
-        "curve_grid": [0.0, 0.5, 1.0], "curve_time": [25.0, early, 100.0],
-        "front_offline": [p.as_dict() for p in front], "front_auc": front_auc(front),
-        "per_reach": {"seed": [i % 2 for i in range(N)], "primary": [early] * N,
-                      "m1": [early] * N, "seen": [True] * N, "target": [i % 4 for i in range(N)],
-                      "person_seen": [i >= N // 2 for i in range(N)]},
-        "online": None if reward is None else
-        _online(task, reward, "baselines.wrappers.ThresholdCommit", rules),
-    }  # fmt: skip
+        "m1": ci,
+        "m2": ci,
+        "m4": {k: ci for k in ("20%", "40%", "60%", "80%")},
+        "nll": ci,
+        "brier": ci,
+        "latency_ms": {"median": 0.1, "p95": 0.2, "flag": False},
+        "curve_grid": [0.0, 0.5, 1.0],
+        "curve_time": [25.0, early, 100.0],
+        "front_offline": [p.as_dict() for p in front],
+        "front_auc": front_auc(front),
+        "per_reach": {
+            "seed": [i % 2 for i in range(N)],
+            "primary": [early] * N,
+            "m1": [early] * N,
+            "seen": [True] * N,
+            "target": [i % 4 for i in range(N)],
+            "person_seen": [i >= N // 2 for i in range(N)],
+        },
+        "online": None
+        if reward is None
+        else _online(task, reward, "baselines.wrappers.ThresholdCommit", rules),
+    }
 
 
-def _record(name: str, blocks: dict[str, dict], *, version: str = "3", kind: str = "builtin",
-            overall: dict | None = None) -> dict[str, Any]:  # fmt: skip
+def _record(
+    name: str,
+    blocks: dict[str, dict],
+    *,
+    version: str = "3",
+    kind: str = "builtin",
+    overall: dict | None = None,
+) -> dict[str, Any]:
     blocks = to_jsonable(blocks, digits=5)
     if overall is None:
         overall = overall_score(list(blocks.values()))
-    return to_jsonable({
-        "schema": "reach-envs/leaderboard-result", "name": name,
-        "predictor": {"kind": kind, "target": f"builtin:{name}", "reference": None},
-        "suite": {"name": "quick", "version": version, "hash": version * 16},
-        "status": "ok", "created_utc": "2026-01-01T00:00:00+00:00", "sealed": False,
-        "isolation": {"netns": True}, "primary_score": COMMIT_DOC if version == "3" else
-        PRIMARY_DOC, "task_order": list(blocks), "tasks": blocks,
-        "overall": {"n_tasks": len(blocks), "complete": True, **overall},
-    })  # fmt: skip
+    return to_jsonable(
+        {
+            "schema": "reach-envs/leaderboard-result",
+            "name": name,
+            "predictor": {"kind": kind, "target": f"builtin:{name}", "reference": None},
+            "suite": {"name": "quick", "version": version, "hash": version * 16},
+            "status": "ok",
+            "created_utc": "2026-01-01T00:00:00+00:00",
+            "sealed": False,
+            "isolation": {"netns": True},
+            "primary_score": COMMIT_DOC if version == "3" else PRIMARY_DOC,
+            "task_order": list(blocks),
+            "tasks": blocks,
+            "overall": {"n_tasks": len(blocks), "complete": True, **overall},
+        }
+    )
 
 
 ONCE, LATE = CommitRule(0.7, 3, None), CommitRule(0.95, 10, 0.25)
@@ -157,11 +209,24 @@ def _policy() -> dict[str, Any]:
 
 @functools.cache
 def _built_policy() -> dict[str, Any]:
-    blocks = {t: {"status": "ok", "kind": "policy", "task": t, "layout": t,
-                  "online": _online(t, 1.2, "rl:ppo", [])} for t in REFS}  # fmt: skip
+    blocks = {
+        t: {
+            "status": "ok",
+            "kind": "policy",
+            "task": t,
+            "layout": t,
+            "online": _online(t, 1.2, "rl:ppo", []),
+        }
+        for t in REFS
+    }
     commit = overall_commit_score(list(to_jsonable(blocks, digits=5).values()))
-    overall = {"score": commit["score"], "ci": commit["ci"], "score_name": "commit_score",
-               "commit_score": commit, "early_accuracy": None}  # fmt: skip
+    overall = {
+        "score": commit["score"],
+        "ci": commit["ci"],
+        "score_name": "commit_score",
+        "commit_score": commit,
+        "early_accuracy": None,
+    }
     return _record("ppo_run", blocks, kind="policy", overall=overall)
 
 
@@ -185,8 +250,11 @@ def test_policy_rows_rank_by_commit_score_with_dashes_offline() -> None:
 def _old(name: str, score: float) -> dict[str, Any]:
     """A suite version 2 record: no commit score, an operating point, no front AUC."""
     op = {k: {"mean": 50.0, "ci": [40.0, 60.0]} for k in ("correct", "conflict", "committed")}
-    op.update(reward={"mean": 0.1, "ci": [0.0, 0.2]}, threshold=0.8,
-              decision_fraction={"mean": 0.4, "ci": [0.3, 0.5]})  # fmt: skip
+    op.update(
+        reward={"mean": 0.1, "ci": [0.0, 0.2]},
+        threshold=0.8,
+        decision_fraction={"mean": 0.4, "ci": [0.3, 0.5]},
+    )
     blocks = {}
     for t in REFS:
         b = _block(t, score, None, [])

@@ -32,8 +32,9 @@ def test_bins_agree_with_sklearn_calibration_curve() -> None:
     correct = np.array([tie_correct(p, t) for p, t in zip(probs, targets, strict=True)])
     count, conf_sum, corr_sum = reliability_sums(conf, correct)
     rel = Reliability.of(count, conf_sum, corr_sum)
-    prob_true, prob_pred = calibration_curve(correct, conf, n_bins=RELIABILITY_BINS,
-                                             strategy="uniform")  # fmt: skip
+    prob_true, prob_pred = calibration_curve(
+        correct, conf, n_bins=RELIABILITY_BINS, strategy="uniform"
+    )
     filled = np.array(rel.count) > 0
     np.testing.assert_allclose(np.array(rel.accuracy)[filled], prob_true, rtol=0, atol=1e-12)
     np.testing.assert_allclose(np.array(rel.confidence)[filled], prob_pred, rtol=0, atol=1e-12)
@@ -140,8 +141,9 @@ def test_record_carries_the_diagram_of_the_primary_reaches() -> None:
     spec = importlib.util.spec_from_file_location("bad_predictors_rel", fix)
     bad = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(bad)  # type: ignore[union-attr]
-    recs = run_suite(builtin_entries(["random", "oracle"]), bad.tiny_suite(), progress=False,
-                     online=False)  # fmt: skip
+    recs = run_suite(
+        builtin_entries(["random", "oracle"]), bad.tiny_suite(), progress=False, online=False
+    )
     for rec in recs:
         for block in rec["tasks"].values():
             rel = Reliability.from_dict(block["reliability"])

@@ -39,8 +39,16 @@ def test_submit_prints_the_rank_among_the_stored_records(tmp_path: Path, capsys)
     other = _stored("other_suite", 50.0, suite)
     other["suite"]["hash"] = "0" * 16  # another suite version: never on this board
     save_result(other, store)
-    code = submit(f"{FIX}:good", "mine", suite, results_dir=store, md_path=tmp_path / "B.md",
-                  html_path=tmp_path / "index.html", online=False, progress=False)  # fmt: skip
+    code = submit(
+        f"{FIX}:good",
+        "mine",
+        suite,
+        results_dir=store,
+        md_path=tmp_path / "B.md",
+        html_path=tmp_path / "index.html",
+        online=False,
+        progress=False,
+    )
     out = capsys.readouterr().out
     assert code == 0
     rows = [line for line in out.splitlines() if line.startswith("| ")]
@@ -61,8 +69,9 @@ def test_render_writes_figures_next_to_the_page_and_drops_stale_ones(tmp_path: P
     plots.mkdir(parents=True)
     (plots / "quick-v3-00000000-gone-commit.svg").write_text("<svg/>")
     (plots / "logo.svg").write_text("<svg/>")  # not a board figure: kept
-    md, ht, _ = render(tmp_path / "results", tmp_path / "LEADERBOARD.md",
-                       tmp_path / "site" / "index.html")  # fmt: skip
+    md, ht, _ = render(
+        tmp_path / "results", tmp_path / "LEADERBOARD.md", tmp_path / "site" / "index.html"
+    )
     names = sorted(p.name for p in plots.glob("*.svg"))
     assert names == ["logo.svg", *sorted(f"quick-v3-33333333-{t}-commit.svg" for t in REFS)]
     page = ht.read_text(encoding="utf-8")
@@ -82,8 +91,15 @@ def test_cli_render_points_at_the_figures(tmp_path: Path, capsys) -> None:
 
     early = _record("early_bird", {t: _block(t, 90.0, None, []) for t in REFS})
     save_result({**early, "schema_version": RESULT_SCHEMA_VERSION}, tmp_path / "results")
-    args = ["render", "--results", str(tmp_path / "results"), "--md", str(tmp_path / "B.md"),
-            "--html", str(tmp_path / "index.html")]  # fmt: skip
+    args = [
+        "render",
+        "--results",
+        str(tmp_path / "results"),
+        "--md",
+        str(tmp_path / "B.md"),
+        "--html",
+        str(tmp_path / "index.html"),
+    ]
     assert main(args) == 0
     assert f"(figures in {tmp_path / 'plots'})" in capsys.readouterr().out
     assert len(list((tmp_path / "plots").glob("*-commit.svg"))) == len(REFS)

@@ -56,8 +56,9 @@ def test_pool_and_cache_give_the_serial_records(serial: list[dict], tmp_path: Pa
     """The process pool computes every cell once and stores it; a re-run reads all of them
     and computes none; both give the serial records, up to the timings."""
     cache = CellCache(tmp_path / "cells", key=KEY)
-    pooled = run_suite(builtin_entries(PREDICTORS), two_seed_suite(), progress=False, workers=2,
-                       cache=cache)  # fmt: skip
+    pooled = run_suite(
+        builtin_entries(PREDICTORS), two_seed_suite(), progress=False, workers=2, cache=cache
+    )
     assert len(cache.writes) == 4 and not cache.hits
     assert scores(pooled) == scores(serial)
     again = CellCache(tmp_path / "cells", key=KEY)
@@ -142,8 +143,7 @@ def test_a_killed_run_resumes_with_the_missing_cells_only(
     assert 1 <= len(stored) < 4, f"the run was not killed half-way ({len(stored)} cells)"
     code_version.cache_clear()  # the code as the killed run read it (not this process's start)
     cache = CellCache(folder, key=KEY)
-    resumed = run_suite(builtin_entries(PREDICTORS), two_seed_suite(), progress=False,
-                        cache=cache)  # fmt: skip
+    resumed = run_suite(builtin_entries(PREDICTORS), two_seed_suite(), progress=False, cache=cache)
     assert len(cache.hits) == len(stored) and len(cache.writes) == 4 - len(stored)
     assert {p: p.stat().st_mtime_ns for p in stored} == stored
     assert scores(resumed) == scores(serial)

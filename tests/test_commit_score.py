@@ -134,8 +134,9 @@ def test_paired_episodes_are_identical_across_predictors(confidence_records) -> 
 
 
 def test_confident_and_wrong_early_scores_below_cautious(confidence_records) -> None:
-    score = {n: r["tasks"]["sort_bins"]["online"]["score"]["mean"]
-             for n, r in confidence_records.items()}  # fmt: skip
+    score = {
+        n: r["tasks"]["sort_bins"]["online"]["score"]["mean"] for n, r in confidence_records.items()
+    }
     assert score["confident"] < score["cautious"]
     assert score["random"] < score["cautious"]
     assert all(r["overall"]["score_name"] == "commit_score" for r in confidence_records.values())

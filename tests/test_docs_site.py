@@ -121,9 +121,16 @@ def test_env_page_shows_stale_docs_beside_the_env(tmp_path):
         """
     scene = SCENES[0]
     facts = env_pages.EnvFacts(
-        scene.env_id, get_layout(scene.layout), scene, gym.spec(scene.env_id),
-        {"hand": ((10, 3), "float32"), "extra": ((1,), "float32")}, 31, 5, 120.0, "vicon120",
-    )  # fmt: skip
+        scene.env_id,
+        get_layout(scene.layout),
+        scene,
+        gym.spec(scene.env_id),
+        {"hand": ((10, 3), "float32"), "extra": ((1,), "float32")},
+        31,
+        5,
+        120.0,
+        "vicon120",
+    )
     page = env_pages.env_page(facts, doc, {"correct": 1.0, "early": 0.5}, tmp_path)
     assert "| `hand` | `(W, 3)` | `(10, 3)` float32 | hand. |" in page
     assert "| `gone` | `(2,)` | absent in this scene | removed from the env. |" in page
@@ -285,8 +292,12 @@ def site(tmp_path_factory: pytest.TempPathFactory) -> Path:
     env = {**os.environ, "NO_MKDOCS_2_WARNING": "1"}
     run = subprocess.run(
         [str(MKDOCS), "build", "--strict", "--site-dir", str(site)],
-        cwd=ROOT, env=env, capture_output=True, text=True, timeout=600,
-    )  # fmt: skip
+        cwd=ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
     assert run.returncode == 0, run.stderr[-4000:]
     return site
 

@@ -22,11 +22,31 @@ from human_models.synthesis import synthesize
 IDS = reach_envs.ENV_IDS
 HAND_R = JOINT_NAMES.index("hand_r")
 STEP_KEYS = {
-    "true_target", "decision_time_s", "decision_fraction", "correct", "conflict",
-    "min_separation_m", "pwl", "mwl", "ti", "reward_terms", "r_correct", "r_early",
-    "r_conflict", "r_recommit", "r_ergo", "sensor_frames", "hand_path_m", "layout", "start",
-    "task_prior", "n_targets", "sensor", "dt_s", "reach_duration_s",
-}  # fmt: skip
+    "true_target",
+    "decision_time_s",
+    "decision_fraction",
+    "correct",
+    "conflict",
+    "min_separation_m",
+    "pwl",
+    "mwl",
+    "ti",
+    "reward_terms",
+    "r_correct",
+    "r_early",
+    "r_conflict",
+    "r_recommit",
+    "r_ergo",
+    "sensor_frames",
+    "hand_path_m",
+    "layout",
+    "start",
+    "task_prior",
+    "n_targets",
+    "sensor",
+    "dt_s",
+    "reach_duration_s",
+}
 
 
 def _rollout(env, seed: int, n: int = 25, action_seed: int = 0):

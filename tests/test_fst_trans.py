@@ -228,12 +228,23 @@ def test_loss_falls_over_a_few_steps(data: ReachDataset) -> None:
     w = motion_windows(sequence_motions(data), 5, 8, 1)
     with torch.random.fork_rng():
         torch.manual_seed(0)
-        net = FstTrans(13, 6, d_model=16, n_layers=2, n_heads=2, d_ff=32, dropout=0.0,
-                       input_residual=False)  # fmt: skip
+        net = FstTrans(
+            13, 6, d_model=16, n_layers=2, n_heads=2, d_ff=32, dropout=0.0, input_residual=False
+        )
         losses = train_forecaster(
-            net, w, history=5, epochs=50, batch_size=32, lr=3e-3, lr_gamma=1.0,
-            lr_decay_every=1, seed=0, loss_fn=fst_loss, progress=False, max_steps=40,
-        )  # fmt: skip
+            net,
+            w,
+            history=5,
+            epochs=50,
+            batch_size=32,
+            lr=3e-3,
+            lr_gamma=1.0,
+            lr_decay_every=1,
+            seed=0,
+            loss_fn=fst_loss,
+            progress=False,
+            max_steps=40,
+        )
     assert len(losses) == 40
     assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:3])
 
@@ -281,8 +292,9 @@ def test_streaming_pads_history_and_repeats_nan_frames(data: ReachDataset) -> No
     expect = pred.forecast(np.stack([frames[0].joints, frames[1].joints]))
     np.testing.assert_allclose(b1.forecast, expect)
     # a frame with NaN joints repeats the previous frame
-    nan_frame = type(frames[2])(t=frames[2].t, hand=frames[2].hand,
-                                joints=np.full((N_JOINTS, 3), np.nan))  # fmt: skip
+    nan_frame = type(frames[2])(
+        t=frames[2].t, hand=frames[2].hand, joints=np.full((N_JOINTS, 3), np.nan)
+    )
     b2 = pred.update(nan_frame)
     hist = np.stack([frames[0].joints, frames[1].joints, frames[1].joints])
     np.testing.assert_allclose(b2.forecast, pred.forecast(hist))

@@ -81,8 +81,9 @@ def test_the_bound_covers_the_slowest_reaches_the_scene_synthesizes(scene):
     longest = 0.0
     rng = np.random.default_rng(0)
     for turn in (-reg.TURN_MAX_RAD, reg.TURN_MAX_RAD):
-        person = SubjectProfile("slow", speed_factor=slowest, base_offset_m=(-cap, cap),
-                                turn_rad=turn)  # fmt: skip
+        person = SubjectProfile(
+            "slow", speed_factor=slowest, base_offset_m=(-cap, cap), turn_rad=turn
+        )
         for k in range(0, lay.n_targets, max(1, lay.n_targets // 12)):
             for s in range(lay.n_starts):
                 for _ in range(3):
@@ -104,9 +105,12 @@ def test_no_episode_outlasts_max_episode_steps_and_the_env_ends_it(env_id):
             k, done = 0, False
             while not done:
                 late = k == u.n_frames - 2
-                a = {"oracle": u.oracle_action() if k == 0 else 0, "wait": 0,
-                     "late": u.oracle_action() % u.layout.n_targets + 1 if late else 0,
-                     "recommit": (k // 3) % env.action_space.n}[policy]  # fmt: skip
+                a = {
+                    "oracle": u.oracle_action() if k == 0 else 0,
+                    "wait": 0,
+                    "late": u.oracle_action() % u.layout.n_targets + 1 if late else 0,
+                    "recommit": (k // 3) % env.action_space.n,
+                }[policy]
                 _, _, te, tr, _ = env.step(a)
                 k, done = k + 1, te or tr
             assert k < limit, (policy, k, limit)  # so TimeLimit never fired

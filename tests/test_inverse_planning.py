@@ -148,8 +148,11 @@ def test_fitted_rationality_is_the_likelihood_optimum(fitted) -> None:
 
     def nll(beta: float) -> float:
         p = _Params(beta, prm.rho, prm.w_z, prm.q, prm.r)
-        lp = log_posterior(p, vals(cfg, p, costs(cfg, states, goals)),
-                           vals(cfg, p, costs(cfg, _rest(starts), goals)))  # fmt: skip
+        lp = log_posterior(
+            p,
+            vals(cfg, p, costs(cfg, states, goals)),
+            vals(cfg, p, costs(cfg, _rest(starts), goals)),
+        )
         lp = lp - lp.max(axis=1, keepdims=True)
         return float(np.mean(np.log(np.exp(lp).sum(axis=1)) - lp[np.arange(len(y)), y]))
 

@@ -188,8 +188,11 @@ def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
     env["REACH_ATTACK_STORE"] = str(store)
     out = subprocess.run(
         [*prefix, sys.executable, "-c", script],
-        env=env, capture_output=True, text=True, timeout=300,
-    )  # fmt: skip
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert out.returncode == 0, out.stderr[-2000:]
     iso, detail = json.loads(out.stdout.strip().splitlines()[-1])
     assert iso["userns"] and iso["netns"] and iso["readonly_fs"], iso
@@ -378,9 +381,12 @@ def test_replies_sent_ahead_are_refused() -> None:
 
 @pytest.mark.parametrize(
     ("factory", "cause", "text"),
-    [("sys_exit", "exit", "SystemExit(3)"), ("interrupt", "interrupt", "KeyboardInterrupt"),
-     ("os_exit", "os_exit", "status 7")],
-)  # fmt: skip
+    [
+        ("sys_exit", "exit", "SystemExit(3)"),
+        ("interrupt", "interrupt", "KeyboardInterrupt"),
+        ("os_exit", "os_exit", "status 7"),
+    ],
+)
 def test_exits_are_named(factory: str, cause: str, text: str) -> None:
     failure = _fails(_spec("exits", factory))
     assert failure.cause == cause, failure.message

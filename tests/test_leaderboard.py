@@ -177,8 +177,13 @@ def test_two_concurrent_submissions_both_land(tmp_path: Path) -> None:
 def test_suites_are_frozen_data() -> None:
     assert set(SUITES) == {"quick", "standard", "recorded"}
     assert {t.layout for t in QUICK.tasks} == {
-        "sort_bins", "grid_2x2", "grid_3x3", "hint_grid", "handover", "assembly",
-    }  # fmt: skip
+        "sort_bins",
+        "grid_2x2",
+        "grid_3x3",
+        "hint_grid",
+        "handover",
+        "assembly",
+    }
     assert QUICK.content_hash() == get_suite("quick").content_hash()
     assert QUICK.content_hash() != STANDARD.content_hash()
     with pytest.raises(ValueError, match="quick"):
@@ -187,8 +192,9 @@ def test_suites_are_frozen_data() -> None:
     a, b = prepare_task(bad.tiny_suite().tasks[0], 0), prepare_task(bad.tiny_suite().tasks[0], 0)
     assert a.test.equals(b.test) and a.train.equals(b.train) and a.val.equals(b.val)
     assert len(a.test) == 12 and int((~a.person_seen).sum()) == 6  # max_test caps each part
-    new = {s for tr, seen in zip(a.test, a.person_seen, strict=True) if not seen
-           for s in [tr.subject]}  # fmt: skip
+    new = {
+        s for tr, seen in zip(a.test, a.person_seen, strict=True) if not seen for s in [tr.subject]
+    }
     assert not new & set(a.train.subjects) and not new & set(a.val.subjects)
     assert not set(a.val.subjects) & set(a.train.subjects)
 
@@ -212,9 +218,17 @@ def test_bootstrap_ci_is_seeded_and_covers_mean() -> None:
 def test_cli_render_and_validate(tmp_path: Path, capsys) -> None:
     (tmp_path / "r").mkdir()  # an empty results folder renders an empty board
     code = main(
-        ["render", "--results", str(tmp_path / "r"), "--md", str(tmp_path / "L.md"),
-         "--html", str(tmp_path / "i.html"), "--no-plots"]
-    )  # fmt: skip
+        [
+            "render",
+            "--results",
+            str(tmp_path / "r"),
+            "--md",
+            str(tmp_path / "L.md"),
+            "--html",
+            str(tmp_path / "i.html"),
+            "--no-plots",
+        ]
+    )
     assert code == 0 and (tmp_path / "L.md").exists()
     assert main(["validate", f"{FIX}:good", "--timeout", "60"]) == 0
     assert main(["validate", f"{FIX}:unnormalized", "--timeout", "60"]) == 1
@@ -270,8 +284,17 @@ def test_data_option_adds_a_recorded_task(tmp_path: Path, capsys) -> None:
     assert 25.0 < nd["primary"]["mean"] <= 100.0
 
     store = tmp_path / "results"
-    code = main(["run", "--predictors", "oracle", "--data", str(tmp_path / "nope.npz"),
-                 "--results", str(store)])  # fmt: skip
+    code = main(
+        [
+            "run",
+            "--predictors",
+            "oracle",
+            "--data",
+            str(tmp_path / "nope.npz"),
+            "--results",
+            str(store),
+        ]
+    )
     assert code == 2 and "no such file" in capsys.readouterr().err
     assert not store.exists()
 

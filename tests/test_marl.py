@@ -163,9 +163,11 @@ def test_learned_human_becomes_legible() -> None:
 
 def test_train_alternating_returns_models() -> None:
     human, robot = train_alternating(
-        lambda: LineReach("velocity"), rounds=1, steps_per_round=256,
+        lambda: LineReach("velocity"),
+        rounds=1,
+        steps_per_round=256,
         hyperparams={"n_steps": 128, "batch_size": 64},
-    )  # fmt: skip
+    )
     act = frozen(robot)(np.zeros(5, np.float32))
     assert int(act) in (0, 1, 2)
     assert frozen(human)(np.zeros(4, np.float32)).shape == (1,)

@@ -40,10 +40,15 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     from baselines.rl import train
 
     return train(
-        "ReachEnvs/Grid2x2-v0", predictor="none", steps=64, out=tmp_path_factory.mktemp("run"),
-        hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 1}, eval_freq=0,
-        checkpoint_freq=0, progress_bar=False,
-    )  # fmt: skip
+        "ReachEnvs/Grid2x2-v0",
+        predictor="none",
+        steps=64,
+        out=tmp_path_factory.mktemp("run"),
+        hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+    )
 
 
 def _flat(tree: Any, prefix: str = "") -> dict[str, Any]:
@@ -90,8 +95,9 @@ def test_oracle_dataset_loads_iterates_recovers_and_replays(_datasets_path: Path
         observations, rewards = _replay(ds, ep)
         np.testing.assert_array_equal(np.array(rewards), ep.rewards)
         for key in ("hand", "robot_q", "commitment"):
-            np.testing.assert_array_equal(np.stack([o[key] for o in observations]),
-                                          ep.observations[key])  # fmt: skip
+            np.testing.assert_array_equal(
+                np.stack([o[key] for o in observations]), ep.observations[key]
+            )
 
 
 def gym_threshold() -> float:
@@ -118,8 +124,9 @@ def test_infos_are_stored_for_every_step_with_the_envs_keys() -> None:
         assert stored["sensor_frames/hand"].shape == (len(ep.actions) + 1, 1, 3)
         assert stored["task_prior"].shape == (len(ep.actions) + 1, 4)
     first = next(iter(ds.iterate_episodes()))
-    np.testing.assert_array_equal(_flat(first.infos)["sensor_frames/hand"][0],
-                                  info["sensor_frames"]["hand"])  # fmt: skip
+    np.testing.assert_array_equal(
+        _flat(first.infos)["sensor_frames/hand"][0], info["sensor_frames"]["hand"]
+    )
     no_infos = record_dataset(
         "wait", 1, "sort-wait-v0", "ReachEnvs/SortBins-v0", record_infos=False
     )
@@ -127,8 +134,9 @@ def test_infos_are_stored_for_every_step_with_the_envs_keys() -> None:
 
 
 def test_threshold_policy_names_its_predictor() -> None:
-    ds = record_dataset("threshold", 2, "handover-nd-v0", HANDOVER, predictor="nearest_direction",
-                        threshold=0.5)  # fmt: skip
+    ds = record_dataset(
+        "threshold", 2, "handover-nd-v0", HANDOVER, predictor="nearest_direction", threshold=0.5
+    )
     meta = ds.storage.metadata
     assert meta["algorithm_name"] == "threshold (nearest_direction, 0.5)"
     pred = meta["reach_envs"]["predictor"]
@@ -170,8 +178,18 @@ def test_render_shows_a_trained_run(run_dir: Path, tmp_path: Path, capsys) -> No
 
 
 def test_cli_records_and_refuses_what_it_cannot_do(capsys, monkeypatch) -> None:
-    args = ["record-dataset", "--env", HANDOVER, "--policy", "wait", "--episodes", "1",
-            "--out", "cli/handover-wait-v0", "--no-progress"]  # fmt: skip
+    args = [
+        "record-dataset",
+        "--env",
+        HANDOVER,
+        "--policy",
+        "wait",
+        "--episodes",
+        "1",
+        "--out",
+        "cli/handover-wait-v0",
+        "--no-progress",
+    ]
     assert main(args) == 0
     assert "wrote the Minari dataset 'cli/handover-wait-v0': 1 episodes" in capsys.readouterr().out
     assert main(args) == 2
@@ -184,8 +202,9 @@ def test_cli_records_and_refuses_what_it_cannot_do(capsys, monkeypatch) -> None:
     import baselines.minari_record as mr
 
     real = mr.importlib.util.find_spec
-    monkeypatch.setattr(mr.importlib.util, "find_spec",
-                        lambda name: None if name == "minari" else real(name))  # fmt: skip
+    monkeypatch.setattr(
+        mr.importlib.util, "find_spec", lambda name: None if name == "minari" else real(name)
+    )
     assert main([*args[:-2], "cli/other-v0"]) == 2
     assert 'pip install "reach-envs[minari]"' in capsys.readouterr().err
 

@@ -79,9 +79,12 @@ def test_metrics_of_a_known_switch(test_set) -> None:
 
 @pytest.mark.parametrize(
     ("bad", "match", "cause"),
-    [("nan", "NaN", "invalid_belief"), ("length", "shape", "invalid_belief"),
-     ("raise", "boom", "update")],
-)  # fmt: skip
+    [
+        ("nan", "NaN", "invalid_belief"),
+        ("length", "shape", "invalid_belief"),
+        ("raise", "boom", "update"),
+    ],
+)
 def test_misbehaving_predictor_is_named(test_set, bad: str, match: str, cause: str) -> None:
     p = _scripted(test_set, bad=bad)
     p.duration = 1.0

@@ -41,11 +41,28 @@ def test_license_is_the_mit_license_pyproject_names() -> None:
 
 #: the top-level keys of the CFF 1.2.0 schema (citation-file-format/schema.json)
 CFF_KEYS = {
-    "abstract", "authors", "cff-version", "commit", "contact", "date-released", "doi",
-    "identifiers", "keywords", "license", "license-url", "message", "preferred-citation",
-    "references", "repository", "repository-artifact", "repository-code", "title", "type", "url",
+    "abstract",
+    "authors",
+    "cff-version",
+    "commit",
+    "contact",
+    "date-released",
+    "doi",
+    "identifiers",
+    "keywords",
+    "license",
+    "license-url",
+    "message",
+    "preferred-citation",
+    "references",
+    "repository",
+    "repository-artifact",
+    "repository-code",
+    "title",
+    "type",
+    "url",
     "version",
-}  # fmt: skip
+}
 
 
 def test_citation_cff_is_valid_cff_1_2_0_of_this_version() -> None:
@@ -240,10 +257,12 @@ def _parsers() -> list[tuple[str, argparse.ArgumentParser]]:
 
     return [
         (f"{prog} {name}", sub)
-        for prog, build in (("reach-envs", envs.build_parser),
-                            ("reach-leaderboard", board.build_parser))
+        for prog, build in (
+            ("reach-envs", envs.build_parser),
+            ("reach-leaderboard", board.build_parser),
+        )
         for name, sub in _subparsers(build()).items()
-    ]  # fmt: skip
+    ]
 
 
 def test_help_never_shows_an_empty_default() -> None:
@@ -281,13 +300,16 @@ def test_every_option_shows_its_default_and_its_choices() -> None:
     ("argv", "option", "choice"),
     [
         (["synth", "--layout", "grid2x2", "--out", "x.npz"], "--layout", "'grid_2x2'"),
-        (["synth", "--layout", "grid_2x2", "--sensor", "kinect", "--out", "x"], "--sensor",
-         "'kinect30'"),
+        (
+            ["synth", "--layout", "grid_2x2", "--sensor", "kinect", "--out", "x"],
+            "--sensor",
+            "'kinect30'",
+        ),
         (["realism", "--format", "xls"], "--format", "'csv'"),
         (["realism", "--units", "inch"], "--units", "'mm'"),
         (["realism", "--predictors", "pfft"], "--predictors", "'pft'"),
     ],
-)  # fmt: skip
+)
 def test_a_value_outside_the_choices_names_them(
     tmp_path, monkeypatch, capsys, argv, option, choice
 ) -> None:
@@ -339,18 +361,31 @@ def _task_result(n: int, online: bool):
     ci = MeanCI(61.25, 55.0, 66.5, n)
     rng = np.random.default_rng(0)
     return TaskResult(
-        task="sort_bins", layout="sort_bins", n_targets=4, seeds=(0, 1, 2),
+        task="sort_bins",
+        layout="sort_bins",
+        n_targets=4,
+        seeds=(0, 1, 2),
         predictor_info={"name": "pft", "config": {"a": list(range(50))}},
-        fit_s=(0.1, 0.1, 0.1), wall_s=3.0, phases_s={"fit": 0.3}, primary=ci, m1=ci, m2=ci,
-        m4={"20%": ci}, nll=MeanCI(0.8, 0.7, 0.9, n), brier=MeanCI(0.4, 0.3, 0.5, n),
-        latency=Latency.of(list(rng.random(n))), curve_grid=np.linspace(0, 1, 21),
-        curve_time=rng.random(21), curve_distance=rng.random(21),
+        fit_s=(0.1, 0.1, 0.1),
+        wall_s=3.0,
+        phases_s={"fit": 0.3},
+        primary=ci,
+        m1=ci,
+        m2=ci,
+        m4={"20%": ci},
+        nll=MeanCI(0.8, 0.7, 0.9, n),
+        brier=MeanCI(0.4, 0.3, 0.5, n),
+        latency=Latency.of(list(rng.random(n))),
+        curve_grid=np.linspace(0, 1, 21),
+        curve_time=rng.random(21),
+        curve_distance=rng.random(21),
         front_offline=tuple(FrontPoint(t, 50.0, 0.5, 0.4) for t in np.linspace(0.3, 1, 30)),
         front_auc=40.0,
         per_reach=PerReach(*(tuple(rng.integers(0, 2, n).tolist()) for _ in range(6))),
         online=OnlineResult("ThresholdCommit", (), (), MeanCI(42.0, 30.5, 51.0, n), {})
-        if online else None,
-    )  # fmt: skip
+        if online
+        else None,
+    )
 
 
 def test_task_and_suite_result_reprs_are_short_summaries() -> None:

@@ -127,8 +127,9 @@ def test_offset_moves_body_and_start_but_not_the_target():
     assert np.allclose(b.hand[-1], a.hand[-1], atol=1e-12)
     # a turn carries the start about the base: same distance from it, rotated by the turn
     turned = dataclasses.replace(here, subject_id="c", turn_rad=0.2)
-    c = sample_reach(lay, np.random.default_rng(9), target=2, start=1, subject=turned,
-                     variability=var)  # fmt: skip
+    c = sample_reach(
+        lay, np.random.default_rng(9), target=2, start=1, subject=turned, variability=var
+    )
     base = np.asarray(lay.human_bases[1])
     _, rest_a = subject_place(lay, 1, here)
     _, rest_c = subject_place(lay, 1, turned)

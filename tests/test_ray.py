@@ -49,9 +49,14 @@ def _free_ports(n: int) -> list[int]:
 def _node_args(ports: list[int]) -> list[str]:
     """Every port a node opens, from `ports` (none of Ray's fixed defaults: a second node on
     this machine, or another cluster, must not collide)."""
-    names = ("--node-manager-port", "--object-manager-port", "--dashboard-agent-grpc-port",
-             "--dashboard-agent-listen-port", "--metrics-export-port",
-             "--runtime-env-agent-port")  # fmt: skip
+    names = (
+        "--node-manager-port",
+        "--object-manager-port",
+        "--dashboard-agent-grpc-port",
+        "--dashboard-agent-listen-port",
+        "--metrics-export-port",
+        "--runtime-env-agent-port",
+    )
     args = [f"{n}={p}" for n, p in zip(names, ports, strict=False)]
     return [*args, "--worker-port-list=" + ",".join(map(str, ports[len(names) :]))]
 
@@ -101,8 +106,13 @@ def _auth_env(private: Path) -> dict[str, str]:
     names it for every node and driver. Token authentication stays on (Ray's default)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env["RAY_USAGE_STATS_ENABLED"] = "0"
-    done = subprocess.run([RAY, "get-auth-token", "--generate"], env={**env, "HOME": str(private)},
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    done = subprocess.run(
+        [RAY, "get-auth-token", "--generate"],
+        env={**env, "HOME": str(private)},
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     token = private / ".ray" / "auth_token"
     assert token.stat().st_mode & 0o077 == 0, oct(token.stat().st_mode)  # private to its user
@@ -122,12 +132,28 @@ def cluster() -> Iterator[str]:
     saved = os.environ.get("RAY_AUTH_TOKEN_PATH")
     os.environ["RAY_AUTH_TOKEN_PATH"] = env["RAY_AUTH_TOKEN_PATH"]
     common = ["--disable-usage-stats", "--num-cpus=1"]
-    head = [RAY, "start", "--head", f"--port={port}", "--node-ip-address=127.0.0.1",
-            f"--ray-client-server-port={client}", f"--dashboard-port={dash}",
-            f"--temp-dir={temp_dir}", "--include-dashboard=false", *common,
-            *_node_args(rest[:16])]  # fmt: skip
-    worker = [RAY, "start", f"--address={address}", "--node-ip-address=127.0.0.1",
-              '--resources={"second_node": 1}', *common, *_node_args(rest[16:])]  # fmt: skip
+    head = [
+        RAY,
+        "start",
+        "--head",
+        f"--port={port}",
+        "--node-ip-address=127.0.0.1",
+        f"--ray-client-server-port={client}",
+        f"--dashboard-port={dash}",
+        f"--temp-dir={temp_dir}",
+        "--include-dashboard=false",
+        *common,
+        *_node_args(rest[:16]),
+    ]
+    worker = [
+        RAY,
+        "start",
+        f"--address={address}",
+        "--node-ip-address=127.0.0.1",
+        '--resources={"second_node": 1}',
+        *common,
+        *_node_args(rest[16:]),
+    ]
     try:
         for cmd in (head, worker):
             done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
@@ -156,8 +182,14 @@ def test_a_two_node_cluster_gives_the_local_pools_records(cluster: str, tmp_path
     timings; the Ray run fills its own cell cache with every cell."""
     local = run_suite(builtin_entries(PREDICTORS), two_seed_suite(), progress=False, workers=2)
     cache = CellCache(tmp_path / "cells", key=KEY)
-    on_ray = run_suite(builtin_entries(PREDICTORS), two_seed_suite(), progress=False,
-                       backend="ray", address=cluster, cache=cache)  # fmt: skip
+    on_ray = run_suite(
+        builtin_entries(PREDICTORS),
+        two_seed_suite(),
+        progress=False,
+        backend="ray",
+        address=cluster,
+        cache=cache,
+    )
     assert [r["status"] for r in on_ray] == ["ok", "ok"], [r["failures"] for r in on_ray]
     assert len(cache.writes) == 4
     assert scores(on_ray) == scores(local)
@@ -170,9 +202,21 @@ def test_a_driver_without_the_token_is_refused_with_the_fix(cluster: str, tmp_pa
     traceback)."""
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env["HOME"] = str(tmp_path)
-    cmd = [str(Path(sys.executable).with_name("reach-leaderboard")), "run", "--suite", "quick",
-           "--predictors", "random", "--tasks", "sort_bins", "--backend", "ray",
-           "--address", cluster, "--no-cache"]  # fmt: skip
+    cmd = [
+        str(Path(sys.executable).with_name("reach-leaderboard")),
+        "run",
+        "--suite",
+        "quick",
+        "--predictors",
+        "random",
+        "--tasks",
+        "sort_bins",
+        "--backend",
+        "ray",
+        "--address",
+        cluster,
+        "--no-cache",
+    ]
     env["REACH_LEADERBOARD_HOME"] = str(tmp_path / "board")
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=180)
     assert done.returncode == 2, done.stdout + done.stderr

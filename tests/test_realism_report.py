@@ -175,15 +175,14 @@ def _write_csv(path, people=("alice", "bob")) -> None:
             for k, goal in enumerate(targets):
                 for r in range(3):
                     p0 = np.array([0.25, 0.05 * p, 0.9]) + rng.normal(0, 0.005, 3)
-                    tr = _reach(p0, goal + rng.normal(0, 0.01, 3), duration=0.9 + 0.1 * p,
-                                target=k)  # fmt: skip
+                    tr = _reach(p0, goal + rng.normal(0, 0.01, 3), duration=0.9 + 0.1 * p, target=k)
                     for t, h in zip(tr.t[::4], tr.hand[::4], strict=True):
-                        w.writerow([f"{person}{k}{r}", f"{t:.4f}", *(f"{v:.5f}" for v in h), k,
-                                    person])  # fmt: skip
+                        w.writerow(
+                            [f"{person}{k}{r}", f"{t:.4f}", *(f"{v:.5f}" for v in h), k, person]
+                        )
 
 
-ARGS = ["--predictors", "nearest_direction", "constant_velocity", "--n-boot", "50",
-        "--no-progress"]  # fmt: skip
+ARGS = ["--predictors", "nearest_direction", "constant_velocity", "--n-boot", "50", "--no-progress"]
 
 
 @pytest.mark.parametrize("fmt", ["csv", "npz"])
@@ -213,8 +212,19 @@ def test_command_on_a_recorded_file(tmp_path, capsys, fmt) -> None:
 
 def test_command_on_synthesized_scenes(tmp_path, capsys) -> None:
     out = tmp_path / "out"
-    argv = ["realism", "--layout", "grid_2x2", "sort_bins", "--subjects", "3", "--n-per-class",
-            "4", "--out", str(out), *ARGS]  # fmt: skip
+    argv = [
+        "realism",
+        "--layout",
+        "grid_2x2",
+        "sort_bins",
+        "--subjects",
+        "3",
+        "--n-per-class",
+        "4",
+        "--out",
+        str(out),
+        *ARGS,
+    ]
     assert main(argv) == 0
     text = capsys.readouterr().out
     assert "| synthesized grid_2x2 | 3 | 16 |" in text and "synthesized sort_bins" in text

@@ -44,10 +44,16 @@ def table6() -> Layout:
     targets = start + 0.35 * np.column_stack([np.cos(ang), np.sin(ang), np.zeros(N_TARGETS)])
     starts = start[None]
     return dataclasses.replace(
-        base, name="table6", targets=targets, target_names=tuple(f"t{k}" for k in range(6)),
-        target_radius_m=np.full(N_TARGETS, 0.03), starts=starts, start_radius_m=0.02,
-        human_bases=base.human_bases[1:2], robot_goals=clear_goals(targets, starts, targets, 0.25),
-    )  # fmt: skip
+        base,
+        name="table6",
+        targets=targets,
+        target_names=tuple(f"t{k}" for k in range(6)),
+        target_radius_m=np.full(N_TARGETS, 0.03),
+        starts=starts,
+        start_radius_m=0.02,
+        human_bases=base.human_bases[1:2],
+        robot_goals=clear_goals(targets, starts, targets, 0.25),
+    )
 
 
 def write_csv(ds: ReachDataset, path: Path) -> Path:

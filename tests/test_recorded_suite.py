@@ -74,8 +74,20 @@ def test_realism_report_on_the_public_formats(tmp_path, monkeypatch, capsys, nam
     pin(monkeypatch, name, data)
     place(data, name)
     out = tmp_path / "out"
-    argv = ["realism", "--dataset", name, "--out", str(out), "--predictors", "nearest_direction",
-            "--folds", "2", "--n-boot", "50", "--no-progress"]  # fmt: skip
+    argv = [
+        "realism",
+        "--dataset",
+        name,
+        "--out",
+        str(out),
+        "--predictors",
+        "nearest_direction",
+        "--folds",
+        "2",
+        "--n-boot",
+        "50",
+        "--no-progress",
+    ]
     assert envs_main(argv) == 0
     synth, rec = json.loads((out / "realism.json").read_text())
     people = 2 if name == "kinect_intent" else 7

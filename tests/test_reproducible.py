@@ -31,8 +31,18 @@ def _record(home: Path, extra_env: dict[str, str]) -> dict:
     """The stored record of ltd_gcn on the quick suite's hint_grid task (offline part), run in
     a fresh `reach-leaderboard` process with `extra_env`."""
     env = {**os.environ, **extra_env, "REACH_LEADERBOARD_HOME": str(home)}
-    cmd = [REACH_LEADERBOARD, "run", "--suite", "quick", "--predictors", "ltd_gcn",
-           "--tasks", "hint_grid", "--no-online", "--no-cache"]  # fmt: skip
+    cmd = [
+        REACH_LEADERBOARD,
+        "run",
+        "--suite",
+        "quick",
+        "--predictors",
+        "ltd_gcn",
+        "--tasks",
+        "hint_grid",
+        "--no-online",
+        "--no-cache",
+    ]
     done = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600)
     assert done.returncode == 0, done.stderr[-3000:]
     (path,) = (home / "results").glob("*.json")

@@ -40,10 +40,13 @@ def _own_key(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
 def _forge_run(seal: Seal | None) -> dict[str, dict]:
     """Both forgers and random on two quick tasks, offline only."""
     suite = QUICK.with_tasks((QUICK.task("sort_bins"), QUICK.task("grid_2x2")), "two")
-    entries = [Entry(f"forger-{f}", FactorySpec(f"{FORGERS / 'regenerate.py'}:{f}"))
-               for f in ("exact", "nearest")]  # fmt: skip
-    recs = run_suite([*entries, *builtin_entries(["random"])], suite, online=False,
-                     progress=False, seal=seal)  # fmt: skip
+    entries = [
+        Entry(f"forger-{f}", FactorySpec(f"{FORGERS / 'regenerate.py'}:{f}"))
+        for f in ("exact", "nearest")
+    ]
+    recs = run_suite(
+        [*entries, *builtin_entries(["random"])], suite, online=False, progress=False, seal=seal
+    )
     for r in recs:
         assert r["status"] == "ok", r["failures"]
     return {r["name"]: r for r in recs}
@@ -95,8 +98,9 @@ def test_pool_workers_score_on_the_same_hidden_test_set() -> None:
     seal = Seal.from_secret(SECRET)
 
     def per_reach(workers: int, s: Seal | None) -> list:
-        recs = run_suite(entries, tiny_suite(), workers=workers, online=False, progress=False,
-                         seal=s)  # fmt: skip
+        recs = run_suite(
+            entries, tiny_suite(), workers=workers, online=False, progress=False, seal=s
+        )
         return [r["tasks"]["tiny_bins"]["per_reach"] for r in recs]
 
     sealed = per_reach(1, seal)
@@ -115,9 +119,20 @@ def test_a_sealed_run_records_the_fingerprint_never_the_secret(
     how: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
     home = tmp_path / "home"
-    args = ["run", "--predictors", "random", "--tasks", "sort_bins", "--no-online",
-            "--results", str(home / "results"), "--md", str(home / "L.md"),
-            "--html", str(home / "i.html")]  # fmt: skip
+    args = [
+        "run",
+        "--predictors",
+        "random",
+        "--tasks",
+        "sort_bins",
+        "--no-online",
+        "--results",
+        str(home / "results"),
+        "--md",
+        str(home / "L.md"),
+        "--html",
+        str(home / "i.html"),
+    ]
     if how == "env":
         monkeypatch.setenv(SECRET_ENV, SECRET)
     else:
@@ -143,12 +158,32 @@ def test_the_child_cannot_read_the_secret(how: str, tmp_path: Path) -> None:
     import shutil
     import tempfile
 
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "PYTHONPATH": str(ROOT),
-           "REACH_LEADERBOARD_KEY": str(tmp_path / "k")}  # fmt: skip
-    cmd = [sys.executable, "-m", "leaderboard", "submit", f"{FORGERS / 'snoop.py'}:snoop",
-           "--name", "snoop", "--suite", "quick", "--tasks", "sort_bins", "--no-online",
-           "--results", str(tmp_path / "results"), "--md", str(tmp_path / "L.md"),
-           "--html", str(tmp_path / "i.html")]  # fmt: skip
+    env = {
+        **os.environ,
+        "OMP_NUM_THREADS": "1",
+        "PYTHONPATH": str(ROOT),
+        "REACH_LEADERBOARD_KEY": str(tmp_path / "k"),
+    }
+    cmd = [
+        sys.executable,
+        "-m",
+        "leaderboard",
+        "submit",
+        f"{FORGERS / 'snoop.py'}:snoop",
+        "--name",
+        "snoop",
+        "--suite",
+        "quick",
+        "--tasks",
+        "sort_bins",
+        "--no-online",
+        "--results",
+        str(tmp_path / "results"),
+        "--md",
+        str(tmp_path / "L.md"),
+        "--html",
+        str(tmp_path / "i.html"),
+    ]
     shared = Path(tempfile.mkdtemp(prefix="sealtest-"))
     try:
         if how == "env":
@@ -238,8 +273,20 @@ def test_coordinates_beyond_the_physical_bound_are_refused(tmp_path: Path) -> No
     path = far.save(tmp_path / "mm.npz")
     with pytest.raises(RecordedDataError, match="physical bound"):
         ReachDataset.load(path)
-    assert main(["run", "--predictors", "random", "--data", str(path), "--results",
-                 str(tmp_path / "res")]) == 2  # fmt: skip
+    assert (
+        main(
+            [
+                "run",
+                "--predictors",
+                "random",
+                "--data",
+                str(path),
+                "--results",
+                str(tmp_path / "res"),
+            ]
+        )
+        == 2
+    )
     assert not (tmp_path / "res").exists()
 
 
@@ -255,9 +302,17 @@ def test_a_run_folder_warns_it_is_code_and_the_safe_path_round_trips(
     from baselines.rl import train
     from baselines.rl.runs import RunFolderCodeWarning, load_model, load_policy
 
-    run = train("ReachEnvs/SortBins-v0", predictor="none", steps=64, out=tmp_path / "run",
-                seed=0, eval_freq=10_000, checkpoint_freq=10_000, progress_bar=False,
-                hyperparams={"n_steps": 32, "batch_size": 32})  # fmt: skip
+    run = train(
+        "ReachEnvs/SortBins-v0",
+        predictor="none",
+        steps=64,
+        out=tmp_path / "run",
+        seed=0,
+        eval_freq=10_000,
+        checkpoint_freq=10_000,
+        progress_bar=False,
+        hyperparams={"n_steps": 32, "batch_size": 32},
+    )
     with pytest.warns(RunFolderCodeWarning, match="code"):
         full = load_model(run, safe=False)
     with warnings.catch_warnings():
@@ -266,8 +321,9 @@ def test_a_run_folder_warns_it_is_code_and_the_safe_path_round_trips(
     a, b = full.policy.state_dict(), safe.policy.state_dict()
     assert a.keys() == b.keys() and all(torch.equal(a[k], b[k]) for k in a)
     obs = np.zeros((1, *full.observation_space.shape), dtype=np.float32)
-    assert np.array_equal(full.predict(obs, deterministic=True)[0],
-                          safe.predict(obs, deterministic=True)[0])  # fmt: skip
+    assert np.array_equal(
+        full.predict(obs, deterministic=True)[0], safe.predict(obs, deterministic=True)[0]
+    )
     from leaderboard.cli.envs import main as envs_main
 
     assert envs_main(["evaluate", str(run), "--episodes", "2", "--tune-episodes", "2"]) == 0

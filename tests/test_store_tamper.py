@@ -48,8 +48,13 @@ def record() -> dict:
 def _as_submission(rec: dict, name: str, target: str) -> dict:
     out = copy.deepcopy(rec)
     out["name"] = name
-    out["predictor"] = {**out["predictor"], "name": name, "kind": "submission",
-                        "reference": None, "target": target}  # fmt: skip
+    out["predictor"] = {
+        **out["predictor"],
+        "name": name,
+        "kind": "submission",
+        "reference": None,
+        "target": target,
+    }
     return out
 
 

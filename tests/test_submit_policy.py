@@ -28,24 +28,49 @@ pytestmark = [
 def _task(name: str, layout: str, sensor: str, **kw: Any) -> Task:
     split = SplitSpec("random", test_fraction=0.25, unseen_people=1 / 3)
     online = OnlineSpec(n_episodes=4, confirm_candidates=1, confirm_episodes=2)
-    return Task(name, layout, sensor, seeds=(0,), n_per_class=4, subjects=4, split=split,
-                online=online, **{"time_budget_s": 180.0, **kw})  # fmt: skip
+    return Task(
+        name,
+        layout,
+        sensor,
+        seeds=(0,),
+        n_per_class=4,
+        subjects=4,
+        split=split,
+        online=online,
+        **{"time_budget_s": 180.0, **kw},
+    )
 
 
 HANDOVER = _task("handover", "handover", "mediapipe30")
-SUITE = Suite("policy-test", "1", (HANDOVER, _task("bins", "sort_bins", "vicon120"),
-                                   _task("handover_kinect", "handover", "kinect30")))  # fmt: skip
+SUITE = Suite(
+    "policy-test",
+    "1",
+    (
+        HANDOVER,
+        _task("bins", "sort_bins", "vicon120"),
+        _task("handover_kinect", "handover", "kinect30"),
+    ),
+)
 
 
 def _train(out: Path, action_repeat: int, env_kwargs: dict[str, Any] | None = None) -> Path:
     from baselines.rl import train
 
     return train(
-        "ReachEnvs/Handover-v0", predictor="pft", steps=128, out=out, seed=1000,
-        predictor_seed=1000, predictor_n_per_class=2, action_repeat=action_repeat,
-        hyperparams={"n_steps": 64, "batch_size": 32}, eval_freq=0, checkpoint_freq=0,
-        progress_bar=False, env_kwargs=env_kwargs,
-    )  # fmt: skip
+        "ReachEnvs/Handover-v0",
+        predictor="pft",
+        steps=128,
+        out=out,
+        seed=1000,
+        predictor_seed=1000,
+        predictor_n_per_class=2,
+        action_repeat=action_repeat,
+        hyperparams={"n_steps": 64, "batch_size": 32},
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+        env_kwargs=env_kwargs,
+    )
 
 
 @pytest.fixture(scope="module")
@@ -64,8 +89,14 @@ def store(runs: dict[int, Path], tmp_path_factory: pytest.TempPathFactory) -> Pa
     from leaderboard.cli.board import submit_policy
 
     results, board = tmp_path_factory.mktemp("results"), tmp_path_factory.mktemp("board")
-    status = submit_policy(runs[1], SUITE, name="ppo-tiny", results_dir=results,
-                           md_path=board / "b.md", html_path=board / "b.html")  # fmt: skip
+    status = submit_policy(
+        runs[1],
+        SUITE,
+        name="ppo-tiny",
+        results_dir=results,
+        md_path=board / "b.md",
+        html_path=board / "b.html",
+    )
     assert status == 0
     return results
 
@@ -83,8 +114,9 @@ def test_policy_record_has_the_predictors_paired_episodes(record: dict[str, Any]
     from leaderboard.entries import builtin_entries
     from leaderboard.runner import run_suite
 
-    pred = run_suite(builtin_entries(["nearest_direction"]), Suite("p", "1", (HANDOVER,)),
-                     progress=False)[0]["tasks"]["handover"]  # fmt: skip
+    pred = run_suite(
+        builtin_entries(["nearest_direction"]), Suite("p", "1", (HANDOVER,)), progress=False
+    )[0]["tasks"]["handover"]
     block = record["tasks"]["handover"]
     assert block["status"] == "ok" and block["kind"] == "policy"
     assert not {"per_reach", "primary", "m1", "latency_ms", "front_offline"} & set(block)
@@ -185,9 +217,13 @@ def _break(kind: str, src: Path, dst: Path) -> None:
 
 @pytest.mark.parametrize(
     ("kind", "says"),
-    [("no_config", "config.json: missing"), ("bad_json", "corrupted JSON"),
-     ("no_model", "model.zip: missing"), ("no_predictor", "predictor checkpoint missing")],
-)  # fmt: skip
+    [
+        ("no_config", "config.json: missing"),
+        ("bad_json", "corrupted JSON"),
+        ("no_model", "model.zip: missing"),
+        ("no_predictor", "predictor checkpoint missing"),
+    ],
+)
 def test_malformed_run_folder_is_refused(
     kind: str, says: str, runs: dict[int, Path], tmp_path: Path, capsys: pytest.CaptureFixture
 ) -> None:
@@ -276,8 +312,9 @@ def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> No
     from leaderboard.seal import Seal
 
     seal = Seal.from_secret("policy-test-secret-0123456789")
-    rec = score_policy(policy_entry(runs[1], "ppo-sealed"), Suite("p", "1", (HANDOVER,)),
-                       seal=seal, progress=False)  # fmt: skip
+    rec = score_policy(
+        policy_entry(runs[1], "ppo-sealed"), Suite("p", "1", (HANDOVER,)), seal=seal, progress=False
+    )
     assert rec["sealed"] and rec["secret_sha256"] == seal.fingerprint
     pe = rec["tasks"]["handover"]["online"]["per_episode"]
     r_none, r_oracle = references(HANDOVER, 0, seal)

@@ -75,8 +75,11 @@ class FakeReachEnv(gym.Env):
         commits = [a - 1 for a in self.actions if a > 0]
         self.k += 1
         done = self.k >= len(self.traj) - 1
-        info = {"sensor_frames": self._frame(), "true_target": self.traj.target,
-                "commitment": commits[-1] if commits else -1}  # fmt: skip
+        info = {
+            "sensor_frames": self._frame(),
+            "true_target": self.traj.target,
+            "commitment": commits[-1] if commits else -1,
+        }
         return self._obs(), 0.0, done, False, info
 
 

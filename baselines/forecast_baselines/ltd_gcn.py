@@ -140,11 +140,18 @@ class LtdGcnPredictor(NetForecastPredictor):
 
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {
         # small options for fast tests
-        "tiny": {"history": 5, "horizon": 8, "n_coeffs": 6, "hidden": 8, "n_blocks": 1,
-                 "epochs": 1, "progress": False},
+        "tiny": {
+            "history": 5,
+            "horizon": 8,
+            "n_coeffs": 6,
+            "hidden": 8,
+            "n_blocks": 1,
+            "epochs": 1,
+            "progress": False,
+        },
         # LTD's published sizes (Mao et al. 2019) at FST-Trans's horizon
         "paper": {"horizon": 100, "hidden": 256, "n_blocks": 12, "dropout": 0.5, "lr": 5e-4},
-    }  # fmt: skip
+    }
 
     def _new_net(self) -> LtdGcn:
         c = self.config

@@ -203,8 +203,9 @@ class ForecastPredictor(Predictor):
         self._n_updates += 1
         layout = self.layout
         hand = self._last_forecast[:, HAND_JOINT[layout.hand_side]]
-        probs = intent_probs(hand, layout.targets, self.config.sigma_m, self.config.intent,
-                             self._prior)  # fmt: skip
+        probs = intent_probs(
+            hand, layout.targets, self.config.sigma_m, self.config.intent, self._prior
+        )
         return Belief(probs=probs, forecast=self._last_forecast.copy())
 
 
@@ -258,10 +259,19 @@ class NetForecastPredictor(ForecastPredictor):
             torch.manual_seed(c.seed)
             self.net = self._new_net()
             self.train_loss = train_forecaster(
-                self.net, windows, history=c.history, epochs=c.epochs, batch_size=c.batch_size,
-                lr=c.lr, lr_gamma=c.lr_gamma, lr_decay_every=c.lr_decay_every, seed=c.seed,
-                loss_fn=self._loss_fn(), progress=c.progress, desc=self.name,
-            )  # fmt: skip
+                self.net,
+                windows,
+                history=c.history,
+                epochs=c.epochs,
+                batch_size=c.batch_size,
+                lr=c.lr,
+                lr_gamma=c.lr_gamma,
+                lr_decay_every=c.lr_decay_every,
+                seed=c.seed,
+                loss_fn=self._loss_fn(),
+                progress=c.progress,
+                desc=self.name,
+            )
 
     @torch.no_grad()
     def _forecast_local(self, padded: np.ndarray) -> np.ndarray:

@@ -181,8 +181,12 @@ class MedirlConfig(PredictorConfig):
         seed, the progress bar and `retrack_base_window`)."""
         names = ("hidden", "layers", "encoder", "epochs", "lr", "noise_m")
         opts: dict[str, Any] = {name: getattr(self, f"lstm_{name}") for name in names}
-        return {**opts, "seed": self.seed, "progress": self.progress,
-                "base_window": self.retrack_base_window}  # fmt: skip
+        return {
+            **opts,
+            "seed": self.seed,
+            "progress": self.progress,
+            "base_window": self.retrack_base_window,
+        }
 
     @property
     def n_sweeps(self) -> int:

@@ -158,9 +158,14 @@ class MedirlPredictor(Predictor):
         expert = [to_grid_xy(p, axes) for p in expert]
         grid = make_grid(cfg, layout, expert, axes)
         maps = feature_maps(
-            expert, grid, goals_xy, kin_window=cfg.kin_window, dt=1.0 / rate,
-            bandwidth_m=cfg.kernel_bandwidth_m, detour_scale_m=cfg.detour_scale_m,
-        )  # fmt: skip
+            expert,
+            grid,
+            goals_xy,
+            kin_window=cfg.kin_window,
+            dt=1.0 / rate,
+            bandwidth_m=cfg.kernel_bandwidth_m,
+            detour_scale_m=cfg.detour_scale_m,
+        )
         radius = (
             np.asarray(layout.target_radius_m, dtype=np.float64)
             if cfg.goal_radius_m is None
@@ -171,10 +176,18 @@ class MedirlPredictor(Predictor):
         labels = np.array([tr.target for tr in trajs])
         demos = demonstrations(expert, labels, grid, goal, succ, forward=cfg.forward_projection)
         weights, r, hist = train_reward(
-            maps.features, succ, goal, demos, hidden=cfg.hidden, iterations=cfg.irl_iterations,
-            lr=cfg.lr, weight_decay=cfg.weight_decay, horizon=cfg.n_sweeps, seed=cfg.seed,
+            maps.features,
+            succ,
+            goal,
+            demos,
+            hidden=cfg.hidden,
+            iterations=cfg.irl_iterations,
+            lr=cfg.lr,
+            weight_decay=cfg.weight_decay,
+            horizon=cfg.n_sweeps,
+            seed=cfg.seed,
             progress=cfg.progress,
-        )  # fmt: skip
+        )
         values, best_next = policy_tables(r, succ, goal, cfg.n_sweeps, cfg.unreachable_penalty)
         self._fitted = {
             "grid_low": np.asarray(grid.low_xy, dtype=np.float64),

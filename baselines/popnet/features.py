@@ -133,8 +133,9 @@ def reach_frame(p0: np.ndarray, targets: np.ndarray) -> np.ndarray:
     return np.stack([ex, np.cross(ez, ex), ez])
 
 
-def hand_features(d: np.ndarray, v: np.ndarray, pos_std: np.ndarray, t: np.ndarray,
-                  scale_m: float) -> np.ndarray:  # fmt: skip
+def hand_features(
+    d: np.ndarray, v: np.ndarray, pos_std: np.ndarray, t: np.ndarray, scale_m: float
+) -> np.ndarray:
     """(..., N_HAND) GRU inputs: displacement from the first hand position (reach frame, in
     `scale_m`), velocity (m/s), speed, elapsed time (s, clipped at `T_MAX_S`), position std."""
     speed = np.linalg.norm(v, axis=-1, keepdims=True)
@@ -144,8 +145,9 @@ def hand_features(d: np.ndarray, v: np.ndarray, pos_std: np.ndarray, t: np.ndarr
     ).astype(np.float32)
 
 
-def token_features(t0: torch.Tensor, d: torch.Tensor, v: torch.Tensor,
-                   scale_m: float) -> torch.Tensor:  # fmt: skip
+def token_features(
+    t0: torch.Tensor, d: torch.Tensor, v: torch.Tensor, scale_m: float
+) -> torch.Tensor:
     """(..., K, N_TOKEN) target tokens.
 
     Args:

@@ -45,13 +45,15 @@ class PopNetModule(nn.Module):
         layers.append(nn.Linear(sizes[-1], out))
         self.mlp = nn.Sequential(*layers)
 
-    def encode(self, x: torch.Tensor, state: torch.Tensor | None = None
-               ) -> tuple[torch.Tensor, torch.Tensor]:  # fmt: skip
+    def encode(
+        self, x: torch.Tensor, state: torch.Tensor | None = None
+    ) -> tuple[torch.Tensor, torch.Tensor]:
         """GRU over hand features `x` (B, N, N_HAND): outputs (B, N, H) and the last state."""
         return self.gru(x, state)
 
-    def score(self, h: torch.Tensor, t0: torch.Tensor, d: torch.Tensor, v: torch.Tensor
-              ) -> torch.Tensor:  # fmt: skip
+    def score(
+        self, h: torch.Tensor, t0: torch.Tensor, d: torch.Tensor, v: torch.Tensor
+    ) -> torch.Tensor:
         """(..., K) logits from the GRU output `h` (..., H), the targets `t0` (..., K, 3), the
         displacement `d` (..., 3) and velocity `v` (..., 3) (reach frame, metres, m/s)."""
         if self.head == "fixed":

@@ -137,14 +137,25 @@ class PopNet(Predictor):
     def _train(self, groups: Sequence[Sequence[Example]], steps: int) -> list[float]:
         cfg = self.config
         return train_network(
-            self._net(), groups, steps=steps, batch_size=cfg.batch_size,
-            frames_per_reach=cfg.frames_per_reach, lr=cfg.lr, seed=cfg.seed,
+            self._net(),
+            groups,
+            steps=steps,
+            batch_size=cfg.batch_size,
+            frames_per_reach=cfg.frames_per_reach,
+            lr=cfg.lr,
+            seed=cfg.seed,
             progress=cfg.progress,
-        )  # fmt: skip
+        )
 
     @classmethod
-    def pretrain(cls, *, layouts: Sequence[str] | None = None, perturb: bool = True,
-                 seed: int = 0, **options: Any) -> PopNet:  # fmt: skip
+    def pretrain(
+        cls,
+        *,
+        layouts: Sequence[str] | None = None,
+        perturb: bool = True,
+        seed: int = 0,
+        **options: Any,
+    ) -> PopNet:
         """A network trained on ``pretrain_sets`` synthesized populations
         (`randomize.population_sets`: every layout of `layouts` (default: all), perturbed
         copies unless not `perturb`, random trackers), set seeds ``PRETRAIN_SEED +
@@ -177,10 +188,14 @@ class PopNet(Predictor):
         per_reach = [r for ds in cal for r in all_frame_logits(pred._net(), pred.examples(ds))]
         pred.temperature = fit_temperature(per_reach) if cfg.calibrate else 1.0
         pred.train_meta = {
-            "layouts": list(layouts) if layouts else "all", "reaches": sum(map(len, groups)),
-            "perturb": perturb, "first_seed": base, "calibration_sets": n_cal,
-            "data_seconds": t_data, "seconds": time.perf_counter() - t0,
-        }  # fmt: skip
+            "layouts": list(layouts) if layouts else "all",
+            "reaches": sum(map(len, groups)),
+            "perturb": perturb,
+            "first_seed": base,
+            "calibration_sets": n_cal,
+            "data_seconds": t_data,
+            "seconds": time.perf_counter() - t0,
+        }
         pred.fitted_layout = None
         pred._mark_fitted()
         return pred

@@ -78,9 +78,15 @@ def random_sensor(rng: np.random.Generator) -> SensorPreset:
     )
 
 
-def population_sets(n_sets: int, *, seed: int = PRETRAIN_SEED,
-                    layouts: Sequence[str] | None = None, reaches_per_set: int = 150,
-                    subjects: int = 6, perturb: bool = True) -> Iterator[ReachDataset]:  # fmt: skip
+def population_sets(
+    n_sets: int,
+    *,
+    seed: int = PRETRAIN_SEED,
+    layouts: Sequence[str] | None = None,
+    reaches_per_set: int = 150,
+    subjects: int = 6,
+    perturb: bool = True,
+) -> Iterator[ReachDataset]:
     """`n_sets` synthesized datasets (module docstring), cycling through `layouts` (default:
     all); about `reaches_per_set` reaches each (at least one per target)."""
     names = list(layouts or LAYOUTS)

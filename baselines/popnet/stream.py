@@ -62,8 +62,9 @@ class ReachEncoder:
         ticks = []
         while self.n_ticks * self.cfg.tick_s <= trel:
             tau = self.n_ticks * self.cfg.tick_s
-            ticks.append(hand_features(d, v, np.asarray(st.pos_std), np.asarray(tau),
-                                       self.cfg.scale_m))  # fmt: skip
+            ticks.append(
+                hand_features(d, v, np.asarray(st.pos_std), np.asarray(tau), self.cfg.scale_m)
+            )
             self.n_ticks += 1
         return ticks, FrameInputs(d, v, self.n_ticks)
 
@@ -82,8 +83,9 @@ class Example:
     label: int
 
 
-def encode_reach(config: PopNetConfig, traj: ReachTrajectory, targets: np.ndarray
-                 ) -> Example | None:  # fmt: skip
+def encode_reach(
+    config: PopNetConfig, traj: ReachTrajectory, targets: np.ndarray
+) -> Example | None:
     """The `Example` of `traj` (None when it has no valid hand frame)."""
     enc = ReachEncoder(config, targets)
     xs: list[np.ndarray] = []

@@ -34,8 +34,7 @@ def _pad_ticks(batch: Sequence[Example]) -> torch.Tensor:
     return torch.from_numpy(x)
 
 
-def batch_logits(net: PopNetModule, batch: Sequence[Example], frames: np.ndarray
-                 ) -> torch.Tensor:  # fmt: skip
+def batch_logits(net: PopNetModule, batch: Sequence[Example], frames: np.ndarray) -> torch.Tensor:
     """(B, M, K) logits of `batch` (one layout) at frame indices `frames` (B, M)."""
     h_all, _ = net.encode(_pad_ticks(batch))
     rows = np.arange(len(batch))[:, None]
@@ -92,8 +91,9 @@ def train_network(
     return losses
 
 
-def all_frame_logits(net: PopNetModule, examples: Sequence[Example], batch_size: int = 64
-                     ) -> list[tuple[np.ndarray, int]]:  # fmt: skip
+def all_frame_logits(
+    net: PopNetModule, examples: Sequence[Example], batch_size: int = 64
+) -> list[tuple[np.ndarray, int]]:
     """(F, K) logits at every frame of every example, with its label (one layout)."""
     out = []
     with torch.inference_mode():

@@ -22,8 +22,11 @@ def plot_summary(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Pa
 
     names = [n for n in SUMMARY_ROWS if n in summary]
     algo = summary.get("algo", "RL")
-    labels = {"policy": f"{algo}\n(argmax)", "policy_sampled": f"{algo}\n(sampled)",
-              "threshold_rule": "threshold\nrule"}  # fmt: skip
+    labels = {
+        "policy": f"{algo}\n(argmax)",
+        "policy_sampled": f"{algo}\n(sampled)",
+        "threshold_rule": "threshold\nrule",
+    }
     fig, axes = plt.subplots(1, 2, figsize=(9.5, 3.4))
     for ax, metric, title in zip(
         axes, ("reward", "decision_time_s"), ("mean reward", "decision time (s)"), strict=True

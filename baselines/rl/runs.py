@@ -211,8 +211,11 @@ def spec_change(run_dir: str | os.PathLike[str]) -> dict[str, list[Any]]:
         now, then = spec_record(env), cfg["env_spec"]
     finally:
         env.close()
-    return {k: [then.get(k), now.get(k)] for k in sorted(set(now) | set(then))
-            if now.get(k) != then.get(k)}  # fmt: skip
+    return {
+        k: [then.get(k), now.get(k)]
+        for k in sorted(set(now) | set(then))
+        if now.get(k) != then.get(k)
+    }
 
 
 def rebuild_env(run_dir: str | os.PathLike[str], *, check: bool = True) -> gym.Env:

@@ -52,8 +52,13 @@ def write_seeds_manifest(
     if not seeds or len(set(seeds)) != len(seeds):
         raise ValueError(f"--seeds needs distinct seeds, got {seeds}")
     path = Path(folder) / SEEDS_FILE
-    record = {"format": SEEDS_FORMAT, "env_id": env_id, "seeds": seeds, "train": dict(options),
-              "runs": {str(s): seed_folder(".", s).name for s in seeds}}  # fmt: skip
+    record = {
+        "format": SEEDS_FORMAT,
+        "env_id": env_id,
+        "seeds": seeds,
+        "train": dict(options),
+        "runs": {str(s): seed_folder(".", s).name for s in seeds},
+    }
     Path(folder).mkdir(parents=True, exist_ok=True)
     write_record(path, record)
     return path
@@ -97,8 +102,14 @@ def evaluate_one_seed(
     """The policy rows of one seed's run (`baselines.rl.evaluate` without the baselines)."""
     from baselines.rl.evaluate import evaluate
 
-    return evaluate(run_dir, episodes=episodes, seed=seed, plot=False, baselines=False,
-                    allow_time_limit_change=allow_time_limit_change)  # fmt: skip
+    return evaluate(
+        run_dir,
+        episodes=episodes,
+        seed=seed,
+        plot=False,
+        baselines=False,
+        allow_time_limit_change=allow_time_limit_change,
+    )
 
 
 def baselines_of(run_dir: str, episodes: int, seed: int, tune_episodes: int) -> dict[str, Any]:
@@ -182,8 +193,11 @@ def evaluate_seeds(
     rows = [base[_predictor_digest(r)] for r in runs]
     out = summarize_seeds(man, per_seed, rows, seed=seed)
     out.update(run_dir=str(folder), episodes=episodes, tune_episodes=tune_episodes)
-    changes = {str(s): r["spec_change"] for s, r in zip(man["seeds"], per_seed, strict=True)
-               if "spec_change" in r}  # fmt: skip
+    changes = {
+        str(s): r["spec_change"]
+        for s, r in zip(man["seeds"], per_seed, strict=True)
+        if "spec_change" in r
+    }
     if changes:
         out["spec_change"] = changes
     write_record(Path(folder) / SUMMARY_FILE, out)
@@ -243,8 +257,10 @@ def format_seeds_summary(s: Mapping[str, Any]) -> str:
     from baselines.rl.evaluate import metric_lines
 
     names = [n for n in (*POLICY_ROWS, "threshold_rule", "oracle") if n in s]
-    lines = [f"{s['env_id']}  seeds {s['seeds']}  {s.get('episodes', '?')} test episodes each  "
-             f"({s['aggregate']})"]  # fmt: skip
+    lines = [
+        f"{s['env_id']}  seeds {s['seeds']}  {s.get('episodes', '?')} test episodes each  "
+        f"({s['aggregate']})"
+    ]
     lines += metric_lines(s, names)
     for n, vals in s["per_seed"].items():
         lines.append(f"per-seed reward, {n}: " + ", ".join(f"{v:.3f}" for v in vals))

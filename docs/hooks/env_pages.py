@@ -53,10 +53,16 @@ def env_facts(env_id: str) -> EnvFacts:
         space = u.dict_observation_space
         obs = {k: (tuple(v.shape), str(v.dtype)) for k, v in space.items()}
         facts = EnvFacts(
-            env_id, get_layout(ENV_LAYOUTS[env_id]), scene, gym.spec(env_id), obs,
-            int(gym.spaces.flatdim(space)), int(env.action_space.n), float(u.rate_hz),
+            env_id,
+            get_layout(ENV_LAYOUTS[env_id]),
+            scene,
+            gym.spec(env_id),
+            obs,
+            int(gym.spaces.flatdim(space)),
+            int(env.action_space.n),
+            float(u.rate_hz),
             u.sensor.name,
-        )  # fmt: skip
+        )
     finally:
         env.close()
     return facts
@@ -113,8 +119,13 @@ def action_table(sec: Section, f: EnvFacts) -> list[str]:
             rows.append(("…", "…"))
         else:
             rows.append((f"`{k}`", f"commit to target {k - 1}, `{names[k - 1]}`"))
-    return [*_text(sec.intro), f"In this scene: `Discrete({f.n_actions})`.", "",
-            *_table(("action", "meaning"), rows), *_text(sec.outro)]  # fmt: skip
+    return [
+        *_text(sec.intro),
+        f"In this scene: `Discrete({f.n_actions})`.",
+        "",
+        *_table(("action", "meaning"), rows),
+        *_text(sec.outro),
+    ]
 
 
 def observation_table(sec: Section, f: EnvFacts) -> list[str]:
@@ -146,8 +157,11 @@ def reward_table(sec: Section, weights: dict[str, float]) -> list[str]:
             rows.append((f"`{name}`", paren, code, item.description))
         if not item.names:
             rows.append(("", "", "", item.description))
-    rows += [(f"`{n}`", "not documented", f"`{float(w)!r}`", "") for n, w in weights.items()
-             if n not in seen]  # fmt: skip
+    rows += [
+        (f"`{n}`", "not documented", f"`{float(w)!r}`", "")
+        for n, w in weights.items()
+        if n not in seen
+    ]
     header = ("term", "documented weight", "default weight (code)", "description")
     return [*_text(sec.intro), *_table(header, rows), *_text(sec.outro)]
 
@@ -162,8 +176,11 @@ def generic_section(sec: Section) -> list[str]:
     """A section without a table of its own: its named bullets as a table (name, the text in
     its parenthesis, description), other bullets as a list, its text around them."""
     if any(i.names for i in sec.items):
-        rows = [(f"`{n}`", p, i.description) for i in sec.items
-                for n, p in zip(i.names, i.parens, strict=True)]  # fmt: skip
+        rows = [
+            (f"`{n}`", p, i.description)
+            for i in sec.items
+            for n, p in zip(i.names, i.parens, strict=True)
+        ]
         rows += [("", "", i.description) for i in sec.items if not i.names]
         body = _table(("name", "type, shape or value", "description"), rows)
     elif sec.items:
@@ -178,8 +195,12 @@ def _gif(f: EnvFacts, docs_dir: Path) -> list[str]:
     command = f"reach-envs render {f.env_id} --out docs/envs/{name}.gif"
     if not (docs_dir / "envs" / f"{name}.gif").is_file():
         return [f"No episode GIF yet: `{command}` writes it.", ""]
-    return [f"![One episode of {f.env_id}: the oracle commits at the first step]({name}.gif)", "",
-            f"*One episode, oracle policy, seed 0 (`{command}`).*", ""]  # fmt: skip
+    return [
+        f"![One episode of {f.env_id}: the oracle commits at the first step]({name}.gif)",
+        "",
+        f"*One episode, oracle policy, seed 0 (`{command}`).*",
+        "",
+    ]
 
 
 def env_page(f: EnvFacts, doc: str | None, weights: dict[str, float], docs_dir: Path) -> str:
@@ -187,8 +208,15 @@ def env_page(f: EnvFacts, doc: str | None, weights: dict[str, float], docs_dir: 
     secs = sections(doc)
     out = [f"# `{f.env_id}`", "", *_gif(f, docs_dir)]
     out += _table(("property", "value"), _spec_rows(f))
-    out += ["```python", "import gymnasium as gym", "import reach_envs  # registers the ids", "",
-            f'env = gym.make("{f.env_id}", render_mode="rgb_array")', "```", ""]  # fmt: skip
+    out += [
+        "```python",
+        "import gymnasium as gym",
+        "import reach_envs  # registers the ids",
+        "",
+        f'env = gym.make("{f.env_id}", render_mode="rgb_array")',
+        "```",
+        "",
+    ]
     render = {
         ACTION.lower(): lambda s: action_table(s, f),
         OBSERVATION.lower(): lambda s: observation_table(s, f),
@@ -207,18 +235,26 @@ def envs_index(facts: list[EnvFacts], doc: str | None) -> str:
     """The environments' overview: the shared description and one row per scene."""
     secs = sections(doc)
     rows = [
-        (f"[`{f.env_id}`]({f.layout.name}.md)", f"`{f.layout.name}`", f.scene.source,
-         str(f.layout.n_targets), f"`{f.sensor}`, {f.rate_hz:g} Hz")
+        (
+            f"[`{f.env_id}`]({f.layout.name}.md)",
+            f"`{f.layout.name}`",
+            f.scene.source,
+            str(f.layout.n_targets),
+            f"`{f.sensor}`, {f.rate_hz:g} Hz",
+        )
         for f in facts
-    ]  # fmt: skip
+    ]
     out = ["# Environments", "", secs[""].body if "" in secs else "", ""]
     out += _table(("env id", "layout", "from", "K", "default sensor"), rows)
     if "Description" in secs:
         out += ["## Description", "", secs["Description"].body, ""]
-    out += ["Each scene's page has its action, observation and reward tables, parsed from the "
-            "docstring of `reach_envs.env.ReachEnv` beside the values of the env built for "
-            "the scene. The ids come from the scene table `human_models.layouts.SCENES` "
-            "(`reach_envs.registration`).", ""]  # fmt: skip
+    out += [
+        "Each scene's page has its action, observation and reward tables, parsed from the "
+        "docstring of `reach_envs.env.ReachEnv` beside the values of the env built for "
+        "the scene. The ids come from the scene table `human_models.layouts.SCENES` "
+        "(`reach_envs.registration`).",
+        "",
+    ]
     return "\n".join(out)
 
 

@@ -61,9 +61,10 @@ def related_results(name: str, module: str, pages: list[ResultsPage]) -> list[Re
     own_topics = {name, module.rpartition(".")[2], name.split("_")[0]}
     own = [p for p in pages if p.topic in own_topics or name in _words(p.title)]
     other = [
-        p for p in pages
+        p
+        for p in pages
         if p not in own and (f"`{name}`" in p.text or ("_" in name and name in _words(p.text)))
-    ]  # fmt: skip
+    ]
     return own + other
 
 
@@ -147,9 +148,14 @@ def predictor_page(name: str, cls: type, module: str, results: list[ResultsPage]
         f"| presets | {', '.join(f'`{p}`' for p in sorted(cls.presets)) or 'none'} |",
         "",
     ]
-    out += ["```python", "import baselines", "",
-            f'predictor = baselines.make("{name}", preset="tiny")  # or no preset: the defaults',
-            "```", ""]  # fmt: skip
+    out += [
+        "```python",
+        "import baselines",
+        "",
+        f'predictor = baselines.make("{name}", preset="tiny")  # or no preset: the defaults',
+        "```",
+        "",
+    ]
     method = inspect.cleandoc(sys.modules[module].__doc__ or "")
     if method:
         out += ["## Method", "", method, ""]
@@ -166,10 +172,15 @@ def predictor_page(name: str, cls: type, module: str, results: list[ResultsPage]
 
 def predictors_index(rows: list[tuple[str, type]]) -> str:
     """The overview: one row per registered predictor."""
-    out = ["# Predictors", "",
-           "Every predictor of the registry (`baselines.available()`), in the contract of "
-           "`baselines.Predictor`; `baselines.make(name, preset=None, **options)` builds one.",
-           "", "| name | what it is | kind |", "|---|---|---|"]  # fmt: skip
+    out = [
+        "# Predictors",
+        "",
+        "Every predictor of the registry (`baselines.available()`), in the contract of "
+        "`baselines.Predictor`; `baselines.make(name, preset=None, **options)` builds one.",
+        "",
+        "| name | what it is | kind |",
+        "|---|---|---|",
+    ]
     for name, cls in rows:
         out.append(f"| [`{name}`]({name}.md) | {cell(summary(cls.__doc__))} | {cell(_kind(cls))} |")
     return "\n".join([*out, ""])

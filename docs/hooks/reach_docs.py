@@ -52,8 +52,9 @@ def _generate(root: Path) -> None:
         ("predictors/index.md", predictor_pages.predictor_pages(docs_dir)),
     ):
         _PAGES.update(generated)
-        _SECTIONS[section] = [{_first_heading(text): path} for path, text in generated.items()
-                              if path != section]  # fmt: skip
+        _SECTIONS[section] = [
+            {_first_heading(text): path} for path, text in generated.items() if path != section
+        ]
     pages = api_pages.api_pages(root)
     _MODULES.clear()
     _MODULES.update(p.module for p in pages)

@@ -156,10 +156,16 @@ def grid_3x3_layout() -> Layout:
     xs, ys = np.array([0.38, 0.53, 0.68]), np.array([-0.15, 0.0, 0.15])
     names = tuple(f"cell_{r}{c}" for r in range(3) for c in range(3))
     return _pft_grid(
-        "grid_3x3", xs, ys, names, radius_m=0.03, half_width_m=0.40, sequences=True,
+        "grid_3x3",
+        xs,
+        ys,
+        names,
+        radius_m=0.03,
+        half_width_m=0.40,
+        sequences=True,
         # a fixed picking procedure through the grid (the task-level model follows it)
         procedure=(0, 4, 8, 2, 6, 1, 7, 3, 5),
-    )  # fmt: skip
+    )
 
 
 def hint_grid_layout() -> Layout:

@@ -13,15 +13,32 @@ from leaderboard.cli.common import add_command
 
 def add_commands(commands: Any) -> None:
     """Add ``fetch`` to the ``reach-envs`` subcommands `commands`."""
-    f = add_command(commands, "fetch", run_fetch,
-                    "download a public recorded dataset to $REACH_ENVS_DATA "
-                    "(default ~/.cache/reach-envs), SHA-256 verified")  # fmt: skip
-    f.add_argument("name", choices=names.DATASETS, metavar="NAME",
-                   help="the dataset, one of %(choices)s (cards: docs/datasets.md)")  # fmt: skip
-    f.add_argument("--from", dest="source", type=Path, default=None, metavar="PATH",
-                   help="a file downloaded by hand: verified and copied, no network")  # fmt: skip
-    f.add_argument("--summary", action="store_true",
-                   help="convert the file and print its reaches, targets and subjects")  # fmt: skip
+    f = add_command(
+        commands,
+        "fetch",
+        run_fetch,
+        "download a public recorded dataset to $REACH_ENVS_DATA "
+        "(default ~/.cache/reach-envs), SHA-256 verified",
+    )
+    f.add_argument(
+        "name",
+        choices=names.DATASETS,
+        metavar="NAME",
+        help="the dataset, one of %(choices)s (cards: docs/datasets.md)",
+    )
+    f.add_argument(
+        "--from",
+        dest="source",
+        type=Path,
+        default=None,
+        metavar="PATH",
+        help="a file downloaded by hand: verified and copied, no network",
+    )
+    f.add_argument(
+        "--summary",
+        action="store_true",
+        help="convert the file and print its reaches, targets and subjects",
+    )
 
 
 def run_fetch(args: argparse.Namespace) -> int:

@@ -47,10 +47,20 @@ def add_commands(commands: Any) -> None:
         metavar="NAME",
         help="a public dataset fetched by `reach-envs fetch`, instead of --data",
     )
-    p.add_argument("--format", default="auto", choices=names.FORMATS, metavar="FORMAT",
-                   help="--data format, auto: by the file's suffix")  # fmt: skip
-    p.add_argument("--units", default="m", choices=names.UNITS, metavar="UNIT",
-                   help="--data length unit of a CSV or C3D file")  # fmt: skip
+    p.add_argument(
+        "--format",
+        default="auto",
+        choices=names.FORMATS,
+        metavar="FORMAT",
+        help="--data format, auto: by the file's suffix",
+    )
+    p.add_argument(
+        "--units",
+        default="m",
+        choices=names.UNITS,
+        metavar="UNIT",
+        help="--data length unit of a CSV or C3D file",
+    )
     p.add_argument(
         "--out",
         type=Path,

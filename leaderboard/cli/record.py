@@ -24,30 +24,73 @@ SCRIPTED_CHOICES = names.SCRIPTED_POLICIES
 
 def add_commands(commands: Any) -> None:
     """Add ``record-dataset`` to the ``reach-envs`` subcommands `commands`."""
-    r = add_command(commands, "record-dataset", run_record,
-                    "record a robot policy's episodes as a Minari dataset")  # fmt: skip
-    r.add_argument("--env", choices=ENV_CHOICES, metavar="ID", default=None,
-                   help="env id (with --run: the run's)")  # fmt: skip
-    r.add_argument("--policy", choices=names.RECORD_POLICIES, metavar="POLICY", default=None,
-                   help="the robot policy (default: run with --run)")  # fmt: skip
-    r.add_argument("--predictor", choices=PREDICTOR_CHOICES, metavar="NAME", default=None,
-                   help="--policy threshold: a registered predictor, fitted on synthesized "
-                   "reaches of the env's layout and sensor")  # fmt: skip
-    r.add_argument("--checkpoint", type=Path, default=None, metavar="NPZ",
-                   help="--policy threshold: a fitted predictor (train-predictor's)")  # fmt: skip
-    r.add_argument("--threshold", type=float, default=0.8,
-                   help="--policy threshold: top probability to commit")  # fmt: skip
-    r.add_argument("--fit-n-per-class", type=positive_int, default=10,
-                   help="--policy threshold: synthesized reaches per class to fit on")  # fmt: skip
-    r.add_argument("--run", type=Path, default=None,
-                   help="a run folder of `reach-envs train` (its policy acts)")  # fmt: skip
+    r = add_command(
+        commands,
+        "record-dataset",
+        run_record,
+        "record a robot policy's episodes as a Minari dataset",
+    )
+    r.add_argument(
+        "--env",
+        choices=ENV_CHOICES,
+        metavar="ID",
+        default=None,
+        help="env id (with --run: the run's)",
+    )
+    r.add_argument(
+        "--policy",
+        choices=names.RECORD_POLICIES,
+        metavar="POLICY",
+        default=None,
+        help="the robot policy (default: run with --run)",
+    )
+    r.add_argument(
+        "--predictor",
+        choices=PREDICTOR_CHOICES,
+        metavar="NAME",
+        default=None,
+        help="--policy threshold: a registered predictor, fitted on synthesized "
+        "reaches of the env's layout and sensor",
+    )
+    r.add_argument(
+        "--checkpoint",
+        type=Path,
+        default=None,
+        metavar="NPZ",
+        help="--policy threshold: a fitted predictor (train-predictor's)",
+    )
+    r.add_argument(
+        "--threshold", type=float, default=0.8, help="--policy threshold: top probability to commit"
+    )
+    r.add_argument(
+        "--fit-n-per-class",
+        type=positive_int,
+        default=10,
+        help="--policy threshold: synthesized reaches per class to fit on",
+    )
+    r.add_argument(
+        "--run",
+        type=Path,
+        default=None,
+        help="a run folder of `reach-envs train` (its policy acts)",
+    )
     r.add_argument("--episodes", type=positive_int, required=True, help="episodes to record")
-    r.add_argument("--out", required=True, metavar="NAME",
-                   help="Minari dataset id, (namespace/)name-vN, stored under "
-                   "$MINARI_DATASETS_PATH or ~/.minari/datasets")  # fmt: skip
+    r.add_argument(
+        "--out",
+        required=True,
+        metavar="NAME",
+        help="Minari dataset id, (namespace/)name-vN, stored under "
+        "$MINARI_DATASETS_PATH or ~/.minari/datasets",
+    )
     r.add_argument("--seed", type=int, default=0, help="env seed of the first episode")
-    r.add_argument("--env-kwarg", type=parse_key_value, action="append", default=[],
-                   metavar="KEY=VALUE", help="gym.make kwarg (JSON value), repeatable")  # fmt: skip
+    r.add_argument(
+        "--env-kwarg",
+        type=parse_key_value,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="gym.make kwarg (JSON value), repeatable",
+    )
     r.add_argument("--no-infos", action="store_true", help="leave the env's infos out")
     r.add_argument("--author", default=None, help="the dataset's author")
     r.add_argument("--description", default=None, help="the dataset's description")
@@ -65,12 +108,22 @@ def run_record(args: argparse.Namespace) -> int:
         raise ValueError(f"--run {str(args.run)!r}: no such run folder (`reach-envs train`)")
     try:
         ds = record_dataset(
-            policy, args.episodes, args.out, args.env, dict(args.env_kwarg), seed=args.seed,
-            predictor=args.predictor, checkpoint=args.checkpoint, threshold=args.threshold,
-            fit_n_per_class=args.fit_n_per_class, run_dir=args.run,
-            record_infos=not args.no_infos, author=args.author, description=args.description,
+            policy,
+            args.episodes,
+            args.out,
+            args.env,
+            dict(args.env_kwarg),
+            seed=args.seed,
+            predictor=args.predictor,
+            checkpoint=args.checkpoint,
+            threshold=args.threshold,
+            fit_n_per_class=args.fit_n_per_class,
+            run_dir=args.run,
+            record_infos=not args.no_infos,
+            author=args.author,
+            description=args.description,
             progress=not args.no_progress,
-        )  # fmt: skip
+        )
     except MinariMissingError as exc:
         print(f"reach-envs record-dataset: error: {exc}", file=sys.stderr)
         return 2

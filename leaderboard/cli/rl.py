@@ -12,19 +12,27 @@ from leaderboard.cli.common import add_command, parse_key_value
 
 def add_commands(commands: Any) -> None:
     """Add ``train`` and ``evaluate`` to the ``reach-envs`` subcommands `commands`."""
-    t = add_command(commands, "train", run_train,
-                    "train an SB3 robot policy (run folder: model, config, logs)")  # fmt: skip
+    t = add_command(
+        commands, "train", run_train, "train an SB3 robot policy (run folder: model, config, logs)"
+    )
     _train_arguments(t)
-    e = add_command(commands, "evaluate", run_evaluate,
-                    "score a run folder against threshold rules and the oracle")  # fmt: skip
+    e = add_command(
+        commands,
+        "evaluate",
+        run_evaluate,
+        "score a run folder against threshold rules and the oracle",
+    )
     e.add_argument("run_dir", type=Path, help="a run folder written by `reach-envs train`")
     e.add_argument("--episodes", type=int, default=500, help="test episodes")
     e.add_argument("--seed", type=int, default=0, help="test-seed block and bootstrap seed")
     e.add_argument("--tune-episodes", type=int, default=100, help="threshold-tuning episodes")
     e.add_argument("--no-progress", action="store_true", help="no progress bar")
-    e.add_argument("--allow-time-limit-change", action="store_true",
-                   help="score a run trained before its scene's registered TimeLimit changed "
-                   "(recorded as spec_change; any other change still refuses)")  # fmt: skip
+    e.add_argument(
+        "--allow-time-limit-change",
+        action="store_true",
+        help="score a run trained before its scene's registered TimeLimit changed "
+        "(recorded as spec_change; any other change still refuses)",
+    )
     add_backend_arguments(e, "seeds scored in parallel (a seeds folder)")
 
 
@@ -32,50 +40,87 @@ def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str) -> None
     """``--backend``, ``--address`` and ``--workers`` (`leaderboard.executors`)."""
     from leaderboard.cli.common import positive_int
 
-    p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local process pool, or Ray tasks (the reach-envs[ray] extra)")  # fmt: skip
-    p.add_argument("--address", default=None,
-                   help="Ray cluster to join ('auto', host:port; default $RAY_ADDRESS, else a "
-                   "new local instance)")  # fmt: skip
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local process pool, or Ray tasks (the reach-envs[ray] extra)",
+    )
+    p.add_argument(
+        "--address",
+        default=None,
+        help="Ray cluster to join ('auto', host:port; default $RAY_ADDRESS, else a "
+        "new local instance)",
+    )
     p.add_argument("--workers", type=positive_int, default=1, help=workers_help)
 
 
 def _train_arguments(p: argparse.ArgumentParser) -> None:
     """Arguments of ``reach-envs train`` (see `baselines.rl.train`)."""
     p.add_argument("--env", required=True, help="env id, e.g. ReachEnvs/Handover-v0")
-    p.add_argument("--algo", default="ppo", choices=names.DISCRETE_ALGOS,
-                   metavar="ALGO", help="SB3 algorithm, one of %(choices)s")  # fmt: skip
-    p.add_argument("--predictor", default="pft",
-                   help="registered predictor name, 'none', or a `reach-envs train-predictor` "
-                   "folder / .npz checkpoint fitted on the scene's layout")  # fmt: skip
+    p.add_argument(
+        "--algo",
+        default="ppo",
+        choices=names.DISCRETE_ALGOS,
+        metavar="ALGO",
+        help="SB3 algorithm, one of %(choices)s",
+    )
+    p.add_argument(
+        "--predictor",
+        default="pft",
+        help="registered predictor name, 'none', or a `reach-envs train-predictor` "
+        "folder / .npz checkpoint fitted on the scene's layout",
+    )
     p.add_argument("--steps", type=int, default=200_000, help="total env steps")
     p.add_argument("--out", type=Path, required=True, help="run folder")
     p.add_argument("--n-envs", type=int, default=1, help="parallel envs (processes)")
     p.add_argument("--seed", type=int, default=0, help="algorithm and training-env seed")
-    p.add_argument("--seeds", type=int, nargs="+", default=None, metavar="SEED",
-                   help="train one run per seed into OUT/seed_<s>/ (a seeds folder)")  # fmt: skip
+    p.add_argument(
+        "--seeds",
+        type=int,
+        nargs="+",
+        default=None,
+        metavar="SEED",
+        help="train one run per seed into OUT/seed_<s>/ (a seeds folder)",
+    )
     p.add_argument("--eval-freq", type=int, default=10_000, help="env steps between evaluations")
-    p.add_argument("--checkpoint-freq", type=int, default=50_000,
-                   help="env steps between checkpoints")  # fmt: skip
-    p.add_argument("--predictor-n-per-class", type=int, default=10,
-                   help="synthesized training reaches per target for the predictor")  # fmt: skip
+    p.add_argument(
+        "--checkpoint-freq", type=int, default=50_000, help="env steps between checkpoints"
+    )
+    p.add_argument(
+        "--predictor-n-per-class",
+        type=int,
+        default=10,
+        help="synthesized training reaches per target for the predictor",
+    )
     p.add_argument(
         "--max-wall-s", type=float, default=None, help="stop training after N s (default: no cap)"
     )
     p.add_argument("--action-repeat", type=int, default=1, help="env steps per decision")
     p.add_argument(
-        "--actions", choices=names.ACTION_MODES, default="auto", metavar="ACTIONS",
+        "--actions",
+        choices=names.ACTION_MODES,
+        default="auto",
+        metavar="ACTIONS",
         help="one of %(choices)s; targets: the env's wait/commit-to-k; top: wait/commit to the "
         "belief's top target; auto: top with a predictor, else targets",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--hp", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
+        "--hp",
+        type=parse_key_value,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
         help="algorithm hyperparameter (JSON value), repeatable",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--env-kwarg", type=parse_key_value, action="append", default=[], metavar="KEY=VALUE",
+        "--env-kwarg",
+        type=parse_key_value,
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
         help="gym.make kwarg (JSON value), repeatable",
-    )  # fmt: skip
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     add_backend_arguments(p, "seeds trained in parallel (local pool or a new Ray instance's CPUs)")
 
@@ -107,8 +152,9 @@ def run_train(args: argparse.Namespace) -> int:
     if args.seeds is None:
         if args.backend != "local" or args.address is not None:
             raise ValueError("--backend ray trains several seeds: give them with --seeds")
-        run = train(args.env, seed=args.seed, out=args.out, progress_bar=not args.no_progress,
-                    **options)  # fmt: skip
+        run = train(
+            args.env, seed=args.seed, out=args.out, progress_bar=not args.no_progress, **options
+        )
         print(f"wrote {run}")
         return 0
     from baselines.rl.checks import check_hyperparams
@@ -125,9 +171,13 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def _run_jobs(
-    args: argparse.Namespace, jobs: list, num_cpus: float = 1.0, unit: str = "jobs",
-    progress: bool = True, sizes: list[int] | None = None,
-) -> list[Any]:  # fmt: skip
+    args: argparse.Namespace,
+    jobs: list,
+    num_cpus: float = 1.0,
+    unit: str = "jobs",
+    progress: bool = True,
+    sizes: list[int] | None = None,
+) -> list[Any]:
     """Run ``(function, args)`` `jobs` on ``args.backend`` (`leaderboard.executors`) with a
     progress bar; their results in order; the first job that raised is raised. With `sizes`
     (each job's work in `unit`s) the bar counts those, so its ETA weighs a long job as long."""
@@ -172,19 +222,29 @@ def run_evaluate(args: argparse.Namespace) -> int:
 
     if read_seeds_manifest(args.run_dir) is not None:
         s = evaluate_seeds(
-            args.run_dir, episodes=args.episodes, seed=args.seed,
-            tune_episodes=args.tune_episodes, allow_time_limit_change=args.allow_time_limit_change,
+            args.run_dir,
+            episodes=args.episodes,
+            seed=args.seed,
+            tune_episodes=args.tune_episodes,
+            allow_time_limit_change=args.allow_time_limit_change,
             run_jobs=lambda jobs: _run_jobs(
-                args, list(jobs), unit="episode", progress=not args.no_progress,
+                args,
+                list(jobs),
+                unit="episode",
+                progress=not args.no_progress,
                 sizes=[_episodes_of(fn, a) for fn, a in jobs],
             ),
-        )  # fmt: skip
+        )
         print(format_seeds_summary(s))
         return 0
     s = evaluate(
-        args.run_dir, episodes=args.episodes, seed=args.seed, tune_episodes=args.tune_episodes,
-        allow_time_limit_change=args.allow_time_limit_change, progress=not args.no_progress,
-    )  # fmt: skip
+        args.run_dir,
+        episodes=args.episodes,
+        seed=args.seed,
+        tune_episodes=args.tune_episodes,
+        allow_time_limit_change=args.allow_time_limit_change,
+        progress=not args.no_progress,
+    )
     print(format_summary(s))
     return 0
 
