@@ -93,6 +93,17 @@ def _wrap(owner: Any, attr: str, label: Callable[..., str], prof: Profile) -> No
     setattr(owner, attr, timed)
 
 
+def _per_entry(fn: Callable[..., Any], part: str, prof: Profile) -> Callable[..., Any]:
+    """`fn(entry, ...)` timed as `part` of that entry's predictor."""
+
+    def timed(entry: Any, *args: Any, **kwargs: Any) -> Any:
+        prof.predictor = entry.name
+        with prof.part(part):
+            return fn(entry, *args, **kwargs)
+
+    return timed
+
+
 def instrument(prof: Profile) -> None:
     """Put the timers of `PARTS` around the leaderboard's functions (this process only)."""
     from leaderboard import online, runner, sandbox, tuning
@@ -107,22 +118,8 @@ def instrument(prof: Profile) -> None:
 
     runner.prepare_task = prepared
     online.prepare_task = prepared
-    cell = runner.run_seed_cell
-
-    def per_entry(entry: Any, *args: Any, **kwargs: Any) -> Any:
-        prof.predictor = entry.name
-        with prof.part("other"):
-            return cell(entry, *args, **kwargs)
-
-    runner.run_seed_cell = per_entry
-    assemble = runner.assemble_task
-
-    def scored(entry: Any, *args: Any, **kwargs: Any) -> Any:
-        prof.predictor = entry.name
-        with prof.part("scoring"):
-            return assemble(entry, *args, **kwargs)
-
-    runner.assemble_task = scored
+    runner.run_seed_cell = _per_entry(runner.run_seed_cell, "other", prof)
+    runner.assemble_task = _per_entry(runner.assemble_task, "scoring", prof)
 
     def stream_label(sb: Any, entry: Any, reaches: Any, priors: Any) -> str:
         data = last.get("data")
