@@ -12,9 +12,10 @@ policy:
 - ``summary.json`` and ``summary.png`` — written by `evaluate`.
 
 A run folder is code: SB3's ``model.zip`` holds cloudpickled objects that run when SB3 loads it.
-`load_model` therefore takes the safe path by default (`load_policy`): the model is rebuilt from
-``config.json`` (algorithm, hyperparameters, the rebuilt env stack) and only the weights are
-read, ``policy.pth`` (the run folder's, else the member of ``model.zip``) through
+`load_model` therefore takes the safe path by default (`load_policy`): a model for acting is
+rebuilt from ``config.json`` (the algorithm, the hyperparameters that shape its policy, the
+rebuilt env stack; training's own, such as buffer sizes, are not restored) and only the weights
+are read, ``policy.pth`` (the run folder's, else the member of ``model.zip``) through
 ``torch.load(weights_only=True)``; SB3's full load (``safe=False``) warns
 (`RunFolderCodeWarning`). Load the full model only from run folders you trust.
 
