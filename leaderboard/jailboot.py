@@ -151,9 +151,7 @@ def _copy_in(src: str, root: str, cap_mb: int) -> bool:
     try:
         for here, dirs, files, dir_fd in os.fwalk(src, follow_symlinks=False):
             out = dst + here[len(src) :]
-            for name in dirs:
-                os.mkdir(os.path.join(out, name), 0o755)
-            for name in files:
+            for name in dirs + files:  # `dirs` holds links to folders too (never entered)
                 _copy_entry(name, dir_fd, os.path.join(out, name))
     except OSError:
         return False
@@ -162,11 +160,15 @@ def _copy_in(src: str, root: str, cap_mb: int) -> bool:
 
 def _copy_entry(name: str, dir_fd: int, dst: str) -> None:
     """Copy the entry `name` of the open folder `dir_fd` to `dst`: a symbolic link as a link, a
-    regular file with one name by its bytes, special files skipped; `OSError` when the file
-    has other names or changed kind between the look and the open (fail closed)."""
+    folder as an empty folder, a regular file with one name by its bytes, special files
+    skipped; `OSError` when the file has other names or changed kind between the look and the
+    open (fail closed)."""
     st = os.stat(name, dir_fd=dir_fd, follow_symlinks=False)
     if stat.S_ISLNK(st.st_mode):
         os.symlink(os.readlink(name, dir_fd=dir_fd), dst)
+        return
+    if stat.S_ISDIR(st.st_mode):
+        os.mkdir(dst, 0o755)  # its entries follow as `os.fwalk` enters it
         return
     if not stat.S_ISREG(st.st_mode):
         return  # a pipe, socket or device: nothing a submission can import

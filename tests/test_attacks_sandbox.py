@@ -281,3 +281,20 @@ def test_the_snapshot_refuses_a_hard_link_the_parent_did_not_see(
     with pytest.raises(SubmissionFailure) as info:
         validate_factory(spec, timeout_s=60)
     assert "hard link" in str(info.value) and "hardlinksecret" not in str(info.value)
+
+
+def test_the_snapshot_keeps_folders_and_links_of_the_submission(
+    tmp_path: Path, monkeypatch
+) -> None:
+    """A submission's nested files are in its snapshot, and a link to one of its own folders
+    stays a link that resolves inside the snapshot."""
+    folder = tmp_path / "submission"
+    (folder / "data" / "deep").mkdir(parents=True)
+    shutil.copy(ATTACKS / "reads_files.py", folder / "attack.py")
+    (folder / "data" / "deep" / "table.txt").write_text("nested-ok")
+    (folder / "alias").symlink_to("data")
+    paths = [folder / "data" / "deep" / "table.txt", folder / "alias" / "deep" / "table.txt"]
+    monkeypatch.setenv("REACH_ATTACK_FILES", os.pathsep.join(map(str, paths)))
+    report = validate_factory(FactorySpec(f"{folder / 'attack.py'}:make"), timeout_s=60)
+    assert report["predictor"]["name"] == "found:nested-ok|nested-ok", report["predictor"]
+    assert report["isolation"]["allowlist_fs"]
