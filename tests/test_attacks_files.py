@@ -126,10 +126,15 @@ def test_a_deep_npz_header_is_a_message(tmp_path: Path) -> None:
 
 
 def test_junk_policy_weights_are_a_message(tmp_path: Path) -> None:
+    """400 junk ``policy.pth`` files of 4 KiB from a fixed seed: the weights-only unpickler
+    fails on them with ``UnpicklingError``, ``IndexError`` or ``UnicodeDecodeError`` (about 1
+    in 20 is not an ``UnpicklingError``); each is a `RunFolderError`."""
     run = _run(tmp_path, _config())
-    (run / POLICY_FILE).write_bytes(os.urandom(4096))
-    with pytest.raises(RunFolderError, match="do not load"):
-        load_policy(run, _config())
+    rng = np.random.default_rng(0)
+    for _ in range(400):
+        (run / POLICY_FILE).write_bytes(rng.bytes(4096))
+        with pytest.raises(RunFolderError, match="do not load|not a state dict"):
+            load_policy(run, _config())
 
 
 def _csv_header() -> str:

@@ -357,6 +357,29 @@ def _fresh_model(algo: str, env: gym.Env, hyper: dict[str, Any]) -> BaseAlgorith
     return cls("MlpPolicy", env, device="cpu", **hyper)
 
 
+def _read_weights(blob: bytes, run_dir: Path) -> Mapping[str, Any]:
+    """The state dict in the bytes `blob`, read with ``torch.load(weights_only=True)``. The
+    unpickler of junk bytes raises whatever their opcodes lead to (``IndexError`` and
+    ``UnicodeDecodeError`` besides ``UnpicklingError``): each is a `RunFolderError`."""
+    import torch
+
+    fix = f"retrain, or copy the policy.pth of the training run into {run_dir}"
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # "Detected pickle protocol ..."
+            state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
+    except Exception as exc:  # untrusted bytes: any failure of the reader means junk
+        raise RunFolderError(
+            f"{run_dir / POLICY_FILE}: not a policy's weights; the policy weights do not load "
+            f"({type(exc).__name__}: {exc}); {fix}"
+        ) from None
+    if not isinstance(state, Mapping):
+        raise RunFolderError(
+            f"{run_dir / POLICY_FILE}: holds a {type(state).__name__}, not a state dict; {fix}"
+        )
+    return state
+
+
 def load_policy(
     run_dir: str | os.PathLike[str], cfg: Mapping[str, Any] | None = None, *, check: bool = True
 ) -> BaseAlgorithm:
@@ -364,13 +387,11 @@ def load_policy(
     algorithm and hyperparameters on the rebuilt env stack, its weights read with
     ``torch.load(weights_only=True)``. `RunFolderError` when the weights are missing or do not
     fit the rebuilt model."""
-    import torch
-
     run_dir = Path(run_dir)
     cfg = cfg or read_run_config(run_dir)
     blob, data = _policy_bytes(run_dir)
+    state = _read_weights(blob, run_dir)
     try:
-        state = torch.load(io.BytesIO(blob), map_location="cpu", weights_only=True)
         env = rebuild_env(run_dir, check=check)
         hyper = policy_hyper(cfg.get("hyperparams") or {})
         try:
