@@ -10,6 +10,8 @@ from __future__ import annotations
 
 from typing import Literal, get_args
 
+from leaderboard.names import terminal_text
+
 FailureCause = Literal[
     "import",
     "factory",
@@ -68,8 +70,9 @@ class SubmissionFailure(RuntimeError):
         if cause not in FAILURE_CAUSES:
             raise ValueError(f"unknown failure cause {cause!r}; expected one of {FAILURE_CAUSES}")
         self.cause = cause
-        self.detail = detail
-        self.fix = fix or _FIXES[cause]
+        # the child's words (exception text, its traceback) go to terminals, logs and records
+        self.detail = terminal_text(detail)
+        self.fix = terminal_text(fix or _FIXES[cause])
         super().__init__(self.message)
 
     def __reduce__(self) -> tuple[type, tuple[str, str, str]]:  # picklable across processes

@@ -7,7 +7,8 @@ zero-width joiners...), separator or unassigned character, or is longer than `MA
 confusables data of the ``confusable-homoglyphs`` package, case folded, letters and digits
 kept), so ``рft`` (Cyrillic р) is ``pft``. `md_text` escapes any text of a record (a name, a
 failure message) for a Markdown page and for the HTML page that renders the same cells
-(`leaderboard.board.inline_markdown` decodes what it encodes).
+(`leaderboard.board.inline_markdown` decodes what it encodes). `terminal_text` makes any such
+text safe to print (every failure's detail passes through it).
 """
 
 from __future__ import annotations
@@ -93,6 +94,21 @@ def md_text(text: object) -> str:
     (no tag, no emphasis, no link, no cell break)."""
     one_line = "".join(" " if unicodedata.category(c)[0] in "CZ" else c for c in str(text))
     return "".join(f"&#{ord(c)};" if c in _MD_SPECIAL else c for c in one_line)
+
+
+def terminal_text(text: object) -> str:
+    """`text` safe on a terminal, in a log and in a record: line breaks and tabs stay, every
+    other control, format or bidi character (escape sequences, carriage returns, bells,
+    overrides) is written as its Python escape (``\\x1b``, ``\\r``, ``\\u202e``), so text a
+    submission controls cannot move the cursor, recolour the screen or fake a line."""
+    out = []
+    for c in str(text):
+        hidden = unicodedata.category(c) in ("Cc", "Cf", "Cs", "Co")
+        if c in "\n\t" or not (hidden or unicodedata.bidirectional(c) in _BIDI_CONTROLS):
+            out.append(c)
+        else:
+            out.append(c.encode("unicode_escape", "backslashreplace").decode("ascii"))
+    return "".join(out)
 
 
 def md_unescape(text: str) -> str:

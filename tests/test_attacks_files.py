@@ -133,7 +133,7 @@ def test_junk_policy_weights_are_a_message(tmp_path: Path) -> None:
     rng = np.random.default_rng(0)
     for _ in range(400):
         (run / POLICY_FILE).write_bytes(rng.bytes(4096))
-        with pytest.raises(RunFolderError, match="do not load|not a state dict"):
+        with pytest.raises(RunFolderError, match=r"do not load|not a state dict"):
             load_policy(run, _config())
 
 

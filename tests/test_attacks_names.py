@@ -14,7 +14,7 @@ from test_board import _pair
 
 from leaderboard.board import render_markdown
 from leaderboard.entries import check_submission_name, name_key
-from leaderboard.names import clean_name, md_text
+from leaderboard.names import clean_name, md_text, terminal_text
 
 CHROMIUM = Path("/usr/bin/chromium")
 MKDOCS = Path(sys.executable).with_name("mkdocs")
@@ -108,3 +108,21 @@ def test_the_mkdocs_site_runs_no_script_and_keeps_its_rows(tmp_path: Path) -> No
         browser.close()
     assert pwned is None and imgs == 0
     assert rows >= 2 and any("evil<img" in n for n in names), names
+
+
+def test_terminal_text_escapes_every_hidden_character() -> None:
+    text = "a\x1b[31mb\r\nc\x07\td\u202ee\x9b ok é 日本"
+    assert terminal_text(text) == "a\\x1b[31mb\\r\nc\\x07\td\\u202ee\\x9b ok é 日本"
+
+
+def test_a_failure_message_cannot_drive_the_operators_terminal() -> None:
+    """`validate` of a submission whose ``fit`` raises with escape sequences, a carriage return,
+    a bell and a bidi override: the operator's terminal gets them as visible escapes."""
+    target = f"{Path(__file__).parent / 'fixtures' / 'attacks' / 'terminal_escape.py'}:make"
+    cli = Path(sys.executable).with_name("reach-leaderboard")
+    out = subprocess.run([str(cli), "validate", target], capture_output=True, timeout=300)
+    shown = out.stdout + out.stderr
+    assert out.returncode == 1 and b"[fit]" in shown, shown[-2000:]
+    for raw in (b"\x1b", b"\r", b"\x07", "\u202e".encode()):
+        assert raw not in shown, (raw, shown[-2000:])
+    assert b"\\x1b[2J" in shown
