@@ -314,11 +314,10 @@ def _widths(net_arch: Any) -> list[list[int]]:
 
 def policy_hyper(hyper: Mapping[str, Any]) -> dict[str, Any]:
     """The hyperparameters a loaded policy is rebuilt with: only those that shape the policy
-    network (`POLICY_HYPER`) and a one-transition replay buffer (`MIN_BUFFER`). Buffers, batch
+    network (`POLICY_HYPER`; `_fresh_model` adds a one-transition replay buffer). Buffers, batch
     sizes and schedules matter to training only; taken from a run folder they could make the
     loading process allocate without bound (``buffer_size``) or skip building the policy."""
-    out = {k: hyper[k] for k in POLICY_HYPER if k in hyper}
-    return {**MIN_BUFFER, **out}
+    return {k: hyper[k] for k in POLICY_HYPER if k in hyper}
 
 
 def check_policy_size(run_dir: Path, hyper: Mapping[str, Any], env: gym.Env) -> None:
@@ -350,10 +349,11 @@ def check_policy_size(run_dir: Path, hyper: Mapping[str, Any], env: gym.Env) -> 
 
 
 def _fresh_model(algo: str, env: gym.Env, hyper: dict[str, Any]) -> BaseAlgorithm:
-    """A new SB3 model of `algo` on `env`; the replay buffer's size only where it has one."""
+    """A new SB3 model of `algo` on `env`, with `MIN_BUFFER` where the algorithm has a replay
+    buffer."""
     cls = algo_class(algo)
-    if "buffer_size" not in inspect.signature(cls).parameters:
-        hyper = {k: v for k, v in hyper.items() if k not in MIN_BUFFER}
+    if "buffer_size" in inspect.signature(cls).parameters:
+        hyper = {**hyper, **MIN_BUFFER}
     return cls("MlpPolicy", env, device="cpu", **hyper)
 
 

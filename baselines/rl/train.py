@@ -122,21 +122,15 @@ def train(
     check_hyperparams(key, hyperparams)
     env_kwargs, sensor = _env_setup(env_id, env_kwargs, key)
     with staged_folder(Path(out)) as run_dir:
-        pred_info = _fit_and_save_predictor(
-            run_dir, env_id, str(predictor), predictor_config, predictor_n_per_class,
-            predictor_seed, sensor,
-        )  # fmt: skip
+        fit = (predictor_config, predictor_n_per_class, predictor_seed, sensor)
+        pred_info = _fit_and_save_predictor(run_dir, env_id, str(predictor), *fit)
         cfg = _run_config(env_id, env_kwargs, pred_info, key, steps, n_envs, seed, action_repeat)
         cfg.update(hyperparams=_hyperparams(key, actions, hyperparams), actions=actions)
         factory = stack_factory(cfg, run_dir)
         cfg.update(_stack_record(factory))
         write_record(run_dir / CONFIG_FILE, cfg)
-        cfg.update(
-            _learn(
-                cfg, factory, run_dir, vec_env, eval_freq, eval_episodes, checkpoint_freq,
-                max_wall_s, progress_bar, verbose,
-            )
-        )  # fmt: skip
+        limits = (eval_freq, eval_episodes, checkpoint_freq, max_wall_s, progress_bar, verbose)
+        cfg.update(_learn(cfg, factory, run_dir, vec_env, *limits))
         write_record(run_dir / CONFIG_FILE, cfg)
     return Path(out)
 
@@ -398,9 +392,14 @@ def _make_model(cfg: Mapping[str, Any], venv: Any, run_dir: Path, verbose: int) 
     """The run's SB3 model on `venv`; SB3's refusal of a hyperparameter value as `ValueError`."""
     try:
         return algo_class(cfg["algo"])(
-            "MlpPolicy", venv, seed=cfg["seed"], verbose=verbose,
-            tensorboard_log=str(run_dir / "tb"), device="cpu", **cfg["hyperparams"],
-        )  # fmt: skip
+            "MlpPolicy",
+            venv,
+            seed=cfg["seed"],
+            verbose=verbose,
+            tensorboard_log=str(run_dir / "tb"),
+            device="cpu",
+            **cfg["hyperparams"],
+        )
     except (AssertionError, TypeError) as exc:
         raise ValueError(
             f"{cfg['algo']} refused the hyperparameters {cfg['hyperparams']} (--hp): {exc}"
