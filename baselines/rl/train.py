@@ -360,8 +360,9 @@ def _learn(
     eval_venv = None
     if eval_freq > 0:
         eval_venv = make_vec_env(factory, n_envs=1, seed=TUNE_SEED_BASE - 1000 + seed)
-    callbacks = _callbacks(run_dir, n_envs, eval_venv, eval_freq, eval_episodes,
-                           checkpoint_freq, max_wall_s, verbose)  # fmt: skip
+    callbacks = _callbacks(
+        run_dir, n_envs, eval_venv, eval_freq, eval_episodes, checkpoint_freq, max_wall_s, verbose
+    )
     try:
         model = _make_model(cfg, venv, run_dir, verbose)
         t0 = time.perf_counter()

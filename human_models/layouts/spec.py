@@ -73,20 +73,30 @@ class SceneSpec:
 #: The scene table (docs/ARCHITECTURE.md). Everything else derives from it.
 SCENES: tuple[SceneSpec, ...] = (
     SceneSpec(
-        "sort_bins", "ReachEnvs/SortBins-v0", "PFT, 1-axis task", "3 starts × 4 bins",
+        "sort_bins",
+        "ReachEnvs/SortBins-v0",
+        "PFT, 1-axis task",
+        "3 starts × 4 bins",
         SceneRules(work_height_m=0.10),
     ),
     SceneSpec("grid_2x2", "ReachEnvs/Grid2x2-v0", "PFT, 2-axes task", "arm-DOF features matter"),
     SceneSpec("grid_3x3", "ReachEnvs/Grid3x3-v0", "PFT, task-prior study", "task sequences"),
     SceneSpec("hint_grid", "ReachEnvs/HintGrid-v0", "HINT", "176 cells, free starts"),
     SceneSpec(
-        "handover", "ReachEnvs/Handover-v0", "MEDIRL", "robot meets the hand", HANDOVER_RULES,
+        "handover",
+        "ReachEnvs/Handover-v0",
+        "MEDIRL",
+        "robot meets the hand",
+        HANDOVER_RULES,
     ),
     SceneSpec(
-        "assembly", "ReachEnvs/Assembly-v0", "FST-Trans", "13-joint assembly sequences",
+        "assembly",
+        "ReachEnvs/Assembly-v0",
+        "FST-Trans",
+        "13-joint assembly sequences",
         KIND_RULES["assembly"],
     ),
-)  # fmt: skip
+)
 
 
 def _arr(a: Any) -> np.ndarray:
