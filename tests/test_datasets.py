@@ -278,8 +278,14 @@ def test_kinect_converter_keeps_the_reaches_in_metres(tmp_path, monkeypatch) -> 
     ds = load_dataset("kinect_intent")
     raw = joblib.load(dataset_path("kinect_intent"))
     assert len(ds) == (2 + 1 + 2) * 6 and ds.subjects == ("A", "B")
-    assert ds.layout.target_names == ("card", "red_sharpie", "baymax", "scissors",
-                                      "glue_stick", "black_sharpie")  # fmt: skip
+    assert ds.layout.target_names == (
+        "card",
+        "red_sharpie",
+        "baymax",
+        "scissors",
+        "glue_stick",
+        "black_sharpie",
+    )
     assert sorted(np.bincount(ds.targets).tolist()) == [5] * 6
     ends = {k: [] for k in range(6)}
     for tr in ds:
@@ -302,11 +308,21 @@ def test_kinect_converter_keeps_the_reaches_in_metres(tmp_path, monkeypatch) -> 
 def test_kinect_converter_names_a_malformed_part(tmp_path, monkeypatch) -> None:
     for data, match in (
         ({"train": kinect_part(1), "valid": kinect_part(1)}, "missing part 'test'"),
-        ({**{p: kinect_part(1) for p in ("train", "valid")},
-          "test": {"traj": [np.zeros((4, 2))], "action": [0]}}, r"test\.traj\[0\].*\(T, 3\)"),
-        ({**{p: kinect_part(1) for p in ("train", "valid")},
-          "test": {"traj": [np.zeros((4, 3))], "action": [12]}}, "label 0..11"),
-    ):  # fmt: skip
+        (
+            {
+                **{p: kinect_part(1) for p in ("train", "valid")},
+                "test": {"traj": [np.zeros((4, 2))], "action": [0]},
+            },
+            r"test\.traj\[0\].*\(T, 3\)",
+        ),
+        (
+            {
+                **{p: kinect_part(1) for p in ("train", "valid")},
+                "test": {"traj": [np.zeros((4, 3))], "action": [12]},
+            },
+            "label 0..11",
+        ),
+    ):
         buf = io.BytesIO()
         joblib.dump(data, buf)
         pin(monkeypatch, "kinect_intent", buf.getvalue())
