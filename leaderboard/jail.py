@@ -48,14 +48,25 @@ import time
 from pathlib import Path
 from typing import Any
 
-from leaderboard.jail_procs import _cgroups, _own_cgroup, _rss_mb, tree
+from leaderboard.jail_procs import _cgroups, _rss_mb, tree
+from leaderboard.jail_sweep import PREFIX, sweep_stale
 
 #: the facts `Jail.isolation` reports, in order
 ISOLATION_KEYS: tuple[str, ...] = (
-    "session", "pidns", "userns", "netns", "uid_drop", "readonly_fs",
-    "memory_tree", "pids_cap", "output_cap", "secrets_hidden", "allowlist_fs", "work_tmpfs",
+    "session",
+    "pidns",
+    "userns",
+    "netns",
+    "uid_drop",
+    "readonly_fs",
+    "memory_tree",
+    "pids_cap",
+    "output_cap",
+    "secrets_hidden",
+    "allowlist_fs",
+    "work_tmpfs",
     "watchdog",
-)  # fmt: skip
+)
 #: the facts an official run needs (``userns`` is only needed by a non-root parent, which
 #: cannot get the others without it)
 REQUIRED_KEYS: tuple[str, ...] = tuple(k for k in ISOLATION_KEYS if k != "userns")
@@ -171,8 +182,6 @@ def _package_dirs() -> list[str]:
     return out
 
 
-_PREFIX = "reach-sandbox-"
-_SWEPT: list[bool] = []
 _LEFTOVER: list[Path] = []
 _LIVE: set[Jail] = set()
 
@@ -186,41 +195,6 @@ def _at_exit() -> None:
     for group in _LEFTOVER:
         with contextlib.suppress(OSError):
             group.rmdir()
-
-
-def _owner_gone(name: str) -> bool:
-    """`name` is ``reach-sandbox-PID-...`` and process PID no longer exists."""
-    pid = name[len(_PREFIX) :].split("-", 1)[0]
-    if not pid.isdigit():
-        return False
-    try:
-        os.kill(int(pid), 0)
-    except ProcessLookupError:
-        return True
-    except OSError:
-        return False
-    try:  # a zombie is gone too
-        return Path(f"/proc/{pid}/stat").read_text().rsplit(") ", 1)[1].startswith("Z")
-    except (OSError, IndexError):
-        return False
-
-
-def sweep_stale(force: bool = False) -> None:
-    """Remove the cgroups and temporary directories of jails whose parent process is gone (a
-    parent killed with SIGKILL cannot clean up after itself). Once per process unless
-    `force`."""
-    if _SWEPT and not force:
-        return
-    _SWEPT.append(True)
-    for d in Path(tempfile.gettempdir()).glob(_PREFIX + "*"):
-        if _owner_gone(d.name):
-            shutil.rmtree(d, ignore_errors=True)
-    for ctrl in ("memory", "pids"):
-        rel = _own_cgroup(ctrl)
-        for d in Path(f"/sys/fs/cgroup/{ctrl}", (rel or "/").lstrip("/")).glob(_PREFIX + "*"):
-            if _owner_gone(d.name):
-                with contextlib.suppress(OSError):
-                    d.rmdir()
 
 
 def child_env(home: str) -> dict[str, str]:
@@ -289,7 +263,7 @@ class Jail:
         `COPY_MB` MiB in the child, whatever the modes of the folders above it."""
         if sys.platform.startswith("linux"):
             sweep_stale()
-        self._dir = Path(tempfile.mkdtemp(prefix=f"{_PREFIX}{os.getpid()}-"))
+        self._dir = Path(tempfile.mkdtemp(prefix=f"{PREFIX}{os.getpid()}-"))
         work = self._dir / "work"
         work.mkdir()
         (self._dir / "root").mkdir()

@@ -23,7 +23,8 @@ import pytest
 
 from leaderboard import wire
 from leaderboard.failures import SubmissionFailure
-from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, sweep_stale, tree
+from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, tree
+from leaderboard.jail_sweep import sweep_stale
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
 from tests._procs import kill_and_collect, live
 
@@ -121,7 +122,7 @@ def test_oversized_forecasts_are_refused_before_the_parent_reads_them() -> None:
                 sb.update(fr)
     assert info.value.cause == "invalid_belief"
     assert "bytes" in info.value.detail
-    assert sb.forecasts == [[]], "an oversized forecast was kept"
+    assert np.isnan(sb.last_ms), "the refused reply was recorded as an update"
 
 
 # -- the jail -------------------------------------------------------------------------------------

@@ -163,7 +163,7 @@ def test_killed_run_leaves_no_processes_behind() -> None:
     finally:
         if parent.poll() is None:
             parent.kill()
-        from leaderboard.jail import sweep_stale
+        from leaderboard.jail_sweep import sweep_stale
 
         sweep_stale(force=True)  # the killed run's jail cgroups and folder
 
