@@ -34,6 +34,12 @@ pytestmark = pytest.mark.slow  # training runs
 torch.set_num_threads(1)
 
 REVEAL_ID = "RLTest/Reveal-v0"
+#: The `reach-envs train` flags of a tiny CLI run: no predictor, 64 steps, no evaluation, no
+#: checkpoints, no progress bar (the last flag, so `argv[:-1]` drops only the progress bar).
+TINY_TRAIN_FLAGS = (
+    "--predictor none --steps 64 --hp n_steps=32 --hp batch_size=32 "
+    "--eval-freq 0 --checkpoint-freq 0 --no-progress"
+).split()
 
 
 class RevealEnv(gym.Env):
@@ -238,10 +244,17 @@ def test_unknown_names() -> None:
 @pytest.mark.parametrize("algo", ["a2c", "dqn"])
 def test_other_algorithms_train(algo: str, tmp_path: Path) -> None:
     run = train(
-        REVEAL_ID, algo=algo, predictor="none", steps=300, out=tmp_path, env_kwargs={},
+        REVEAL_ID,
+        algo=algo,
+        predictor="none",
+        steps=300,
+        out=tmp_path,
+        env_kwargs={},
         hyperparams={"learning_starts": 50} if algo == "dqn" else None,
-        eval_freq=0, checkpoint_freq=0, progress_bar=False,
-    )  # fmt: skip
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+    )
     s = evaluate(run, episodes=5, plot=False)
     assert s["algo"] == algo and s["policy"]["reward"]["n"] == 5
 
@@ -264,9 +277,7 @@ def test_cli_train_and_evaluate(tmp_path: Path, capsys) -> None:
     from leaderboard.cli.envs import main
 
     out = tmp_path / "cli"
-    argv = ["train", "--env", REVEAL_ID, "--predictor", "none", "--steps", "64", "--out",
-            str(out), "--hp", "n_steps=32", "--hp", "batch_size=32", "--eval-freq", "0",
-            "--checkpoint-freq", "0", "--no-progress"]  # fmt: skip
+    argv = ["train", "--env", REVEAL_ID, "--out", str(out), *TINY_TRAIN_FLAGS]
     assert main(argv) == 0
     assert json.loads((out / "config.json").read_text())["hyperparams"]["n_steps"] == 32
     assert main(["evaluate", str(out), "--episodes", "3"]) == 0
@@ -286,11 +297,19 @@ def test_handover_smoke_pft_stack(tmp_path: Path) -> None:
     from baselines.io import load_predictor
 
     run = train(
-        "ReachEnvs/Handover-v0", algo="ppo", predictor="pft", steps=256, out=tmp_path / "h",
-        n_envs=2, seed=0, predictor_n_per_class=3,
+        "ReachEnvs/Handover-v0",
+        algo="ppo",
+        predictor="pft",
+        steps=256,
+        out=tmp_path / "h",
+        n_envs=2,
+        seed=0,
+        predictor_n_per_class=3,
         hyperparams={"n_steps": 64, "batch_size": 64, "n_epochs": 1},
-        eval_freq=0, checkpoint_freq=0, progress_bar=False,
-    )  # fmt: skip
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+    )
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["trained_steps"] >= 256 and cfg["n_envs"] == 2
     wrappers = [w["name"] for w in cfg["env_spec"]["additional_wrappers"]]
@@ -334,10 +353,17 @@ def test_action_repeat_in_stack(tmp_path: Path) -> None:
         assert steps == n_dec
         assert ret == pytest.approx(1.0 + 0.5 * (1 - (1 if env is plain else 2) / 8))
     run = train(
-        REVEAL_ID, predictor="none", steps=64, out=tmp_path, env_kwargs={}, action_repeat=2,
-        hyperparams={"n_steps": 32, "batch_size": 32}, eval_freq=0, checkpoint_freq=0,
+        REVEAL_ID,
+        predictor="none",
+        steps=64,
+        out=tmp_path,
+        env_kwargs={},
+        action_repeat=2,
+        hyperparams={"n_steps": 32, "batch_size": 32},
+        eval_freq=0,
+        checkpoint_freq=0,
         progress_bar=False,
-    )  # fmt: skip
+    )
     cfg = json.loads((run / "config.json").read_text())
     assert [w["name"] for w in cfg["env_spec"]["additional_wrappers"]] == ["ActionRepeat"]
     assert cfg["env_spec"]["additional_wrappers"][0]["kwargs"] == {"repeat": 2}
@@ -368,9 +394,8 @@ def test_multi_seed_train_and_evaluate(tmp_path: Path, capsys) -> None:
     from leaderboard.cli.envs import main
 
     out = tmp_path / "seeds"
-    argv = ["train", "--env", REVEAL_ID, "--predictor", "none", "--steps", "64", "--out",
-            str(out), "--hp", "n_steps=32", "--hp", "batch_size=32", "--eval-freq", "0",
-            "--checkpoint-freq", "0", "--no-progress", "--seeds", "0", "1", "2", "3"]  # fmt: skip
+    seeds = ["--seeds", "0", "1", "2", "3"]
+    argv = ["train", "--env", REVEAL_ID, "--out", str(out), *TINY_TRAIN_FLAGS, *seeds]
     assert main(argv) == 0
     assert read_seeds_manifest(out)["seeds"] == [0, 1, 2, 3]
     cfgs = [json.loads((seed_folder(out, s) / "config.json").read_text()) for s in range(4)]
@@ -397,25 +422,48 @@ def test_predictor_checkpoint_path(tmp_path: Path) -> None:
     from leaderboard.cli.envs import main
 
     for layout in ("handover", "sort_bins"):
-        argv = ["train-predictor", "nearest_direction", "--layout", layout, "--n-per-class", "2",
-                "--out", str(tmp_path / layout)]  # fmt: skip
+        argv = [
+            "train-predictor",
+            "nearest_direction",
+            "--layout",
+            layout,
+            "--n-per-class",
+            "2",
+            "--out",
+            str(tmp_path / layout),
+        ]
         assert main(argv) == 0
     src = tmp_path / "handover" / "predictor.npz"
     run = train(
-        "ReachEnvs/Handover-v0", predictor=tmp_path / "handover", steps=32, out=tmp_path / "run",
-        hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 1}, eval_freq=0,
-        checkpoint_freq=0, progress_bar=False,
-    )  # fmt: skip
+        "ReachEnvs/Handover-v0",
+        predictor=tmp_path / "handover",
+        steps=32,
+        out=tmp_path / "run",
+        hyperparams={"n_steps": 32, "batch_size": 32, "n_epochs": 1},
+        eval_freq=0,
+        checkpoint_freq=0,
+        progress_bar=False,
+    )
     cfg = json.loads((run / "config.json").read_text())
     assert cfg["predictor"]["name"] == "nearest_direction" and cfg["actions"] == "top"
     assert cfg["predictor"]["source"]["sha256"] == file_sha256(src)
     assert (run / "predictor.npz").read_bytes() == src.read_bytes()
     with pytest.raises(CheckpointError, match=r"sort_bins.*handover"):
-        train("ReachEnvs/Handover-v0", predictor=tmp_path / "sort_bins" / "predictor.npz",
-              steps=32, out=tmp_path / "bad", progress_bar=False)  # fmt: skip
+        train(
+            "ReachEnvs/Handover-v0",
+            predictor=tmp_path / "sort_bins" / "predictor.npz",
+            steps=32,
+            out=tmp_path / "bad",
+            progress_bar=False,
+        )
     with pytest.raises(ValueError, match="train-predictor"):
-        train("ReachEnvs/Handover-v0", predictor=str(tmp_path / "nothing"), steps=32,
-              out=tmp_path / "bad2", progress_bar=False)  # fmt: skip
+        train(
+            "ReachEnvs/Handover-v0",
+            predictor=str(tmp_path / "nothing"),
+            steps=32,
+            out=tmp_path / "bad2",
+            progress_bar=False,
+        )
 
 
 def test_a_changed_time_limit_is_scored_only_when_allowed(reveal_run: Path, tmp_path: Path) -> None:
