@@ -202,8 +202,9 @@ def setup_policy(
 
         stack = gym.make(env_id, **dict(env_kwargs or {}))
         if policy == "threshold":
-            act, pred = threshold_policy(stack, predictor, checkpoint, threshold,
-                                         fit_n_per_class, seed)  # fmt: skip
+            act, pred = threshold_policy(
+                stack, predictor, checkpoint, threshold, fit_n_per_class, seed
+            )
             name, record = f"threshold ({pred['name']}, {threshold:g})", {"predictor": pred}
         else:
             act, name, record = ScriptedPolicy(policy, stack, seed), policy, {}
@@ -222,11 +223,15 @@ def episode_buffer(index: int, episode: Episode, record_infos: bool) -> Any:
     from minari.data_collector import EpisodeBuffer
 
     return EpisodeBuffer(
-        id=index, seed=episode.seed, observations=_stacked(episode.observations),
-        actions=list(episode.actions), rewards=list(episode.rewards),
-        terminations=list(episode.terminations), truncations=list(episode.truncations),
+        id=index,
+        seed=episode.seed,
+        observations=_stacked(episode.observations),
+        actions=list(episode.actions),
+        rewards=list(episode.rewards),
+        terminations=list(episode.terminations),
+        truncations=list(episode.truncations),
         infos=_stacked(episode.infos) if record_infos else None,
-    )  # fmt: skip
+    )
 
 
 def _stacked(items: list[Any]) -> Any:
@@ -303,34 +308,71 @@ def record_dataset(
     if episodes < 1:
         raise ValueError(f"episodes must be >= 1, got {episodes}")
     path = _new_dataset_path(dataset_id)
-    setup = setup_policy(policy, env_id, env_kwargs, seed=seed, predictor=predictor,
-                         checkpoint=checkpoint, threshold=threshold,
-                         fit_n_per_class=fit_n_per_class, run_dir=run_dir)  # fmt: skip
+    setup = setup_policy(
+        policy,
+        env_id,
+        env_kwargs,
+        seed=seed,
+        predictor=predictor,
+        checkpoint=checkpoint,
+        threshold=threshold,
+        fit_n_per_class=fit_n_per_class,
+        run_dir=run_dir,
+    )
     try:
         buffers = _play(setup, episodes, seed, record_infos, progress)
-        base = setup.recorder.env
-        meta = {**setup.record, "env_id": base.spec.id, "env_kwargs": dict(base.spec.kwargs),
-                "seeds": [seed, seed + episodes - 1], "version": _version()}  # fmt: skip
-        description = description or (
-            f"{episodes} episodes of {base.spec.id} (env seeds {seed}..{seed + episodes - 1}), "
-            f"robot policy: {setup.algorithm_name}; recorded with reach-envs record-dataset"
-        )
-        try:
-            with warnings.catch_warnings():  # Minari's advice to name an author, a link, ...
-                warnings.filterwarnings("ignore", message=_UNSET_FIELDS, category=UserWarning)
-                dataset = minari.create_dataset_from_buffers(
-                    dataset_id, buffers, env=base, eval_env=base.spec,
-                    algorithm_name=setup.algorithm_name, author=author, description=description,
-                    data_format=fmt,
-                    requirements=[f"reach-envs=={meta['version']}"] if meta["version"] else None,
-                )  # fmt: skip
-            dataset.storage.update_metadata({"reach_envs": to_jsonable(meta)})
-        except BaseException:
-            shutil.rmtree(path, ignore_errors=True)  # no half-written dataset
-            raise
+        _save(dataset_id, path, setup, buffers, seed, episodes, author, description, fmt)
     finally:
         setup.close()
     return minari.load_dataset(dataset_id)
+
+
+def _save(
+    dataset_id: str,
+    path: Path,
+    setup: PolicySetup,
+    buffers: list[Any],
+    seed: int,
+    episodes: int,
+    author: str | None,
+    description: str | None,
+    data_format: str,
+) -> None:
+    """Write the recorded `buffers` as the Minari dataset `dataset_id` (stored at `path`) with
+    the recording's own metadata under ``reach_envs`` (policy, env id and kwargs, env seeds,
+    reach-envs version); no half-written dataset is left when that fails."""
+    import minari
+
+    base = setup.recorder.env
+    meta = {
+        **setup.record,
+        "env_id": base.spec.id,
+        "env_kwargs": dict(base.spec.kwargs),
+        "seeds": [seed, seed + episodes - 1],
+        "version": _version(),
+    }
+    description = description or (
+        f"{episodes} episodes of {base.spec.id} (env seeds {seed}..{seed + episodes - 1}), "
+        f"robot policy: {setup.algorithm_name}; recorded with reach-envs record-dataset"
+    )
+    try:
+        with warnings.catch_warnings():  # Minari's advice to name an author, a link, ...
+            warnings.filterwarnings("ignore", message=_UNSET_FIELDS, category=UserWarning)
+            dataset = minari.create_dataset_from_buffers(
+                dataset_id,
+                buffers,
+                env=base,
+                eval_env=base.spec,
+                algorithm_name=setup.algorithm_name,
+                author=author,
+                description=description,
+                data_format=data_format,
+                requirements=[f"reach-envs=={meta['version']}"] if meta["version"] else None,
+            )
+        dataset.storage.update_metadata({"reach_envs": to_jsonable(meta)})
+    except BaseException:
+        shutil.rmtree(path, ignore_errors=True)  # no half-written dataset
+        raise
 
 
 def _play(
