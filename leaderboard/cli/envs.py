@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 from leaderboard.cli import datasets, realism, record, rl, twin
 from leaderboard.cli.common import (
@@ -160,55 +161,14 @@ def _pretrain(args: argparse.Namespace, config: dict) -> int:
 def build_parser() -> argparse.ArgumentParser:
     """The ``reach-envs`` parser (imports none of the commands' modules)."""
     p, commands = make_parser("reach-envs", __doc__)
-    m = add_command(commands, "main", _cmd_main,
-                    "the main job: the quick leaderboard of every baseline")  # fmt: skip
+    m = add_command(
+        commands, "main", _cmd_main, "the main job: the quick leaderboard of every baseline"
+    )
     m.add_argument("--workers", type=positive_int, default=2, help="tasks scored in parallel")
 
-    f = add_command(commands, "synth-figure", _cmd_synth_figure,
-                    "synthesize every layout and draw the hand paths")  # fmt: skip
-    f.add_argument("--out", type=Path, default=Path("out/layouts.png"), help="figure path")
-    f.add_argument("--n-per-class", type=int, default=5, help="reaches per target")
-    f.add_argument("--seed", type=int, default=0, help="synthesis seed")
-
-    s = add_command(commands, "synth", _cmd_synth,
-                    "synthesize one layout's reaches to a .npz dataset")  # fmt: skip
-    s.add_argument("--layout", required=True, choices=LAYOUT_CHOICES, metavar="LAYOUT",
-                   help="layout name")  # fmt: skip
-    s.add_argument("--out", type=Path, required=True, help="dataset path (.npz)")
-    _add_synthesis_arguments(s, sensor_help="sensor preset (default: none, clean motion)")
-
-    r = add_command(commands, "render", _cmd_render, "write an animation (GIF) of one episode")
-    r.add_argument("env_id", nargs="?", choices=record.ENV_CHOICES, metavar="ENV_ID",
-                   default=None, help="env id (with --run: the run's)")  # fmt: skip
-    r.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
-    r.add_argument("--seed", type=int, default=0, help="env seed")
-    r.add_argument("--policy", choices=record.SCRIPTED_CHOICES, metavar="POLICY", default=None,
-                   help="a scripted policy (default: oracle)")  # fmt: skip
-    r.add_argument("--run", type=Path, default=None,
-                   help="a run folder of `reach-envs train`: show its trained policy")  # fmt: skip
-    r.add_argument(
-        "--fps", type=float, default=None, help="GIF frame rate (default: ~15 per simulated second)"
-    )
-
-    sf = add_command(commands, "scene-frames", _cmd_scene_frames,
-                     "write one PNG frame of every scene")  # fmt: skip
-    sf.add_argument("--out-dir", type=Path, default=Path("docs/scenes"), help="output folder")
-
-    tp = add_command(commands, "train-predictor", _cmd_train_predictor,
-                     "train a predictor on a layout's reaches")  # fmt: skip
-    tp.add_argument("name", help="a registered predictor (baselines.available())")
-    tp.add_argument("--layout", required=True,
-                    help="layout name ('all': across scenes, for popnet)")  # fmt: skip
-    tp.add_argument("--out", type=Path, required=True, help="folder for the checkpoint")
-    tp.add_argument(
-        "--epochs",
-        type=int,
-        default=None,
-        help="training epochs or iterations (default: the config's)",
-    )
-    _add_synthesis_arguments(tp, sensor_help="sensor preset (default: the layout's)")
-    tp.add_argument("--set", action="append", type=parse_key_value, metavar="KEY=VALUE",
-                    help="a config option (JSON value), repeatable")  # fmt: skip
+    _add_synthesis_commands(commands)
+    _add_scene_commands(commands)
+    _add_train_predictor_command(commands)
     rl.add_commands(commands)
     realism.add_commands(commands)
     datasets.add_commands(commands)
@@ -217,12 +177,97 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _add_synthesis_commands(commands: Any) -> None:
+    """``reach-envs synth-figure`` and ``reach-envs synth``."""
+    f = add_command(
+        commands,
+        "synth-figure",
+        _cmd_synth_figure,
+        "synthesize every layout and draw the hand paths",
+    )
+    f.add_argument("--out", type=Path, default=Path("out/layouts.png"), help="figure path")
+    f.add_argument("--n-per-class", type=int, default=5, help="reaches per target")
+    f.add_argument("--seed", type=int, default=0, help="synthesis seed")
+
+    s = add_command(
+        commands, "synth", _cmd_synth, "synthesize one layout's reaches to a .npz dataset"
+    )
+    s.add_argument(
+        "--layout", required=True, choices=LAYOUT_CHOICES, metavar="LAYOUT", help="layout name"
+    )
+    s.add_argument("--out", type=Path, required=True, help="dataset path (.npz)")
+    _add_synthesis_arguments(s, sensor_help="sensor preset (default: none, clean motion)")
+
+
+def _add_scene_commands(commands: Any) -> None:
+    """``reach-envs render`` and ``reach-envs scene-frames``."""
+    r = add_command(commands, "render", _cmd_render, "write an animation (GIF) of one episode")
+    r.add_argument(
+        "env_id",
+        nargs="?",
+        choices=record.ENV_CHOICES,
+        metavar="ENV_ID",
+        default=None,
+        help="env id (with --run: the run's)",
+    )
+    r.add_argument("--out", type=Path, default=Path("episode.gif"), help="GIF path")
+    r.add_argument("--seed", type=int, default=0, help="env seed")
+    r.add_argument(
+        "--policy",
+        choices=record.SCRIPTED_CHOICES,
+        metavar="POLICY",
+        default=None,
+        help="a scripted policy (default: oracle)",
+    )
+    r.add_argument(
+        "--run",
+        type=Path,
+        default=None,
+        help="a run folder of `reach-envs train`: show its trained policy",
+    )
+    r.add_argument(
+        "--fps", type=float, default=None, help="GIF frame rate (default: ~15 per simulated second)"
+    )
+
+    sf = add_command(
+        commands, "scene-frames", _cmd_scene_frames, "write one PNG frame of every scene"
+    )
+    sf.add_argument("--out-dir", type=Path, default=Path("docs/scenes"), help="output folder")
+
+
+def _add_train_predictor_command(commands: Any) -> None:
+    """``reach-envs train-predictor``."""
+    tp = add_command(
+        commands, "train-predictor", _cmd_train_predictor, "train a predictor on a layout's reaches"
+    )
+    tp.add_argument("name", help="a registered predictor (baselines.available())")
+    tp.add_argument(
+        "--layout", required=True, help="layout name ('all': across scenes, for popnet)"
+    )
+    tp.add_argument("--out", type=Path, required=True, help="folder for the checkpoint")
+    tp.add_argument(
+        "--epochs",
+        type=int,
+        default=None,
+        help="training epochs or iterations (default: the config's)",
+    )
+    _add_synthesis_arguments(tp, sensor_help="sensor preset (default: the layout's)")
+    tp.add_argument(
+        "--set",
+        action="append",
+        type=parse_key_value,
+        metavar="KEY=VALUE",
+        help="a config option (JSON value), repeatable",
+    )
+
+
 def _add_synthesis_arguments(p: argparse.ArgumentParser, sensor_help: str) -> None:
     """The synthesized data's options (`human_models.synthesis.synthesize`)."""
     p.add_argument("--n-per-class", type=int, default=20, help="reaches per motion class")
     p.add_argument("--subjects", type=int, default=4, help="synthetic subjects")
-    p.add_argument("--sensor", default=None, choices=SENSOR_CHOICES, metavar="SENSOR",
-                   help=sensor_help)  # fmt: skip
+    p.add_argument(
+        "--sensor", default=None, choices=SENSOR_CHOICES, metavar="SENSOR", help=sensor_help
+    )
     p.add_argument("--seed", type=int, default=0, help="synthesis seed")
 
 
