@@ -170,7 +170,10 @@ class CapsuleHuman:
             self._pose_bits = np.concatenate([self._pose_bits[:start], bits[start:]])
         moved = self._pose_bits[1:] != self._pose_bits[:-1]
         #: per frame t >= 1: which bodies (segments, then the head) differ from frame t - 1
-        self._changed = [None, *(np.add.reduceat(moved, _BODY_COLUMNS, axis=1) > 0).tolist()]
+        self._changed: list[list[bool] | None] = [
+            None,
+            *(np.add.reduceat(moved, _BODY_COLUMNS, axis=1) > 0).tolist(),
+        ]
         self._shown = -1
         side = "r" if hand_side == "right" else "l"
         self.reaching_uids = tuple(
@@ -203,6 +206,7 @@ class CapsuleHuman:
         sim = self.sim
         if self._shown >= 0 and frame == self._shown + 1:  # only the bodies that moved
             changed = self._changed[frame]  # segments, then the head (one more than `_uids`)
+            assert changed is not None  # frame >= 1 here
             sim.set_poses(self._uids, self._poses[frame], only=changed)
             if changed[-1]:
                 sim.set_pose(self._head_uid, self._head_pos[frame], _NO_ROTATION)

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import warnings
-from typing import Any, ClassVar, Literal
+from typing import Any, Literal
 
 import gymnasium as gym
 import numpy as np
@@ -209,7 +209,9 @@ class ReachEnv(gym.Env):
     - v0: initial release.
     """
 
-    metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 30}
+    # gymnasium's `Env.metadata`: an instance attribute with a class default (`gym.make` reads
+    # the class's); each env sets its own in __init__, so it is not a ClassVar
+    metadata: dict[str, Any] = {"render_modes": list(RENDER_MODES), "render_fps": 30}  # noqa: RUF012
 
     def __init__(
         self,
@@ -248,7 +250,7 @@ class ReachEnv(gym.Env):
         # makes every listed mode, runs headless)
         modes = list(RENDER_MODES) if has_display() else ["rgb_array"]
         self.metadata = {**self.metadata, "render_modes": modes, "render_fps": round(self.rate_hz)}
-        self.action_space = spaces.Discrete(self.layout.n_targets + 1)
+        self.action_space: spaces.Discrete = spaces.Discrete(self.layout.n_targets + 1)
         self._n_actions = self.layout.n_targets + 1
         self._build_world(gui=render_mode == "human")
         self._query_m = max(MIN_QUERY_RANGE_M, 2.0 * self.task.safety_margin_m)

@@ -43,7 +43,7 @@ class HumanAgent:
         self.layout = layout
         self.capsules = CapsuleHuman(sim)
         self._sim = sim
-        self.t = np.zeros(1)
+        self.t: np.ndarray = np.zeros(1)
         self.hand = np.zeros((1, 3))
         self.joints = np.zeros((1, N_JOINTS, 3))
         self.observed_hand = self.hand
@@ -168,7 +168,7 @@ class HumanAgent:
         placeholder without data (NaN positions, ``recorded`` False) at the step's time, one
         frame period after the last, which keeps the info's shapes the same at every step;
         predictors are not fed it (`baselines.wrappers.frames_from_info`). Copies."""
-        with_joints = with_joints and self.observed_joints is not None
+        joints = self.observed_joints if with_joints else None
         n = self.n_frames
         if k < n:
             frames = {
@@ -176,8 +176,8 @@ class HumanAgent:
                 "hand": self.observed_hand[k : k + 1].copy(),
                 "recorded": np.ones(1, dtype=bool),
             }
-            if with_joints:
-                frames["joints"] = self.observed_joints[k : k + 1].copy()
+            if joints is not None:
+                frames["joints"] = joints[k : k + 1].copy()
             return frames
         period = float(self.t[-1] - self.t[-2]) if n >= 2 else 0.0
         frames = {
@@ -185,7 +185,7 @@ class HumanAgent:
             "hand": np.full((1, 3), np.nan),
             "recorded": np.zeros(1, dtype=bool),
         }
-        if with_joints:
+        if joints is not None:
             frames["joints"] = np.full((1, N_JOINTS, 3), np.nan)
         return frames
 

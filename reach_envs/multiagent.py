@@ -66,16 +66,15 @@ class ReachParallelEnv(ParallelEnv):
         k = self.env.layout.n_targets
         self._n_targets = k
         big = np.float32(10.0)
-        self._spaces_obs = {
-            "human": spaces.Box(-big, big, (3 + 3 + k + 7 + 1,), np.float32),
-            "robot": self.env.observation_space,
-        }
+        human_box = spaces.Box(-big, big, (3 + 3 + k + 7 + 1,), np.float32)
+        robot_box = self.env.observation_space
+        assert isinstance(robot_box, spaces.Box)  # flatten=True: one Box
+        self._spaces_obs: dict[str, spaces.Space[Any]] = {"human": human_box, "robot": robot_box}
         v = np.float32(HUMAN_MAX_SPEED_M_S)
         self._spaces_act = {
             "human": spaces.Box(-v, v, (3,), np.float32),
             "robot": self.env.action_space,
         }
-        human_box, robot_box = self._spaces_obs["human"], self.env.observation_space
         #: the global state: the human's observation, then the robot's (`state`)
         self.state_space = spaces.Box(
             np.concatenate([human_box.low, robot_box.low]),

@@ -37,7 +37,7 @@ class ObservationBuilder:
         self.window, self.with_joints, self.flatten = window, with_joints, flatten
         self.robot = robot
         big = np.float32(POSITION_BOUND_M)
-        obs = {
+        obs: dict[str, spaces.Space[Any]] = {
             "commitment": spaces.Box(0.0, 1.0, (n_targets + 1,), np.float32),
             "elapsed": spaces.Box(0.0, 1.0, (1,), np.float32),
             "hand": spaces.Box(-big, big, (window, 3), np.float32),

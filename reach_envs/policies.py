@@ -7,10 +7,13 @@ scripted ones read the env's truth (the true target), so they are references, no
 
 from __future__ import annotations
 
-from typing import Any, Protocol
+from typing import TYPE_CHECKING, Any, Protocol, cast
 
 import gymnasium as gym
 import numpy as np
+
+if TYPE_CHECKING:
+    from reach_envs.env import ReachEnv
 
 #: The scripted policies: ``oracle`` commits to the true target at the first step, ``wait``
 #: never commits, ``random`` commits once to a uniformly drawn target at a uniformly drawn step
@@ -41,7 +44,7 @@ class ScriptedPolicy:
         if name not in SCRIPTED_POLICIES:
             raise ValueError(f"unknown policy {name!r}; expected one of {SCRIPTED_POLICIES}")
         self.name = name
-        self.env = env.unwrapped
+        self.env = cast("ReachEnv", env.unwrapped)
         self.rng = np.random.default_rng(seed)
         self._k = self._commit_at = self._action = 0
 

@@ -12,7 +12,7 @@ from __future__ import annotations
 import copy
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -66,7 +66,7 @@ class StepRecorder(gym.Wrapper):
         self.episode = Episode(seed=seed, observations=[copy.deepcopy(obs)])
         self.episode.infos.append(copy.deepcopy(info))
         if self.render_every is not None:
-            self.episode.frames.append(self.env.render())
+            self.episode.frames.append(self._frame())
         return obs, info
 
     def step(self, action: Any) -> tuple[Any, Any, bool, bool, dict[str, Any]]:
@@ -80,8 +80,12 @@ class StepRecorder(gym.Wrapper):
         ep.truncations.append(bool(truncated))
         every = self.render_every
         if every is not None and (len(ep) % every == 0 or terminated or truncated):
-            ep.frames.append(self.env.render())
+            ep.frames.append(self._frame())
         return obs, reward, terminated, truncated, info
+
+    def _frame(self) -> np.ndarray:
+        # gymnasium types render() for every mode; with "rgb_array" it is one (h, w, 3) image
+        return cast(np.ndarray, self.env.render())
 
 
 def under_stack(stack: gym.Env, wrap: Callable[[gym.Env], gym.Env]) -> gym.Env:

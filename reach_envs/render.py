@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
+from typing import TYPE_CHECKING, cast
 
 import gymnasium as gym
 
@@ -12,6 +13,11 @@ from human_models.fileio import atomic_open
 from reach_envs.policies import SCRIPTED_POLICIES, Policy, ScriptedPolicy
 from reach_envs.recording import StepRecorder, run_episode, under_stack
 from reach_envs.registration import ENV_IDS, ENV_LAYOUTS
+
+if TYPE_CHECKING:
+    import numpy as np
+
+    from reach_envs.env import ReachEnv
 
 #: The policies `render_episode` runs by name (`reach_envs.policies.SCRIPTED_POLICIES`).
 POLICIES: tuple[str, ...] = SCRIPTED_POLICIES
@@ -67,7 +73,7 @@ def render_policy(
     `every`-th env step) as an animated GIF at `fps`; returns the written path."""
     import imageio.v2 as imageio
 
-    base = stack.unwrapped
+    base = cast("ReachEnv", stack.unwrapped)
     if getattr(base, "render_mode", None) != "rgb_array":
         raise ValueError("render_policy needs an env made with render_mode='rgb_array'")
     rate = float(base.rate_hz)
@@ -83,7 +89,9 @@ def render_policy(
     run_episode(top, policy, seed=seed)
     out = Path(out_path)
     with atomic_open(out) as fh:
-        imageio.mimsave(fh, recorders[0].episode.frames, format="GIF", duration=1.0 / fps, loop=0)
+        frames = recorders[0].episode.frames
+        # imageio types the images as list[ArrayLike], invariant: a list of arrays is one
+        imageio.mimsave(fh, frames, format="GIF", duration=1.0 / fps, loop=0)  # type: ignore[arg-type]
     return out
 
 
@@ -101,7 +109,7 @@ def write_scene_frames(
     for env_id in ENV_IDS:
         env = gym.make(env_id, render_mode="rgb_array", render_size=size)
         try:
-            u = env.unwrapped
+            u = cast("ReachEnv", env.unwrapped)
             env.reset(seed=seed)
             env.step(u.oracle_action())
             for _ in range(max(1, int(0.6 * u.n_frames))):
@@ -110,7 +118,8 @@ def write_scene_frames(
                     break
             path = out / f"{ENV_LAYOUTS[env_id]}.png"
             with atomic_open(path) as fh:
-                imageio.imwrite(fh, env.render(), format="PNG")
+                # render_mode="rgb_array": render() is one (h, w, 3) image
+                imageio.imwrite(fh, cast("np.ndarray", env.render()), format="PNG")
             paths.append(path)
         finally:
             env.close()

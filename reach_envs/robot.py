@@ -9,12 +9,10 @@ position, velocity *and* acceleration, so velocity and acceleration stay continu
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 import numpy as np
 from ruckig import InputParameter, Result, Ruckig, Trajectory
 
-from reach_envs.sim import PyBulletSim
+from reach_envs.sim import PyBulletSim, Vec
 
 # Franka Emika Panda datasheet, "Robot and interface specifications" (Franka Control Interface
 # documentation, "Limits for Panda"): joint-space maxima per joint 1..7.
@@ -53,7 +51,7 @@ class PandaRobot:
     def __init__(
         self,
         sim: PyBulletSim,
-        base_position: Sequence[float],
+        base_position: Vec,
         yaw_rad: float,
         control_dt_s: float,
         name: str = "robot",
@@ -89,7 +87,7 @@ class PandaRobot:
         self.sim.set_joint_states(self.uid, _ARM_JOINT_LIST, self.q.tolist())
         self.pose_version += 1
 
-    def set_joints(self, q: Sequence[float]) -> None:
+    def set_joints(self, q: Vec) -> None:
         """Put the arm at `q` (rad), at rest, with no trajectory."""
         self.q[:] = q
         self.qd[:] = 0.0
@@ -104,8 +102,8 @@ class PandaRobot:
 
     def solve_ik(
         self,
-        pose: Sequence[float],
-        rest_q: Sequence[float] | None = None,
+        pose: Vec,
+        rest_q: Vec | None = None,
         iterations: int = 8,
         tolerance_m: float = 0.01,
     ) -> tuple[np.ndarray, float]:
@@ -117,14 +115,14 @@ class PandaRobot:
         pose cannot be reached within `tolerance_m`, the orientation is dropped and the position
         alone is solved (the closer result is returned). The arm's state is restored afterwards.
         """
-        pose = np.asarray(pose, dtype=np.float64)
-        if pose.shape != (7,):
-            raise ValueError(f"pose must be (x, y, z, qx, qy, qz, qw), got shape {pose.shape}")
+        goal = np.asarray(pose, dtype=np.float64)
+        if goal.shape != (7,):
+            raise ValueError(f"pose must be (x, y, z, qx, qy, qz, qw), got shape {goal.shape}")
         rest = PANDA_READY_Q if rest_q is None else np.asarray(rest_q, dtype=np.float64)
         saved = self.q.copy()
-        q, err = self._ik_loop(pose, rest, iterations, use_orientation=True)
+        q, err = self._ik_loop(goal, rest, iterations, use_orientation=True)
         if err > tolerance_m:
-            q2, err2 = self._ik_loop(pose, rest, iterations, use_orientation=False)
+            q2, err2 = self._ik_loop(goal, rest, iterations, use_orientation=False)
             if err2 < err:
                 q, err = q2, err2
         self.q[:] = saved
@@ -163,7 +161,7 @@ class PandaRobot:
         return best_q, best_err
 
     # -- trajectories ----------------------------------------------------------------------------
-    def plan_to(self, goal_q: Sequence[float]) -> float:
+    def plan_to(self, goal_q: Vec) -> float:
         """Plan a time-optimal jerk-limited trajectory from the current position, velocity and
         acceleration to rest at `goal_q` (rad). Returns its duration in seconds."""
         goal = np.clip(np.asarray(goal_q, dtype=np.float64), self.lower, self.upper)

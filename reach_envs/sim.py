@@ -51,7 +51,9 @@ def quiet_output() -> Iterator[None]:
 with quiet_output():
     import pybullet as p
 
-Pose = tuple[Sequence[float], Sequence[float]]
+Vec = Sequence[float] | np.ndarray
+"""A vector of floats: a sequence or a 1-D array."""
+Pose = tuple[Vec, Vec]
 #: Environment variables that name a display (the PyBullet GUI needs one).
 DISPLAY_VARIABLES: tuple[str, ...] = ("DISPLAY", "WAYLAND_DISPLAY")
 
@@ -137,8 +139,8 @@ class PyBulletSim:
         self,
         name: str,
         file_name: str,
-        base_position: Sequence[float],
-        base_orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+        base_position: Vec,
+        base_orientation: Vec = (0.0, 0.0, 0.0, 1.0),
         fixed_base: bool = True,
     ) -> int:
         """Load a URDF (path relative to `pybullet_data` or absolute) as body `name`."""
@@ -160,6 +162,8 @@ class PyBulletSim:
         if key in self._shape_cache:
             return self._shape_cache[key]
         cid, color = self._cid, list(rgba)
+        vis_kw: dict[str, Any]
+        col_kw: dict[str, Any]
         if kind == "box":
             vis_kw = col_kw = {"halfExtents": list(dims)}
             geom = p.GEOM_BOX
@@ -182,8 +186,8 @@ class PyBulletSim:
         name: str,
         kind: str,
         dims: Sequence[float],
-        position: Sequence[float],
-        orientation: Sequence[float] = (0.0, 0.0, 0.0, 1.0),
+        position: Vec,
+        orientation: Vec = (0.0, 0.0, 0.0, 1.0),
         rgba: Sequence[float] = (0.6, 0.6, 0.6, 1.0),
         ghost: bool = False,
     ) -> int:
@@ -207,7 +211,7 @@ class PyBulletSim:
         return self._register(name, uid)
 
     # -- kinematic state -------------------------------------------------------------------------
-    def set_pose(self, uid: int, position: Sequence[float], orientation: Sequence[float]) -> None:
+    def set_pose(self, uid: int, position: Vec, orientation: Vec) -> None:
         """Teleport body `uid` to `position` (m) and `orientation` (quaternion), world frame."""
         p.resetBasePositionAndOrientation(uid, position, orientation, physicsClientId=self._cid)
 
@@ -249,8 +253,8 @@ class PyBulletSim:
         self,
         uid: int,
         link: int,
-        position: Sequence[float],
-        orientation: Sequence[float] | None,
+        position: Vec,
+        orientation: Vec | None,
         **kwargs: Any,
     ) -> np.ndarray:
         """`p.calculateInverseKinematics` for body `uid` (all movable joints, radians);

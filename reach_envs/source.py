@@ -120,11 +120,12 @@ class ReachSource:
     ) -> tuple[ReachTrajectory, ReachTrajectory, np.ndarray | None]:
         """(truth, observation, task prior or None) of a new episode."""
         if self.dataset is not None:
-            return (*self._replay(rng), None)
+            return (*self._replay(self.dataset, rng), None)
         lay = self.layout
         subject = self.subjects[int(rng.integers(len(self.subjects)))]
         start_pos, prior = None, None
         if lay.sequences:
+            assert self.prior is not None  # set whenever the layout has sequences
             seq = procedure_sample(lay, rng, P_FOLLOW)
             step = int(rng.integers(len(seq)))
             target = seq[step]
@@ -138,9 +139,11 @@ class ReachSource:
         )
         return truth, apply_sensor(truth, self.sensor, rng), prior
 
-    def _replay(self, rng: np.random.Generator) -> tuple[ReachTrajectory, ReachTrajectory]:
-        """A dataset reach: its truth with dropouts interpolated, and its observation."""
-        rec = self.dataset[int(rng.integers(len(self.dataset)))]
+    def _replay(
+        self, dataset: ReachDataset, rng: np.random.Generator
+    ) -> tuple[ReachTrajectory, ReachTrajectory]:
+        """A `dataset` reach: its truth with dropouts interpolated, and its observation."""
+        rec = dataset[int(rng.integers(len(dataset)))]
         truth = rec.replace(
             hand=fill_nan(rec.t, rec.hand),
             joints=None if rec.joints is None else fill_nan(rec.t, rec.joints),
