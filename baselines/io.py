@@ -111,7 +111,8 @@ def save_predictor(predictor: Predictor, path: Path) -> Path:
     }
     blob = np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8)
     with atomic_open(path, "wb") as fh:
-        np.savez(fh, __header__=blob, **arrays)
+        # allow_pickle: numpy's default, named so that **arrays fills only the arrays
+        np.savez(fh, __header__=blob, allow_pickle=True, **arrays)
     return path
 
 

@@ -365,7 +365,7 @@ class ReachDataset(Sequence[ReachTrajectory]):
             "layout": self.layout.to_dict(),
             "records": records,
         }
-        arrays = {
+        arrays: dict[str, np.ndarray] = {
             "header": np.frombuffer(json.dumps(header).encode("utf-8"), dtype=np.uint8),
             "lengths": lengths,
             "has_joints": has_joints,
@@ -378,7 +378,8 @@ class ReachDataset(Sequence[ReachTrajectory]):
             ),
         }
         with atomic_open(path, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
+            # allow_pickle: numpy's default, named so that **arrays fills only the arrays
+            np.savez_compressed(fh, allow_pickle=True, **arrays)
         return path
 
     @classmethod

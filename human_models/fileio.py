@@ -16,9 +16,9 @@ import os
 import stat
 import tempfile
 from collections.abc import Callable, Iterator, Mapping
-from contextlib import contextmanager
+from contextlib import AbstractContextManager, contextmanager
 from pathlib import Path
-from typing import IO, Any
+from typing import IO, Any, BinaryIO, Literal, TextIO, overload
 
 import numpy as np
 
@@ -49,6 +49,33 @@ def new_file_mode(path: str | os.PathLike[str]) -> int:
     return st.st_mode & 0o777 if stat.S_ISREG(st.st_mode) else 0o666 & ~_umask()
 
 
+@overload
+def atomic_open(
+    path: str | os.PathLike[str],
+    mode: Literal["wb"] = "wb",
+    *,
+    overwrite: bool = True,
+    fsync: bool = False,
+    file_mode: int | None = None,
+) -> AbstractContextManager[BinaryIO]: ...
+@overload
+def atomic_open(
+    path: str | os.PathLike[str],
+    mode: Literal["w"],
+    *,
+    overwrite: bool = True,
+    fsync: bool = False,
+    file_mode: int | None = None,
+) -> AbstractContextManager[TextIO]: ...
+@overload
+def atomic_open(
+    path: str | os.PathLike[str],
+    mode: str,
+    *,
+    overwrite: bool = True,
+    fsync: bool = False,
+    file_mode: int | None = None,
+) -> AbstractContextManager[IO[Any]]: ...
 @contextmanager
 def atomic_open(
     path: str | os.PathLike[str],
@@ -57,7 +84,7 @@ def atomic_open(
     overwrite: bool = True,
     fsync: bool = False,
     file_mode: int | None = None,
-) -> Iterator[IO[Any]]:
+) -> Iterator[Any]:  # the overloads above type the handle by `mode`
     """Open a temporary file beside `path` for writing; on a clean exit it becomes `path`.
 
     Args:
@@ -78,7 +105,7 @@ def atomic_open(
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, mode, **({"encoding": "utf-8"} if mode == "w" else {})) as fh:
+        with os.fdopen(fd, mode, encoding="utf-8" if mode == "w" else None) as fh:
             os.fchmod(fh.fileno(), new_file_mode(path) if file_mode is None else file_mode)
             yield fh
             if fsync:

@@ -10,8 +10,9 @@ from typing import Any, TypeVar
 T = TypeVar("T")
 
 
-def lookup(table: Mapping[str, T], name: str | T, kind: type[T], what: str) -> T:
-    """The entry of `table` called `name`; an instance of `kind` is returned as is.
+def lookup(table: Mapping[str, T], name: object, kind: type[T], what: str) -> T:
+    """The entry of `table` called `name`; an instance of `kind` is returned as is (anything
+    else that is not a name of `table`, e.g. a bool, is an unknown name).
 
     Raises:
         ValueError: an unknown name; the message names `what` (e.g. ``"sensor"``) and lists the

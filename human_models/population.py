@@ -11,12 +11,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, replace
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from human_models.body import HEIGHT_RANGE_M
 from human_models.names import lookup
+
+if TYPE_CHECKING:
+    from human_models.body.model import HandSide
 
 
 @dataclass(frozen=True)
@@ -54,7 +57,7 @@ class SubjectProfile:
     via_time: float = 0.5
     elbow_habit_rad: float = 0.0
     speed_skew: float = 0.0
-    hand_side: str = "right"
+    hand_side: HandSide = "right"
     base_offset_m: tuple[float, float] = (0.0, 0.0)
     turn_rad: float = 0.0
     onset_scale: float = 1.0
@@ -171,9 +174,12 @@ class Population:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Population:
         """The population of `to_dict`."""
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in d.items()})
+        fields: dict[str, Any] = {k: tuple(v) if isinstance(v, list) else v for k, v in d.items()}
+        return cls(**fields)
 
-    def sample(self, rng: np.random.Generator, subject_id: str, hand_side: str) -> SubjectProfile:
+    def sample(
+        self, rng: np.random.Generator, subject_id: str, hand_side: HandSide
+    ) -> SubjectProfile:
         """One person drawn from this population (always the same number of draws)."""
         s = self.spread
         z = rng.standard_normal(10)
@@ -247,7 +253,7 @@ def make_subjects(
     n: int,
     rng: np.random.Generator,
     *,
-    hand_side: str = "right",
+    hand_side: HandSide = "right",
     population: Population | float | str | None = None,
 ) -> list[SubjectProfile]:
     """`n` synthetic subjects (ids ``s00``, ``s01``, …) drawn from `population` with `rng`.

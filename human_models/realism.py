@@ -184,13 +184,15 @@ def between_person_sd(
     return _pooled_sd(means, _cells([0] * len(means), [g[i] for i in first]))
 
 
-def endpoint_scatter(points: np.ndarray, targets: Sequence[int], n_targets: int) -> np.ndarray:
+def endpoint_scatter(
+    points: np.ndarray, targets: Sequence[int] | np.ndarray, n_targets: int
+) -> np.ndarray:
     """(n_targets,) RMS distance (m) of each target's end `points` (N, 3) from their mean; NaN
     for a target with fewer than two reaches."""
-    points, targets = np.asarray(points, dtype=np.float64), np.asarray(targets)
+    ends, labels = np.asarray(points, dtype=np.float64), np.asarray(targets)
     out = np.full(n_targets, math.nan)
     for k in range(n_targets):
-        p = points[targets == k]
+        p = ends[labels == k]
         if len(p) >= 2:
             out[k] = float(np.sqrt(((p - p.mean(axis=0)) ** 2).sum(axis=1).mean()))
     return out

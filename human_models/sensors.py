@@ -118,9 +118,10 @@ class SensorPreset:
 #   due to fast and quick hand motion" (Sec. V; accuracy drops 25 % without re-tracking): 1.8 cm
 #   noise (monocular depth), 1 cm drift, frequent lost frames during fast motion and frequent
 #   outliers.
+_ErrorModel = tuple[float, float, float, float, float, float, float]
 #: Error models: name -> (rate_hz, noise_std_m, drift_std_m, dropout_rate, dropout_mean_frames,
 #: spike_rate, spike_std_m); no latency, drift time constant 1 s.
-_ERROR_MODELS: dict[str, tuple[float, ...]] = {
+_ERROR_MODELS: dict[str, _ErrorModel] = {
     "none": (0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0),
     "vicon120": (120.0, 0.0005, 0.0, 0.0, 1.0, 0.0, 0.0),
     "kinect30": (30.0, 0.010, 0.010, 0.002, 3.0, 0.002, 0.05),

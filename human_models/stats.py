@@ -82,7 +82,7 @@ def _equal_groups(table: np.ndarray, rng: np.random.Generator, out: np.ndarray) 
             out[b0 : b0 + idx.shape[0]] = table[0][idx].mean(axis=1)
         return
     for b in range(out.size):
-        pick = rng.integers(g, size=g)
+        pick = rng.integers(g, size=(g,))  # the same draws as size=g, typed as an array
         out[b] = table[pick[:, None], rng.integers(s, size=(g, s))].mean()
 
 

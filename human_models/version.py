@@ -7,6 +7,7 @@ as ``__version__`` on first use (their module ``__getattr__``), so importing the
 
 from __future__ import annotations
 
+import sys
 from importlib import metadata
 from pathlib import Path
 
@@ -20,18 +21,21 @@ UNKNOWN = "0+unknown"
 def source_tree_version(root: Path | None = None) -> str | None:
     """``[project] version`` of the ``pyproject.toml`` in `root` (default: the folder holding
     the packages), or None when there is none, it cannot be parsed or it is another project's."""
-    try:
+    if sys.version_info < (3, 11):  # Python 3.10: no TOML parser in the standard library
+        return None
+    else:  # the version check in an if/else, so mypy skips this branch when checking for 3.10
         import tomllib
-    except ModuleNotFoundError:  # Python 3.10: no TOML parser in the standard library
-        return None
-    path = (root if root is not None else Path(__file__).resolve().parents[1]) / "pyproject.toml"
-    try:
-        project = tomllib.loads(path.read_text(encoding="utf-8")).get("project", {})
-    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
-        return None
-    if project.get("name") != DISTRIBUTION or not isinstance(project.get("version"), str):
-        return None
-    return project["version"]
+
+        path = (
+            root if root is not None else Path(__file__).resolve().parents[1]
+        ) / "pyproject.toml"
+        try:
+            project = tomllib.loads(path.read_text(encoding="utf-8")).get("project", {})
+        except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError):
+            return None
+        if project.get("name") != DISTRIBUTION or not isinstance(project.get("version"), str):
+            return None
+        return project["version"]
 
 
 def distribution_version() -> str:

@@ -2,10 +2,15 @@
 
 from __future__ import annotations
 
+from typing import Literal
+
 import numpy as np
 from scipy.spatial.transform import Rotation
 
 EPS = 1e-12
+
+#: scipy's intrinsic Tait-Bryan axis sequences (upper case: rotating axes)
+EulerSeq = Literal["XYZ", "XZY", "YXZ", "YZX", "ZXY", "ZYX"]
 
 
 def unit(v: np.ndarray, fallback: np.ndarray) -> np.ndarray:
@@ -57,7 +62,7 @@ def turn(a: np.ndarray, b: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return np.cos(angle)[:, None] * a + np.sin(angle)[:, None] * perp
 
 
-def euler_unwrapped(mats: np.ndarray, seq: str) -> np.ndarray:
+def euler_unwrapped(mats: np.ndarray, seq: EulerSeq) -> np.ndarray:
     """(T, 3) Euler angles (rad, scipy's `seq`) of (T, 3, 3) rotations, unwrapped over frames."""
     ang = Rotation.from_matrix(mats).as_euler(seq)
     return np.unwrap(ang, axis=0)

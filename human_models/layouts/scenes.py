@@ -243,16 +243,16 @@ def handover_layout() -> Layout:
         targets=targets,
         target_names=("yellow", "black", "red", "green"),
         target_radius_m=np.full(4, 0.07),  # 14 cm bowls
-        starts=[start],
+        starts=np.array([start]),
         start_radius_m=0.03,
-        human_bases=[[0.0, 0.0, 0.0]],
+        human_bases=np.zeros((1, 3)),
         posture="seated",
         table_height_m=table_z,
         **_across_table(0.75, (0.90, 0.90), 1.32, table_z),
         robot_yaw_rad=np.pi,
         robot_goals=goals,
-        workspace_low=[0.40, -0.30, table_z],  # the 60 × 60 cm workspace
-        workspace_high=[1.00, 0.30, table_z + 0.40],
+        workspace_low=np.array([0.40, -0.30, table_z]),  # the 60 × 60 cm workspace
+        workspace_high=np.array([1.00, 0.30, table_z + 0.40]),
         rate_hz=30.0,  # MEDIRL recorded at 30 Hz
         default_sensor="mediapipe30",
         lift_height_m=0.06,  # the block is carried over the table
