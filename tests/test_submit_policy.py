@@ -86,7 +86,7 @@ def runs(tmp_path_factory: pytest.TempPathFactory) -> dict[Any, Path]:
 @pytest.fixture(scope="module")
 def store(runs: dict[int, Path], tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A results folder holding the repeat-1 run's submission."""
-    from leaderboard.cli.board import submit_policy
+    from leaderboard.cli.board_policy import submit_policy
 
     results, board = tmp_path_factory.mktemp("results"), tmp_path_factory.mktemp("board")
     status = submit_policy(
@@ -148,7 +148,7 @@ def test_other_scene_or_sensor_is_not_applicable(
 def test_a_run_of_another_env_configuration_is_not_applicable(
     runs: dict[int, Path], tmp_path: Path
 ) -> None:
-    from leaderboard.cli.board import score_policy
+    from leaderboard.cli.board_policy import score_policy
     from leaderboard.policy_entry import policy_entry
 
     run = tmp_path / "run"
@@ -186,7 +186,7 @@ def _replay(run_dir: Path, per_episode: dict[str, list]) -> list[float]:
 def test_returns_equal_an_in_process_replay(
     repeat: Any, runs: dict[Any, Path], record: dict[str, Any]
 ) -> None:
-    from leaderboard.cli.board import score_policy
+    from leaderboard.cli.board_policy import score_policy
     from leaderboard.policy_entry import policy_entry
 
     if repeat == 1:
@@ -255,7 +255,7 @@ def _swap_predictor(run: Path, dst: Path) -> None:
 def test_broken_policy_is_a_failure_record(
     kind: str, cause: str, runs: dict[int, Path], tmp_path: Path
 ) -> None:
-    from leaderboard.cli.board import score_policy
+    from leaderboard.cli.board_policy import score_policy
     from leaderboard.policy_entry import policy_entry
     from leaderboard.policy_sandbox import POLICY_FIXES
 
@@ -306,7 +306,7 @@ def test_the_child_is_sent_no_label() -> None:
 
 
 def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> None:
-    from leaderboard.cli.board import score_policy
+    from leaderboard.cli.board_policy import score_policy
     from leaderboard.online import references
     from leaderboard.policy_entry import policy_entry
     from leaderboard.seal import Seal

@@ -27,7 +27,6 @@ status: 0 on success, 1 when a submission or a predictor failed (the failure rec
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import shlex
 import sys
@@ -60,21 +59,34 @@ def _add_store_args(p: argparse.ArgumentParser) -> None:
 
 def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
     """The suite, the tasks run in parallel, an extra recorded dataset and the online switch."""
-    p.add_argument("--suite", choices=names.SUITES, default=default,
-                   metavar="SUITE", help="suite name")  # fmt: skip
+    p.add_argument(
+        "--suite", choices=names.SUITES, default=default, metavar="SUITE", help="suite name"
+    )
     p.add_argument("--workers", type=positive_int, default=1, help="tasks scored in parallel")
     p.add_argument("--data", type=Path, default=None, help="add a recorded dataset as a task")
-    p.add_argument("--data-layout", default=None, choices=LAYOUT_CHOICES, metavar="LAYOUT",
-                   help="layout of --data (default: fitted to the data)")  # fmt: skip
+    p.add_argument(
+        "--data-layout",
+        default=None,
+        choices=LAYOUT_CHOICES,
+        metavar="LAYOUT",
+        help="layout of --data (default: fitted to the data)",
+    )
     p.set_defaults(flags={"layout": "--data-layout LAYOUT"})  # what errors call `layout=`
     p.add_argument("--no-online", action="store_true", help="skip the env rollouts")
-    p.add_argument("--tasks", nargs="+", default=None, metavar="TASK",
-                   help="only these tasks of the suite (a derived suite version)")  # fmt: skip
     p.add_argument(
-        "--secret-file", type=Path, default=None,
+        "--tasks",
+        nargs="+",
+        default=None,
+        metavar="TASK",
+        help="only these tasks of the suite (a derived suite version)",
+    )
+    p.add_argument(
+        "--secret-file",
+        type=Path,
+        default=None,
         help="official run: hidden test sets from this file's secret (else "
         "$REACH_LEADERBOARD_SECRET; neither: public seeds)",
-    )  # fmt: skip
+    )
     p.add_argument(
         "--allow-weak-isolation",
         action="store_true",
@@ -85,15 +97,27 @@ def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
     """Where the cells run (`leaderboard.executors`) and the cell cache (`leaderboard.cells`)."""
-    p.add_argument("--backend", choices=("local", "ray"), default="local",
-                   help="local process pool (--workers), or Ray tasks (the reach-envs[ray] "
-                   "extra; a new local instance with --workers CPUs, or --address)")  # fmt: skip
-    p.add_argument("--address", default=None,
-                   help="Ray cluster: 'auto', host:port (default $RAY_ADDRESS)")  # fmt: skip
-    p.add_argument("--cells", type=Path, default=None,
-                   help="cell cache folder (default: the leaderboard home's cells/)")  # fmt: skip
-    p.add_argument("--no-cache", action="store_true",
-                   help="neither read nor write the cell cache (every cell runs)")  # fmt: skip
+    p.add_argument(
+        "--backend",
+        choices=("local", "ray"),
+        default="local",
+        help="local process pool (--workers), or Ray tasks (the reach-envs[ray] "
+        "extra; a new local instance with --workers CPUs, or --address)",
+    )
+    p.add_argument(
+        "--address", default=None, help="Ray cluster: 'auto', host:port (default $RAY_ADDRESS)"
+    )
+    p.add_argument(
+        "--cells",
+        type=Path,
+        default=None,
+        help="cell cache folder (default: the leaderboard home's cells/)",
+    )
+    p.add_argument(
+        "--no-cache",
+        action="store_true",
+        help="neither read nor write the cell cache (every cell runs)",
+    )
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -102,9 +126,13 @@ def build_parser() -> argparse.ArgumentParser:
     r = add_command(commands, "run", _cmd_run, "score built-in predictors on a suite")
     _add_suite_args(r, "quick")
     r.add_argument(
-        "--predictors", nargs="+", default=None, choices=PREDICTOR_CHOICES, metavar="NAME",
+        "--predictors",
+        nargs="+",
+        default=None,
+        choices=PREDICTOR_CHOICES,
+        metavar="NAME",
         help="registered predictors (default: leaderboard.entries.BUILTIN_PREDICTORS)",
-    )  # fmt: skip
+    )
     r.add_argument("--no-store", action="store_true", help="do not write results")
     _add_store_args(r)
     _add_backend_args(r)
@@ -115,27 +143,42 @@ def build_parser() -> argparse.ArgumentParser:
     _add_suite_args(s, "standard")
     _add_store_args(s)
 
-    sp = add_command(commands, "submit-policy", _cmd_submit_policy,
-                     "score a trained RL run (`reach-envs train`) on a suite")  # fmt: skip
+    sp = add_command(
+        commands,
+        "submit-policy",
+        _cmd_submit_policy,
+        "score a trained RL run (`reach-envs train`) on a suite",
+    )
     sp.add_argument("run_dir", type=Path, help="a run folder written by `reach-envs train`")
     sp.add_argument("--name", default=None, help="display name (default: ALGO-FOLDER)")
     _add_suite_args(sp, "standard")
     _add_store_args(sp)
 
-    d = add_command(commands, "render", _cmd_render,
-                    "write LEADERBOARD.md, index.html and its plots/ from the results")  # fmt: skip
+    d = add_command(
+        commands,
+        "render",
+        _cmd_render,
+        "write LEADERBOARD.md, index.html and its plots/ from the results",
+    )
     d.add_argument("--no-plots", action="store_true", help="tables only, no figures")
     _add_store_args(d)
 
-    g = add_command(commands, "sign", _cmd_sign,
-                    "sign the named result files with this leaderboard's key")  # fmt: skip
+    g = add_command(
+        commands, "sign", _cmd_sign, "sign the named result files with this leaderboard's key"
+    )
     g.add_argument("files", nargs="+", type=Path, help="result files (their names are checked)")
 
-    v = add_command(commands, "validate", _cmd_validate,
-                    "fast contract check of a factory (no scoring)")  # fmt: skip
+    v = add_command(
+        commands, "validate", _cmd_validate, "fast contract check of a factory (no scoring)"
+    )
     v.add_argument("factory", help="package.module:factory or path/to/file.py:factory")
-    v.add_argument("--layout", default="sort_bins", choices=LAYOUT_CHOICES, metavar="LAYOUT",
-                   help="layout of the check's reaches")  # fmt: skip
+    v.add_argument(
+        "--layout",
+        default="sort_bins",
+        choices=LAYOUT_CHOICES,
+        metavar="LAYOUT",
+        help="layout of the check's reaches",
+    )
     v.add_argument("--timeout", type=float, default=120.0, help="wall-clock limit, seconds")
     return p
 
@@ -236,12 +279,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
     cache = None if args.no_cache else CellCache(args.cells)
     results = run_suite(
-        entries, suite, workers=args.workers, online=not args.no_online, command=cmd, seal=seal,
-        backend=args.backend, address=args.address, cache=cache,
-    )  # fmt: skip
+        entries,
+        suite,
+        workers=args.workers,
+        online=not args.no_online,
+        command=cmd,
+        seal=seal,
+        backend=args.backend,
+        address=args.address,
+        cache=cache,
+    )
     if cache is not None:
-        print(f"cells: {len(cache.hits)} from the cache, {len(cache.writes)} computed and "
-              f"stored in {cache.folder}", file=sys.stderr)  # fmt: skip
+        print(
+            f"cells: {len(cache.hits)} from the cache, {len(cache.writes)} computed and "
+            f"stored in {cache.folder}",
+            file=sys.stderr,
+        )
     for rec in results:
         if rec["name"] == "pft" and rec["status"] != "failed":
             try:
@@ -256,8 +309,10 @@ def _cmd_run(args: argparse.Namespace) -> int:
     if not args.no_store and keep:
         _store_and_render(keep, args)
     _print_table(results)
-    print(f"\n{suite.name} suite: {len(entries)} predictor(s) × {len(suite.tasks)} task(s) in "
-          f"{wall:.0f} s")  # fmt: skip
+    print(
+        f"\n{suite.name} suite: {len(entries)} predictor(s) × {len(suite.tasks)} task(s) in "
+        f"{wall:.0f} s"
+    )
     return 1 if bad else 0
 
 
@@ -282,8 +337,9 @@ def submit(
     Raises:
         ValueError: `name` is a built-in's, or the store holds it for another factory.
     """
-    from leaderboard import Entry, FactorySpec, get_suite, load_results, run_suite
+    from leaderboard import Entry, FactorySpec, get_suite, load_results
     from leaderboard.entries import check_submission_name
+    from leaderboard.runner import run_suite
 
     name = check_submission_name(name, factory, load_results(results_dir)[0])
     entry = Entry(name, FactorySpec(factory), "submission")
@@ -300,106 +356,17 @@ def submit(
     rec = results[0]
     if rec["status"] != "ok":
         _report_failures(results)
-        print(json.dumps({"submission": name, "status": rec["status"],
-                          "failures": rec["failures"]}, indent=1))  # fmt: skip
+        print(
+            json.dumps(
+                {"submission": name, "status": rec["status"], "failures": rec["failures"]}, indent=1
+            )
+        )
         print("submission not stored: fix the failure above and submit again", file=sys.stderr)
         return 1
     ns = argparse.Namespace(results=results_dir, md=md_path, html=html_path)
     _store_and_render(results, ns)
     _print_rank(results, results_dir)
     return 0
-
-
-def score_policy(
-    entry: Any,
-    suite: Any,
-    *,
-    command: str = "",
-    seal: Any = None,
-    progress: bool = True,
-    workers: int = 1,
-    online: bool = True,
-) -> dict[str, Any]:
-    """The record of policy `entry` (`leaderboard.policy_entry.policy_entry`) on `suite`: every
-    task, the ones that do not apply skipped."""
-    from leaderboard.runner import run_suite
-
-    records = run_suite(
-        [entry],
-        suite,
-        command=command,
-        progress=progress,
-        seal=seal,
-        workers=workers,
-        online=online,
-    )
-    return records[0]
-
-
-def submit_policy(
-    run_dir: str | Path,
-    suite: Any,
-    *,
-    name: str | None = None,
-    results_dir: Path | None = None,
-    md_path: Path | None = None,
-    html_path: Path | None = None,
-    command: str = "",
-    seal: Any = None,
-    workers: int = 1,
-    online: bool = True,
-) -> int:
-    """Score the run folder on `suite` and store the record when no task failed and at least
-    one applied; returns the exit status (0 stored, 1 failed or nothing applied).
-
-    Raises:
-        RunFolderError: the run folder is malformed (nothing is run).
-        ValueError: `name` is a built-in's, or the store holds it for another factory.
-    """
-    from leaderboard.entries import check_submission_name
-    from leaderboard.policy_entry import policy_entry
-    from leaderboard.store import load_results, save_result
-
-    entry = policy_entry(run_dir, name)
-    clean = check_submission_name(entry.name, entry.spec.target, load_results(results_dir)[0])
-    entry = dataclasses.replace(entry, name=clean)
-    cmd = command or f"reach-leaderboard submit-policy {shlex.quote(str(run_dir))}"
-    rec = score_policy(entry, suite, command=cmd, seal=seal, workers=workers, online=online)
-    blocks = rec["tasks"].values()
-    if rec["failures"] or not any(b["status"] == "ok" for b in blocks):
-        why = {n: b.get("message") for n, b in rec["tasks"].items() if b["status"] != "ok"}
-        report = {"submission": entry.name, "status": rec["status"], "failures": rec["failures"]}
-        print(json.dumps({**report, "not_scored": why}, indent=1))
-        print(
-            "policy not stored: a result is stored when no task failed and at least one "
-            "applies (see above)",
-            file=sys.stderr,
-        )
-        return 1
-    print(f"wrote {save_result(rec, results_dir)}")
-    _print_policy_scores(rec)
-    from leaderboard.board import render
-
-    try:
-        md, ht, _ = render(results_dir, md_path, html_path)
-        print(f"board: {md}, {ht}")
-    except Exception as exc:  # the record is stored; `render` re-renders the board later
-        print(
-            f"warning: the board was not re-rendered ({exc!r}); the record is stored",
-            file=sys.stderr,
-        )
-    return 0
-
-
-def _print_policy_scores(rec: dict[str, Any]) -> None:
-    """One line per task of a policy's record: its status and commit score with its CI."""
-    for n, b in rec["tasks"].items():
-        score = (b.get("online") or {}).get("score", {})
-        if score:
-            lo, hi = score["ci"]
-            print(f"  {n}: {b['status']}, commit score {score['mean']:.1f} [{lo:.1f}, {hi:.1f}]")
-        else:
-            print(f"  {n}: {b['status']} ({b.get('message')})")
 
 
 def _cmd_submit(args: argparse.Namespace) -> int:
@@ -418,12 +385,20 @@ def _cmd_submit(args: argparse.Namespace) -> int:
 
 
 def _cmd_submit_policy(args: argparse.Namespace) -> int:
+    from leaderboard.cli.board_policy import submit_policy
+
     return submit_policy(
-        args.run_dir, _suite(args), name=args.name, results_dir=args.results, md_path=args.md,
-        html_path=args.html, workers=args.workers, online=not args.no_online,
+        args.run_dir,
+        _suite(args),
+        name=args.name,
+        results_dir=args.results,
+        md_path=args.md,
+        html_path=args.html,
+        workers=args.workers,
+        online=not args.no_online,
         command="reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv),
         seal=_seal(args),
-    )  # fmt: skip
+    )
 
 
 def _cmd_render(args: argparse.Namespace) -> int:
