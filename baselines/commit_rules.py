@@ -12,10 +12,10 @@ A `CommitRule` turns the belief after each sensor frame into the robot's commitm
 
 `CommitRule.decide` is the online step (`baselines.wrappers.ThresholdCommit` calls it);
 `replay` applies a rule to a whole (T, K) trace at once and gives the same commits (tested
-against the online step). `proxy_return` scores a replay with the env's reward terms that do
-not need the physics (`reach_envs.task.ReachTask`: correctness, earliness, re-commits and the
-mental-workload part of the ergonomic term), which is what makes tuning a rule on
-validation reaches cheap.
+against the online step). `replay_terms` scores a replay with the env's own reward functions
+(`reach_envs.task.episode_terms`) on the terms that do not need the physics (correctness,
+earliness, re-commits and the mental workload of the commits inside the ergonomic term), and
+`proxy_return` sums them, which is what makes tuning a rule on validation reaches cheap.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from human_models.ergonomics import mental_workload
+from reach_envs.task import episode_terms
 
 
 @dataclass(frozen=True)
@@ -142,27 +142,24 @@ def replay(rule: CommitRule, probs: np.ndarray, last_frame: int | None = None) -
         commits.append((j, int(top[j])))
 
 
-def proxy_return(rep: Replay, target: int, t: np.ndarray, weights: Mapping[str, float]) -> float:
-    """The env's return of `rep` on a reach with true `target` and frame times `t` (s), from
-    the terms that need no physics: ``correct`` (±w), ``early`` (w·(1 − decision fraction) if
-    correct), ``recommit`` (−w each) and the mental-workload part of ``ergo`` (−w·MWL/100);
-    conflicts, waiting and the physical workload are left to the env."""
+def replay_terms(
+    rep: Replay, target: int, t: np.ndarray, weights: Mapping[str, float]
+) -> dict[str, float]:
+    """The env's return terms (`reach_envs.task.REWARD_TERMS`) of `rep` on a reach with true
+    `target` and frame times `t` (s), from `reach_envs.task.episode_terms`, the functions the
+    env pays with: ``correct``, ``early``, ``recommit`` and ``ergo`` without the physics
+    (`reach_envs.task.NO_PHYSICS`: the mental workload of the wrong commits and re-commits);
+    ``conflict`` (0 here), waiting, near misses and the physical workload are left to the env."""
     t = np.asarray(t, dtype=np.float64) - float(t[0])
-    end = max(float(t[-1]), 1e-9)
-    wrong = sum(1 for _, k in rep.commits if k != target)
-    r = -weights["recommit"] * rep.recommits
-    mwl = mental_workload(
-        wrong_commits=wrong,
-        recommits=rep.recommits,
-        wait_s=0.0,
-        near_misses=0,
-        duration_s=end,
-    )
-    r -= weights["ergo"] * mwl / 100.0
-    if rep.final == target:
-        frac = float(t[rep.final_frame]) / end  # type: ignore[index]
-        return r + weights["correct"] + weights["early"] * max(0.0, 1.0 - frac)
-    return r - weights["correct"]
+    commits = [(float(t[j]), k) for j, k in rep.commits]
+    return episode_terms(commits, int(target), float(t[-1]), weights)
+
+
+def proxy_return(rep: Replay, target: int, t: np.ndarray, weights: Mapping[str, float]) -> float:
+    """The sum of `replay_terms` (the env's return without the physics; ``conflict`` is 0)."""
+    r = replay_terms(rep, target, t, weights)
+    # summed in this order, the scores the committed boards were tuned with, to the last bit
+    return float(r["recommit"] + r["ergo"] + r["correct"] + r["early"])
 
 
 def rule_grid(rate_hz: float) -> list[CommitRule]:

@@ -4,9 +4,10 @@ The validation reaches are held out of the training part (`leaderboard.data.spli
 the predictor is fitted on the rest and streams them like test reaches, so it is no more sure
 of them than of a new reach. Tuning replays the streamed beliefs under every rule of
 `baselines.commit_rules.rule_grid` (cheap: no physics) and ranks the rules by the env's
-reward terms that need no physics (`baselines.commit_rules.proxy_return`); the best
-``confirm_candidates`` then run in the task's env on validation episodes, and the one with the
-highest mean return is the tuned rule (ties: the better replay score).
+reward terms that need no physics (`baselines.commit_rules.proxy_return`, which pays with the
+env's own functions, `reach_envs.task.episode_terms`); the best ``confirm_candidates`` then
+run in the task's env on validation episodes, and the one with the highest mean return is the
+tuned rule (ties: the better replay score).
 """
 
 from __future__ import annotations

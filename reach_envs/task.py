@@ -2,12 +2,18 @@
 
 Kept free of PyBullet: the env feeds it commits, separations and the end-of-episode workload.
 Times in seconds since the reach's first frame, distances in metres.
+
+The commit and end-of-reach terms are pure functions (`commit_step` with `recommit_term`, and
+`end_terms`), so that a replay of commits without the env (`episode_terms`, with which
+`baselines.commit_rules` tunes commit rules) pays exactly what the env pays for them; only what
+needs the physics (``conflict``, and the physical workload, waiting and near misses inside
+``ergo``) is left to the env.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 from human_models.ergonomics import ALPHA_TI, mental_workload, tolerance_index
@@ -47,17 +53,139 @@ def validate_weights(weights: Mapping[str, float] | None) -> dict[str, float]:
     return out
 
 
+@dataclass(frozen=True)
+class CommitRecord:
+    """An episode's commits so far, as the reward reads them.
+
+    Attributes:
+        commitment: the committed target index, -1 = none.
+        decision_time_s: time (s) of the commit to the current target (NaN: none).
+        n_commits: changes of commitment, the first commit included.
+        recommits: changes of an earlier commitment.
+        wrong_commits: commits to a target other than the true one.
+    """
+
+    commitment: int = -1
+    decision_time_s: float = math.nan
+    n_commits: int = 0
+    recommits: int = 0
+    wrong_commits: int = 0
+
+
+@dataclass(frozen=True)
+class Workload:
+    """The env's physical measurements that enter ``ergo`` (none of them known to a replay).
+
+    Attributes:
+        pwl: physical workload of the executed reach (Strain Index scale, dimensionless).
+        wait_s: time (s) the person waited for the robot after the reach.
+        near_misses: dips of the robot–human separation below the safety margin.
+        duration_s: the episode's duration (s), the denominator of the waiting fraction.
+    """
+
+    pwl: float = 0.0
+    wait_s: float = 0.0
+    near_misses: int = 0
+    duration_s: float = 1.0
+
+
+#: What a replay of commits without the env assumes: no physical workload, waiting or near miss
+#: (the waiting fraction is then 0 whatever the duration).
+NO_PHYSICS = Workload()
+
+
+@dataclass(frozen=True)
+class EndTerms:
+    """The end-of-episode reward terms and the workloads behind ``ergo``."""
+
+    correct: float
+    early: float
+    ergo: float
+    pwl: float
+    mwl: float
+    ti: float
+
+
+def commit_step(record: CommitRecord, target: int, t_s: float, true_target: int) -> CommitRecord:
+    """The record after a commit to `target` at `t_s` (s); committing to the current target
+    changes nothing (the same record is returned)."""
+    if target == record.commitment:
+        return record
+    return CommitRecord(
+        commitment=int(target),
+        decision_time_s=float(t_s),
+        n_commits=record.n_commits + 1,
+        recommits=record.recommits + int(record.commitment >= 0),
+        wrong_commits=record.wrong_commits + int(target != true_target),
+    )
+
+
+def recommit_term(recommits: int, weights: Mapping[str, float]) -> float:
+    """The ``recommit`` term of `recommits` changes of an earlier commitment: ``-w`` each."""
+    return -weights["recommit"] * recommits
+
+
+def decision_fraction(decision_time_s: float, reach_end_s: float) -> float:
+    """The decision time over the reach's duration (NaN without a commit)."""
+    return decision_time_s / max(reach_end_s, 1e-9)
+
+
+def end_terms(
+    record: CommitRecord,
+    true_target: int,
+    reach_end_s: float,
+    weights: Mapping[str, float],
+    workload: Workload = NO_PHYSICS,
+    alpha_ti: float = ALPHA_TI,
+) -> EndTerms:
+    r"""The end-of-episode terms (`ReachTask`'s docstring): ``correct`` $\pm w$, ``early``
+    $w\,(1 - f_d)$ if correct, ``ergo`` $-w\cdot\mathrm{TI}/100$ with
+    $\mathrm{TI} = \alpha\cdot\mathrm{PWL} + \mathrm{MWL}$ (`human_models.ergonomics`)."""
+    w = weights
+    if record.commitment == true_target:
+        frac = decision_fraction(record.decision_time_s, reach_end_s)
+        correct, early = w["correct"], w["early"] * max(0.0, 1.0 - frac)
+    else:
+        correct, early = -w["correct"], 0.0
+    pwl = float(workload.pwl)
+    mwl = mental_workload(
+        wrong_commits=record.wrong_commits,
+        recommits=record.recommits,
+        wait_s=workload.wait_s,
+        near_misses=workload.near_misses,
+        duration_s=max(workload.duration_s, 1e-6),
+    )
+    ti = tolerance_index(pwl, mwl, alpha_ti)
+    return EndTerms(correct, early, -w["ergo"] * ti / 100.0, pwl, mwl, ti)
+
+
+def episode_terms(
+    commits: Sequence[tuple[float, int]],
+    true_target: int,
+    reach_end_s: float,
+    weights: Mapping[str, float],
+    workload: Workload = NO_PHYSICS,
+) -> dict[str, float]:
+    """The env's return terms (`REWARD_TERMS`) of an episode whose commits are
+    ``(time s, target)`` in order, on a reach of `reach_end_s` s; ``conflict`` is 0 (the
+    physics decides it) and ``ergo`` has the given `workload` (default `NO_PHYSICS`)."""
+    record = CommitRecord()
+    for t_s, target in commits:
+        record = commit_step(record, int(target), float(t_s), int(true_target))
+    end = end_terms(record, int(true_target), float(reach_end_s), weights, workload)
+    terms = dict.fromkeys(REWARD_TERMS, 0.0)
+    terms.update(correct=end.correct, early=end.early, ergo=end.ergo)
+    terms["recommit"] = recommit_term(record.recommits, weights)
+    return terms
+
+
 @dataclass
 class EpisodeState:
     """Everything the task tracks in one episode."""
 
     true_target: int = 0
     reach_end_s: float = 1.0
-    commitment: int = -1  # target index, -1 = none
-    decision_time_s: float = math.nan
-    n_commits: int = 0
-    recommits: int = 0
-    wrong_commits: int = 0
+    record: CommitRecord = field(default_factory=CommitRecord)
     conflict: bool = False
     near_misses: int = 0
     below: bool = False
@@ -68,6 +196,27 @@ class EpisodeState:
     mwl: float = math.nan
     ti: float = math.nan
     terms: dict[str, float] = field(default_factory=lambda: dict.fromkeys(REWARD_TERMS, 0.0))
+
+    @property
+    def commitment(self) -> int:
+        """The committed target index, -1 = none."""
+        return self.record.commitment
+
+    @property
+    def decision_time_s(self) -> float:
+        return self.record.decision_time_s
+
+    @property
+    def recommits(self) -> int:
+        return self.record.recommits
+
+    @property
+    def wrong_commits(self) -> int:
+        return self.record.wrong_commits
+
+    @property
+    def n_commits(self) -> int:
+        return self.record.n_commits
 
 
 class ReachTask:
@@ -83,6 +232,8 @@ class ReachTask:
     - ``recommit``: $-w$ for each change of commitment.
     - ``ergo``: at the end, $-w \cdot \mathrm{TI} / 100$ with the tolerance-index proxy
       $\mathrm{TI} = \alpha \cdot \mathrm{PWL} + \mathrm{MWL}$.
+
+    The commit and end terms are `commit_step`, `recommit_term` and `end_terms`.
     """
 
     def __init__(
@@ -108,16 +259,12 @@ class ReachTask:
     def commit(self, target: int, t_s: float) -> bool:
         """Register a commit to `target` at `t_s`. Returns True if the commitment changed."""
         st = self.state
-        if target == st.commitment:
+        record = commit_step(st.record, target, t_s, st.true_target)
+        if record is st.record:
             return False
-        if st.commitment >= 0:
-            st.recommits += 1
-            st.terms["recommit"] -= self.weights["recommit"]
-        st.n_commits += 1
-        if target != st.true_target:
-            st.wrong_commits += 1
-        st.commitment = int(target)
-        st.decision_time_s = float(t_s)
+        changes = record.recommits - st.record.recommits
+        st.record = record
+        st.terms["recommit"] += recommit_term(changes, self.weights)
         return True
 
     def observe_separation(self, separation_m: float) -> None:
@@ -140,30 +287,23 @@ class ReachTask:
     @property
     def decision_fraction(self) -> float:
         st = self.state
-        return st.decision_time_s / max(st.reach_end_s, 1e-9)
+        return decision_fraction(st.decision_time_s, st.reach_end_s)
 
     def finish(self, pwl: float, duration_s: float) -> None:
-        """End of episode: correctness, earliness and the ergonomic term."""
+        """End of episode (`end_terms`): correctness, earliness and the ergonomic term, with the
+        physical workload `pwl` and the episode's `duration_s` (s)."""
         st = self.state
         if st.done:
             return
         st.done = True
-        w = self.weights
-        if self.correct:
-            st.terms["correct"] += w["correct"]
-            st.terms["early"] += w["early"] * max(0.0, 1.0 - self.decision_fraction)
-        else:
-            st.terms["correct"] -= w["correct"]
-        st.pwl = float(pwl)
-        st.mwl = mental_workload(
-            wrong_commits=st.wrong_commits,
-            recommits=st.recommits,
-            wait_s=st.wait_s,
-            near_misses=st.near_misses,
-            duration_s=max(duration_s, 1e-6),
+        workload = Workload(float(pwl), st.wait_s, st.near_misses, duration_s)
+        end = end_terms(
+            st.record, st.true_target, st.reach_end_s, self.weights, workload, self.alpha_ti
         )
-        st.ti = tolerance_index(st.pwl, st.mwl, self.alpha_ti)
-        st.terms["ergo"] -= w["ergo"] * st.ti / 100.0
+        st.terms["correct"] += end.correct
+        st.terms["early"] += end.early
+        st.terms["ergo"] += end.ergo
+        st.pwl, st.mwl, st.ti = end.pwl, end.mwl, end.ti
 
     def reward(self) -> float:
         return float(sum(self.state.terms.values()))
@@ -174,7 +314,7 @@ class ReachTask:
         st = self.state
         terms = dict(st.terms)
         nan = math.isnan
-        fraction = st.decision_time_s / max(st.reach_end_s, 1e-9)
+        fraction = decision_fraction(st.decision_time_s, st.reach_end_s)
         out = {
             "true_target": st.true_target,
             "commitment": st.commitment,
