@@ -110,7 +110,8 @@ def normalize_log(logp: np.ndarray) -> np.ndarray:
     if not np.isfinite(m):
         return np.full(logp.shape, 1.0 / logp.size)
     p = np.exp(logp - m)
-    return p / p.sum()
+    out: np.ndarray = p / p.sum()
+    return out
 
 
 @dataclass(frozen=True)
@@ -200,9 +201,14 @@ class Predictor(ABC):
     @property
     def n_targets(self) -> int:
         """Number of targets of the layout of the current reach."""
+        return self.current_layout.n_targets
+
+    @property
+    def current_layout(self) -> Layout:
+        """`layout`, the layout of the current reach (`RuntimeError` before `reset`)."""
         if self.layout is None:
             raise RuntimeError(f"{self.who}: call reset(layout) before update()")
-        return self.layout.n_targets
+        return self.layout
 
     @property
     def label(self) -> int | None:

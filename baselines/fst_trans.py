@@ -168,6 +168,13 @@ class FstTrans(nn.Module):
     N // 2 - 1 - k.
     """
 
+    # buffers (`register_buffer`), declared for the type checker
+    basis: torch.Tensor
+    coef_mean: torch.Tensor
+    coef_std: torch.Tensor
+    out_mean: torch.Tensor
+    out_std: torch.Tensor
+
     def __init__(
         self,
         n_frames: int,
@@ -232,7 +239,7 @@ class FstTrans(nn.Module):
         yn = (y - self.coef_mean) / self.coef_std if self.standardize else y
         h = self.embed(yn) + self.pos_joint[None, None] + self.pos_time[None, :, None]  # Eq. 3
         n_enc = len(self.blocks) // 2
-        skips = []
+        skips: list[torch.Tensor] = []
         for i, blk in enumerate(self.blocks):
             if i >= len(self.blocks) - n_enc:  # decoder block with a symmetric skip
                 h = h + skips[len(self.blocks) - 1 - i]

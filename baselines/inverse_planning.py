@@ -411,7 +411,7 @@ class InversePlanning(Predictor):
         x = self._tracker.step(float(frame.t), np.asarray(frame.hand, dtype=np.float64))
         if x is None:
             return self._belief
-        goals = self.layout.targets
+        goals = self.current_layout.targets
         cfg, prm = self.config, self.params
         if self._v_start is None:
             self._v_start = values(cfg, prm, costs(cfg, _rest(x[:, 0]), goals))

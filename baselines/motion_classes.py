@@ -14,7 +14,7 @@ alignment and the belief stay as they were.
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import Literal
+from typing import Literal, Protocol, cast
 
 import numpy as np
 
@@ -111,6 +111,14 @@ def quad_features(f: np.ndarray) -> np.ndarray:
     return np.concatenate([np.outer(f, f).ravel(), f, [1.0]])
 
 
+class MotionClassOptions(Protocol):
+    """The options a `MotionClassPredictor`'s config has (`PFTConfig`, `GMMConfig`)."""
+
+    features: FeatureKind
+    small_classes: SmallClasses
+    max_step: int
+
+
 class MotionClassPredictor(Predictor):
     """The online part of PFT and GMM (module docstring).
 
@@ -119,16 +127,21 @@ class MotionClassPredictor(Predictor):
     ``max_step`` (library steps the alignment may advance per frame).
     """
 
+    @property
+    def class_options(self) -> MotionClassOptions:
+        """`config`, read for the options every motion-class predictor's config has."""
+        return cast(MotionClassOptions, self.config)
+
     def _training_series(
         self, dataset: ReachDataset, minimum: int
     ) -> tuple[list[list[np.ndarray]], np.ndarray]:
         """The gap-filled (T, d) feature series of the reaches of each motion class and their
         (C,) counts; `ValueError` when a class has fewer than `minimum` reaches (unless
         ``small_classes='pool'``)."""
-        _, series = class_series(dataset, self.config.features)
+        _, series = class_series(dataset, self.class_options.features)
         counts = np.array([len(s) for s in series])
         check_class_counts(
-            counts, dataset.layout, minimum, self.config.small_classes, type(self).__name__
+            counts, dataset.layout, minimum, self.class_options.small_classes, type(self).__name__
         )
         return series, counts
 
@@ -138,9 +151,9 @@ class MotionClassPredictor(Predictor):
         layout = self.fitted_layout
         if layout is None:
             raise ValueError(f"{self.who} state needs the fitted layout")
-        self._dtw = OnlineDTW(np.maximum(lengths, 1), self.config.max_step)
+        self._dtw = OnlineDTW(np.maximum(lengths, 1), self.class_options.max_step)
         self._classes = ClassSet(layout, lengths > 0)
-        self._stream = FeatureStream(layout, self.config.features)
+        self._stream = FeatureStream(layout, self.class_options.features)
 
     @abstractmethod
     def frame_costs(self, f: np.ndarray) -> np.ndarray:

@@ -148,8 +148,8 @@ class PFT(MotionClassPredictor):
                 refs[c] = series[c][0]
                 continue
             _, aligned = align_class(series[c], cfg.align_iterations)
-            refs[c] = aligned.mean(axis=0)  # Eq. 4, mean
-            dev = aligned - refs[c][None]
+            ref = refs[c] = aligned.mean(axis=0)  # Eq. 4, mean
+            dev = aligned - ref[None]
             covs[c] = np.einsum("nli,nlj->lij", dev, dev) / (counts[c] - 1)  # Eq. 4, Σ
         full = [cv for cv in covs if cv is not None]
         pooled = np.mean([cv.mean(axis=0) for cv in full], axis=0) if full else np.zeros((d, d))
@@ -158,11 +158,14 @@ class PFT(MotionClassPredictor):
         mu = np.zeros((n_classes, ll, d))
         cov = np.tile(np.eye(d), (n_classes, ll, 1, 1))
         for c in range(n_classes):
-            if refs[c] is None:
+            ref = refs[c]
+            if ref is None:
                 continue
             n = lengths[c]
-            mu[c, :n] = refs[c]
-            cv = covs[c] if covs[c] is not None else np.broadcast_to(pooled, (n, d, d))
+            mu[c, :n] = ref
+            cv = covs[c]
+            if cv is None:
+                cv = np.broadcast_to(pooled, (n, d, d))
             cov[c, :n] = cv + cfg.reg_covar * np.eye(d)
         self._set_library(mu, cov, lengths)
 

@@ -103,7 +103,7 @@ class ConstantVelocity(_Untrained):
             return self._belief
         p = self._hist_p[-1]
         seg = v * cfg.horizon_s
-        rel = self.layout.targets - p
+        rel = self.current_layout.targets - p
         s = np.clip(rel @ seg / float(seg @ seg), 0.0, 1.0)
         d2 = np.sum((rel - s[:, None] * seg) ** 2, axis=1)
         self._belief = Belief(normalize_log(self._log_base() - 0.5 * d2 / cfg.sigma_m**2))
@@ -152,7 +152,7 @@ class NearestDirection(_Untrained):
         n = np.linalg.norm(disp)
         if n < self.config.min_displacement_m:
             return self._belief
-        to_t = self.layout.targets - self._origin
+        to_t = self.current_layout.targets - self._origin
         cos = to_t @ disp / (np.linalg.norm(to_t, axis=1) * n + 1e-12)
         self._belief = Belief(normalize_log(self._log_base() + self.config.kappa * cos))
         return self._belief

@@ -226,7 +226,7 @@ def train_lstm(
             [(cur - noisy[:, :1]) / POS_SCALE_M, (cur - prev) / STEP_SCALE_M], axis=2
         )
         padded = np.concatenate([np.repeat(noisy[:, :1], base_window - 1, axis=1), cur], axis=1)
-        base = sum(w * padded[:, k : k + tmax] for k, w in enumerate(wts))
+        base = np.asarray(sum(w * padded[:, k : k + tmax] for k, w in enumerate(wts)))
         resid = net(torch.from_numpy(x.astype(np.float32)))
         pred = torch.from_numpy(base.astype(np.float32)) + RESID_SCALE_M * resid
         err = ((pred - target) ** 2).sum(-1)

@@ -14,7 +14,7 @@ or, with ``flatten=True``, a ``Box``.
 from __future__ import annotations
 
 from collections.abc import Mapping
-from typing import Any, SupportsFloat
+from typing import TYPE_CHECKING, Any, SupportsFloat, cast
 
 import gymnasium as gym
 import numpy as np
@@ -25,6 +25,9 @@ from pettingzoo.utils.wrappers import BaseParallelWrapper
 from baselines.base import Belief, Frame, Predictor
 from baselines.commit_rules import CommitRule
 from human_models import Layout, get_layout
+
+if TYPE_CHECKING:
+    from reach_envs.env import ReachEnv
 
 
 def frames_from_info(info: dict[str, Any]) -> list[Frame]:
@@ -99,7 +102,7 @@ class PredictorObservation(gym.Wrapper, RecordConstructorArgs):
         RecordConstructorArgs.__init__(self, predictor=predictor)
         gym.Wrapper.__init__(self, env)
         self.predictor = predictor
-        self.layout: Layout = env.unwrapped.layout  # type: ignore[attr-defined]
+        self.layout: Layout = cast("ReachEnv", env.unwrapped).layout
         k = self.layout.n_targets
         extra = {
             "belief": spaces.Box(0.0, 1.0, (k,), np.float32),
@@ -203,7 +206,7 @@ class ThresholdCommit:
         are consumed by the first call."""
         self.committed = None
         self.n_frames = 0
-        self._pending = info
+        self._pending: dict[str, Any] | None = info
         if self.predictor is not None:
             layout = self.layout or get_layout(info["layout"])
             self.belief = _reset_predictor(self.predictor, layout, info)
@@ -294,6 +297,7 @@ class BeliefRankActions(gym.Wrapper, RecordConstructorArgs):
         if isinstance(space, spaces.Dict):
             self.observation_space = spaces.Dict({**space.spaces, "committed_to_top": flag})
         else:  # a 1-D Box (PredictorObservation accepts nothing else)
+            assert isinstance(space, spaces.Box) and space.dtype is not None
             low = np.concatenate([space.low, [0.0]]).astype(space.dtype)
             high = np.concatenate([space.high, [1.0]]).astype(space.dtype)
             self.observation_space = spaces.Box(low, high, dtype=space.dtype)

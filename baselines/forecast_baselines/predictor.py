@@ -10,7 +10,7 @@ from abc import abstractmethod
 from collections import deque
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass
-from typing import Any, ClassVar, Literal, get_args
+from typing import Any, ClassVar, Literal, Protocol, cast, get_args
 
 import numpy as np
 import torch
@@ -185,15 +185,15 @@ class ForecastPredictor(Predictor):
         j = np.array(frame.joints, dtype=np.float64, copy=True)
         if j.shape != (N_JOINTS, 3):
             raise ValueError(f"Frame.joints must be ({N_JOINTS}, 3) metres, got {j.shape}")
+        usable = True
         bad = ~np.isfinite(j)
         if bad.any():
             if self._last_joints is None:
-                j = None  # nothing seen yet
+                usable = False  # nothing seen yet
             else:
                 j[bad] = self._last_joints[bad]
-                if not np.all(np.isfinite(j)):
-                    j = None
-        if j is None:
+                usable = bool(np.all(np.isfinite(j)))
+        if not usable:
             probs = self._prior if self._prior is not None else np.full(self.n_targets, 1.0)
             return Belief(probs=probs / probs.sum(), forecast=self._last_forecast)
         self._last_joints = j
@@ -201,7 +201,7 @@ class ForecastPredictor(Predictor):
         if self._last_forecast is None or self._n_updates % self.config.forecast_every == 0:
             self._last_forecast = self.forecast(np.stack(self._hist))
         self._n_updates += 1
-        layout = self.layout
+        layout = self.current_layout
         hand = self._last_forecast[:, HAND_JOINT[layout.hand_side]]
         probs = intent_probs(
             hand, layout.targets, self.config.sigma_m, self.config.intent, self._prior
@@ -229,6 +229,19 @@ class ZeroVelocityPredictor(ForecastPredictor):
         return zero_velocity(padded[: self.config.history], self.config.horizon)
 
 
+class NetTrainingOptions(Protocol):
+    """The training options a `NetForecastPredictor`'s config adds to `ForecastConfig` (each
+    network's config declares them with its own defaults: `LtdGcnConfig`, `FstTransConfig`)."""
+
+    seed: int
+    epochs: int
+    batch_size: int
+    lr: float
+    lr_gamma: float
+    lr_decay_every: int
+    progress: bool
+
+
 class NetForecastPredictor(ForecastPredictor):
     """A `ForecastPredictor` backed by a torch network trained with `train_forecaster`
     (LTD-GCN here, FST-Trans in `baselines.fst_trans`). Subclasses build the network
@@ -239,6 +252,11 @@ class NetForecastPredictor(ForecastPredictor):
         self.train_loss: list[float] = []
         self.net = self._build()
 
+    @property
+    def training_options(self) -> NetTrainingOptions:
+        """`config`, read for its training options."""
+        return cast(NetTrainingOptions, self.config)
+
     @abstractmethod
     def _new_net(self) -> nn.Module:
         """A freshly initialised network for this config."""
@@ -248,20 +266,20 @@ class NetForecastPredictor(ForecastPredictor):
 
     def _build(self) -> nn.Module:
         with torch.random.fork_rng():
-            torch.manual_seed(self.config.seed)
+            torch.manual_seed(self.training_options.seed)
             net = self._new_net()
         net.eval()
         return net
 
     def _fit_windows(self, windows: np.ndarray) -> None:
-        c = self.config
+        c = self.training_options
         with torch.random.fork_rng():
             torch.manual_seed(c.seed)
             self.net = self._new_net()
             self.train_loss = train_forecaster(
                 self.net,
                 windows,
-                history=c.history,
+                history=self.config.history,
                 epochs=c.epochs,
                 batch_size=c.batch_size,
                 lr=c.lr,

@@ -4,13 +4,20 @@ numpy arrays for checkpoints."""
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 import torch
 from torch import nn
 
 from baselines.determinism import deterministic
+
+
+@runtime_checkable
+class Standardized(Protocol):
+    """A network that standardizes with data statistics (`FstTrans`), set before training."""
+
+    def set_standardization(self, inputs: torch.Tensor, truth: torch.Tensor) -> None: ...
 
 
 def joint_mpjpe_loss(pred: torch.Tensor, truth: torch.Tensor) -> torch.Tensor:
@@ -52,7 +59,7 @@ def train_forecaster(
     truth_all = torch.as_tensor(windows, dtype=torch.float32)
     hist = truth_all[:, :history]
     inp_all = torch.cat([hist, hist[:, -1:].expand(-1, windows.shape[1] - history, -1, -1)], 1)
-    if hasattr(net, "set_standardization"):  # data statistics, before the first step
+    if isinstance(net, Standardized):  # data statistics, before the first step
         net.set_standardization(inp_all, truth_all)
     opt = torch.optim.Adam(net.parameters(), lr=lr)
     milestones = list(range(lr_decay_every, max(epochs, 1), lr_decay_every))

@@ -69,20 +69,23 @@ class HintPredictor(Predictor):
         self._p: torch.Tensor | None = None
         self._lam: torch.Tensor | None = None
         self._belief: Belief | None = None
-        self._first: np.ndarray | None = None  # first valid normalized hand of the reach
+        self._first: torch.Tensor | None = None  # first valid normalized hand of the reach
 
     # -- normalization ------------------------------------------------------------------------
-    def _check_fitted(self) -> tuple[HintNet, np.ndarray, float]:
+    def _check_fitted(self) -> None:
+        self._fitted_parts()
+
+    def _fitted_parts(self) -> tuple[HintNet, np.ndarray, float]:
         if self.net is None or self.origin is None or self.scale_m is None:
             raise RuntimeError(f"{self.who}: call fit(dataset) or load(path) first")
         return self.net, self.origin, self.scale_m
 
     def _normalize_hand(self, hand: np.ndarray) -> np.ndarray:
-        _, origin, scale = self._check_fitted()
+        _, origin, scale = self._fitted_parts()
         return ((np.asarray(hand, dtype=np.float64) - origin) / scale).astype(np.float32)
 
     def _to_world(self, p: np.ndarray, lam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        _, origin, scale = self._check_fitted()
+        _, origin, scale = self._fitted_parts()
         mean = origin[:2] + scale * np.asarray(p, dtype=np.float64)
         return mean, np.asarray(lam, dtype=np.float64) / scale**2
 
@@ -109,7 +112,7 @@ class HintPredictor(Predictor):
         """The network on normalized hands `x` (B, T, 3), padded at the end; `first` (B, 1, 3)
         is the reach's first valid normalized hand (default: ``x[:, :1]``), read with
         ``inputs="hand_start"``."""
-        net, _, _ = self._check_fitted()
+        net, _, _ = self._fitted_parts()
         if self.config.inputs == "hand":
             return net(x, state)
         first = x[:, :1] if first is None else first
@@ -184,7 +187,7 @@ class HintPredictor(Predictor):
         """The whole reach in one batch: (T, 3) hand (metres, world; NaN rows = dropouts) →
         means (T, 2) in metres and precisions (T, 2, 2) in 1/m² after each frame. A dropout frame
         repeats the previous output (NaN before the first valid frame), as `update` does."""
-        self._check_fitted()
+        self._fitted_parts()
         hand = np.asarray(hand, dtype=np.float64)
         if hand.ndim != 2 or hand.shape[1] != 3:
             raise ValueError(f"hand must have shape (T, 3) in metres, got {hand.shape}")
@@ -216,10 +219,11 @@ class HintPredictor(Predictor):
 
     def _update(self, frame: Frame) -> Belief:
         """One LSTM step + dense layers + one Precision Averaging step; NaN frames are skipped."""
-        self._check_fitted()
+        self._fitted_parts()
         hand = np.asarray(frame.hand, dtype=np.float64)
         if hand.shape != (3,):
             raise ValueError(f"Frame.hand must have shape (3,) in metres, got {hand.shape}")
+        assert self._belief is not None and self._p is not None and self._lam is not None  # _reset
         if not np.all(np.isfinite(hand)):
             return self._belief
         x = torch.from_numpy(self._normalize_hand(hand)).view(1, 1, 3)
@@ -271,7 +275,7 @@ class HintPredictor(Predictor):
     # -- checkpoints --------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:
         """Weights (float32 numpy arrays, exact), normalization and loss history."""
-        net, origin, scale = self._check_fitted()
+        net, origin, scale = self._fitted_parts()
         weights = {k: v.detach().cpu().numpy().copy() for k, v in net.state_dict().items()}
         return {
             "weights": weights,

@@ -318,8 +318,10 @@ class MedirlPredictor(Predictor):
                 self._arrived |= f["goal"][:, c]
             return self._belief()
         active = ~self._arrived
-        if c != self._c:  # Eq. 9: the reward of every state entered (cells crossed too)
-            for m in self._grid_obj.line(self._c, c):
+        prev = self._c
+        assert prev is not None  # set with _c0, at the first cell
+        if c != prev:  # Eq. 9: the reward of every state entered (cells crossed too)
+            for m in self._grid_obj.line(prev, c):
                 live = ~self._arrived
                 self._sum_r[live] += f["reward"][live, m]
                 self._sum_all += f["reward"][:, m]

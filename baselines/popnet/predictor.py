@@ -33,7 +33,7 @@ CALIBRATION_SEED_OFFSET = 50_000
 
 def shipped_path() -> Path:
     """Path of the shipped population-trained checkpoint (``baselines/weights``)."""
-    return Path(str(resources.files("baselines").joinpath("weights", SHIPPED_NAME)))
+    return Path(str(resources.files("baselines").joinpath("weights").joinpath(SHIPPED_NAME)))
 
 
 @register
@@ -171,7 +171,11 @@ class PopNet(Predictor):
         if cfg.pretrain_sets >= CALIBRATION_SEED_OFFSET:
             raise ValueError(f"pretrain_sets must be < {CALIBRATION_SEED_OFFSET}")
         base = PRETRAIN_SEED + 100_000 * seed
-        kw = {"layouts": layouts, "reaches_per_set": cfg.pretrain_reaches, "perturb": perturb}
+        kw: dict[str, Any] = {
+            "layouts": layouts,
+            "reaches_per_set": cfg.pretrain_reaches,
+            "perturb": perturb,
+        }
         t0 = time.perf_counter()
         sets = population_sets(cfg.pretrain_sets, seed=base, **kw)
         groups = [pred.examples(ds) for ds in sets]
@@ -216,11 +220,12 @@ class PopNet(Predictor):
     def _update(self, frame: Frame) -> Belief:
         """One filter step, the GRU ticks the frame completes, the scorer over the K targets."""
         net = self._net()
-        assert self._enc is not None and self._belief is not None
+        enc = self._enc
+        assert enc is not None and self._belief is not None
         hand = np.asarray(frame.hand, dtype=np.float64)
         if hand.shape != (3,):
             raise ValueError(f"Frame.hand must have shape (3,) in metres, got {hand.shape}")
-        ticks, inp = self._enc.step(float(frame.t), hand)
+        ticks, inp = enc.step(float(frame.t), hand)
         if inp is None:
             return self._belief
         with torch.inference_mode():
@@ -229,9 +234,11 @@ class PopNet(Predictor):
                 out, self._h = net.encode(x, self._h)
                 self._out = out[0, -1]
             if self._t0 is None:
-                self._t0 = torch.from_numpy(self._enc.t0.astype(np.float32))  # type: ignore[union-attr]
+                assert enc.t0 is not None  # set by the step that gave the first inputs
+                self._t0 = torch.from_numpy(enc.t0.astype(np.float32))
             d = torch.from_numpy(inp.d.astype(np.float32))
             v = torch.from_numpy(inp.v.astype(np.float32))
+            assert self._out is not None  # inputs come with the frame that completes a tick
             logits = net.score(self._out, self._t0, d, v).numpy().astype(np.float64)
         logp = logits / self.temperature
         if self._prior is not None:

@@ -95,7 +95,7 @@ def all_frame_logits(
     net: PopNetModule, examples: Sequence[Example], batch_size: int = 64
 ) -> list[tuple[np.ndarray, int]]:
     """(F, K) logits at every frame of every example, with its label (one layout)."""
-    out = []
+    out: list[tuple[np.ndarray, int]] = []
     with torch.inference_mode():
         for b0 in range(0, len(examples), batch_size):
             batch = list(examples[b0 : b0 + batch_size])

@@ -3,7 +3,10 @@ default hyperparameters."""
 
 from __future__ import annotations
 
-from typing import Any
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:
+    from stable_baselines3.common.base_class import BaseAlgorithm
 
 #: SB3 algorithms by CLI name, with the action spaces they support (SB3 docs, "RL Algorithms").
 ALGOS: dict[str, str] = {
@@ -40,7 +43,7 @@ DEFAULT_HYPERPARAMS: dict[str, dict[str, Any]] = {
 TOP_HYPERPARAMS: dict[str, dict[str, Any]] = {"ppo": {"ent_coef": 0.0}, "a2c": {"ent_coef": 0.0}}
 
 
-def algo_class(algo: str) -> type:
+def algo_class(algo: str) -> type[BaseAlgorithm]:
     """The SB3 class of `algo` (a key of `ALGOS`, case-insensitive)."""
     key = algo.lower()
     if key not in ALGOS:

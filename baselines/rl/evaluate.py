@@ -9,7 +9,7 @@ import time
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import asdict
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import gymnasium as gym
 import numpy as np
@@ -31,6 +31,9 @@ from baselines.rl.runs import (
     write_record,
 )
 from human_models.stats import bootstrap_ci
+
+if TYPE_CHECKING:
+    from reach_envs.env import ReachEnv
 
 #: Threshold-rule grid swept on training episodes (top-probability threshold, earliest fraction).
 THRESHOLDS: tuple[float, ...] = (0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95)
@@ -293,7 +296,7 @@ def baseline_rows(
                 "tuned_on": f"env seeds {tune_seeds[0]}..{tune_seeds[-1]} (training seeds)",
                 "grid": grid,
             }
-        oracle = base.unwrapped
+        oracle = cast("ReachEnv", base.unwrapped)
         with phase_bar("oracle", len(test_seeds), progress) as bar:
             rows = run_episodes(base, lambda o, i: oracle.oracle_action(), test_seeds, bar=bar)
         out["oracle"] = summarize(rows, seed)
