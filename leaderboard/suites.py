@@ -41,6 +41,7 @@ from human_models.fileio import file_sha256
 from human_models.layouts import LAYOUT_NAMES
 from human_models.names import lookup
 from human_models.sensors import SENSOR_NAMES
+from leaderboard.task_protocol import OnlineSpec, SplitSpec
 
 PRIMARY_SCORE = "early_accuracy"
 PRIMARY_DOC = (
@@ -49,74 +50,10 @@ PRIMARY_DOC = (
 )
 SUITE_NAMES: tuple[str, ...] = ("quick", "standard", "recorded")
 
-SplitName = Literal["random", "subject", "target", "target+random"]
-SPLITS: tuple[str, ...] = get_args(SplitName)
 PriorName = Literal["none", "sequence"]
 PRIORS: tuple[str, ...] = get_args(PriorName)
 ConfigName = Literal["tiny", "default"]
 CONFIGS: tuple[str, ...] = get_args(ConfigName)
-
-
-@dataclass(frozen=True)
-class SplitSpec:
-    """How a task's dataset is split (`leaderboard.data.split_task`; the split seed is the task
-    seed): people held out whole, people held out for tuning, then the split of the rest.
-
-    Attributes:
-        kind: the split of the seen people's reaches: ``random`` (PFT's sub-sampling per
-            motion class), ``subject``, ``target`` (HINT's held-out targets) or
-            ``target+random``: held-out targets (``test_fraction`` of them) plus, of every seen
-            target, all but ``n_train_per_class`` reaches also in the test split (so the test
-            has seen and unseen targets, as in HINT Sec. 4).
-        n_train_per_class: training reaches per motion class (``random``, ``target+random``).
-        test_fraction: fraction of reaches (``random`` without ``n_train_per_class``), subjects
-            or targets held out.
-        unseen_people: fraction of the people held out whole: their reaches are the primary
-            test set (new people), the seen people's test reaches a second column; 0 = no
-            people held out (every test reach counts).
-        validation: fraction held out of the training part to tune the commit rule, never
-            fitted on: whole people when people are held out (and two or more remain), else
-            that fraction of each motion class's training reaches.
-    """
-
-    kind: SplitName = "random"
-    n_train_per_class: int | None = None
-    test_fraction: float = 0.5
-    unseen_people: float = 0.0
-    validation: float = 0.25
-
-    def __post_init__(self) -> None:
-        if self.kind not in SPLITS:
-            raise ValueError(f"unknown split kind {self.kind!r}; expected one of {SPLITS}")
-        if self.kind == "target+random" and self.n_train_per_class is None:
-            raise ValueError("a 'target+random' split needs n_train_per_class")
-        if not 0.0 <= self.unseen_people < 1.0:
-            raise ValueError(f"unseen_people must be in [0, 1), got {self.unseen_people}")
-        if not 0.0 < self.validation < 1.0:
-            raise ValueError(f"validation must be in (0, 1), got {self.validation}")
-
-
-@dataclass(frozen=True)
-class OnlineSpec:
-    """The online protocol in the envs (`leaderboard.online`, `leaderboard.tuning`).
-
-    Attributes:
-        n_episodes: paired test episodes of the task in all (spread evenly over its seeds; the
-            same reaches, env seeds and sensor noise for every predictor); 0 = offline only.
-        confirm_candidates: the best rules of the offline replay on the validation reaches that
-            are run in the env to pick the tuned rule.
-        confirm_episodes: validation episodes per candidate (per seed).
-    """
-
-    n_episodes: int = 50
-    confirm_candidates: int = 3
-    confirm_episodes: int = 24
-
-    def __post_init__(self) -> None:
-        if self.n_episodes < 0:
-            raise ValueError(f"n_episodes must be >= 0, got {self.n_episodes}")
-        if self.confirm_candidates < 1 or self.confirm_episodes < 1:
-            raise ValueError("confirm_candidates and confirm_episodes must be >= 1")
 
 
 #: thresholds of the offline accuracy–decision-time front (from the streamed beliefs)
@@ -201,8 +138,14 @@ class Task:
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> Task:
         """Inverse of `to_dict`."""
-        return cls(**{**d, "seeds": tuple(d["seeds"]), "split": SplitSpec(**d["split"]),
-                      "online": OnlineSpec(**d["online"])})  # fmt: skip
+        return cls(
+            **{
+                **d,
+                "seeds": tuple(d["seeds"]),
+                "split": SplitSpec(**d["split"]),
+                "online": OnlineSpec(**d["online"]),
+            }
+        )
 
 
 @dataclass(frozen=True)
@@ -257,27 +200,54 @@ _POOL = {"pft": {"small_classes": "pool"}, "gmm": {"small_classes": "pool"}}
 _NEW_PEOPLE = 1 / 3
 
 
-def _quick(name: str, layout: str, sensor: str, n_per_class: int, description: str,
-           **kw: Any) -> Task:  # fmt: skip
+def _quick(
+    name: str, layout: str, sensor: str, n_per_class: int, description: str, **kw: Any
+) -> Task:
     """A task of the quick suite: seed 0, six people of whom a third are held out whole, a
     quarter of the rest's reaches also tested (seen people), 50 paired episodes, a 240 s
     budget (unless `kw` says otherwise)."""
     people = SplitSpec("random", test_fraction=0.25, unseen_people=_NEW_PEOPLE)
     split = kw.pop("split", None) or people
     online = OnlineSpec(n_episodes=50, confirm_candidates=2, confirm_episodes=10)
-    return Task(name, layout, sensor, seeds=(0,), n_per_class=n_per_class, subjects=6,
-                split=split, description=description, online=online,
-                **{"time_budget_s": 240.0, **kw})  # fmt: skip
+    return Task(
+        name,
+        layout,
+        sensor,
+        seeds=(0,),
+        n_per_class=n_per_class,
+        subjects=6,
+        split=split,
+        description=description,
+        online=online,
+        **{"time_budget_s": 240.0, **kw},
+    )
 
 
-def _standard(name: str, layout: str, sensor: str, seeds: tuple[int, ...], n_per_class: int,
-              split: SplitSpec, description: str, **kw: Any) -> Task:  # fmt: skip
+def _standard(
+    name: str,
+    layout: str,
+    sensor: str,
+    seeds: tuple[int, ...],
+    n_per_class: int,
+    split: SplitSpec,
+    description: str,
+    **kw: Any,
+) -> Task:
     """A task of the standard suite: default configs, 12 people (a third held out whole, two
     of the rest for validation), 200 paired test episodes over the seeds."""
-    return Task(name, layout, sensor, seeds=seeds, n_per_class=n_per_class,
-                subjects=kw.pop("subjects", 12), split=split, config="default",
-                online=OnlineSpec(n_episodes=200), description=description,
-                **kw)  # fmt: skip
+    return Task(
+        name,
+        layout,
+        sensor,
+        seeds=seeds,
+        n_per_class=n_per_class,
+        subjects=kw.pop("subjects", 12),
+        split=split,
+        config="default",
+        online=OnlineSpec(n_episodes=200),
+        description=description,
+        **kw,
+    )
 
 
 QUICK = Suite(
@@ -285,23 +255,50 @@ QUICK = Suite(
     version="3",
     description="all six scenes, new people, small sizes, tiny configs of the learned baselines",
     tasks=(
-        _quick("sort_bins", "sort_bins", "vicon120", 12,
-               "PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz"),
+        _quick(
+            "sort_bins", "sort_bins", "vicon120", 12, "PFT 1-axis: 3 starts × 4 bins, Vicon 120 Hz"
+        ),
         _quick("grid_2x2", "grid_2x2", "vicon120", 36, "PFT 2-axes: 2×2 grid, Vicon 120 Hz"),
-        _quick("grid_3x3_prior", "grid_3x3", "vicon120", 12,
-               "PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
-               prior="sequence", predictor_options=_POOL, max_test=48),
-        _quick("hint_grid", "hint_grid", "depthcam30", 3,
-               "HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
-               split=SplitSpec("target", test_fraction=0.15, unseen_people=_NEW_PEOPLE),
-               predictor_options=_POOL, max_test=40, time_budget_s=300.0),
-        _quick("handover", "handover", "mediapipe30", 36,
-               "MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz"),
-        _quick("assembly", "assembly", "kinect30", 24,
-               "FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
-               predictor_options=_POOL, max_test=48, time_budget_s=300.0),
+        _quick(
+            "grid_3x3_prior",
+            "grid_3x3",
+            "vicon120",
+            12,
+            "PFT task-prior study: 3×3 grid, task sequences, fitted task prior",
+            prior="sequence",
+            predictor_options=_POOL,
+            max_test=48,
+        ),
+        _quick(
+            "hint_grid",
+            "hint_grid",
+            "depthcam30",
+            3,
+            "HINT: 176 cells, free starts, held-out targets, depth camera 30 Hz",
+            split=SplitSpec("target", test_fraction=0.15, unseen_people=_NEW_PEOPLE),
+            predictor_options=_POOL,
+            max_test=40,
+            time_budget_s=300.0,
+        ),
+        _quick(
+            "handover",
+            "handover",
+            "mediapipe30",
+            36,
+            "MEDIRL handover: 4 bowls, MediaPipe-like tracking 30 Hz",
+        ),
+        _quick(
+            "assembly",
+            "assembly",
+            "kinect30",
+            24,
+            "FST-Trans assembly: 6 places, 12-step sequences, Kinect 30 Hz",
+            predictor_options=_POOL,
+            max_test=48,
+            time_budget_s=300.0,
+        ),
     ),
-)  # fmt: skip
+)
 
 STANDARD = Suite(
     name="standard",
@@ -310,35 +307,79 @@ STANDARD = Suite(
     "configs, 200 paired episodes per task",
     tasks=(
         # PFT Sec. V-A: 10 training reaches per class (here from 6 people), repeated sub-sampling
-        _standard("pft_1axis", "sort_bins", "vicon120", (0, 1, 2), 24,
-                  SplitSpec("random", test_fraction=1 / 6, unseen_people=_NEW_PEOPLE),
-                  "PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
-                  time_budget_s=1800.0),
-        _standard("pft_2axes", "grid_2x2", "vicon120", (0, 1, 2), 50,
-                  SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
-                  "PFT 2-axes (Sec. V-B): 2×2 grid, about 12 training reaches per class",
-                  time_budget_s=1800.0),
-        _standard("pft_task_prior", "grid_3x3", "vicon120", (0, 1, 2), 18,
-                  SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
-                  "PFT task-prior study (Sec. V-C): overlapping 3×3 grid, task sequences",
-                  prior="sequence", predictor_options=_POOL, time_budget_s=1800.0),
+        _standard(
+            "pft_1axis",
+            "sort_bins",
+            "vicon120",
+            (0, 1, 2),
+            24,
+            SplitSpec("random", test_fraction=1 / 6, unseen_people=_NEW_PEOPLE),
+            "PFT 1-axis (Sec. V-A): 12 classes, 10 training reaches per class",
+            time_budget_s=1800.0,
+        ),
+        _standard(
+            "pft_2axes",
+            "grid_2x2",
+            "vicon120",
+            (0, 1, 2),
+            50,
+            SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
+            "PFT 2-axes (Sec. V-B): 2×2 grid, about 12 training reaches per class",
+            time_budget_s=1800.0,
+        ),
+        _standard(
+            "pft_task_prior",
+            "grid_3x3",
+            "vicon120",
+            (0, 1, 2),
+            18,
+            SplitSpec("random", test_fraction=0.2, unseen_people=_NEW_PEOPLE),
+            "PFT task-prior study (Sec. V-C): overlapping 3×3 grid, task sequences",
+            prior="sequence",
+            predictor_options=_POOL,
+            time_budget_s=1800.0,
+        ),
         # HINT Sec. 4: few training reaches per target, some targets never seen in training
-        _standard("hint_176", "hint_grid", "depthcam30", (0, 1), 9,
-                  SplitSpec("target+random", n_train_per_class=3, test_fraction=0.2,
-                            unseen_people=_NEW_PEOPLE),
-                  "HINT (Sec. 4): 176 targets, held-out targets, depth camera",
-                  subjects=9, predictor_options=_POOL, max_test=150, time_budget_s=3600.0),
+        _standard(
+            "hint_176",
+            "hint_grid",
+            "depthcam30",
+            (0, 1),
+            9,
+            SplitSpec(
+                "target+random", n_train_per_class=3, test_fraction=0.2, unseen_people=_NEW_PEOPLE
+            ),
+            "HINT (Sec. 4): 176 targets, held-out targets, depth camera",
+            subjects=9,
+            predictor_options=_POOL,
+            max_test=150,
+            time_budget_s=3600.0,
+        ),
         # MEDIRL Sec. IV-A: four bowls, MediaPipe hand tracking at 30 Hz
-        _standard("medirl_handover", "handover", "mediapipe30", (0, 1, 2), 50,
-                  SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
-                  "MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz", time_budget_s=3600.0),
+        _standard(
+            "medirl_handover",
+            "handover",
+            "mediapipe30",
+            (0, 1, 2),
+            50,
+            SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
+            "MEDIRL handover (Sec. IV-A): 4 bowls, MediaPipe 30 Hz",
+            time_budget_s=3600.0,
+        ),
         # FST-Trans Sec. 4.1: multi-step assembly, Azure Kinect at 30 FPS, held-out people
-        _standard("fst_assembly", "assembly", "kinect30", (0, 1), 50,
-                  SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
-                  "FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out people",
-                  predictor_options=_POOL, time_budget_s=3600.0),
+        _standard(
+            "fst_assembly",
+            "assembly",
+            "kinect30",
+            (0, 1),
+            50,
+            SplitSpec("random", test_fraction=0.5, unseen_people=_NEW_PEOPLE),
+            "FST-Trans assembly (Sec. 4.1): 12-step sequences, held-out people",
+            predictor_options=_POOL,
+            time_budget_s=3600.0,
+        ),
     ),
-)  # fmt: skip
+)
 
 #: `Task.data` of a task on a public dataset of `human_models.datasets`: this prefix + its name
 DATASET_PREFIX = "dataset:"
@@ -350,10 +391,21 @@ def _recorded(name: str, split: SplitSpec, description: str) -> Task:
     synthesized scenes)."""
     from human_models.datasets import get_entry
 
-    return Task(f"{name}_new_people", "", "none", seeds=(0, 1), n_per_class=1, split=split,
-                config="default", predictor_options=_POOL, online=OnlineSpec(n_episodes=0),
-                data=DATASET_PREFIX + name, data_sha256=get_entry(name).sha256,
-                time_budget_s=3600.0, description=description)  # fmt: skip
+    return Task(
+        f"{name}_new_people",
+        "",
+        "none",
+        seeds=(0, 1),
+        n_per_class=1,
+        split=split,
+        config="default",
+        predictor_options=_POOL,
+        online=OnlineSpec(n_episodes=0),
+        data=DATASET_PREFIX + name,
+        data_sha256=get_entry(name).sha256,
+        time_budget_s=3600.0,
+        description=description,
+    )
 
 
 RECORDED = Suite(
@@ -363,14 +415,20 @@ RECORDED = Suite(
     "held-out reaches (fetch each file first: reach-envs fetch NAME)",
     tasks=(
         # seed 0 holds actor A out (fitted on B), seed 1 actor B (fitted on A)
-        _recorded("kinect_intent", SplitSpec("random", test_fraction=0.25, unseen_people=0.5),
-                  "Kinect card making: 6 reach-and-take targets, one actor held out per seed, "
-                  "a quarter of the other's reaches per class tested (seen people)"),
-        _recorded("roag", SplitSpec("random", test_fraction=0.2, unseen_people=2 / 7),
-                  "ROAG reaching: 49 goals, 7 participants, 2 held out whole, one reach per "
-                  "goal of the other five tested (seen people)"),
+        _recorded(
+            "kinect_intent",
+            SplitSpec("random", test_fraction=0.25, unseen_people=0.5),
+            "Kinect card making: 6 reach-and-take targets, one actor held out per seed, "
+            "a quarter of the other's reaches per class tested (seen people)",
+        ),
+        _recorded(
+            "roag",
+            SplitSpec("random", test_fraction=0.2, unseen_people=2 / 7),
+            "ROAG reaching: 49 goals, 7 participants, 2 held out whole, one reach per "
+            "goal of the other five tested (seen people)",
+        ),
     ),
-)  # fmt: skip
+)
 
 SUITES: dict[str, Suite] = {"quick": QUICK, "standard": STANDARD, "recorded": RECORDED}
 

@@ -18,7 +18,8 @@ from leaderboard.entries import Entry
 from leaderboard.online import _Never, _Oracle, paired_episodes
 from leaderboard.runner import run_suite
 from leaderboard.sandbox import FactorySpec
-from leaderboard.suites import QUICK, OnlineSpec, Suite
+from leaderboard.suites import QUICK, Suite
+from leaderboard.task_protocol import OnlineSpec
 from leaderboard.tuning import tune_rule
 
 pytestmark = pytest.mark.slow  # paired episodes of every scene

@@ -17,7 +17,8 @@ import pytest
 
 from leaderboard import wire
 from leaderboard.failures import SubmissionFailure
-from leaderboard.suites import OnlineSpec, SplitSpec, Suite, Task
+from leaderboard.suites import Suite, Task
+from leaderboard.task_protocol import OnlineSpec, SplitSpec
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::DeprecationWarning"),
