@@ -97,7 +97,7 @@ def admissible(records: list[dict[str, Any]]) -> tuple[list[dict[str, Any]], lis
     return keep, notes
 
 
-def _row_key(rec: dict[str, Any]) -> tuple[str, str]:
+def _row_key(rec: Mapping[str, Any]) -> tuple[str, str]:
     return str(rec["name"]), str((rec.get("predictor") or {}).get("target", ""))
 
 
@@ -422,7 +422,7 @@ def board_rank(records: list[dict[str, Any]], rec: Mapping[str, Any]) -> tuple[T
     records, _ = admissible(list(records))
     s = rec["suite"]
     recs = group_results(records).get((str(s["name"]), str(s["version"]), str(s["hash"])), [])
-    shown = next((r for r in recs if _row_key(r) == _row_key(rec)), None)
+    shown: Mapping[str, Any] | None = next((r for r in recs if _row_key(r) == _row_key(rec)), None)
     if shown is None:
         shown, recs = rec, sorted([*recs, dict(rec)], key=rank_key)
     table = _sections(recs)[0]

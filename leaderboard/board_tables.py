@@ -16,6 +16,7 @@ for what it lacks, so records of every suite version render.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable, Mapping, Sequence
 from typing import Any
@@ -88,7 +89,9 @@ def is_policy(block: Mapping[str, Any]) -> bool:
 
 def offline_ok(block: Mapping[str, Any] | None) -> bool:
     """The block was scored and has the offline scores."""
-    return bool(block) and block.get("status") == "ok" and not is_policy(block)
+    return (
+        block is not None and bool(block) and block.get("status") == "ok" and not is_policy(block)
+    )
 
 
 def online_stats(block: Mapping[str, Any] | None) -> dict[str, Any]:
@@ -187,6 +190,11 @@ def _early_header(header: list[str], recs: Sequence[Record]) -> list[str]:
     return [new if h == "early acc. % (95 % CI)" and people_held_out(recs) else h for h in header]
 
 
+def _m4_mean(block: Mapping[str, Any], key: str) -> Any:
+    """The mean of the block's M4 score `key` (None when missing)."""
+    return ((block.get("m4") or {}).get(key) or {}).get("mean")
+
+
 def _mean_over(rec: Record, tasks: Sequence[str], get: Callable[[Mapping], Any]) -> float | None:
     """Mean of `get(block)` over the record's offline-scored tasks (None if any lacks it)."""
     vals = [get(b) for t in tasks if offline_ok(b := rec["tasks"].get(t))]
@@ -255,10 +263,7 @@ def _offline_summary(rec: Record, tasks: Sequence[str]) -> list[str]:
         ),
         [],
     )
-    m4 = [
-        _mean_over(rec, tasks, lambda b, k=k: ((b.get("m4") or {}).get(k) or {}).get("mean"))
-        for k in m4_keys
-    ]
+    m4 = [_mean_over(rec, tasks, functools.partial(_m4_mean, key=k)) for k in m4_keys]
     return [
         _early(rec),
         fmt(_mean_over(rec, tasks, _mean_of("primary_seen_people"))),
@@ -322,9 +327,9 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
             order = -v if math.isfinite(v) else math.inf
             keyed.append(((False, 0, order, "\uffff"), True, cells))  # after equal scores
     rows, rank = [], 0
-    for key, ref, cells in sorted(keyed, key=lambda kc: kc[:2]):
-        rank += 0 if ref or key[0] else 1
-        rows.append([DASH if key[0] else ("ref" if ref else str(rank)), *cells])
+    for key, is_ref, cells in sorted(keyed, key=lambda kc: kc[:2]):
+        rank += 0 if is_ref or key[0] else 1
+        rows.append([DASH if key[0] else ("ref" if is_ref else str(rank)), *cells])
     return ("Overall", _early_header(header, recs), rows)
 
 
@@ -390,7 +395,7 @@ def _reference_rows(refs: Mapping[str, float]) -> list[tuple[float, list[str]]]:
 def commit_table(recs: Sequence[Record], task: str) -> Table:
     """One task's commit table: rows by the task's commit score (rows without one after, in
     the group's order), with the reference rows and their mean returns R_none and R_oracle."""
-    keyed = []
+    keyed: list[tuple[tuple[bool, float, float], list[str]]] = []
     for i, r in enumerate(recs):
         if b := r["tasks"].get(task):
             v = task_commit(b)

@@ -421,7 +421,8 @@ class SuiteResult:
             "tasks": tasks,
             "overall": overall,
         }
-        return to_jsonable(record, digits=RECORD_DIGITS)
+        out: dict[str, Any] = to_jsonable(record, digits=RECORD_DIGITS)
+        return out
 
 
 def isolation_held(blocks: Iterable[Mapping[str, Any]]) -> dict[str, bool]:

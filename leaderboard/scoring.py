@@ -18,7 +18,8 @@ from human_models.data import ReachDataset
 from leaderboard.commit_score import Episode, OnlineResult
 from leaderboard.data import TaskData
 from leaderboard.offline import M4_FRACTIONS, OfflineResult, tie_correct
-from leaderboard.results import FrontPoint, Latency, PerReach, Reliability, TaskResult, mean_ci
+from leaderboard.reliability import Reliability
+from leaderboard.results import FrontPoint, Latency, PerReach, TaskResult, mean_ci
 from leaderboard.suites import FRONT_THRESHOLDS, Task
 
 #: every k-th forecast is kept for MPJPE/FDE (memory)
