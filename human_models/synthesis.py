@@ -22,11 +22,15 @@ from human_models.body import BodyModel, skeleton_from_hand
 from human_models.body.vectors import rot_z
 from human_models.data import ReachDataset, ReachTrajectory
 from human_models.layouts import Layout, get_layout, scene_rules
+from human_models.minimum_jerk import minimum_jerk, minimum_jerk_retarget, via_point_path
 from human_models.population import Population, SubjectProfile, get_population, make_subjects
 from human_models.prior import procedure_sample
 
 __all__ = [
     "ACT_DWELL_S",
+    "DURATION_JITTER_RANGE",
+    "MIN_REACH_S",
+    "START_HEIGHT_SD_M",
     "Population",
     "SubjectProfile",
     "Variability",
@@ -45,6 +49,13 @@ __all__ = [
 # Pérez-D'Arpino & Shah 2015, Sec. V).
 FITTS_A_S = 0.40
 FITTS_B_S_PER_BIT = 0.20
+#: Clip of a trial's movement-time jitter factor (1 + N(0, `Variability.duration_frac`)), our
+#: choice: about ±3 SD of the default 10 %.
+DURATION_JITTER_RANGE = (0.7, 1.4)
+#: Shortest movement time (s) of a synthesized reach, our choice.
+MIN_REACH_S = 0.35
+#: SD (m) of a free start's height jitter around the rest start (`_reach_ends`), our choice.
+START_HEIGHT_SD_M = 0.005
 
 
 @dataclass(frozen=True)
@@ -72,108 +83,6 @@ def fitts_duration_s(distance_m: float, width_m: float, speed_factor: float = 1.
     """Fitts' law movement time MT = a + b·log2(2D/W) (seconds), times the speed factor."""
     index_bits = math.log2(max(2.0 * distance_m / max(width_m, 1e-3), 1.0))
     return speed_factor * (FITTS_A_S + FITTS_B_S_PER_BIT * index_bits)
-
-
-def minimum_jerk(p0: np.ndarray, p1: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Minimum-jerk point-to-point path at normalized times `s` in [0, 1] (Flash & Hogan 1985):
-    p0 + (p1 - p0)(10s³ - 15s⁴ + 6s⁵). Returns (len(s), D)."""
-    s = np.clip(np.asarray(s, dtype=np.float64), 0.0, 1.0)[:, None]
-    shape = s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
-    return np.asarray(p0)[None, :] + (np.asarray(p1) - np.asarray(p0))[None, :] * shape
-
-
-def _via_coefficients(
-    p0: np.ndarray, pv: np.ndarray, p1: np.ndarray, duration_s: float, via_time_s: float
-) -> tuple[np.ndarray, np.ndarray]:
-    """Coefficients (6, D) of the two quintics of the via-point minimum-jerk path.
-
-    Piece 1 on [0, t1] and piece 2 on [t1, T], each in local time; conditions: rest at both ends
-    (position, velocity, acceleration), both pieces through the via point, and velocity,
-    acceleration, jerk and snap continuous at t1 (Flash & Hogan 1985, Appendix).
-    """
-    t1, t2 = via_time_s, duration_s - via_time_s
-
-    def rows(tau: float) -> np.ndarray:
-        # derivatives 0..4 of [1, t, t², t³, t⁴, t⁵] at t = tau
-        pw = np.array([tau**k for k in range(6)])
-        out = np.zeros((5, 6))
-        for d in range(5):
-            for k in range(d, 6):
-                out[d, k] = math.factorial(k) / math.factorial(k - d) * pw[k - d]
-        return out
-
-    a = np.zeros((12, 12))
-    r0, r1, r2 = rows(0.0), rows(t1), rows(t2)
-    a[0:3, 0:6] = r0[0:3]  # piece 1 at rest at p0
-    a[3, 0:6] = r1[0]  # piece 1 reaches the via point
-    a[4, 6:12] = r0[0]  # piece 2 starts at the via point
-    a[5:9, 0:6] = r1[1:5]  # continuity of derivatives 1..4
-    a[5:9, 6:12] = -r0[1:5]
-    a[9:12, 6:12] = r2[0:3]  # piece 2 at rest at p1
-    b = np.zeros((12, p0.size))
-    b[0], b[3], b[4], b[9] = p0, pv, pv, p1
-    coef = np.linalg.solve(a, b)
-    return coef[0:6], coef[6:12]
-
-
-def via_point_path(
-    p0: np.ndarray,
-    pv: np.ndarray,
-    p1: np.ndarray,
-    duration_s: float,
-    via_time_s: float,
-    t: np.ndarray,
-) -> np.ndarray:
-    """Minimum-jerk path from rest at p0 through pv (at `via_time_s`) to rest at p1.
-
-    Args:
-        t: (T,) times in seconds in [0, duration_s].
-    Returns:
-        (T, 3) positions in metres.
-    """
-    c1, c2 = _via_coefficients(
-        np.asarray(p0, float), np.asarray(pv, float), np.asarray(p1, float), duration_s, via_time_s
-    )
-    t = np.asarray(t, dtype=np.float64)
-    first = t <= via_time_s
-    tau = np.where(first, t, t - via_time_s)
-    powers = tau[:, None] ** np.arange(6)[None, :]
-    return np.where(first[:, None], powers @ c1, powers @ c2)
-
-
-def minimum_jerk_retarget(
-    p0: np.ndarray,
-    v0: np.ndarray,
-    a0: np.ndarray,
-    p1: np.ndarray,
-    duration_s: float,
-    t: np.ndarray,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Minimum-jerk path from an arbitrary state (p0, v0, a0) to rest at p1 in `duration_s`.
-
-    The quintic that minimizes jerk with these six boundary conditions (Flash & Hogan 1985); used
-    when a person re-targets mid-reach (e.g. to meet the robot's gripper at a handover point).
-
-    Args:
-        t: (n,) times in seconds since the switch, clipped to [0, duration_s].
-    Returns:
-        positions (n, 3) in metres and velocities (n, 3) in m/s.
-    """
-    if duration_s <= 0:
-        raise ValueError(f"duration_s must be > 0, got {duration_s}")
-    p0, v0, a0, p1 = (np.asarray(x, dtype=np.float64) for x in (p0, v0, a0, p1))
-    T = duration_s
-    d = p1 - p0 - v0 * T - 0.5 * a0 * T**2
-    # c3..c5 from the end conditions p(T) = p1, v(T) = 0, a(T) = 0
-    m = np.array(
-        [[T**3, T**4, T**5], [3 * T**2, 4 * T**3, 5 * T**4], [6 * T, 12 * T**2, 20 * T**3]]
-    )
-    rhs = np.stack([d, -v0 - a0 * T, -a0])
-    c345 = np.linalg.solve(m, rhs)
-    tt = np.clip(np.asarray(t, dtype=np.float64), 0.0, T)[:, None]
-    pos = p0 + v0 * tt + 0.5 * a0 * tt**2 + c345[0] * tt**3 + c345[1] * tt**4 + c345[2] * tt**5
-    vel = v0 + a0 * tt + 3 * c345[0] * tt**2 + 4 * c345[1] * tt**3 + 5 * c345[2] * tt**4
-    return pos, vel
 
 
 def _disc(rng: np.random.Generator, radius: float) -> np.ndarray:
@@ -207,7 +116,7 @@ def _reach_ends(
     layout's start disc (and ±5 mm in height) unless given, the end in the target's area."""
     if start_pos is None:
         p0 = rest + _disc(rng, layout.start_radius_m)
-        p0[2] += rng.normal(0.0, 0.005)
+        p0[2] += rng.normal(0.0, START_HEIGHT_SD_M)
     else:
         p0 = np.asarray(start_pos, dtype=np.float64).copy()
     p1 = layout.targets[target] + end_frac * _disc(rng, 0.8 * layout.target_radius_m[target])
@@ -277,6 +186,36 @@ def _dwell(
     return np.concatenate([t, t[-1] + td]), np.vstack([hand, p1 + wob])
 
 
+def _checked_start(layout: Layout, rng: np.random.Generator, target: int, start: int | None) -> int:
+    """The start index (drawn when None); an out-of-range target or start raises."""
+    if not 0 <= target < layout.n_targets:
+        raise ValueError(f"target {target} out of range for {layout.name!r} (K={layout.n_targets})")
+    if start is None:
+        start = int(rng.integers(layout.n_starts))
+    if not 0 <= start < layout.n_starts:
+        raise ValueError(f"start {start} out of range for {layout.name!r} (S={layout.n_starts})")
+    return start
+
+
+def _movement_time_s(
+    layout: Layout,
+    rng: np.random.Generator,
+    target: int,
+    p0: np.ndarray,
+    p1: np.ndarray,
+    subject: SubjectProfile,
+    var: Variability,
+) -> float:
+    """The movement time (s) from `p0` to `p1`: Fitts' law for the target's width at the
+    subject's speed, times the trial's jitter (clipped to `DURATION_JITTER_RANGE`), at least
+    `MIN_REACH_S`."""
+    dist = float(np.linalg.norm(p1 - p0))
+    width = 2.0 * float(layout.target_radius_m[target])
+    duration = fitts_duration_s(dist, width, subject.speed_factor)
+    duration *= float(np.clip(1.0 + rng.normal(0.0, var.duration_frac), *DURATION_JITTER_RANGE))
+    return max(duration, MIN_REACH_S)
+
+
 def sample_reach(
     layout: Layout | str,
     rng: np.random.Generator,
@@ -303,32 +242,28 @@ def sample_reach(
     layout = get_layout(layout)
     var = variability or Variability()
     subject = subject or SubjectProfile("s00")
-    if not 0 <= target < layout.n_targets:
-        raise ValueError(f"target {target} out of range for {layout.name!r} (K={layout.n_targets})")
     rate = float(rate_hz or layout.rate_hz)
-    if start is None:
-        start = int(rng.integers(layout.n_starts))
-    if not 0 <= start < layout.n_starts:
-        raise ValueError(f"start {start} out of range for {layout.name!r} (S={layout.n_starts})")
+    start = _checked_start(layout, rng, target, start)
     place, rest = subject_place(layout, start, subject)
     p0, p1 = _reach_ends(layout, rng, target, rest, start_pos, var.end_frac)
-    dist = float(np.linalg.norm(p1 - p0))
-    width = 2.0 * float(layout.target_radius_m[target])
-    duration = fitts_duration_s(dist, width, subject.speed_factor)
-    duration *= float(np.clip(1.0 + rng.normal(0.0, var.duration_frac), 0.7, 1.4))
+    duration = _movement_time_s(layout, rng, target, p0, p1, subject, var)
     pv, via_s = _via_point(layout, rng, p0, p1, subject, var)
     onset = var.onset_speed_frac * subject.onset_scale if start_pos is None else 0.0
     t, hand, duration, via_time_s = _hand_path(
-        p0, pv, p1, max(duration, 0.35), via_s, rate, subject.speed_skew, onset
+        p0, pv, p1, duration, via_s, rate, subject.speed_skew, onset
     )
     if dwell_s > 0:
         t, hand = _dwell(t, hand, p1, dwell_s, rate)
     base = place + _disc(rng, var.base_m)
     body = BodyModel.from_height(subject.height_m, hand_side=subject.hand_side)
     motion = skeleton_from_hand(
-        hand, body, base, posture=layout.posture, yaw_rad=subject.turn_rad,
+        hand,
+        body,
+        base,
+        posture=layout.posture,
+        yaw_rad=subject.turn_rad,
         elbow_habit_rad=subject.elbow_habit_rad,
-    )  # fmt: skip
+    )
     meta = {
         "source": "synth",
         "rate_hz": rate,
@@ -404,6 +339,38 @@ def _plan(
     return plan
 
 
+def _plan_reach(
+    layout: Layout,
+    item: dict,
+    rng: np.random.Generator,
+    subject: SubjectProfile,
+    rate: float,
+    prev_end: np.ndarray | None,
+    variability: Variability | None,
+) -> ReachTrajectory:
+    """The clean reach of one `_plan` entry at `rate` (Hz); in a continuous task
+    (`chained_starts`) it starts where the previous one ended (`prev_end`, m) and acts at
+    the target for a drawn time (`ACT_DWELL_S`)."""
+    start_pos, dwell = None, 0.0
+    if layout.sequences and scene_rules(layout).chained_starts:
+        start_pos = prev_end if item["step"] > 0 else None
+        dwell = float(rng.uniform(*ACT_DWELL_S))
+    tr = sample_reach(
+        layout,
+        rng,
+        target=item["target"],
+        start=item["start"],
+        subject=subject,
+        rate_hz=rate,
+        start_pos=start_pos,
+        variability=variability,
+        dwell_s=dwell,
+    )
+    if layout.sequences:
+        tr = tr.replace(meta={**tr.meta, "sequence": item["sequence"], "step": item["step"]})
+    return tr
+
+
 def synthesize(
     layout: Layout | str,
     n_per_class: int = 20,
@@ -447,24 +414,14 @@ def synthesize(
     pop = get_population(population)
     profiles = _profiles(subjects, subj_seq, layout, pop)
     plan = _plan(layout, n_per_class, n_sequences, p_follow, reach_seq)
-    chained = layout.sequences and scene_rules(layout).chained_starts
     children = reach_seq.spawn(len(plan) + 1)[1:]
     trajs: list[ReachTrajectory] = []
     prev_end: np.ndarray | None = None
     for i, (item, child) in enumerate(zip(plan, children, strict=True)):
         rng = np.random.default_rng(child)
         subject = profiles[(item["sequence"] if layout.sequences else i) % len(profiles)]
-        start_pos, dwell = None, 0.0
-        if chained:  # each reach starts where the last one ended, then acts
-            start_pos = prev_end if item["step"] > 0 else None
-            dwell = float(rng.uniform(*ACT_DWELL_S))
-        tr = sample_reach(
-            layout, rng, target=item["target"], start=item["start"], subject=subject,
-            rate_hz=rate, start_pos=start_pos, variability=variability, dwell_s=dwell,
-        )  # fmt: skip
+        tr = _plan_reach(layout, item, rng, subject, rate, prev_end, variability)
         prev_end = tr.hand[-1]
-        if layout.sequences:
-            tr = tr.replace(meta={**tr.meta, "sequence": item["sequence"], "step": item["step"]})
         if sensor_preset is not None:
             tr = apply_sensor(tr, sensor_preset, rng)
         trajs.append(tr)
