@@ -29,9 +29,14 @@ import numpy as np
 from human_models.layouts import SCENES, Layout, get_layout
 from human_models.population import Population
 from human_models.sensors import SENSORS
-from human_models.synthesis import fitts_duration_s
+from human_models.synthesis import (
+    DURATION_JITTER_RANGE,
+    MIN_REACH_S,
+    START_HEIGHT_SD_M,
+    fitts_duration_s,
+)
 from reach_envs.source import CHAINED_START_LIFT_M
-from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_REWARD_WEIGHTS
+from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_REWARD_WEIGHTS, CommitRecord, end_terms
 
 #: Every env id, in the scene table's order.
 ENV_IDS: tuple[str, ...] = tuple(s.env_id for s in SCENES)
@@ -57,25 +62,25 @@ ENV_LAYOUTS: dict[str, str] = {
 #: Fraction of the best return (`REWARD_THRESHOLD`).
 REWARD_THRESHOLD_FRACTION = 0.8
 #: The spec's ``reward_threshold``: `REWARD_THRESHOLD_FRACTION` of ``correct + early`` (the
-#: return of a correct commit at the first frame, nothing lost to conflict, re-commit or TI).
-_BEST_RETURN = DEFAULT_REWARD_WEIGHTS["correct"] + DEFAULT_REWARD_WEIGHTS["early"]
+#: return of a correct commit at the first frame, nothing lost to conflict, re-commit or TI),
+#: from the env's own end terms.
+_BEST = end_terms(CommitRecord(0, 0.0, 1), 0, 1.0, DEFAULT_REWARD_WEIGHTS)
+_BEST_RETURN = _BEST.correct + _BEST.early
 REWARD_THRESHOLD = round(REWARD_THRESHOLD_FRACTION * _BEST_RETURN, 6)
 
 # Bounds of the synthesized reaches (`human_models.synthesis.sample_reach`, the default
 # `Population` of the env's subject pool):
-#: the movement-time jitter factor is clipped to [0.7, 1.4] (`sample_reach`)
-DURATION_JITTER_MAX = 1.4
-#: a person's heading is clipped to ±0.5 rad (`Population.sample`)
+#: the movement-time jitter factor's upper clip (`sample_reach`)
+DURATION_JITTER_MAX = DURATION_JITTER_RANGE[1]
+#: a person's heading is clipped to ±0.5 rad (`Population.sample`, which has no name for it)
 TURN_MAX_RAD = 0.5
 #: z-score bound of a person's log-normal speed factor (exp(4 · 0.15) = 1.82; a person slower
 #: than that is a 3e-5 draw, and the env's reset check catches it)
 SPEED_Z_MAX = 4.0
 #: the speed factor of that slowest person
 SLOWEST_SPEED_FACTOR = math.exp(SPEED_Z_MAX * Population().log_speed_sd)
-#: bound (m) of the start's height jitter (4 SD of its 5 mm, `_reach_ends`)
-START_HEIGHT_JITTER_M = 0.02
-#: shortest synthesized movement time (s) (`sample_reach`)
-MIN_REACH_S = 0.35
+#: bound (m) of the start's height jitter: 4 SD of `START_HEIGHT_SD_M` (`_reach_ends`)
+START_HEIGHT_JITTER_M = 4.0 * START_HEIGHT_SD_M
 
 
 class EpisodeLimitWarning(UserWarning):
