@@ -1,5 +1,4 @@
-"""Leftovers of jails whose parent process is gone: their temporary folders and cgroups, named
-``reach-sandbox-PID-...``, found and removed (Linux; only the standard library)."""
+"""The sweep of stale jails: folders and cgroups of jails whose parent process is gone."""
 
 from __future__ import annotations
 
