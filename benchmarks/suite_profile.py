@@ -106,26 +106,25 @@ def _per_entry(fn: Callable[..., Any], part: str, prof: Profile) -> Callable[...
 
 def instrument(prof: Profile) -> None:
     """Put the timers of `PARTS` around the leaderboard's functions (this process only)."""
-    from leaderboard import online, runner, sandbox, tuning
+    from leaderboard import online, predictor_cell, sandbox, tuning
 
     last: dict[str, Any] = {}
-    prepare = runner.prepare_task
+    prepare = predictor_cell.prepare_task
 
     def prepared(*args: Any, **kwargs: Any) -> Any:
         with prof.part("data"):
             last["data"] = prepare(*args, **kwargs)
         return last["data"]
 
-    runner.prepare_task = prepared
-    online.prepare_task = prepared
-    runner.run_seed_cell = _per_entry(runner.run_seed_cell, "other", prof)
-    runner.assemble_task = _per_entry(runner.assemble_task, "scoring", prof)
+    predictor_cell.prepare_task = prepared
+    predictor_cell.run_seed_cell = _per_entry(predictor_cell.run_seed_cell, "other", prof)
+    predictor_cell.assemble_task = _per_entry(predictor_cell.assemble_task, "scoring", prof)
 
-    def stream_label(sb: Any, entry: Any, reaches: Any, priors: Any) -> str:
+    def stream_label(sb: Any, reaches: Any, priors: Any = None) -> str:
         data = last.get("data")
         return "validation stream" if data is not None and reaches is data.val else "test stream"
 
-    _wrap(runner, "_stream", stream_label, prof)
+    _wrap(sandbox.SandboxedPredictor, "stream", stream_label, prof)
     _wrap(sandbox.SandboxedPredictor, "fit", lambda *a, **k: "fit", prof)
     _wrap(sandbox.SandboxedPredictor, "_call", lambda *a, **k: "sandbox calls", prof)
     _wrap(tuning, "replay_returns", lambda *a, **k: "rule replay", prof)

@@ -20,7 +20,7 @@ _EXPORTS = {
     "TaskData": "leaderboard.data",
     "run_suite": "leaderboard.runner",
     "run_task": "leaderboard.runner",
-    "close_warm": "leaderboard.runner",
+    "close_warm": "leaderboard.predictor_cell",
     "pft_surface": "leaderboard.surface",
     "bootstrap_ci": "human_models.stats",
     "TaskResult": "leaderboard.results",

@@ -186,10 +186,11 @@ def code_version() -> str:
 
 def _module_path(module: str) -> Path | None:
     """Where `module`'s code is (its top-level package folder or module file), looked up on
-    ``sys.path`` without importing anything (a submission never runs in the driver)."""
+    ``sys.path`` without importing anything (a submission never runs in the driver); a path
+    is a file submission's module or a policy's run folder."""
     if module.endswith(".py") or "/" in module or os.sep in module:
         p = Path(module)
-        return p if p.is_file() else None
+        return p if p.is_file() or (p.is_dir() and not module.endswith(".py")) else None
     top = module.split(".")[0]
     for base in sys.path:
         for cand in (Path(base or ".") / top, Path(base or ".") / f"{top}.py"):
@@ -203,10 +204,10 @@ def entry_code(entry: Entry) -> str | None:
     `code_version`), the files of a submission's package, of a file submission's whole folder
     (the helpers it imports) or of a policy's run folder otherwise; None when they cannot be
     found (such cells are never cached)."""
-    if entry.kind == "builtin":
+    if entry.trusted:
         return ""
     module = entry.spec.target.rpartition(":")[0]
-    path = Path(module) if entry.kind == "policy" else _module_path(module)
+    path = _module_path(module)
     if path is None or not path.exists():
         return None
     if path.is_file() and (module.endswith(".py") or "/" in module or os.sep in module):
@@ -232,7 +233,7 @@ def cell_key(
     code = entry_code(entry)
     if code is None:
         return None
-    spec = entry.spec_for(task) if entry.kind != "policy" else entry.spec
+    spec = entry.spec_for(task)
     blob = json.dumps(
         {
             "format": CELL_FORMAT,
@@ -259,9 +260,9 @@ def make_cells(
     out = []
     for e in entries:
         for t in suite.tasks:
-            seeds: Sequence[int | None] = [None] if e.kind == "policy" else list(t.seeds)
             out += [
-                Cell(e, t, s, cell_key(e, t, s, suite, online=online, seal=seal)) for s in seeds
+                Cell(e, t, s, cell_key(e, t, s, suite, online=online, seal=seal))
+                for s in e.cell_seeds(t)
             ]
     return out
 

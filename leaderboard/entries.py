@@ -50,6 +50,20 @@ class Entry:
     kind: str = "submission"
 
     @property
+    def trusted(self) -> bool:
+        """A built-in: trusted code (it shares a warm sandbox and streams a reach per message)."""
+        return self.kind == "builtin"
+
+    @property
+    def is_policy(self) -> bool:
+        """A trained RL run (scored on its paired test episodes only)."""
+        return self.kind == "policy"
+
+    def cell_seeds(self, task: Task) -> list[int | None]:
+        """The cells of `task` for this entry: one per task seed, one (None) for a policy."""
+        return [None] if self.is_policy else list(task.seeds)
+
+    @property
     def reference(self) -> str | None:
         """What a reference row stands for (``upper bound``, ``chance``), else None."""
         b = self.spec.builtin_name
@@ -57,7 +71,7 @@ class Entry:
 
     def spec_for(self, task: Task) -> FactorySpec:
         """The factory for `task`: built-ins get the task's config choice and options."""
-        b = self.spec.builtin_name
+        b = self.spec.builtin_name if not self.is_policy else None
         if b is None:
             return self.spec
         return FactorySpec(

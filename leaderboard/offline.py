@@ -384,12 +384,34 @@ def evaluate_offline(
         from tqdm import tqdm
 
         iterator = tqdm(iterator, total=n, desc=f"evaluate {name}")
-    rows, latencies = [], []
+    beliefs, latencies = [], []
     for i, traj in iterator:
         start = traj.start if (pass_start and traj.start >= 0) else None
         probs, lat = _stream(predictor, layout, traj, i, start, _prior_for(priors, i, traj))
+        beliefs.append(probs)
         latencies.append(lat)
-        rows.append(_score(probs, traj, grid))
+    meta = {
+        "config": getattr(predictor, "config", None) and predictor.config.to_dict(),
+        "pass_start": pass_start,
+        "priors": priors is not None,
+    }
+    return score_beliefs(name, beliefs, latencies, test_dataset, meta=meta, grid=grid)
+
+
+def score_beliefs(
+    name: str,
+    beliefs: Sequence[np.ndarray],
+    latency_ms: Sequence[np.ndarray],
+    test_dataset: ReachDataset,
+    *,
+    meta: dict[str, Any],
+    grid: np.ndarray | None = None,
+) -> OfflineResult:
+    """The `OfflineResult` of beliefs already streamed: per reach of `test_dataset` its (T, K)
+    probabilities and (T,) update latencies (ms); `meta` as `evaluate_offline` records it."""
+    grid = CURVE_GRID.copy() if grid is None else np.asarray(grid, dtype=np.float64)
+    n = len(test_dataset)
+    rows = [_score(p, traj, grid) for p, traj in zip(beliefs, test_dataset, strict=True)]
     shapes = {"curve_time": (n, grid.size), "curve_distance": (n, grid.size)}
     shapes.update({k: (n, RELIABILITY_BINS) for k in _PER_REACH if k.startswith("rel_")})
     out = {
@@ -398,100 +420,11 @@ def evaluate_offline(
     }
     return OfflineResult(
         predictor=name,
-        layout=layout.name,
+        layout=test_dataset.layout.name,
         targets=test_dataset.targets,
         classes=test_dataset.motion_classes(),
-        update_ms=np.concatenate(latencies) if latencies else np.zeros(0),
+        update_ms=np.concatenate(latency_ms) if len(latency_ms) else np.zeros(0),
         grid=grid,
-        meta={
-            "config": getattr(predictor, "config", None) and predictor.config.to_dict(),
-            "pass_start": pass_start,
-            "priors": priors is not None,
-        },
+        meta=meta,
         **out,
-    )
-
-
-@dataclass
-class PerformanceSurface:
-    """PFT's performance surface (Fig. 5a): accuracy over (training-set size, fraction of the
-    reach).
-
-    Attributes:
-        train_sizes: (S,) training reaches per motion class.
-        grid: (G,) fractions of the reach (by time).
-        accuracy: (S, G) mean correctness over all libraries and test reaches.
-        per_library: (S, n_libraries, G) mean correctness of each random library.
-        results: per size, the concatenated `OfflineResult` of all its libraries.
-    """
-
-    train_sizes: np.ndarray
-    grid: np.ndarray
-    accuracy: np.ndarray
-    per_library: np.ndarray
-    results: list[OfflineResult]
-
-    def sem(self) -> np.ndarray:
-        """(S, G) standard error of the mean over libraries."""
-        n = self.per_library.shape[1]
-        return (
-            self.per_library.std(axis=1, ddof=1) / np.sqrt(n)
-            if n > 1
-            else np.zeros_like(self.accuracy)
-        )
-
-    def at(self, fraction: float) -> np.ndarray:
-        """(S,) % accuracy at a fraction of the reach (Fig. 5b's slice at one third)."""
-        return np.array([100 * np.interp(fraction, self.grid, row) for row in self.accuracy])
-
-
-def performance_surface(
-    make_predictor: Callable[[], Predictor],
-    dataset: ReachDataset,
-    train_sizes: Iterable[int] = range(4, 15),
-    n_libraries: int = 25,
-    n_test_per_class: int = 5,
-    seed: int = 0,
-    *,
-    pass_start: bool = True,
-    progress: bool = False,
-) -> PerformanceSurface:
-    """Repeated random sub-sampling validation (PFT Sec. V-A: 25 random libraries per size 4–14,
-    five random test reaches per class, 125 tests per class).
-
-    Library ``l`` of size ``n`` uses ``dataset.split("random", n_train_per_class=n,
-    seed=seed + 1000 * n + l)``; its test reaches are `n_test_per_class` per motion class drawn
-    from the held-out ones with the same seed.
-    """
-    sizes = np.array(list(train_sizes), dtype=np.int64)
-    per_lib = []
-    results = []
-    for n in sizes:
-        rows, res_n = [], []
-        for lib in range(n_libraries):
-            s = int(seed + 1000 * int(n) + lib)
-            train, test = dataset.split("random", n_train_per_class=int(n), seed=s)
-            rng = np.random.default_rng(s)
-            classes = test.motion_classes()
-            pick = []
-            for c in np.unique(classes):
-                idx = np.flatnonzero(classes == c)
-                pick.extend(rng.permutation(idx)[:n_test_per_class].tolist())
-            test = test.subset(sorted(pick))
-            pred = make_predictor().fit(train)
-            res = evaluate_offline(pred, test, pass_start=pass_start)
-            rows.append(res.curve_time.mean(axis=0))
-            res_n.append(res)
-            if progress:
-                acc3 = 100 * np.interp(1 / 3, res.grid, rows[-1])
-                print(f"  size {n} library {lib}: acc@1/3 {acc3:.1f} %")
-        per_lib.append(rows)
-        results.append(OfflineResult.concatenate(res_n))
-    per_library = np.array(per_lib)
-    return PerformanceSurface(
-        train_sizes=sizes,
-        grid=results[0].grid,
-        accuracy=per_library.mean(axis=1),
-        per_library=per_library,
-        results=results,
     )

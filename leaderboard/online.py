@@ -14,14 +14,13 @@ import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from typing import Any
 
 import numpy as np
 
 from human_models.data import ReachDataset
 from leaderboard.commit_score import Episode
-from leaderboard.data import TaskData, prepare_task
+from leaderboard.data import TaskData
 from leaderboard.sandbox import SandboxedPredictor
 from leaderboard.seal import Seal
 from leaderboard.suites import Task
@@ -106,7 +105,6 @@ class ReplayOrLive:
 
     def _go_live(self) -> None:
         layout, start, prior = self._args
-        self.sb.prefetch(None)
         self.sb.reset(layout, start=start, prior=prior)
         if self.sb.uses_label:
             self.sb.set_label(int(self.targets[self._i]))
@@ -201,10 +199,13 @@ class _Oracle:
         return self.target + 1
 
 
-@lru_cache(maxsize=16)
-def _references(task_json: str, seed: int, seal: Seal | None) -> tuple[tuple[float, ...], ...]:
-    task = Task.from_dict(json.loads(task_json))
-    data = prepare_task(task, seed, seal)
+#: reference returns per (task, seed, seal) of this process: the same for every entry
+_REFERENCES: dict[tuple[str, int, Seal | None], tuple[np.ndarray, np.ndarray]] = {}
+#: most task seeds whose reference returns a process keeps
+_MAX_REFERENCES = 16
+
+
+def _reference_returns(task: Task, data: TaskData, seed: int) -> tuple[np.ndarray, np.ndarray]:
     plan = episode_plan(task, data, seed)
     env = make_env(task)
     try:
@@ -215,14 +216,21 @@ def _references(task_json: str, seed: int, seal: Seal | None) -> tuple[tuple[flo
         )
     finally:
         env.close()
-    return tuple(i["reward"] for i in never), tuple(i["reward"] for i in oracle)
+    return np.array([i["reward"] for i in never]), np.array([i["reward"] for i in oracle])
 
 
-def references(task: Task, seed: int, seal: Seal | None) -> tuple[np.ndarray, np.ndarray]:
-    """Per test episode of the seed's plan: the returns of never committing and of the oracle
-    (cached per process)."""
-    none, oracle = _references(json.dumps(task.to_dict(), sort_keys=True), seed, seal)
-    return np.array(none), np.array(oracle)
+def references(
+    task: Task, data: TaskData, seed: int, seal: Seal | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per test episode of the seed's plan (`data` is the seed's, hidden seeds with `seal`):
+    the returns of never committing and of the oracle, run once per process."""
+    key = (json.dumps(task.to_dict(), sort_keys=True), int(seed), seal)
+    if key not in _REFERENCES:
+        if len(_REFERENCES) >= _MAX_REFERENCES:
+            _REFERENCES.pop(next(iter(_REFERENCES)))
+        _REFERENCES[key] = _reference_returns(task, data, seed)
+    none, oracle = _REFERENCES[key]
+    return none.copy(), oracle.copy()
 
 
 def record(
@@ -254,7 +262,7 @@ def paired_episodes(
 ) -> list[Episode]:
     """The seed's paired test episodes under `policy_for`, with their reference returns."""
     plan = episode_plan(task, data, seed)
-    r_none, r_oracle = references(task, seed, seal)
+    r_none, r_oracle = references(task, data, seed, seal)
     env = make_env(task)
     try:
         infos = run_plan(env, policy_for, plan, data.test_truth, data.test, data.priors)

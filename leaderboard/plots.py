@@ -25,7 +25,8 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
 from leaderboard.board_tables import online_stats
-from leaderboard.offline import OfflineResult, PerformanceSurface
+from leaderboard.offline import OfflineResult
+from leaderboard.surface import PerformanceSurface
 
 Results = Mapping[str, OfflineResult] | Sequence[OfflineResult]
 

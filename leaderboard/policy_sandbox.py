@@ -23,6 +23,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from leaderboard.child_policy import public_info
+from leaderboard.data import TaskData
 from leaderboard.entries import Entry
 from leaderboard.failures import SubmissionFailure
 from leaderboard.jail import Jail
@@ -211,17 +212,18 @@ def _policy_failure(f: SubmissionFailure) -> SubmissionFailure:
     return SubmissionFailure(f.cause, f.detail, POLICY_FIXES.get(f.cause, f.fix))
 
 
-def _episodes(sb: SandboxedPolicy, task: Task, seal: Seal | None, phases: dict) -> list[Any]:
-    """Every seed's paired test episodes under the sandboxed policy."""
+def _episodes(
+    sb: SandboxedPolicy, task: Task, data: dict[int, TaskData], seal: Seal | None, phases: dict
+) -> list[Any]:
+    """Every seed's paired test episodes under the sandboxed policy (`data` per task seed)."""
     from human_models.layouts import get_layout
-    from leaderboard.data import prepare_task
     from leaderboard.online import paired_episodes
 
     remote = RemotePolicy(sb, get_layout(task.layout).n_targets + 1)
     out = []
     for seed in task.seeds:
         t0, sb.seed = time.monotonic(), seed
-        out += paired_episodes(task, prepare_task(task, seed, seal), seed, seal, lambda i: remote)
+        out += paired_episodes(task, data[seed], seed, seal, lambda i: remote)
         phases["online"] += time.monotonic() - t0
     return out
 
@@ -247,9 +249,9 @@ def run_policy_task(
     if why is not None:
         return NotApplicableTask(task.name, task.layout, why, {"run": info})
     phases = {"prepare": 0.0, "start": 0.0, "online": 0.0}
-    for seed in task.seeds:  # data and reference returns before the policy's clock starts
-        prepare_task(task, seed, seal)
-        references(task, seed, seal)
+    data = {seed: prepare_task(task, seed, seal) for seed in task.seeds}
+    for seed in task.seeds:  # reference returns before the policy's clock starts
+        references(task, data[seed], seed, seal)
     phases["prepare"] = time.monotonic() - t_start
     sb = SandboxedPolicy(run_dir, Limits(task.time_budget_s, task.memory_mb))
     pinfo: dict[str, Any] = {"run": info}
@@ -258,7 +260,7 @@ def run_policy_task(
         sb.start()
         pinfo["isolation"] = dict(sb.isolation)
         phases["start"] = time.monotonic() - t0
-        episodes = _episodes(sb, task, seal, phases)
+        episodes = _episodes(sb, task, data, seal, phases)
     except Exception as exc:
         f = (
             _policy_failure(exc)
@@ -272,7 +274,7 @@ def run_policy_task(
     return PolicyTaskResult(
         task.name,
         task.layout,
-        prepare_task(task, task.seeds[0], seal).test.layout.n_targets,
+        data[task.seeds[0]].test.layout.n_targets,
         tuple(task.seeds),
         pinfo,
         time.monotonic() - t_start,

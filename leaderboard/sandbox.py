@@ -25,13 +25,15 @@ from __future__ import annotations
 
 import os
 import time
+from collections.abc import Sequence
+from dataclasses import dataclass
 from multiprocessing.connection import Connection
 from typing import Any
 
 import numpy as np
 
 from baselines.base import Belief, Frame, frames_of
-from human_models import Layout, ReachDataset
+from human_models import Layout, ReachDataset, ReachTrajectory
 from human_models.fileio import BoundedReadError, check_folder
 from leaderboard import wire
 from leaderboard.failures import FAILURE_CAUSES, SubmissionFailure
@@ -45,6 +47,7 @@ __all__ = [
     "FactorySpec",
     "Limits",
     "SandboxedPredictor",
+    "Stream",
     "validate_factory",
 ]
 
@@ -82,6 +85,26 @@ def _exposed(mod: str) -> tuple[str, ...]:
     return (folder,)
 
 
+@dataclass(frozen=True)
+class Stream:
+    """What streaming a dataset's reaches returned, per reach in the dataset's order.
+
+    Attributes:
+        beliefs: (T, K) probabilities, one row per frame.
+        forecasts: per frame the belief's forecast (None when it made none).
+        latency_ms: (T,) update latencies in milliseconds, timed by the parent.
+    """
+
+    beliefs: list[np.ndarray]
+    forecasts: list[list[np.ndarray | None]]
+    latency_ms: list[np.ndarray]
+
+    @property
+    def all_latency_ms(self) -> np.ndarray:
+        """Every update's latency (ms), reach after reach."""
+        return np.concatenate(self.latency_ms) if self.latency_ms else np.zeros(0)
+
+
 class _Config:
     """A read-only stand-in for the child's config (what `evaluate_offline` records)."""
 
@@ -103,12 +126,12 @@ class SandboxedPredictor:
     Attributes:
         info: ``name``, ``class``, ``config`` and ``uses_label`` reported by the child.
         isolation: which isolation held for this child (`leaderboard.jail.ISOLATION_KEYS`).
-        update_ms: latency of every `update` (milliseconds), timed by the parent: the round
+        last_ms: latency of the last `update` (milliseconds), timed by the parent: the round
             trip minus the pipe overhead calibrated before the submission was imported.
         fit_s: seconds of the last `fit`, timed by the parent the same way.
-        traces: one (T, K) array of returned probabilities per `reset` (what the runner
-            turns into accuracy–decision-time fronts).
-        forecasts: per reset, the list of `Belief.forecast` arrays (None when absent).
+
+    `stream` returns what a pass over a dataset's reaches produced (`Stream`); the handle keeps
+    no record of past reaches.
     """
 
     def __init__(
@@ -123,14 +146,9 @@ class SandboxedPredictor:
         self.info: dict[str, Any] = {}
         self.isolation: dict[str, bool] = {}
         self.overhead_ms = 0.0
-        self.update_ms: list[float] = []
-        self.traces: list[list[np.ndarray]] = []
-        self.forecasts: list[list[np.ndarray | None]] = []
+        self.last_ms = float("nan")
         self.layout: Layout | None = None
         self.fit_s = float("nan")
-        self._prefetch: list[list[Frame]] | None = None
-        self._cache: list[Any] = []
-        self._reach = -1
 
     # -- lifecycle ----------------------------------------------------------------------------
     def start(self) -> SandboxedPredictor:
@@ -187,8 +205,7 @@ class SandboxedPredictor:
         self._deadline = time.monotonic() + limits.wall_s
         if self._jail is not None:
             self._jail.arm(self._deadline)
-        self.update_ms, self.traces, self.forecasts = [], [], []
-        self._prefetch, self.layout, self.fit_s = None, None, float("nan")
+        self.layout, self.fit_s, self.last_ms = None, float("nan"), float("nan")
         self.info = wire.describe_fields(self._call("build", _child_spec(spec)).value)
         return self
 
@@ -351,36 +368,9 @@ class SandboxedPredictor:
         self._label = int(target)
         self._flush_reset()
 
-    def prefetch(self, reaches: list[list[Frame]] | None) -> None:
-        """Trusted built-ins only: the frames of the reaches that the following resets will
-        stream, in order. Each reset then sends one reach's frames in one message and the child
-        calls ``update`` on them one by one (no per-frame round trip); `update` serves the
-        answers and checks each frame is the expected one. None switches back to per-frame
-        calls. Never used for submissions (a predictor could peek at the rest of the reach)."""
-        if reaches is not None and not self.spec.is_builtin:
-            raise PermissionError("prefetch is for built-in predictors only")
-        self._prefetch = reaches
-        self._reach = -1
-
     def _flush_reset(self) -> None:
         layout, start, prior = self._pending_reset
-        self.traces.append([])
-        self.forecasts.append([])
-        if self._prefetch is None:
-            self._call("reset", layout, start, prior, self._label)
-            return
-        self._reach += 1
-        frames = self._prefetch[self._reach]
-        payload = [(float(f.t), f.hand, f.joints, f.arm_angles) for f in frames]
-        k = layout.n_targets
-        cap = wire.message_cap(len(frames), k)
-        msg, total_s = self._timed(
-            "stream", layout, start, prior, self._label, payload, cap=cap, n=len(frames)
-        )
-        self._cache = [self._parts(msg.arrays, k, f"{j}.") for j in range(len(frames))]
-        self._cache_ms = wire.stream_latencies_ms(msg.value, len(frames), total_s)
-        self._cache_frames = frames
-        self._pos = 0
+        self._call("reset", layout, start, prior, self._label)
 
     def _parts(self, arrays: dict[str, np.ndarray], k: int, prefix: str = "") -> tuple:
         try:
@@ -388,47 +378,80 @@ class SandboxedPredictor:
         except wire.WireError as exc:
             raise self._fail("invalid_belief", f"{self.spec.target}: {exc}") from None
 
-    def update(self, frame: Frame) -> Belief:
-        """The child's belief after `frame`, checked against the contract (a broken one is an
-        ``invalid_belief`` failure); its latency (ms, timed by the parent) is recorded."""
-        if self.layout is None:
-            raise RuntimeError("call reset(layout) before update()")
-        k = self.layout.n_targets
-        if self._prefetch is not None:
-            exp = self._cache_frames[self._pos] if self._pos < len(self._cache_frames) else None
-            if (
-                exp is None
-                or exp.t != frame.t
-                or not np.array_equal(exp.hand, frame.hand, equal_nan=True)
-            ):
-                raise RuntimeError("prefetched frames do not match the streamed ones")
-            probs, mean, prec, fc = self._cache[self._pos]
-            ms = self._cache_ms[self._pos]
-            self._pos += 1
-        else:
-            msg, secs = self._timed(
-                "update",
-                float(frame.t),
-                np.asarray(frame.hand, dtype=np.float64),
-                None if frame.joints is None else np.asarray(frame.joints, dtype=np.float64),
-                None
-                if frame.arm_angles is None
-                else np.asarray(frame.arm_angles, dtype=np.float64),
-                cap=wire.message_cap(1, k),
-            )
-            probs, mean, prec, fc = self._parts(msg.arrays, k)
-            ms = secs * 1e3
+    def _belief(self, parts: tuple, t: float) -> Belief:
+        """The `Belief` of a reply's parts, checked against the contract (a broken one is an
+        ``invalid_belief`` failure)."""
+        assert self.layout is not None
+        probs, mean, prec, fc = parts
         belief = Belief(probs, mean=mean, precision=prec, forecast=fc)
         try:
-            belief.validate(k)
+            belief.validate(self.layout.n_targets)
         except ValueError as exc:
             raise self._fail(
-                "invalid_belief", f"{self.spec.target}: frame t={frame.t:.3f} s: {exc}"
+                "invalid_belief", f"{self.spec.target}: frame t={t:.3f} s: {exc}"
             ) from None
-        self.update_ms.append(float(ms))
-        self.traces[-1].append(probs)
-        self.forecasts[-1].append(fc)
         return belief
+
+    def update(self, frame: Frame) -> Belief:
+        """The child's belief after `frame`, checked against the contract; its latency (ms,
+        timed by the parent) is ``last_ms``."""
+        if self.layout is None:
+            raise RuntimeError("call reset(layout) before update()")
+        joints, arm = frame.joints, frame.arm_angles
+        msg, secs = self._timed(
+            "update",
+            float(frame.t),
+            np.asarray(frame.hand, dtype=np.float64),
+            None if joints is None else np.asarray(joints, dtype=np.float64),
+            None if arm is None else np.asarray(arm, dtype=np.float64),
+            cap=wire.message_cap(1, self.layout.n_targets),
+        )
+        belief = self._belief(self._parts(msg.arrays, self.layout.n_targets), float(frame.t))
+        self.last_ms = secs * 1e3
+        return belief
+
+    def stream(self, reaches: ReachDataset, priors: Sequence[Any] | None = None) -> Stream:
+        """Stream every reach of `reaches` (reset with its start, ``priors[i]`` and, for a
+        built-in upper bound, its label; then every frame) and return what came back.
+
+        A built-in (trusted code) gets one message per reach and the child calls ``update`` on
+        its frames one by one; a submission is called frame by frame, so it never holds a frame
+        before it answered the one before."""
+        out = Stream([], [], [])
+        for i, tr in enumerate(reaches):
+            start = tr.start if tr.start >= 0 else None
+            prior = None if priors is None else priors[i]
+            if self.spec.is_builtin:
+                beliefs, ms = self._stream_reach(reaches.layout, start, prior, tr)
+            else:
+                self.reset(reaches.layout, start=start, prior=prior)
+                beliefs, ms = [], []
+                for fr in frames_of(tr):
+                    beliefs.append(self.update(fr))
+                    ms.append(self.last_ms)
+            out.beliefs.append(np.array([b.probs for b in beliefs]))
+            out.forecasts.append([b.forecast for b in beliefs])
+            out.latency_ms.append(np.asarray(ms, dtype=np.float64))
+        return out
+
+    def _stream_reach(
+        self, layout: Layout, start: int | None, prior: Any, tr: ReachTrajectory
+    ) -> tuple[list[Belief], list[float]]:
+        """One reach in one message (built-ins only): its beliefs and per-frame latencies."""
+        self.layout = layout
+        label = int(tr.target) if self.uses_label else None
+        frames = frames_of(tr)
+        payload = [(float(f.t), f.hand, f.joints, f.arm_angles) for f in frames]
+        k = layout.n_targets
+        cap = wire.message_cap(len(frames), k)
+        msg, total_s = self._timed(
+            "stream", layout, start, prior, label, payload, cap=cap, n=len(frames)
+        )
+        beliefs = [
+            self._belief(self._parts(msg.arrays, k, f"{j}."), float(f.t))
+            for j, f in enumerate(frames)
+        ]
+        return beliefs, wire.stream_latencies_ms(msg.value, len(frames), total_s)
 
 
 def validate_factory(
@@ -449,16 +472,12 @@ def validate_factory(
     picks[1] = picks[1].replace(hand=hand)
     with SandboxedPredictor(spec, Limits(timeout_s, DEFAULT_MEMORY_MB)) as sb:
         sb.fit(train)
-        n = 0
-        for tr in picks:
-            sb.reset(lay, start=tr.start if tr.start >= 0 else None)
-            for fr in frames_of(tr):
-                sb.update(fr)
-                n += 1
+        streamed = sb.stream(ReachDataset(picks, lay))
+        n = sum(len(b) for b in streamed.beliefs)
         # a task-level prior must be accepted too (PFT Eq. 5)
         sb.reset(lay, prior=np.full(lay.n_targets, 1.0 / lay.n_targets))
         sb.update(frames_of(picks[0])[0])
-        lat = np.asarray(sb.update_ms)
+        lat = np.append(streamed.all_latency_ms, sb.last_ms)
         return {
             "factory": spec.target,
             "predictor": sb.info,

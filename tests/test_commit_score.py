@@ -94,9 +94,6 @@ class _Recorder(Oracle):
             self._first = False
         return super()._update(frame)
 
-    def prefetch(self, reaches: object) -> None:  # the sandbox's switch; nothing to do here
-        pass
-
 
 def test_tuning_never_reads_a_test_reach() -> None:
     # closed loop: tuning runs the live predictor in the env once the hand re-targets

@@ -245,7 +245,7 @@ def test_unknown_builtin_is_a_value_error() -> None:
 
 
 def test_warm_sandbox_reuse_gives_the_same_scores() -> None:
-    from leaderboard.runner import _WARM
+    from leaderboard.predictor_cell import _WARM
 
     task = bad.tiny_suite().tasks[0]
     (entry,) = builtin_entries(["nearest_direction"])

@@ -308,6 +308,7 @@ def test_the_child_is_sent_no_label() -> None:
 
 def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> None:
     from leaderboard.cli.board_policy import score_policy
+    from leaderboard.data import prepare_task
     from leaderboard.online import references
     from leaderboard.policy_entry import policy_entry
     from leaderboard.seal import Seal
@@ -318,8 +319,8 @@ def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> No
     )
     assert rec["sealed"] and rec["secret_sha256"] == seal.fingerprint
     pe = rec["tasks"]["handover"]["online"]["per_episode"]
-    r_none, r_oracle = references(HANDOVER, 0, seal)
+    r_none, r_oracle = references(HANDOVER, prepare_task(HANDOVER, 0, seal), 0, seal)
     np.testing.assert_allclose(pe["r_none"], r_none, atol=1e-5)
     np.testing.assert_allclose(pe["r_oracle"], r_oracle, atol=1e-5)
-    public, _ = references(HANDOVER, 0, None)
+    public, _ = references(HANDOVER, prepare_task(HANDOVER, 0), 0, None)
     assert not np.allclose(public, r_none)
