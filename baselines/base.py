@@ -14,7 +14,7 @@ from abc import ABC, abstractmethod
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING, Any, ClassVar, TypeVar
+from typing import TYPE_CHECKING, Any, ClassVar, Protocol, TypeVar
 
 import numpy as np
 
@@ -337,8 +337,24 @@ def _make_config(config_cls: type[C], kwargs: Mapping[str, Any]) -> C:
     return config_cls(**kwargs)
 
 
+class BeliefSource(Protocol):
+    """What a commit policy reads beliefs from (`baselines.wrappers.ThresholdCommit`): a
+    `Predictor`, or a stand-in with its ``reset``/``update`` (a sandboxed predictor, a replay of
+    beliefs already streamed)."""
+
+    def reset(
+        self, layout: Layout, *, start: int | None = None, prior: np.ndarray | None = None
+    ) -> None:
+        """Start a new reach in `layout`."""
+
+    def update(self, frame: Frame) -> Belief:
+        """The belief after `frame`."""
+        ...
+
+
 __all__ = [
     "Belief",
+    "BeliefSource",
     "Frame",
     "Predictor",
     "PredictorConfig",

@@ -109,8 +109,9 @@ def run_policy(
 
     cfg = read_run_config(run_dir)
     model = load_policy(run_dir, cfg)
-    if model.get_env() is not None:
-        model.get_env().close()  # the model's own copy of the stack: not needed to predict
+    own = model.get_env()
+    if own is not None:
+        own.close()  # the model's own copy of the stack: not needed to predict
     stack = rebuild_env(run_dir)
     if base_kwargs:
 
@@ -146,14 +147,18 @@ def threshold_policy(
     from baselines.io import load_predictor
     from baselines.wrappers import ThresholdCommit
     from human_models.synthesis import synthesize
+    from reach_envs.env import ReachEnv
 
-    u = env.unwrapped
     if (predictor is None) == (checkpoint is None):
         raise ValueError("the threshold policy needs a predictor: --predictor NAME or --checkpoint")
+    u = env.unwrapped
+    if not isinstance(u, ReachEnv):
+        raise ValueError(f"the threshold policy acts in a reach-envs env, not {type(u).__name__}")
     if checkpoint is not None:
         pred = load_predictor(Path(checkpoint), layout=u.layout)
         record: dict[str, Any] = {"checkpoint": str(Path(checkpoint).resolve())}
     else:
+        assert predictor is not None  # exactly one of predictor and checkpoint (checked above)
         pred = baselines.make(predictor)
         record = {}
         if pred.requires_fit:
@@ -186,7 +191,9 @@ def setup_policy(
         raise ValueError(f"unknown policy {policy!r}; expected one of {POLICIES}")
     if (policy == "run") != (run_dir is not None):
         raise ValueError("a run folder (--run RUN) goes with policy 'run', and only with it")
+    act: Policy
     if policy == "run":
+        assert run_dir is not None  # policy 'run' goes with a run folder (checked above)
         stack, act, run = run_policy(run_dir)
         if env_id is not None and env_id != run["env_id"]:
             stack.close()
@@ -344,15 +351,18 @@ def _save(
     import minari
 
     base = setup.recorder.env
+    spec = base.spec
+    if spec is None:
+        raise ValueError(f"the recorded env {base} has no EnvSpec: make it with gym.make")
     meta = {
         **setup.record,
-        "env_id": base.spec.id,
-        "env_kwargs": dict(base.spec.kwargs),
+        "env_id": spec.id,
+        "env_kwargs": dict(spec.kwargs),
         "seeds": [seed, seed + episodes - 1],
         "version": _version(),
     }
     description = description or (
-        f"{episodes} episodes of {base.spec.id} (env seeds {seed}..{seed + episodes - 1}), "
+        f"{episodes} episodes of {spec.id} (env seeds {seed}..{seed + episodes - 1}), "
         f"robot policy: {setup.algorithm_name}; recorded with reach-envs record-dataset"
     )
     try:
@@ -362,7 +372,7 @@ def _save(
                 dataset_id,
                 buffers,
                 env=base,
-                eval_env=base.spec,
+                eval_env=spec,
                 algorithm_name=setup.algorithm_name,
                 author=author,
                 description=description,

@@ -22,7 +22,7 @@ from gymnasium import spaces
 from gymnasium.utils import RecordConstructorArgs
 from pettingzoo.utils.wrappers import BaseParallelWrapper
 
-from baselines.base import Belief, Frame, Predictor
+from baselines.base import Belief, BeliefSource, Frame, Predictor
 from baselines.commit_rules import CommitRule
 from human_models import Layout, get_layout
 
@@ -53,7 +53,7 @@ def frames_from_info(info: dict[str, Any]) -> list[Frame]:
     return out
 
 
-def _reset_predictor(predictor: Predictor, layout: Layout, info: dict[str, Any]) -> Belief:
+def _reset_predictor(predictor: BeliefSource, layout: Layout, info: dict[str, Any]) -> Belief:
     start = info.get("start", -1)
     prior = info.get("task_prior")
     predictor.reset(
@@ -168,7 +168,7 @@ class ThresholdCommit:
 
     def __init__(
         self,
-        predictor: Predictor | None,
+        predictor: BeliefSource | None,
         threshold: float = 0.8,
         min_fraction: float = 0.0,
         layout: Layout | None = None,
@@ -189,7 +189,7 @@ class ThresholdCommit:
 
     @classmethod
     def from_rule(
-        cls, predictor: Predictor | None, rule: CommitRule, layout: Layout | None = None
+        cls, predictor: BeliefSource | None, rule: CommitRule, layout: Layout | None = None
     ) -> ThresholdCommit:
         """The policy of `rule` (no elapsed-fraction condition)."""
         return cls(

@@ -174,7 +174,9 @@ def code_version() -> str:
 
     h = hashlib.sha256(f"cell-format {CELL_FORMAT}\0python {sys.version_info[:2]}\0".encode())
     for name in CODE_PACKAGES:
-        root = Path(__import__(name).__file__).resolve().parent
+        init = __import__(name).__file__
+        assert init is not None, f"{name} is a regular package"
+        root = Path(init).resolve().parent
         _digest_files(root.rglob("*.py"), root.parent, h)
     for lib in SCORE_LIBRARIES:
         try:

@@ -21,11 +21,14 @@ import queue
 import threading
 import traceback
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any, cast
 
 import numpy as np
 
 from leaderboard import wire
+
+if TYPE_CHECKING:
+    import gymnasium as gym
 
 #: the env info keys a policy's wrappers receive (at reset and every step): the sensor frames,
 #: the robot's own commitment, the layout, the reach's start and the task prior
@@ -115,7 +118,7 @@ class ProxyEnv:
 
 
 #: the wrapper classes `baselines.rl.stack.make_env_stack` puts around the base env
-def _stack_wrappers() -> tuple[type, ...]:
+def _stack_wrappers() -> tuple[type[gym.Wrapper[Any, Any, Any, Any]], ...]:
     import gymnasium as gym
 
     from baselines.wrappers import ActionRepeat, BeliefRankActions, PredictorObservation
@@ -130,14 +133,17 @@ def proxy_stack(run_dir: str, cfg: dict[str, Any]) -> tuple[Any, ProxyEnv]:
 
     env = rebuild_env(run_dir)
     kinds = _stack_wrappers()
-    outer, node = None, env
+    outer: gym.Wrapper[Any, Any, Any, Any] | None = None
+    node = env
     while isinstance(node, kinds):
         outer, node = node, node.env
     proxy = ProxyEnv(node)
     node.close()  # the real base env: only its spaces were needed
     if outer is None:
         return proxy, proxy
-    outer.env = proxy
+    # the proxy stands in for the base env (spaces, reset, step, close, unwrapped) without
+    # subclassing gym.Env, so that importing this module does not import gymnasium
+    outer.env = cast("gym.Env[Any, Any]", proxy)
     return env, proxy
 
 
@@ -149,8 +155,9 @@ class PolicyRunner:
 
         cfg = read_run_config(run_dir)
         self.model = load_policy(run_dir, cfg)
-        if self.model.get_env() is not None:
-            self.model.get_env().close()
+        own = self.model.get_env()
+        if own is not None:
+            own.close()
         self.stack, self.proxy = proxy_stack(run_dir, cfg)
         self.in_step = False
         threading.Thread(target=self._loop, daemon=True, name="policy").start()

@@ -13,9 +13,9 @@ from typing import Any, Protocol
 
 from leaderboard.entries import Entry
 from leaderboard.failures import SubmissionFailure
-from leaderboard.results import FailedTask, SkippedTask, TaskOutcome
 from leaderboard.seal import Seal
 from leaderboard.suites import Task
+from leaderboard.task_results import FailedTask, SkippedTask, TaskOutcome
 
 
 class CellHandle(Protocol):

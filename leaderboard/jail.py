@@ -403,10 +403,13 @@ class Jail:
                 f"{target}: the child exited with status {code} during {phase}() without "
                 f"replying{tail}"
             )
-        try:
-            how = "did not exit" if code is None else f"was killed by {signal.Signals(-code).name}"
-        except ValueError:
-            how = f"was killed by signal {-code}"
+        if code is None:
+            how = "did not exit"
+        else:
+            try:
+                how = f"was killed by {signal.Signals(-code).name}"
+            except ValueError:
+                how = f"was killed by signal {-code}"
         return "crash", f"the child process {how} during {phase}(){tail}"
 
     def _kill_all(self) -> None:
@@ -420,9 +423,9 @@ class Jail:
                 os.kill(pid, signal.SIGKILL)
         for group in self.groups.values():
             with contextlib.suppress(OSError, ValueError):
-                for pid in (group / "cgroup.procs").read_text().split():
+                for member in (group / "cgroup.procs").read_text().split():
                     with contextlib.suppress(OSError):
-                        os.kill(int(pid), signal.SIGKILL)
+                        os.kill(int(member), signal.SIGKILL)
 
     def wait(self, timeout: float) -> int | None:
         """The child's exit status after at most `timeout` seconds (None: still running)."""

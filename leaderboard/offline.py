@@ -168,9 +168,10 @@ class OfflineResult:
     def reliability(self) -> Reliability | None:
         """The reliability diagram and ECE of every frame of every reach (None: not computed
         or no frame)."""
-        if self.rel_count is None or self.rel_count.sum() <= 0:
+        count, conf, correct = self.rel_count, self.rel_confidence, self.rel_correct
+        if count is None or conf is None or correct is None or count.sum() <= 0:
             return None
-        return Reliability.of(self.rel_count, self.rel_confidence, self.rel_correct)
+        return Reliability.of(count, conf, correct)
 
     def summary(self) -> dict[str, Any]:
         """The headline numbers as plain floats."""
@@ -291,7 +292,7 @@ def _stream(
     try:
         predictor.reset(layout, start=start, prior=prior)
         if getattr(predictor, "uses_label", False):
-            predictor.set_label(traj.target)  # type: ignore[attr-defined]
+            predictor.set_label(traj.target)
     except Exception as exc:
         msg = f"predictor {name!r} failed in reset() for reach {i}: {exc!r}"
         raise PredictorError(msg, "reset") from exc

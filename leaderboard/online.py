@@ -138,7 +138,10 @@ def make_env(task: Task) -> Any:
     import reach_envs  # noqa: F401 - registers the ids
     from human_models.layouts import get_layout
 
-    return gym.make(get_layout(task.layout).env_id, sensor=task.sensor)
+    env_id = get_layout(task.layout).env_id
+    if env_id is None:
+        raise ValueError(f"layout {task.layout!r} has no env id: its task cannot run episodes")
+    return gym.make(env_id, sensor=task.sensor)
 
 
 def _episode(env: Any, policy: Any, truth: Any, observed: Any, prior: Any, env_seed: int) -> dict:

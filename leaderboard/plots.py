@@ -14,13 +14,14 @@ import re
 from collections import Counter
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeGuard
 
 import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
 import numpy as np
+from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 
@@ -121,23 +122,29 @@ def plot_offline(results: Results, out_dir: str | os.PathLike[str]) -> list[Path
 #: markers cycled alongside the colours: (colour, marker) differs for the first 420 rows
 MARKERS: tuple[str, ...] = ("o", "s", "^", "D", "v", "P", "X")
 #: (colour, marker) of one board row
-Style = tuple[tuple[float, ...], str]
+Style = tuple[tuple[float, float, float], str]
 #: (legend label, task block, style) of one row in a task's figure
 Row = tuple[str, Mapping[str, Any], Style]
 
 
-def palette() -> list[tuple[float, ...]]:
+def palette() -> list[tuple[float, float, float]]:
     """60 distinct colours: tab20's ten dark colours, its ten light ones, then tab20b and
     tab20c."""
-    tab = [tuple(c) for c in plt.get_cmap("tab20").colors]
-    more = [tuple(c) for m in ("tab20b", "tab20c") for c in plt.get_cmap(m).colors]
-    return tab[0::2] + tab[1::2] + more
+
+    def colours(name: str) -> list[tuple[float, float, float]]:
+        cmap = plt.get_cmap(name)
+        assert isinstance(cmap, ListedColormap), f"{name} is a listed colour map"
+        rgb = np.asarray(cmap.colors, dtype=float)[:, :3]
+        return [(float(r), float(g), float(b)) for r, g, b in rgb]
+
+    tab = colours("tab20")
+    return tab[0::2] + tab[1::2] + colours("tab20b") + colours("tab20c")
 
 
 def row_style(i: int) -> Style:
     """Colour and marker of style slot `i`."""
     colours = palette()
-    return tuple(colours[i % len(colours)]), MARKERS[i % len(MARKERS)]
+    return colours[i % len(colours)], MARKERS[i % len(MARKERS)]
 
 
 def row_styles(names: Sequence[str], fixed: Sequence[str] = ()) -> dict[str, Style]:
@@ -150,7 +157,8 @@ def row_styles(names: Sequence[str], fixed: Sequence[str] = ()) -> dict[str, Sty
     return {n: row_style(slots[n]) for n in dict.fromkeys(names)}
 
 
-def _finite(x: Any) -> bool:
+def _finite(x: Any) -> TypeGuard[float]:
+    """`x` is a finite int or float (not a bool)."""
     return isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
 
 
@@ -159,8 +167,8 @@ def _mean_err(block: Any, scale: float) -> tuple[float, list[float]] | None:
     if not isinstance(block, Mapping) or not _finite(block.get("mean")):
         return None
     m = float(block["mean"])
-    lo, hi = [*(block.get("ci") or []), None, None][:2]
-    lo, hi = (lo if _finite(lo) else m), (hi if _finite(hi) else m)
+    ci = [*(block.get("ci") or []), None, None][:2]
+    lo, hi = (float(x) if _finite(x) else m for x in ci)
     return scale * m, [scale * max(m - lo, 0.0), scale * max(hi - m, 0.0)]
 
 
@@ -374,12 +382,13 @@ def svg_text(fig: Figure) -> str:
     """`fig` as SVG text (text kept as text, coordinates rounded by `compact_svg`, no date,
     stable ids: the same figure gives the same bytes); closes it."""
     buf = io.StringIO()
-    rc = {
-        "svg.fonttype": "none",
-        "svg.hashsalt": "reach-envs-board",
-        "font.sans-serif": ["DejaVu Sans"],
-    }
-    with plt.rc_context(rc):
+    with plt.rc_context(
+        {
+            "svg.fonttype": "none",
+            "svg.hashsalt": "reach-envs-board",
+            "font.sans-serif": ["DejaVu Sans"],
+        }
+    ):
         fig.savefig(buf, format="svg", bbox_inches="tight", metadata={"Date": None})
     plt.close(fig)
     return compact_svg(buf.getvalue())

@@ -15,10 +15,9 @@ applicable (`NotApplicableTask`); a broken run, an invalid action, a crash or a 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import Any, ClassVar
+from typing import Any
 
 import numpy as np
 
@@ -27,10 +26,15 @@ from leaderboard.data import TaskData
 from leaderboard.entries import Entry
 from leaderboard.failures import SubmissionFailure
 from leaderboard.jail import Jail
-from leaderboard.results import FailedTask, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
 from leaderboard.seal import Seal
 from leaderboard.suites import Task
+from leaderboard.task_results import (
+    FailedTask,
+    NotApplicableTask,
+    PolicyTaskResult,
+    TaskOutcome,
+)
 
 #: largest reply of the child to a policy call (bytes): ``{"action": a}``
 ACTION_REPLY_CAP = 4096
@@ -123,71 +127,6 @@ class RemotePolicy:
         return self.sb.act(op, obs, info, self.n_actions)
 
 
-@dataclass(frozen=True)
-class PolicyTaskResult:
-    """A trained policy scored on every seed of one task (online part only).
-
-    Attributes:
-        task, layout: task name and layout; n_targets: K; seeds: the task seeds.
-        predictor_info: the run (`leaderboard.policy_entry.run_info`) and the jail's isolation.
-        wall_s: seconds of the task; phases_s: per phase (prepare, start, online).
-        online: the paired test episodes and the commit score (``rules`` empty).
-    """
-
-    status: ClassVar[str] = "ok"
-    kind: ClassVar[str] = "policy"
-
-    task: str
-    layout: str
-    n_targets: int
-    seeds: tuple[int, ...]
-    predictor_info: dict[str, Any]
-    wall_s: float
-    phases_s: dict[str, float]
-    online: Any  # leaderboard.commit_score.OnlineResult
-
-    def as_dict(self) -> dict[str, Any]:
-        """The task block of a record: no offline fields, the predictors' ``online`` block."""
-        return {
-            "status": self.status,
-            "kind": self.kind,
-            "task": self.task,
-            "layout": self.layout,
-            "n_targets": self.n_targets,
-            "seeds": list(self.seeds),
-            "predictor_info": self.predictor_info,
-            "wall_s": self.wall_s,
-            "phases_s": self.phases_s,
-            "online": self.online.as_dict(),
-        }
-
-
-@dataclass(frozen=True)
-class NotApplicableTask:
-    """A task the run cannot act on (another scene, or no online part): skipped, not failed."""
-
-    status: ClassVar[str] = "skipped"
-    kind: ClassVar[str] = "policy"
-
-    task: str
-    layout: str
-    reason: str
-    predictor_info: dict[str, Any] = field(default_factory=dict)
-
-    def as_dict(self) -> dict[str, Any]:
-        """The task block of a record."""
-        fix = "submit a run trained on this task's scene to score it here"
-        return {
-            "status": self.status,
-            "kind": self.kind,
-            "task": self.task,
-            "layout": self.layout,
-            "failure": {"cause": "not_applicable", "detail": self.reason, "fix": fix},
-            "message": f"not applicable: {self.reason}",
-            "predictor_info": self.predictor_info,
-        }
-
-
 def _not_applicable(task: Task, info: dict[str, Any], online: bool) -> str | None:
     """Why the run does not apply to `task` (None: it does)."""
     if not online:
@@ -230,7 +169,7 @@ def _episodes(
 
 def run_policy_task(
     entry: Entry, task: Task, *, online: bool = True, seal: Seal | None = None
-) -> TaskOutcome | NotApplicableTask | PolicyTaskResult:
+) -> TaskOutcome:
     """Score the run folder of policy `entry` on `task`: a `PolicyTaskResult`, a
     `NotApplicableTask` or a `FailedTask` (the time budget covers every seed's episodes)."""
     from leaderboard.commit_score import OnlineResult

@@ -33,11 +33,11 @@ from leaderboard.entries import Entry
 from leaderboard.failures import SubmissionFailure
 from leaderboard.offline import score_beliefs
 from leaderboard.online import POLICY, ReplayOrLive, paired_episodes
-from leaderboard.results import FailedTask, TaskOutcome
 from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, Stream
 from leaderboard.scoring import FORECAST_STRIDE, SeedScores, forecast_errors, front, task_result
 from leaderboard.seal import Seal
 from leaderboard.suites import Task
+from leaderboard.task_results import FailedTask, TaskOutcome
 from leaderboard.tuning import TunedRule, tune_rule
 
 #: the phases of a task whose seconds a result records
@@ -94,6 +94,7 @@ def _tuned_online(
     scores: SeedScores,
     sb: SandboxedPredictor,
     task: Task,
+    data: TaskData,
     tuned: TunedRule,
     test: Stream,
     seal: Seal | None,
@@ -102,14 +103,14 @@ def _tuned_online(
     the submission) is recorded as a note and the offline scores stand."""
     from baselines.wrappers import ThresholdCommit
 
-    pred = ReplayOrLive(sb, test.beliefs, scores.data.test)
+    pred = ReplayOrLive(sb, test.beliefs, data.test)
 
     def policy_for(i: int) -> ThresholdCommit:
         pred.expect(i)
         return ThresholdCommit.from_rule(pred, tuned.rule)
 
     try:
-        scores.episodes = paired_episodes(task, scores.data, scores.seed, seal, policy_for)
+        scores.episodes = paired_episodes(task, data, scores.seed, seal, policy_for)
         scores.policy = POLICY
         scores.rule = tuned.as_dict()
     except SubmissionFailure:
@@ -158,7 +159,7 @@ def _run_seed(
     scores = _scores(sb, data, seed, test)
     clock.lap("offline")
     if tuned is not None:
-        _tuned_online(scores, sb, task, tuned, test, seal)
+        _tuned_online(scores, sb, task, data, tuned, test, seal)
         clock.lap("online")
     return scores
 

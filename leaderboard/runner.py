@@ -22,9 +22,10 @@ from typing import TYPE_CHECKING, Any
 from leaderboard.entries import Entry
 from leaderboard.handles import handle_of
 from leaderboard.predictor_cell import close_warm
-from leaderboard.results import SuiteResult, TaskOutcome
+from leaderboard.results import SuiteResult
 from leaderboard.seal import Seal, protect_process
 from leaderboard.suites import Suite, Task
+from leaderboard.task_results import TaskOutcome
 
 if TYPE_CHECKING:
     from leaderboard.cells import Cell, CellCache

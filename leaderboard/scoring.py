@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -19,8 +19,11 @@ from leaderboard.commit_score import Episode, OnlineResult
 from leaderboard.data import TaskData
 from leaderboard.offline import M4_FRACTIONS, OfflineResult, tie_correct
 from leaderboard.reliability import Reliability
-from leaderboard.results import FrontPoint, Latency, PerReach, TaskResult, mean_ci
 from leaderboard.suites import FRONT_THRESHOLDS, Task
+from leaderboard.task_results import FrontPoint, Latency, PerReach, TaskResult, mean_ci
+
+if TYPE_CHECKING:
+    from leaderboard.cells import CellData
 
 #: every k-th forecast is kept for MPJPE/FDE (memory)
 FORECAST_STRIDE = 3
@@ -101,7 +104,7 @@ class SeedScores:
     """What one seed of a task produced (see the module docstring)."""
 
     seed: int
-    data: TaskData
+    data: TaskData | CellData  # a cell keeps only what pooling reads (`CellData`)
     offline: OfflineResult
     front: list[FrontPoint]
     update_ms: list[float]

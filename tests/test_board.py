@@ -18,9 +18,10 @@ from human_models.fileio import to_jsonable
 from leaderboard.board import render_html, render_markdown, tables
 from leaderboard.board_tables import COMMIT_HEADER, DASH, NEVER_COMMIT, ORACLE_COMMIT
 from leaderboard.commit_score import COMMIT_DOC, Episode, OnlineResult, overall_commit_score
-from leaderboard.results import FrontPoint, overall_score
+from leaderboard.results import overall_score
 from leaderboard.scoring import front_auc
 from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE
+from leaderboard.task_results import FrontPoint
 
 N = 8  # reaches (and episodes) per task
 REFS = {"sort_bins": (-1.0, 1.5), "handover": (-0.5, 1.0)}  # (R_none, R_oracle) per task

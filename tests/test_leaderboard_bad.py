@@ -192,7 +192,7 @@ def test_failures_cross_the_process_pool() -> None:
     """A failed task comes back from a pool worker whole (the failure is pickled there)."""
     import pickle
 
-    from leaderboard.results import FailedTask
+    from leaderboard.task_results import FailedTask
 
     f = SubmissionFailure("fit", "fit() raised ValueError('x')")
     back = pickle.loads(pickle.dumps(FailedTask("t", "sort_bins", 0, f, {"name": "p"}, 1.5)))

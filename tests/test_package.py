@@ -356,7 +356,7 @@ def test_offline_result_repr_is_a_short_summary() -> None:
 def _task_result(n: int, online: bool):
     from human_models.stats import MeanCI
     from leaderboard.commit_score import OnlineResult
-    from leaderboard.results import FrontPoint, Latency, PerReach, TaskResult
+    from leaderboard.task_results import FrontPoint, Latency, PerReach, TaskResult
 
     ci = MeanCI(61.25, 55.0, 66.5, n)
     rng = np.random.default_rng(0)
@@ -393,9 +393,10 @@ def test_task_and_suite_result_reprs_are_short_summaries() -> None:
 
     from leaderboard.entries import Entry
     from leaderboard.failures import SubmissionFailure
-    from leaderboard.results import FailedTask, SkippedTask, SuiteResult
+    from leaderboard.results import SuiteResult
     from leaderboard.sandbox import FactorySpec
     from leaderboard.suites import get_suite
+    from leaderboard.task_results import FailedTask, SkippedTask
 
     task = _task_result(5000, online=False)
     text = repr(task)

@@ -143,19 +143,30 @@ def _pretrain(args: argparse.Namespace, config: dict) -> int:
     import baselines
     from human_models import get_layout
 
+    pretrain = getattr(baselines.get(args.name), "pretrain", None)
+    if not callable(pretrain):
+        raise ValueError(
+            f"{args.name!r} cannot be pretrained; the predictors that can: {_pretrainable()}"
+        )
     layouts = None if args.layout == "all" else [get_layout(args.layout).name]
     if args.epochs is not None:
         raise ValueError(f"{args.name!r} trains by steps: pass --set steps=N, not --epochs")
     print(f"pretraining {args.name!r} on synthesized populations of {args.layout!r}")
     t0 = time.perf_counter()
-    cls = baselines.get(args.name)
-    predictor = cls.pretrain(layouts=layouts, seed=args.seed, **{"progress": True, **config})
+    predictor = pretrain(layouts=layouts, seed=args.seed, **{"progress": True, **config})
     seconds = time.perf_counter() - t0
     args.out.mkdir(parents=True, exist_ok=True)
     tag = "default" if layouts is None else layouts[0]
     path = predictor.save(args.out / f"{args.name}_{tag}.npz")
     print(f"trained in {seconds:.1f} s; wrote {path}")
     return 0
+
+
+def _pretrainable() -> list[str]:
+    """The predictors with a `pretrain` classmethod (imports every predictor's module)."""
+    import baselines
+
+    return [n for n in baselines.available() if hasattr(baselines.get(n), "pretrain")]
 
 
 def build_parser() -> argparse.ArgumentParser:
