@@ -110,6 +110,22 @@ def test_every_package_and_command_has_the_distributions_version(capsys) -> None
         assert capsys.readouterr().out == f"{prog} {version}\n"
 
 
+@pytest.mark.parametrize("package", ["human_models", "reach_envs", "baselines", "leaderboard"])
+def test_every_public_name_of_a_package_resolves(package: str) -> None:
+    """A lazily exported name points at the module that defines it (a module that moved leaves
+    its old entry behind)."""
+    import importlib
+
+    mod = importlib.import_module(package)
+    missing = []
+    for name in getattr(mod, "__all__", ()):
+        try:
+            getattr(mod, name)
+        except (AttributeError, ImportError) as exc:
+            missing.append(f"{name}: {exc}")
+    assert not missing, missing
+
+
 def test_importing_the_packages_reads_no_version() -> None:
     """``__version__`` is read on first use: importing the packages does not load it."""
     code = (
