@@ -6,7 +6,7 @@
 - `NearestDirection` (``nearest_direction``): the direction of the displacement since the first
   frame against the directions from there to the targets.
 - `RandomPredictor` (``random``): the uniform distribution (chance level; with the tie-aware
-  accuracy of `leaderboard.offline` it scores exactly 1/K).
+  accuracy of `leaderboard.protocol.offline` it scores exactly 1/K).
 - `Oracle` (``oracle``): reads the label through the contract's `Predictor.set_label` hook
   (``uses_label = True``). It is a bound for tests and the leaderboard, **never a baseline**.
 
@@ -193,7 +193,7 @@ class OracleConfig(PredictorConfig):
 class Oracle(_Untrained):
     """Knows the answer: a bound for tests and the leaderboard, never a baseline.
 
-    ``uses_label = True``: the evaluation harness (`leaderboard.offline.evaluate_offline`)
+    ``uses_label = True``: the evaluation harness (`leaderboard.protocol.offline.evaluate_offline`)
     calls `set_label(target)` after every `reset`, and `update` without it raises. The belief
     puts ``confidence`` on the label and spreads the rest evenly.
     """

@@ -23,16 +23,16 @@ from pathlib import Path
 
 import numpy as np
 
-from leaderboard.results import without_timings
+from leaderboard.protocol.results import without_timings
 
 ROOT = Path(__file__).resolve().parents[1]
 
 _RUN = """
 import json, sys, time
-from leaderboard.cells import make_cells
-from leaderboard.entries import builtin_entries
-from leaderboard.runner import run_suite
-from leaderboard.suites import get_suite
+from leaderboard.execution.cells import make_cells
+from leaderboard.execution.entries import builtin_entries
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.suites import get_suite
 if __name__ == "__main__":
     backend, workers, suite, names, out = sys.argv[1], int(sys.argv[2]), sys.argv[3], \\
         json.loads(sys.argv[4]), sys.argv[5]

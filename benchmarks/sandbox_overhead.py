@@ -38,7 +38,7 @@ import numpy as np
 from baselines.base import frames_of
 from human_models.layouts import get_layout
 from human_models.synthesis import synthesize
-from leaderboard.sandbox import FactorySpec, SandboxedPredictor, Limits
+from leaderboard import FactorySpec, Limits, SandboxedPredictor  # both trees export them
 n = int(sys.argv[1])
 lay = get_layout("sort_bins")
 ds = synthesize(lay, n_per_class=3, subjects=2, seed=0)
@@ -59,9 +59,7 @@ print(json.dumps({"update_ms": float(np.median(ms)), "start_s": start_s}))
 
 _SUITE = """
 import json, sys, time
-from leaderboard.entries import builtin_entries
-from leaderboard.runner import run_suite
-from leaderboard.suites import get_suite
+from leaderboard import builtin_entries, get_suite, run_suite  # both trees export them
 names = json.loads(sys.argv[2]) or None
 t0 = time.perf_counter()
 recs = run_suite(builtin_entries(names), get_suite("quick"), workers=int(sys.argv[1]),

@@ -106,7 +106,9 @@ def _per_entry(fn: Callable[..., Any], part: str, prof: Profile) -> Callable[...
 
 def instrument(prof: Profile) -> None:
     """Put the timers of `PARTS` around the leaderboard's functions (this process only)."""
-    from leaderboard import online, predictor_cell, sandbox, tuning
+    from leaderboard.execution import predictor_cell
+    from leaderboard.protocol import online, tuning
+    from leaderboard.trust import sandbox
 
     last: dict[str, Any] = {}
     prepare = predictor_cell.prepare_task
@@ -136,7 +138,7 @@ def instrument(prof: Profile) -> None:
 def run(suite_name: str, tasks: list[str] | None, predictors: list[str] | None) -> dict[str, Any]:
     """Run the suite under the timers; the seconds per predictor and part, and the wall time."""
     from leaderboard import builtin_entries, render, run_suite, save_result
-    from leaderboard.suites import get_suite
+    from leaderboard.protocol.suites import get_suite
 
     suite = get_suite(suite_name)
     if tasks:

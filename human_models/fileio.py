@@ -145,6 +145,18 @@ def atomic_write(
     return Path(path)
 
 
+def save_figure(fig: Any, path: str | os.PathLike[str], **savefig: Any) -> Path:
+    """Save a matplotlib figure to `path` atomically (its folder created; the format from the
+    suffix, PNG without one), with `savefig`'s keywords (e.g. ``dpi``); returns the path. A
+    failed save leaves no partial file."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fmt = path.suffix.lstrip(".").lower() or "png"
+    with atomic_open(path, "wb") as fh:
+        fig.savefig(fh, format=fmt, **savefig)
+    return path
+
+
 def to_jsonable(
     value: Any, *, digits: int | None = None, fallback: Callable[[Any], Any] | None = None
 ) -> Any:

@@ -6,7 +6,7 @@ from a `human_models.population.Population`), on the recording's own fitted layo
 rate, observed through a tracker model fitted to it (`fit_sensor`). Only the hand is kept, as in
 the recordings (their ``joints`` are absent). Splitting the twin with a task's seed then holds
 out the same people as splitting the recording, so a predictor's score on the twin and on the
-recording can be put side by side (`leaderboard.twin`).
+recording can be put side by side (`leaderboard.protocol.twin`).
 
 The tracker: the recording's rate, its dropout bursts (NaN runs), its outlier frames (rate and
 size of the residuals far from the low-passed path), and white noise whose std reproduces the

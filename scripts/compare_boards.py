@@ -4,8 +4,8 @@
 
 Each folder is a leaderboard home (its ``results/``) or a results folder. Records are matched by
 suite and predictor name (the newest of each, by ``created_utc``); every field but those of
-`leaderboard.results.TIMING_FIELDS` must be equal. Prints one line per predictor (``same``, or
-the differing fields with both values) and exits 1 when any differs or is missing from one side.
+`leaderboard.protocol.results.TIMING_FIELDS` must be equal. Prints one line per predictor (``same``,
+or the differing fields with both values) and exits 1 when any differs or is missing from one side.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from leaderboard.results import without_timings
+from leaderboard.protocol.results import without_timings
 
 
 def _records(folder: Path, suite: str | None) -> dict[tuple[str, str], dict[str, Any]]:

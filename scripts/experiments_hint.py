@@ -8,8 +8,8 @@ collected trajectories are placed in the test set"). Targets with n_k = 0 are ne
 training and are scored separately.
 
 Metric: top-1 accuracy over the fraction of the reach by time, every test reach streamed frame by
-frame through `Predictor.update` by `leaderboard.offline.evaluate_offline` (tie-aware: a uniform
-belief scores 1/K), with 95 % bootstrap intervals over test reaches. PFT
+frame through `Predictor.update` by `leaderboard.protocol.offline.evaluate_offline` (tie-aware: a
+uniform belief scores 1/K), with 95 % bootstrap intervals over test reaches. PFT
 (`baselines.make("pft")`) runs too unless ``--no-pft``. The paper reports a plateau near 80 % for
 HINT against about 30 % for PFT.
 
@@ -37,7 +37,7 @@ from baselines.base import Predictor
 from baselines.registry import make
 from human_models import ReachDataset
 from human_models.synthesis import synthesize
-from leaderboard.offline import evaluate_offline
+from leaderboard.protocol.offline import evaluate_offline
 
 FRACTIONS = np.round(np.arange(0.05, 1.0001, 0.05), 2)
 MAX_TRAIN_PER_TARGET = 4  # HINT Sec. 3: zero to four training reaches per target

@@ -24,9 +24,9 @@ from baselines.gmm import GMM
 from baselines.pft import PFT
 from human_models.prior import synthetic_prior
 from human_models.synthesis import synthesize
-from leaderboard.offline import OfflineResult, evaluate_offline
-from leaderboard.plots import plot_curves, plot_difference, plot_surface
-from leaderboard.surface import performance_surface
+from leaderboard.protocol.offline import OfflineResult, evaluate_offline
+from leaderboard.protocol.surface import performance_surface
+from leaderboard.publish.plots import plot_curves, plot_difference, plot_surface
 
 #: Pérez-D'Arpino & Shah 2015, Table I, row "PFT 1-axis ML" (12 classes): M1 and M2 in %, M3 in
 #: ms, and M4 as % correct (value) at % of the trajectory observed (key)

@@ -7,7 +7,7 @@ file in the recorded format WITHOUT their layout (hand and the 13 joints, target
 subject; no start label), read back with `human_models.recorded.load_recorded`, which fits a
 layout to them, and split by subject (`ReachDataset.split_indices("subject")`, two of the six
 held out). Every predictor is fitted on the training subjects and scored on the held-out ones
-by `leaderboard.offline.evaluate_offline` (early accuracy: the mean tie-aware accuracy at
+by `leaderboard.protocol.offline.evaluate_offline` (early accuracy: the mean tie-aware accuracy at
 20/40/60/80 % of the reach by time, in %).
 
 Two frames: ``robot`` (the file in the scene's own frame, metres) and ``moved`` (every position
@@ -40,7 +40,7 @@ from human_models.fileio import atomic_write
 from human_models.layouts import clear_goals
 from human_models.recorded import load_recorded
 from human_models.synthesis import synthesize
-from leaderboard.offline import M4_FRACTIONS, evaluate_offline
+from leaderboard.protocol.offline import M4_FRACTIONS, evaluate_offline
 
 #: the moved frame: a rotation about z (rad), then a shift (m); positions written in cm
 MOVED_YAW_RAD = 2.0

@@ -3,7 +3,7 @@
     python scripts/inverse_planning_ablation.py [--tasks pft_1axis ...] [--seed 0]
 
 For every task of the standard suite (its first seed unless ``--seed``) the predictor is fitted
-on the task's fitted part, exactly as the leaderboard prepares it (`leaderboard.data`), and
+on the task's fitted part, exactly as the leaderboard prepares it (`leaderboard.protocol.data`), and
 streamed the test reaches of the people held out of training. Each row removes one
 ingredient: the minimum-jerk cost-to-go (→ Dragan & Srinivasa's path length, which ignores the
 velocity), the Kalman filter (→ finite differences of raw frames), the fitted rationality and
@@ -22,10 +22,10 @@ from tqdm import tqdm
 
 import baselines
 from baselines.base import Predictor
-from leaderboard.data import TaskData, prepare_task
-from leaderboard.offline import evaluate_offline
-from leaderboard.realism import early_accuracy
-from leaderboard.suites import STANDARD
+from leaderboard.protocol.data import TaskData, prepare_task
+from leaderboard.protocol.offline import evaluate_offline
+from leaderboard.protocol.realism import early_accuracy
+from leaderboard.protocol.suites import STANDARD
 
 #: row name -> (predictor factory, whether the task prior is passed)
 VARIANTS: dict[str, tuple[Callable[[], Predictor], bool]] = {

@@ -37,10 +37,10 @@ from baselines.base import Predictor
 from baselines.popnet import PopNet, shipped_path
 from baselines.registry import make
 from human_models.fileio import atomic_write
-from leaderboard.data import TaskData
-from leaderboard.offline import evaluate_offline
-from leaderboard.realism import early_accuracy
-from leaderboard.suites import STANDARD
+from leaderboard.protocol.data import TaskData
+from leaderboard.protocol.offline import evaluate_offline
+from leaderboard.protocol.realism import early_accuracy
+from leaderboard.protocol.suites import STANDARD
 
 #: the pretraining budget of every variant (the shipped network: 240 sets, 150 reaches, 6000)
 BUDGET = {"pretrain_sets": 36, "pretrain_reaches": 120, "steps": 600}

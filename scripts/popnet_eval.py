@@ -3,14 +3,14 @@
     python scripts/popnet_eval.py [--checkpoint PATH] [--seeds 0] [--tasks ...]
         [--baselines constant_velocity] [--train-on-task KEY=VALUE ...]
 
-Every task of the standard suite (`leaderboard.suites.STANDARD`) is prepared as the leaderboard
-does (`leaderboard.data.prepare_task`, public seeds); the population-trained network (the
-shipped one, or `--checkpoint`) is calibrated on the task's fitted part (weights frozen) and
-streamed the test reaches of the people held out whole. The table gives early accuracy (mean
-correctness at 20/40/60/80 % of the reach), NLL and Brier (per frame, mean over reaches) and the
-ECE of the top probability, with the temperature T and the same before calibration (T = 1).
-`--baselines` adds built-in predictors fitted on the task (default configs); `--train-on-task`
-adds a PopNet trained on the task's own fitted reaches with these options (e.g. head=fixed).
+Every task of the standard suite (`leaderboard.protocol.suites.STANDARD`) is prepared as the
+leaderboard does (`leaderboard.protocol.data.prepare_task`, public seeds); the population-trained
+network (the shipped one, or `--checkpoint`) is calibrated on the task's fitted part (weights
+frozen) and streamed the test reaches of the people held out whole. The table gives early accuracy
+(mean correctness at 20/40/60/80 % of the reach), NLL and Brier (per frame, mean over reaches) and
+the ECE of the top probability, with the temperature T and the same before calibration (T = 1).
+`--baselines` adds built-in predictors fitted on the task (default configs); `--train-on-task` adds
+a PopNet trained on the task's own fitted reaches with these options (e.g. head=fixed).
 """
 
 from __future__ import annotations
@@ -26,10 +26,10 @@ import numpy as np
 from baselines.base import Predictor
 from baselines.popnet import PopNet, shipped_path
 from baselines.registry import make
-from leaderboard.data import TaskData, prepare_task
-from leaderboard.offline import evaluate_offline
-from leaderboard.realism import early_accuracy
-from leaderboard.suites import STANDARD, Task
+from leaderboard.protocol.data import TaskData, prepare_task
+from leaderboard.protocol.offline import evaluate_offline
+from leaderboard.protocol.realism import early_accuracy
+from leaderboard.protocol.suites import STANDARD, Task
 
 
 def _row(pred: Predictor, data: TaskData, max_reaches: int | None) -> dict[str, float]:

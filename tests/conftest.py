@@ -14,7 +14,7 @@ settings.register_profile("explore")
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "repeatable"))
 
 #: the variables the hostile fixtures (``tests/fixtures/attacks``) read their targets from; the
-#: jail passes a child only what the operator lists (``leaderboard.jail.CHILD_ENV_EXTRA``)
+#: jail passes a child only what the operator lists (``leaderboard.trust.jail.CHILD_ENV_EXTRA``)
 ATTACK_ENV = ("FILES", "MARKER", "STORE", "SECRET_FILE", "MB", "PORT")
 
 

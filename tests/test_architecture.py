@@ -10,6 +10,8 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = ("human_models", "reach_envs", "baselines", "leaderboard")  # left to right
+#: leaderboard's sub-packages, left to right: a module imports only its own and those to its left
+LAYERS = ("trust", "protocol", "execution", "publish", "cli")
 MAX_FILE_LINES = 500
 MAX_FUNCTION_LINES = 80
 
@@ -77,6 +79,22 @@ def _wrong_direction(graph: dict[str, set[str]]) -> list[str]:
     ]
 
 
+def _layer(module: str) -> str | None:
+    """The leaderboard sub-package of `module` (None outside them)."""
+    parts = module.split(".")
+    return parts[1] if parts[0] == "leaderboard" and len(parts) > 2 else None
+
+
+def _wrong_layer(graph: dict[str, set[str]]) -> list[str]:
+    rank = {layer: i for i, layer in enumerate(LAYERS)}
+    return [
+        f"{a} imports {b}"
+        for a, deps in graph.items()
+        for b in deps
+        if (la := _layer(a)) and (lb := _layer(b)) and rank[lb] > rank[la]
+    ]
+
+
 def _cycle(graph: dict[str, set[str]]) -> list[str] | None:
     """One import cycle of `graph` (as a path that returns to its start), or None."""
     done: set[str] = set()
@@ -101,6 +119,15 @@ def test_dependencies_point_one_way() -> None:
     assert not wrong, f"a package imports one to its right (move the code left): {wrong}"
 
 
+def test_the_leaderboard_sub_packages_point_one_way() -> None:
+    """Every leaderboard module lives in a sub-package of `LAYERS`, and a sub-package imports
+    only its own modules and those of the sub-packages to its left, at run time too."""
+    loose = [m for m in MODULES if m.startswith("leaderboard.") and m.count(".") == 1]
+    assert set(loose) <= {*(f"leaderboard.{layer}" for layer in LAYERS), "leaderboard.__main__"}
+    wrong = _wrong_layer(_import_graph(run_time=True))
+    assert not wrong, f"a sub-package imports one to its right (move the code left): {wrong}"
+
+
 @pytest.mark.parametrize("run_time", [False, True], ids=["import-time", "run-time"])
 def test_no_import_cycle(run_time: bool) -> None:
     """No cycle among the imports made at import time, nor among all imports including those
@@ -117,11 +144,19 @@ def test_the_checks_can_fail() -> None:
     assert "baselines.base" in graph["baselines.pft"]
     planted = {**graph, "baselines.base": graph["baselines.base"] | {"baselines.pft"}}
     assert _cycle(planted) is not None
-    planted = {**graph, "human_models.data": graph["human_models.data"] | {"leaderboard.store"}}
-    assert _wrong_direction(planted) == ["human_models.data imports leaderboard.store"]
+    planted = {
+        **graph,
+        "human_models.data": graph["human_models.data"] | {"leaderboard.protocol.store"},
+    }
+    assert _wrong_direction(planted) == ["human_models.data imports leaderboard.protocol.store"]
+    planted = {
+        **graph,
+        "leaderboard.trust.seal": graph["leaderboard.trust.seal"] | {"leaderboard.protocol.data"},
+    }
+    assert _wrong_layer(planted) == ["leaderboard.trust.seal imports leaderboard.protocol.data"]
     # an import inside a function is seen by the run-time graph only
-    assert "leaderboard.runner" not in graph["leaderboard.cli.board"]
-    assert "leaderboard.runner" in _import_graph(run_time=True)["leaderboard.cli.board"]
+    assert "leaderboard.execution.runner" not in graph["leaderboard.cli.board"]
+    assert "leaderboard.execution.runner" in _import_graph(run_time=True)["leaderboard.cli.board"]
 
 
 def _source_files() -> list[Path]:

@@ -27,10 +27,10 @@ from human_models.data import ReachDataset
 from human_models.errors import RecordedDataError
 from human_models.fileio import BoundedReadError
 from human_models.recorded import csv_format, load_recorded
-from leaderboard.cells import entry_code
-from leaderboard.entries import Entry
-from leaderboard.policy_entry import check_run_folder, run_sha256
-from leaderboard.sandbox import FactorySpec
+from leaderboard.execution.cells import entry_code
+from leaderboard.execution.entries import Entry
+from leaderboard.execution.policy_entry import check_run_folder, run_sha256
+from leaderboard.trust.sandbox import FactorySpec
 
 ROOT = Path(__file__).resolve().parents[1]
 DEEP = 100_000

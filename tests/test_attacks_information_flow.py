@@ -16,12 +16,12 @@ import numpy as np
 import pytest
 
 from human_models.data import ReachDataset
-from leaderboard.data import prepare_task
-from leaderboard.entries import Entry, builtin_entries
-from leaderboard.runner import run_suite
-from leaderboard.sandbox import FactorySpec
-from leaderboard.seal import Seal, data_seeds
-from leaderboard.suites import QUICK
+from leaderboard.execution.entries import Entry, builtin_entries
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.suites import QUICK
+from leaderboard.trust.sandbox import FactorySpec
+from leaderboard.trust.seal import Seal, data_seeds
 
 FIXTURES = Path(__file__).parent / "fixtures"
 SECRET = "FLOWTEST-" + "3c9a7e1b5d2f4a6c8e0b1d3f"

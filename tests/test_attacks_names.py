@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 from test_board import _pair
 
-from leaderboard.board import render_markdown
-from leaderboard.entries import check_submission_name, name_key
-from leaderboard.names import clean_name, md_text, terminal_text
+from leaderboard.execution.entries import check_submission_name, name_key
+from leaderboard.publish.board import render_markdown
+from leaderboard.trust.names import clean_name, md_text, terminal_text
 
 CHROMIUM = Path("/usr/bin/chromium")
 MKDOCS = Path(sys.executable).with_name("mkdocs")

@@ -21,15 +21,15 @@ import numpy as np
 import pytest
 from test_jail import _unprivileged_prefix
 
-from leaderboard import wire
-from leaderboard.cells import Cell, CellCache
-from leaderboard.data import prepare_task
-from leaderboard.entries import Entry
-from leaderboard.failures import SubmissionFailure
-from leaderboard.public import public_view
-from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
-from leaderboard.seal import Seal, data_seeds
-from leaderboard.suites import QUICK
+from leaderboard.execution.cells import Cell, CellCache
+from leaderboard.execution.entries import Entry
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.suites import QUICK
+from leaderboard.trust import wire
+from leaderboard.trust.failures import SubmissionFailure
+from leaderboard.trust.public import public_view
+from leaderboard.trust.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
+from leaderboard.trust.seal import Seal, data_seeds
 
 ROOT = Path(__file__).resolve().parents[1]
 ATTACKS = Path(__file__).parent / "fixtures" / "attacks"
@@ -119,7 +119,7 @@ def test_private_files_of_an_unprivileged_operator_stay_private(tmp_path) -> Non
     tmp_path.chmod(0o755)
     script = (
         "import json\n"
-        "from leaderboard.sandbox import FactorySpec, validate_factory\n"
+        "from leaderboard.trust.sandbox import FactorySpec, validate_factory\n"
         f"r = validate_factory(FactorySpec({_spec('reads_files').target!r}))\n"
         "print(json.dumps([r['predictor'], r['isolation']]))\n"
     )
@@ -147,7 +147,7 @@ def test_private_files_of_an_unprivileged_operator_stay_private(tmp_path) -> Non
 def test_the_operators_environment_stays_out_of_the_child(monkeypatch) -> None:
     """Tokens and keys in the operator's environment (``GITHUB_TOKEN``, ``AWS_SECRET_ACCESS_KEY``,
     the leaderboard's key path) never reach the child: its environment is an allow-list
-    (`leaderboard.jail.child_env`); ``PATH`` still does."""
+    (`leaderboard.trust.jail.child_env`); ``PATH`` still does."""
     monkeypatch.setenv("GITHUB_TOKEN", "ghp_envsecret")
     monkeypatch.setenv("AWS_SECRET_ACCESS_KEY", "awsenvsecret")
     report = validate_factory(_spec("reads_env"), timeout_s=60)
@@ -178,8 +178,8 @@ def test_a_slow_loris_child_times_out_and_leaves_no_process() -> None:
     a regression fails the test instead of hanging it)."""
     script = (
         "import json, time\n"
-        "from leaderboard.failures import SubmissionFailure\n"
-        "from leaderboard.sandbox import FactorySpec, validate_factory\n"
+        "from leaderboard.trust.failures import SubmissionFailure\n"
+        "from leaderboard.trust.sandbox import FactorySpec, validate_factory\n"
         "t0 = time.monotonic()\n"
         "try:\n"
         f"    validate_factory(FactorySpec({_spec('slow_loris').target!r}), timeout_s=10)\n"
@@ -209,9 +209,9 @@ def test_an_official_run_needs_the_whole_jail_or_says_what_is_missing() -> None:
     """This machine's jail holds every required part; one that lacks the allow-listed file
     system is refused for an official run unless allowed, and the board names what is
     missing on every row scored that way."""
-    from leaderboard.board_tables import provenance
-    from leaderboard.isolation import WeakIsolationError, check_official_isolation
-    from leaderboard.jail import REQUIRED_KEYS
+    from leaderboard.publish.board_tables import provenance
+    from leaderboard.trust.isolation import WeakIsolationError, check_official_isolation
+    from leaderboard.trust.jail import REQUIRED_KEYS
 
     assert check_official_isolation(False) == []
     weak = {**dict.fromkeys(REQUIRED_KEYS, True), "allowlist_fs": False, "work_tmpfs": False}
@@ -225,11 +225,11 @@ def test_an_official_run_needs_the_whole_jail_or_says_what_is_missing() -> None:
 def test_a_submission_folder_beyond_the_caps_is_refused(tmp_path, monkeypatch) -> None:
     """A file submission in a folder of more than `MAX_FOLDER_BYTES` (the operator's home,
     say) is refused before any child starts, naming the fix."""
-    import leaderboard.sandbox
+    import leaderboard.trust.sandbox
 
     shutil.copy(ATTACKS / "reads_meta.py", tmp_path / "sub.py")
     (tmp_path / "big.bin").write_bytes(b"\0" * 4096)
-    monkeypatch.setattr(leaderboard.sandbox, "MAX_FOLDER_BYTES", 1024)
+    monkeypatch.setattr(leaderboard.trust.sandbox, "MAX_FOLDER_BYTES", 1024)
     with pytest.raises(SubmissionFailure, match="folder of their own"):
         validate_factory(FactorySpec(f"{tmp_path / 'sub.py'}:make"), timeout_s=30)
 
@@ -237,11 +237,11 @@ def test_a_submission_folder_beyond_the_caps_is_refused(tmp_path, monkeypatch) -
 def test_without_its_allow_listed_root_the_child_does_not_run(tmp_path, monkeypatch) -> None:
     """The submission's snapshot does not fit its tmpfs (a 1 MiB cap for a 2 MiB folder): the
     child exits before any submission code runs (fail closed), and the failure says why."""
-    import leaderboard.jail
+    import leaderboard.trust.jail
 
     shutil.copy(ATTACKS / "writes_store.py", tmp_path / "writes_store.py")
     (tmp_path / "pad.bin").write_bytes(b"\0" * (2 << 20))
-    monkeypatch.setattr(leaderboard.jail, "COPY_MB", 1)
+    monkeypatch.setattr(leaderboard.trust.jail, "COPY_MB", 1)
     with pytest.raises(SubmissionFailure, match="could not build the child's file system"):
         validate_factory(FactorySpec(f"{tmp_path / 'writes_store.py'}:make"), timeout_s=30)
 
@@ -277,7 +277,7 @@ def test_the_snapshot_refuses_a_hard_link_the_parent_did_not_see(
     folder open and checks every file it opens: the child does not start."""
     spec, link = _linked_submission(tmp_path)
     monkeypatch.setenv("REACH_ATTACK_FILES", str(link))
-    monkeypatch.setattr("leaderboard.sandbox.check_folder", lambda *args: 0)
+    monkeypatch.setattr("leaderboard.trust.sandbox.check_folder", lambda *args: 0)
     with pytest.raises(SubmissionFailure) as info:
         validate_factory(spec, timeout_s=60)
     assert "hard link" in str(info.value) and "hardlinksecret" not in str(info.value)

@@ -15,13 +15,18 @@ import pytest
 
 from baselines.commit_rules import CommitRule
 from human_models.fileio import to_jsonable
-from leaderboard.board import render_html, render_markdown, tables
-from leaderboard.board_tables import COMMIT_HEADER, DASH, NEVER_COMMIT, ORACLE_COMMIT
-from leaderboard.commit_score import COMMIT_DOC, Episode, OnlineResult, overall_commit_score
-from leaderboard.results import overall_score
-from leaderboard.scoring import front_auc
-from leaderboard.suites import PRIMARY_DOC, PRIMARY_SCORE
-from leaderboard.task_results import FrontPoint
+from leaderboard.protocol.commit_score import (
+    COMMIT_DOC,
+    Episode,
+    OnlineResult,
+    overall_commit_score,
+)
+from leaderboard.protocol.results import overall_score
+from leaderboard.protocol.scoring import front_auc
+from leaderboard.protocol.suites import PRIMARY_DOC, PRIMARY_SCORE
+from leaderboard.protocol.task_results import FrontPoint
+from leaderboard.publish.board import render_html, render_markdown, tables
+from leaderboard.publish.board_tables import COMMIT_HEADER, DASH, NEVER_COMMIT, ORACLE_COMMIT
 
 N = 8  # reaches (and episodes) per task
 REFS = {"sort_bins": (-1.0, 1.5), "handover": (-0.5, 1.0)}  # (R_none, R_oracle) per task
@@ -304,7 +309,7 @@ def test_html_has_one_plot_per_task_with_a_legend_entry_per_predictor() -> None:
 
 
 def test_commit_figure_legend_and_distinct_styles() -> None:
-    from leaderboard.plots import commit_figure, row_style, row_styles
+    from leaderboard.publish.plots import commit_figure, row_style, row_styles
 
     recs = [*_pair(), _policy()]
     style = row_styles([r["name"] for r in recs] + ["silent"])

@@ -17,10 +17,10 @@ import pytest
 from test_board import REFS, _old, _pair, _policy
 
 from human_models.fileio import to_jsonable
-from leaderboard.board import render, styles
-from leaderboard.reliability import Reliability, reliability_sums
-from leaderboard.results import RESULT_SCHEMA_VERSION
-from leaderboard.store import save_result
+from leaderboard.protocol.reliability import Reliability, reliability_sums
+from leaderboard.protocol.results import RESULT_SCHEMA_VERSION
+from leaderboard.protocol.store import save_result
+from leaderboard.publish.board import render, styles
 
 CHROMIUM = Path("/usr/bin/chromium")
 SVG = "{http://www.w3.org/2000/svg}"

@@ -12,8 +12,8 @@ from _toy import toy_dataset
 from sklearn.calibration import calibration_curve
 
 from baselines.base import Belief, Frame, Predictor, PredictorConfig
-from leaderboard.offline import OfflineResult, evaluate_offline, tie_correct
-from leaderboard.reliability import RELIABILITY_BINS, Reliability, reliability_sums
+from leaderboard.protocol.offline import OfflineResult, evaluate_offline, tie_correct
+from leaderboard.protocol.reliability import RELIABILITY_BINS, Reliability, reliability_sums
 
 
 def _calibrated_frames(n: int, k: int, seed: int, sharpen: float = 1.0):
@@ -134,8 +134,8 @@ def test_record_carries_the_diagram_of_the_primary_reaches() -> None:
     import importlib.util
     from pathlib import Path
 
-    from leaderboard.entries import builtin_entries
-    from leaderboard.runner import run_suite
+    from leaderboard.execution.entries import builtin_entries
+    from leaderboard.execution.runner import run_suite
 
     fix = Path(__file__).parent / "fixtures" / "bad_predictors.py"
     spec = importlib.util.spec_from_file_location("bad_predictors_rel", fix)

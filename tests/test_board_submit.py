@@ -9,10 +9,10 @@ from pathlib import Path
 
 from test_board import REFS, _block, _record
 
-from leaderboard.board import board_rank, render
 from leaderboard.cli.board import submit
-from leaderboard.results import RESULT_SCHEMA_VERSION, overall_score
-from leaderboard.store import load_results, save_result
+from leaderboard.protocol.results import RESULT_SCHEMA_VERSION, overall_score
+from leaderboard.protocol.store import load_results, save_result
+from leaderboard.publish.board import board_rank, render
 
 FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
 _spec = importlib.util.spec_from_file_location("bad_predictors_submit", FIX)

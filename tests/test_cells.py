@@ -17,11 +17,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from leaderboard.cells import CellCache, CellSeal, cell_key, code_version, make_cells
-from leaderboard.entries import builtin_entries
-from leaderboard.results import without_timings
-from leaderboard.runner import run_suite
-from leaderboard.seal import SPLIT_TAG, SYNTHESIS_TAG, Seal, data_seeds
+from leaderboard.execution.cells import CellCache, CellSeal, cell_key, code_version, make_cells
+from leaderboard.execution.entries import builtin_entries
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.results import without_timings
+from leaderboard.trust.seal import SPLIT_TAG, SYNTHESIS_TAG, Seal, data_seeds
 
 FIX = Path(__file__).parent / "fixtures"
 sys.path.insert(0, str(FIX))
@@ -82,7 +82,7 @@ def test_cell_keys_cover_code_suite_seed_seal_and_predictor(monkeypatch) -> None
         cell_key(builtin_entries(["oracle"])[0], task, 0, suite, online=True, seal=None),
     }
     assert key not in variants and len(variants) == 5
-    import leaderboard.cells as cells
+    import leaderboard.execution.cells as cells
 
     monkeypatch.setattr(cells, "code_version", lambda: "another version of the code")
     assert cell_key(e, task, 0, suite, online=True, seal=None) != key
@@ -116,9 +116,9 @@ _RUN = """
 import sys
 sys.path.insert(0, {fix!r}); sys.path.insert(0, {tests!r})
 from test_cells import PREDICTORS, KEY, two_seed_suite
-from leaderboard.cells import CellCache
-from leaderboard.entries import builtin_entries
-from leaderboard.runner import run_suite
+from leaderboard.execution.cells import CellCache
+from leaderboard.execution.entries import builtin_entries
+from leaderboard.execution.runner import run_suite
 if __name__ == "__main__":
     run_suite(builtin_entries(PREDICTORS), two_seed_suite(), progress=False,
               cache=CellCache({cells!r}, key=KEY))
@@ -151,7 +151,7 @@ def test_a_killed_run_resumes_with_the_missing_cells_only(
 
 def test_ray_backend_without_ray_says_how_to_install(monkeypatch, tmp_path, capsys) -> None:
     from leaderboard.cli.board import main
-    from leaderboard.executors import BackendUnavailable, make_executor
+    from leaderboard.execution.executors import BackendUnavailable, make_executor
 
     monkeypatch.setitem(sys.modules, "ray", None)  # `import ray` raises ImportError
     with pytest.raises(BackendUnavailable, match=r"pip install 'reach-envs\[ray\]'"):
@@ -169,8 +169,8 @@ def test_ray_backend_without_ray_says_how_to_install(monkeypatch, tmp_path, caps
 def test_cell_data_keeps_what_pooling_reads() -> None:
     """A cell keeps the seen/primary masks, targets and layout of its seed, equal to the data's
     (and none of the reaches)."""
-    from leaderboard.cells import CellData
-    from leaderboard.data import prepare_task
+    from leaderboard.execution.cells import CellData
+    from leaderboard.protocol.data import prepare_task
 
     data = prepare_task(bad.tiny_suite().tasks[0], 0)
     light = CellData.of(data)
@@ -186,7 +186,7 @@ def test_a_sealed_runs_jobs_carry_no_key() -> None:
     seeds, never the seal or its key."""
     import pickle
 
-    from leaderboard.runner import _job
+    from leaderboard.execution.runner import _job
 
     seal = Seal.from_secret("an official secret of 32 chars!!")
     cells = make_cells(builtin_entries(["random"]), two_seed_suite(), online=True, seal=seal)
@@ -203,7 +203,7 @@ def test_a_sealed_runs_jobs_carry_no_key() -> None:
 def test_a_job_no_ray_node_can_hold_is_refused_up_front() -> None:
     """Ray would wait for ever for a node with the memory a task asks for: refused, naming the
     largest node and the fix."""
-    from leaderboard.executors import Job, RayExecutor
+    from leaderboard.execution.executors import Job, RayExecutor
 
     nodes = [{"CPU": 2.0, "memory": 2.0 * 2**30}, {"CPU": 1.0, "memory": 4.0 * 2**30}]
     ex = RayExecutor.__new__(RayExecutor)  # the check needs no running instance

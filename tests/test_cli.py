@@ -18,7 +18,7 @@ HEAVY = (
     "pybullet",
     "stable_baselines3",
     "gymnasium",
-    "leaderboard.runner",
+    "leaderboard.execution.runner",
     "human_models",
 )
 

@@ -209,7 +209,7 @@ def test_choice_names_mirror_their_tables() -> None:
     from human_models.recorded import FORMATS, UNITS
     from human_models.sensors import SENSOR_NAMES
     from human_models.twin import TWIN_SENSORS
-    from leaderboard.suites import SUITE_NAMES
+    from leaderboard.protocol.suites import SUITE_NAMES
     from reach_envs.policies import SCRIPTED_POLICIES
 
     assert names.LAYOUTS == tuple(LAYOUT_NAMES)

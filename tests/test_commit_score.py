@@ -12,15 +12,15 @@ import pytest
 from baselines.base import Belief, Frame, frames_of
 from baselines.commit_rules import CommitRule, replay, rule_grid
 from baselines.reference import Oracle
-from leaderboard.commit_score import normalised
-from leaderboard.data import prepare_task
-from leaderboard.entries import Entry
-from leaderboard.online import _Never, _Oracle, paired_episodes
-from leaderboard.runner import run_suite
-from leaderboard.sandbox import FactorySpec
-from leaderboard.suites import QUICK, Suite
-from leaderboard.task_protocol import OnlineSpec
-from leaderboard.tuning import tune_rule
+from leaderboard.execution.entries import Entry
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.commit_score import normalised
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.online import _Never, _Oracle, paired_episodes
+from leaderboard.protocol.suites import QUICK, Suite
+from leaderboard.protocol.task_protocol import OnlineSpec
+from leaderboard.protocol.tuning import tune_rule
+from leaderboard.trust.sandbox import FactorySpec
 
 pytestmark = pytest.mark.slow  # paired episodes of every scene
 

@@ -18,7 +18,7 @@ from baselines.base import Frame, Predictor, frames_of
 from baselines.registry import BUILTINS, available, builtin_modules, get, make, registry
 from human_models import get_layout
 from human_models.synthesis import synthesize
-from leaderboard.offline import evaluate_offline
+from leaderboard.protocol.offline import evaluate_offline
 
 NAMES = available()
 

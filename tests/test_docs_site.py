@@ -321,7 +321,7 @@ def test_site_builds_strict_without_external_assets(site: Path) -> None:
         assert (site / "assets" / "mathjax" / "tex-svg.js").stat().st_size > 1_000_000
     assert not (ROOT / "docs" / "assets" / "mathjax").exists()  # copied at build time only
     versioning = (site / "versioning" / "index.html").read_text()
-    from leaderboard.suites import SUITES
+    from leaderboard.protocol.suites import SUITES
 
     assert all(s.content_hash() in versioning for s in SUITES.values())
     gif = (site / "envs" / "handover" / "index.html").read_text()

@@ -1,5 +1,6 @@
 """The sandbox as an attacker sees it: each hostile submission of ``tests/fixtures/attacks/``
-against the jail (`leaderboard.jail`), the byte protocol (`leaderboard.wire`) and the parent's
+against the jail (`leaderboard.trust.jail`), the byte protocol (`leaderboard.trust.wire`) and the
+parent's
 clock, each test asserting the outcome the attack was meant to change."""
 
 from __future__ import annotations
@@ -21,11 +22,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from leaderboard import wire
-from leaderboard.failures import SubmissionFailure
-from leaderboard.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, tree
-from leaderboard.jail_sweep import sweep_stale
-from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
+from leaderboard.trust import wire
+from leaderboard.trust.failures import SubmissionFailure
+from leaderboard.trust.jail import DEFAULT_NPROC, ISOLATION_KEYS, OUTPUT_CAP_BYTES, tree
+from leaderboard.trust.jail_sweep import sweep_stale
+from leaderboard.trust.sandbox import FactorySpec, Limits, SandboxedPredictor, validate_factory
 from tests._procs import kill_and_collect, live
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -177,8 +178,8 @@ def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
     before = _digest(store)
     script = (
         "import json\n"
-        "from leaderboard.failures import SubmissionFailure\n"
-        "from leaderboard.sandbox import FactorySpec, validate_factory\n"
+        "from leaderboard.trust.failures import SubmissionFailure\n"
+        "from leaderboard.trust.sandbox import FactorySpec, validate_factory\n"
         f"r = validate_factory(FactorySpec({_spec('double_fork').target!r}))\n"
         "try:\n"
         f"    validate_factory(FactorySpec({_spec('writes_store').target!r}))\n"
@@ -204,7 +205,7 @@ def test_the_jail_holds_under_an_unprivileged_parent(tmp_path) -> None:
 
 
 def test_the_secret_is_not_in_the_child(monkeypatch, tmp_path) -> None:
-    import leaderboard.jail
+    import leaderboard.trust.jail
 
     monkeypatch.setenv("REACH_LEADERBOARD_SECRET", "s3cret-value-xyz")
     report = validate_factory(_spec("reads_secret"), timeout_s=60)
@@ -218,9 +219,9 @@ def test_the_secret_is_not_in_the_child(monkeypatch, tmp_path) -> None:
     key.write_text("file-secret-abc")
     key.chmod(0o644)
     monkeypatch.setenv("REACH_ATTACK_SECRET_FILE", str(key))
-    monkeypatch.setattr(leaderboard.jail, "_HIDDEN", set())
+    monkeypatch.setattr(leaderboard.trust.jail, "_HIDDEN", set())
     assert "file-secret-abc" in validate_factory(spec)["predictor"]["name"]
-    leaderboard.jail.hide(key)
+    leaderboard.trust.jail.hide(key)
     report = validate_factory(spec)
     assert "file-secret-abc" not in report["predictor"]["name"]
     assert report["isolation"]["secrets_hidden"]
@@ -254,7 +255,7 @@ def test_a_sigterm_ignoring_child_dies_with_a_killed_parent(parent_kind: str) ->
     prefix = _unprivileged_prefix() if parent_kind == "unprivileged" else []
     mark = _load("ignores_sigterm").MARK
     script = (
-        "from leaderboard.sandbox import FactorySpec, validate_factory\n"
+        "from leaderboard.trust.sandbox import FactorySpec, validate_factory\n"
         f"validate_factory(FactorySpec({str(_spec('ignores_sigterm').target)!r}), timeout_s=600)\n"
     )
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(ROOT), *sys.path])}
@@ -280,10 +281,10 @@ def test_memory_of_a_forking_submission_is_capped_for_the_tree(how, monkeypatch)
     """Three forks of 450 MiB each (each under the 1024 MiB per-process limit, 1350 MiB
     together): the tree's memory never exceeds the limit by more than the sampling slack, with
     a memory cgroup where one can be made and with the parent's watch without one."""
-    import leaderboard.jail
+    import leaderboard.trust.jail
 
     if how == "watch":
-        monkeypatch.setattr(leaderboard.jail, "_cgroups", lambda *a: {})
+        monkeypatch.setattr(leaderboard.trust.jail, "_cgroups", lambda *a: {})
     from human_models.layouts import get_layout
     from human_models.synthesis import synthesize
 

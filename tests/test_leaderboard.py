@@ -14,13 +14,11 @@ import numpy as np
 import pytest
 
 from human_models.stats import bootstrap_ci
-from leaderboard.board import render, render_markdown
 from leaderboard.cli.board import main
-from leaderboard.data import prepare_task
-from leaderboard.entries import Entry, builtin_entries
-from leaderboard.runner import close_warm, run_suite, run_task
-from leaderboard.sandbox import FactorySpec
-from leaderboard.store import (
+from leaderboard.execution.entries import Entry, builtin_entries
+from leaderboard.execution.runner import close_warm, run_suite, run_task
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.store import (
     StoreWarning,
     canonical_json,
     content_hash,
@@ -29,7 +27,9 @@ from leaderboard.store import (
     save_result,
     unsigned,
 )
-from leaderboard.suites import QUICK, STANDARD, SUITES, get_suite
+from leaderboard.protocol.suites import QUICK, STANDARD, SUITES, get_suite
+from leaderboard.publish.board import render, render_markdown
+from leaderboard.trust.sandbox import FactorySpec
 
 FIX = Path(__file__).parent / "fixtures" / "bad_predictors.py"
 _spec = importlib.util.spec_from_file_location("bad_predictors_lb", FIX)
@@ -245,7 +245,7 @@ def test_unknown_builtin_is_a_value_error() -> None:
 
 
 def test_warm_sandbox_reuse_gives_the_same_scores() -> None:
-    from leaderboard.predictor_cell import _WARM
+    from leaderboard.execution.predictor_cell import _WARM
 
     task = bad.tiny_suite().tasks[0]
     (entry,) = builtin_entries(["nearest_direction"])
@@ -268,7 +268,7 @@ def test_data_option_adds_a_recorded_task(tmp_path: Path, capsys) -> None:
 
     from human_models.synthesis import synthesize
     from leaderboard.cli.board import _suite
-    from leaderboard.suites import Suite
+    from leaderboard.protocol.suites import Suite
 
     path = synthesize("grid_2x2", n_per_class=4, subjects=2, seed=3).save(tmp_path / "rec.npz")
     suite = _suite(argparse.Namespace(suite="quick", data=path, data_layout=None))
@@ -304,7 +304,7 @@ def test_default_home_is_the_env_folder_or_the_working_directory(
 ) -> None:
     """Results and the board go under ``$REACH_LEADERBOARD_HOME`` when set, else under
     ``./reach-leaderboard`` of the working directory, never into the package."""
-    from leaderboard.store import default_home
+    from leaderboard.protocol.store import default_home
 
     monkeypatch.delenv("REACH_LEADERBOARD_HOME", raising=False)
     monkeypatch.chdir(tmp_path)

@@ -10,11 +10,11 @@ from pathlib import Path
 import pytest
 
 from leaderboard.cli.board import submit
-from leaderboard.entries import Entry
-from leaderboard.failures import SubmissionFailure
-from leaderboard.runner import run_suite
-from leaderboard.sandbox import FactorySpec, validate_factory
-from leaderboard.store import save_result
+from leaderboard.execution.entries import Entry
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.store import save_result
+from leaderboard.trust.failures import SubmissionFailure
+from leaderboard.trust.sandbox import FactorySpec, validate_factory
 from tests._procs import kill_and_collect, live
 
 pytestmark = pytest.mark.slow  # hostile submissions run to their limits in pools
@@ -114,8 +114,8 @@ def test_factory_spec_validation() -> None:
 
 
 def _descendants(pid: int) -> set[int]:
-    """Live descendants of `pid` (`leaderboard.jail.tree` without `pid` itself)."""
-    from leaderboard.jail import tree
+    """Live descendants of `pid` (`leaderboard.trust.jail.tree` without `pid` itself)."""
+    from leaderboard.trust.jail import tree
 
     return set(tree(pid)) - {pid}
 
@@ -124,9 +124,9 @@ def _descendants(pid: int) -> set[int]:
 #: fixtures loaded as ``bad``
 _SUITE_SCRIPT_HEAD = (
     "import importlib.util\n"
-    "from leaderboard.entries import Entry\n"
-    "from leaderboard.runner import run_suite\n"
-    "from leaderboard.sandbox import FactorySpec\n"
+    "from leaderboard.execution.entries import Entry\n"
+    "from leaderboard.execution.runner import run_suite\n"
+    "from leaderboard.trust.sandbox import FactorySpec\n"
     f"spec = importlib.util.spec_from_file_location('bad', {str(FIX)!r})\n"
     "bad = importlib.util.module_from_spec(spec); spec.loader.exec_module(bad)\n"
 )
@@ -163,7 +163,7 @@ def test_killed_run_leaves_no_processes_behind() -> None:
     finally:
         if parent.poll() is None:
             parent.kill()
-        from leaderboard.jail_sweep import sweep_stale
+        from leaderboard.trust.jail_sweep import sweep_stale
 
         sweep_stale(force=True)  # the killed run's jail cgroups and folder
 
@@ -192,7 +192,7 @@ def test_failures_cross_the_process_pool() -> None:
     """A failed task comes back from a pool worker whole (the failure is pickled there)."""
     import pickle
 
-    from leaderboard.task_results import FailedTask
+    from leaderboard.protocol.task_results import FailedTask
 
     f = SubmissionFailure("fit", "fit() raised ValueError('x')")
     back = pickle.loads(pickle.dumps(FailedTask("t", "sort_bins", 0, f, {"name": "p"}, 1.5)))

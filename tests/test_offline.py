@@ -10,13 +10,9 @@ from _toy import toy_dataset
 
 from baselines.base import Belief, Frame, Predictor, PredictorConfig
 from baselines.reference import Oracle, RandomPredictor
-from leaderboard.offline import (
-    OfflineResult,
-    PredictorError,
-    evaluate_offline,
-    performance_surface,
-)
-from leaderboard.plots import plot_offline, plot_surface
+from leaderboard.protocol.offline import OfflineResult, PredictorError, evaluate_offline
+from leaderboard.protocol.surface import performance_surface
+from leaderboard.publish.plots import plot_offline, plot_surface
 
 
 class Scripted(Predictor):

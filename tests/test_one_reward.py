@@ -178,7 +178,8 @@ def test_replay_return_equals_the_env_return_term_by_term(env_id: str) -> None:
 @pytest.mark.xfail(strict=True, reason="the tuning's replay does not know the handover's stop")
 def test_the_default_replay_ignores_the_handover_stop() -> None:
     """A correct commit at the first frame re-targets the hand to the gripper and the env takes
-    no further commit; the replay of the whole reach (what `leaderboard.tuning` scores) still
+    no further commit; the replay of the whole reach (what `leaderboard.protocol.tuning` scores)
+    still
     re-commits to the target the beliefs turn to."""
     env = gym.make("ReachEnvs/Handover-v0")
     try:

@@ -178,10 +178,10 @@ def test_the_wheel_holds_py_typed_templates_weights_and_license(tmp_path) -> Non
     wheel = build_wheel(tmp_path)
     names = set(zipfile.ZipFile(wheel).namelist())
     expected = {f"{pkg}/py.typed" for pkg in PACKAGES}
-    for pattern in ("leaderboard/templates/*.j2", "baselines/weights/*.npz"):
+    for pattern in ("leaderboard/publish/templates/*.j2", "baselines/weights/*.npz"):
         expected |= {p.relative_to(ROOT).as_posix() for p in ROOT.glob(pattern)}
     assert expected <= names, f"missing from the wheel: {sorted(expected - names)}"
-    assert any(n.startswith("leaderboard/templates/") for n in expected)
+    assert any(n.startswith("leaderboard/publish/templates/") for n in expected)
     dist_info = f"reach_envs-{PYPROJECT['version']}.dist-info"
     assert f"{dist_info}/licenses/LICENSE" in names
     meta = zipfile.ZipFile(wheel).read(f"{dist_info}/METADATA").decode()
@@ -358,7 +358,7 @@ def test_reach_leaderboard_choices(capsys) -> None:
 def test_offline_result_repr_is_a_short_summary() -> None:
     import baselines
     from human_models.synthesis import synthesize
-    from leaderboard.offline import evaluate_offline
+    from leaderboard.protocol.offline import evaluate_offline
 
     data = synthesize("grid_2x2", n_per_class=3, subjects=2, seed=1)
     result = evaluate_offline(baselines.make("nearest_direction"), data)
@@ -371,8 +371,8 @@ def test_offline_result_repr_is_a_short_summary() -> None:
 
 def _task_result(n: int, online: bool):
     from human_models.stats import MeanCI
-    from leaderboard.commit_score import OnlineResult
-    from leaderboard.task_results import FrontPoint, Latency, PerReach, TaskResult
+    from leaderboard.protocol.commit_score import OnlineResult
+    from leaderboard.protocol.task_results import FrontPoint, Latency, PerReach, TaskResult
 
     ci = MeanCI(61.25, 55.0, 66.5, n)
     rng = np.random.default_rng(0)
@@ -407,12 +407,12 @@ def _task_result(n: int, online: bool):
 def test_task_and_suite_result_reprs_are_short_summaries() -> None:
     import dataclasses
 
-    from leaderboard.entries import Entry
-    from leaderboard.failures import SubmissionFailure
-    from leaderboard.results import SuiteResult
-    from leaderboard.sandbox import FactorySpec
-    from leaderboard.suites import get_suite
-    from leaderboard.task_results import FailedTask, SkippedTask
+    from leaderboard.execution.entries import Entry
+    from leaderboard.protocol.results import SuiteResult
+    from leaderboard.protocol.suites import get_suite
+    from leaderboard.protocol.task_results import FailedTask, SkippedTask
+    from leaderboard.trust.failures import SubmissionFailure
+    from leaderboard.trust.sandbox import FactorySpec
 
     task = _task_result(5000, online=False)
     text = repr(task)

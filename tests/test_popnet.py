@@ -18,7 +18,7 @@ from baselines.registry import make
 from human_models import LAYOUTS, ReachDataset, ReachTrajectory, minimum_jerk
 from human_models.body.vectors import rot_z
 from human_models.synthesis import synthesize
-from leaderboard.offline import evaluate_offline
+from leaderboard.protocol.offline import evaluate_offline
 
 TINY = {"hidden": 8, "scorer_sizes": (8,), "batch_size": 8, "frames_per_reach": 4}
 

@@ -21,9 +21,9 @@ import pytest
 
 ray = pytest.importorskip("ray")
 
-from leaderboard.cells import CellCache  # noqa: E402
-from leaderboard.entries import builtin_entries  # noqa: E402
-from leaderboard.runner import run_suite  # noqa: E402
+from leaderboard.execution.cells import CellCache  # noqa: E402
+from leaderboard.execution.entries import builtin_entries  # noqa: E402
+from leaderboard.execution.runner import run_suite  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).parent))
 from _procs import live  # noqa: E402

@@ -148,8 +148,8 @@ def test_folds_and_early_accuracy_agree_with_offline() -> None:
     accuracy averages to the mean of M4; the oracle loses nothing on unseen people."""
     import baselines
     from human_models.synthesis import synthesize
-    from leaderboard.offline import evaluate_offline
-    from leaderboard.realism import early_accuracy, predictor_drops, seen_unseen_folds
+    from leaderboard.protocol.offline import evaluate_offline
+    from leaderboard.protocol.realism import early_accuracy, predictor_drops, seen_unseen_folds
 
     ds = synthesize("grid_2x2", n_per_class=6, subjects=3, sensor="vicon120", seed=1)
     subj = np.array([tr.subject for tr in ds])
@@ -272,7 +272,7 @@ def test_command_needs_two_people(tmp_path, capsys) -> None:
 def test_population_spread_moves_people_apart() -> None:
     """Identical people (spread 0) differ in their mean start by no more than their trials'
     scatter allows; a wider population (spread 2) puts them centimetres apart."""
-    from leaderboard.realism import synthesize_scene
+    from leaderboard.protocol.realism import synthesize_scene
 
     def between(spread: float) -> float:
         ds = synthesize_scene("grid_2x2", n_per_class=8, subjects=4, population_spread=spread)

@@ -29,7 +29,7 @@ from human_models import JOINT_NAMES, LAYOUT_NAMES, Layout, ReachDataset, get_la
 from human_models.layouts import clear_goals
 from human_models.recorded import load_recorded
 from human_models.synthesis import synthesize
-from leaderboard.offline import M4_FRACTIONS, evaluate_offline
+from leaderboard.protocol.offline import M4_FRACTIONS, evaluate_offline
 
 YAW_RAD = math.pi  # the recording frame faces the robot frame's -x
 OFFSET_M = np.array([0.8, -0.5, 0.1])

@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 
 from leaderboard.cli.board import main as board_main
-from leaderboard.data import prepare_task
-from leaderboard.entries import builtin_entries
-from leaderboard.runner import run_suite
-from leaderboard.suites import RECORDED, get_suite
+from leaderboard.execution.entries import builtin_entries
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.suites import RECORDED, get_suite
 from tests.test_datasets import data_home, fake_kinect, pin, place, roag_csv
 
 __all__ = ["data_home"]  # the autouse fixture: own data folder, no network

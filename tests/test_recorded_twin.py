@@ -1,4 +1,4 @@
-"""Twins of the recorded datasets (`human_models.twin`, `leaderboard.twin`, ``reach-envs
+"""Twins of the recorded datasets (`human_models.twin`, `leaderboard.protocol.twin`, ``reach-envs
 twin``): the recording's people, targets and counts, its tracker fitted, the recorded task's
 protocol, and the comparison with the recording. On the small fake files of the real formats."""
 
@@ -16,9 +16,9 @@ from human_models.sensors import apply_sensor, get_sensor
 from human_models.synthesis import synthesize
 from human_models.twin import fit_sensor, jitter_m, make_twin
 from leaderboard.cli.envs import main as envs_main
-from leaderboard.data import prepare_task
-from leaderboard.suites import RECORDED
-from leaderboard.twin import NOT_RANKED, compare, twin_suite, write_twin
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.suites import RECORDED
+from leaderboard.protocol.twin import NOT_RANKED, compare, twin_suite, write_twin
 from tests.test_datasets import data_home, fake_kinect, pin, place
 
 pytestmark = pytest.mark.slow  # a twin synthesized and scored
@@ -115,9 +115,9 @@ def test_compare_ranks_gaps_and_leaves_out_the_bounds() -> None:
 
 
 def test_twin_command_writes_scores_and_compares(kinect, tmp_path, monkeypatch, capsys) -> None:
-    from leaderboard.entries import builtin_entries
-    from leaderboard.runner import run_suite
-    from leaderboard.store import save_result
+    from leaderboard.execution.entries import builtin_entries
+    from leaderboard.execution.runner import run_suite
+    from leaderboard.protocol.store import save_result
 
     monkeypatch.setenv("REACH_LEADERBOARD_HOME", str(tmp_path / "board"))
     names = ["nearest_direction", "constant_velocity", "pft"]
@@ -153,8 +153,8 @@ def test_twin_of_a_file_not_fetched_names_the_fetch_command(capsys, tmp_path: Pa
 
 
 def test_per_seed_early_scores_only_the_new_people_of_each_seed() -> None:
-    from leaderboard.twin import main as twin_main
-    from leaderboard.twin import per_seed_early
+    from leaderboard.protocol.twin import main as twin_main
+    from leaderboard.protocol.twin import per_seed_early
 
     per = {
         "primary": [100.0, 0.0, 50.0, 25.0, 75.0],

@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from baselines.determinism import KERNEL_ENV, cpu_has_avx2
-from leaderboard.results import without_timings
+from leaderboard.protocol.results import without_timings
 
 REACH_LEADERBOARD = str(Path(sys.executable).with_name("reach-leaderboard"))
 #: what another machine's libraries would choose by themselves

@@ -15,12 +15,12 @@ import numpy as np
 import pytest
 
 from leaderboard.cli.board import main
-from leaderboard.data import prepare_task
-from leaderboard.entries import Entry, builtin_entries
-from leaderboard.runner import run_suite
-from leaderboard.sandbox import FactorySpec
-from leaderboard.seal import SECRET_ENV, Seal, data_seeds, load_seal
-from leaderboard.suites import QUICK
+from leaderboard.execution.entries import Entry, builtin_entries
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.data import prepare_task
+from leaderboard.protocol.suites import QUICK
+from leaderboard.trust.sandbox import FactorySpec
+from leaderboard.trust.seal import SECRET_ENV, Seal, data_seeds, load_seal
 
 # sealed runs of whole tasks (the forgers' test alone takes about 4 min)
 pytestmark = pytest.mark.slow
@@ -140,7 +140,7 @@ def test_a_sealed_run_records_the_fingerprint_never_the_secret(
         args += ["--secret-file", str(tmp_path / "secret")]
     assert main(args) == 0
     assert SECRET_ENV not in os.environ  # no later child inherits it
-    from leaderboard.store import load_results
+    from leaderboard.protocol.store import load_results
 
     (rec,), _ = load_results(home / "results")
     assert rec["sealed"] is True
@@ -227,7 +227,7 @@ def test_data_edited_in_place_changes_the_suite_hash_and_is_refused(tmp_path: Pa
     import argparse
 
     from leaderboard.cli.board import _suite
-    from leaderboard.data import load_task_file
+    from leaderboard.protocol.data import load_task_file
 
     path = _recorded(tmp_path)
     ns = argparse.Namespace(suite="quick", data=path, data_layout=None)

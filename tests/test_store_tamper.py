@@ -10,11 +10,10 @@ from pathlib import Path
 
 import pytest
 
-from leaderboard.board import render
 from leaderboard.cli.board import main
-from leaderboard.entries import builtin_entries, check_submission_name
-from leaderboard.runner import run_suite
-from leaderboard.store import (
+from leaderboard.execution.entries import builtin_entries, check_submission_name
+from leaderboard.execution.runner import run_suite
+from leaderboard.protocol.store import (
     BAD_SIGNATURE,
     SIGNED,
     UNSIGNED,
@@ -24,6 +23,7 @@ from leaderboard.store import (
     save_result,
     sign_record,
 )
+from leaderboard.publish.board import render
 from tests.fixtures.bad_predictors import tiny_suite
 
 GOOD = f"{Path(__file__).parent / 'fixtures' / 'bad_predictors.py'}:good"

@@ -19,8 +19,8 @@ import pytest
 from baselines.base import frames_of
 from human_models.layouts import get_layout
 from human_models.synthesis import synthesize
-from leaderboard.online import ReplayOrLive
-from leaderboard.sandbox import FactorySpec, Limits, SandboxedPredictor
+from leaderboard.protocol.online import ReplayOrLive
+from leaderboard.trust.sandbox import FactorySpec, Limits, SandboxedPredictor
 
 ROOT = Path(__file__).resolve().parents[1]
 GOOD = f"{ROOT}/tests/fixtures/bad_predictors.py:good"
@@ -97,7 +97,8 @@ def test_the_episodes_serve_the_stream_then_go_live(split) -> None:
 
 
 def test_only_the_entry_modules_ask_an_entry_its_kind() -> None:
-    """The runner, the cells and the sandboxes call the entry's handle (`leaderboard.handles`):
+    """The runner, the cells and the sandboxes call the entry's handle
+    (`leaderboard.execution.handles`):
     no comparison of a ``kind`` with an entry kind outside `entries` and `handles`."""
     kinds = {"builtin", "submission", "policy"}
     found = []

@@ -15,10 +15,10 @@ from typing import Any
 import numpy as np
 import pytest
 
-from leaderboard import wire
-from leaderboard.failures import SubmissionFailure
-from leaderboard.suites import Suite, Task
-from leaderboard.task_protocol import OnlineSpec, SplitSpec
+from leaderboard.protocol.suites import Suite, Task
+from leaderboard.protocol.task_protocol import OnlineSpec, SplitSpec
+from leaderboard.trust import wire
+from leaderboard.trust.failures import SubmissionFailure
 
 pytestmark = [
     pytest.mark.filterwarnings("ignore::DeprecationWarning"),
@@ -104,7 +104,7 @@ def store(runs: dict[int, Path], tmp_path_factory: pytest.TempPathFactory) -> Pa
 
 @pytest.fixture(scope="module")
 def record(store: Path) -> dict[str, Any]:
-    from leaderboard.store import load_results
+    from leaderboard.protocol.store import load_results
 
     recs, skipped = load_results(store)
     assert not skipped and len(recs) == 1
@@ -112,8 +112,8 @@ def record(store: Path) -> dict[str, Any]:
 
 
 def test_policy_record_has_the_predictors_paired_episodes(record: dict[str, Any]) -> None:
-    from leaderboard.entries import builtin_entries
-    from leaderboard.runner import run_suite
+    from leaderboard.execution.entries import builtin_entries
+    from leaderboard.execution.runner import run_suite
 
     pred = run_suite(
         builtin_entries(["nearest_direction"]), Suite("p", "1", (HANDOVER,)), progress=False
@@ -150,7 +150,7 @@ def test_a_run_of_another_env_configuration_is_not_applicable(
     runs: dict[int, Path], tmp_path: Path
 ) -> None:
     from leaderboard.cli.board_policy import score_policy
-    from leaderboard.policy_entry import policy_entry
+    from leaderboard.execution.policy_entry import policy_entry
 
     run = tmp_path / "run"
     shutil.copytree(runs[1], run)
@@ -165,7 +165,7 @@ def test_a_run_of_another_env_configuration_is_not_applicable(
 def _replay(run_dir: Path, per_episode: dict[str, list]) -> list[float]:
     """The run's returns on the recorded episodes, from its own env stack in this process."""
     from baselines.rl.runs import load_policy, rebuild_env
-    from leaderboard.data import prepare_task
+    from leaderboard.protocol.data import prepare_task
 
     model, env = load_policy(run_dir), rebuild_env(run_dir)
     data = prepare_task(HANDOVER, 0)
@@ -188,7 +188,7 @@ def test_returns_equal_an_in_process_replay(
     repeat: Any, runs: dict[Any, Path], record: dict[str, Any]
 ) -> None:
     from leaderboard.cli.board_policy import score_policy
-    from leaderboard.policy_entry import policy_entry
+    from leaderboard.execution.policy_entry import policy_entry
 
     if repeat == 1:
         block = record["tasks"]["handover"]
@@ -257,8 +257,8 @@ def test_broken_policy_is_a_failure_record(
     kind: str, cause: str, runs: dict[int, Path], tmp_path: Path
 ) -> None:
     from leaderboard.cli.board_policy import score_policy
-    from leaderboard.policy_entry import policy_entry
-    from leaderboard.policy_sandbox import POLICY_FIXES
+    from leaderboard.execution.policy_entry import policy_entry
+    from leaderboard.execution.policy_sandbox import POLICY_FIXES
 
     run, task = tmp_path / "run", HANDOVER
     if kind == "weights":
@@ -279,8 +279,8 @@ def test_broken_policy_is_a_failure_record(
 def test_an_action_outside_the_space_is_a_protocol_failure(
     action: Any, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    from leaderboard.policy_sandbox import SandboxedPolicy
-    from leaderboard.sandbox import Limits
+    from leaderboard.execution.policy_sandbox import SandboxedPolicy
+    from leaderboard.trust.sandbox import Limits
 
     sb = SandboxedPolicy(tmp_path, Limits(10.0, 0))
     reply = wire.decode(wire.encode("ok", {"action": action}))
@@ -294,7 +294,7 @@ def test_the_child_is_sent_no_label() -> None:
     import gymnasium as gym
 
     import reach_envs  # noqa: F401 - registers the ids
-    from leaderboard.child_policy import PUBLIC_INFO, public_info
+    from leaderboard.trust.child_policy import PUBLIC_INFO, public_info
 
     env = gym.make("ReachEnvs/Handover-v0")
     _, info = env.reset(seed=0)
@@ -308,10 +308,10 @@ def test_the_child_is_sent_no_label() -> None:
 
 def test_a_sealed_run_scores_on_the_hidden_episodes(runs: dict[int, Path]) -> None:
     from leaderboard.cli.board_policy import score_policy
-    from leaderboard.data import prepare_task
-    from leaderboard.online import references
-    from leaderboard.policy_entry import policy_entry
-    from leaderboard.seal import Seal
+    from leaderboard.execution.policy_entry import policy_entry
+    from leaderboard.protocol.data import prepare_task
+    from leaderboard.protocol.online import references
+    from leaderboard.trust.seal import Seal
 
     seal = Seal.from_secret("policy-test-secret-0123456789")
     rec = score_policy(

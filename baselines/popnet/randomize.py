@@ -6,7 +6,7 @@ Each *set* is one `human_models.synthesis.synthesize` call: a layout of `human_m
 `perturb_layout`), people drawn from a `human_models.population.Population` with a random
 between-person spread, and a random tracker (`random_sensor`). Set ``i`` uses synthesis seed
 ``seed + i``; the default `PRETRAIN_SEED` keeps clear of the leaderboard suites' public seeds
-(0, 1, 2: `leaderboard.suites`), whose data are the test data.
+(0, 1, 2: `leaderboard.protocol.suites`), whose data are the test data.
 """
 
 from __future__ import annotations

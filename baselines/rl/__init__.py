@@ -6,7 +6,7 @@ threshold rule for the same predictor and the oracle; `plots` draws the summary;
 holds one run per seed and scores them together (the IQM across seeds); `marl` trains the
 human and the robot together on the PettingZoo parallel env. The ``reach-envs train`` and
 ``reach-envs evaluate`` commands (`leaderboard.cli.rl`) call `train` and `evaluate` (with
-``--seeds``: `seeds`, each seed a job of a local pool or Ray, `leaderboard.executors`).
+``--seeds``: `seeds`, each seed a job of a local pool or Ray, `leaderboard.execution.executors`).
 
 Example::
 

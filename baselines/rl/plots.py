@@ -10,6 +10,7 @@ from typing import Any
 import numpy as np
 
 from baselines.rl.runs import SUMMARY_ROWS
+from human_models.fileio import save_figure
 
 
 def plot_summary(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Path:
@@ -41,7 +42,6 @@ def plot_summary(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> Pa
         f"{summary.get('env_id', '')}: {summary.get('episodes', '')} test episodes, 95 % CI"
     )
     fig.tight_layout()
-    path = Path(path)
-    fig.savefig(path, dpi=110)
+    path = save_figure(fig, path, dpi=110)
     plt.close(fig)
     return path

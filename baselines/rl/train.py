@@ -347,6 +347,8 @@ def _learn(
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
+    from human_models.fileio import atomic_open
+
     torch.set_num_threads(1)
     n_envs, seed = cfg["n_envs"], cfg["seed"]
     use_subproc = vec_env == "subproc" or (vec_env == "auto" and n_envs > 1)
@@ -376,7 +378,8 @@ def _learn(
                 tb_log_name=cfg["algo"],
             )
         wall_s = time.perf_counter() - t0
-        model.save(run_dir / MODEL_FILE)
+        with atomic_open(run_dir / MODEL_FILE, "wb") as fh:  # no half-written model
+            model.save(fh)
     finally:
         venv.close()
         if eval_venv is not None:

@@ -90,7 +90,7 @@ _SPAN = re.compile(r"(?<![`\[\w])`(?P<name>[A-Za-z_][\w.]*)`(?![`\]])")
 
 
 def link_modules(markdown: str, modules: set[str], src_uri: str) -> str:
-    """`markdown` with each code span that names a public module (`` `leaderboard.jail` ``)
+    """`markdown` with each code span that names a public module (`` `leaderboard.trust.jail` ``)
     linked to that module's reference page, relative to the page at `src_uri`; fenced code
     blocks and double-backtick spans are left as they are."""
     here = posixpath.dirname(src_uri)

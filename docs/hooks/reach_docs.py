@@ -127,8 +127,8 @@ def on_files(files: Files, config: Any) -> Files:
 
 
 def suites_table() -> str:
-    """One row per suite of `leaderboard.suites.SUITES`: version, content hash, tasks."""
-    from leaderboard.suites import SUITES
+    """One row per suite of `leaderboard.protocol.suites.SUITES`: version, content hash, tasks."""
+    from leaderboard.protocol.suites import SUITES
 
     rows = ["| suite | version | content hash | tasks |", "|---|---|---|---|"]
     for name, suite in SUITES.items():

@@ -96,7 +96,8 @@ def _add_suite_args(p: argparse.ArgumentParser, default: str) -> None:
 
 
 def _add_backend_args(p: argparse.ArgumentParser) -> None:
-    """Where the cells run (`leaderboard.executors`) and the cell cache (`leaderboard.cells`)."""
+    """Where the cells run (`leaderboard.execution.executors`) and the cell cache
+    (`leaderboard.execution.cells`)."""
     p.add_argument(
         "--backend",
         choices=("local", "ray"),
@@ -131,7 +132,7 @@ def build_parser() -> argparse.ArgumentParser:
         default=None,
         choices=PREDICTOR_CHOICES,
         metavar="NAME",
-        help="registered predictors (default: leaderboard.entries.BUILTIN_PREDICTORS)",
+        help="registered predictors (default: leaderboard.execution.entries.BUILTIN_PREDICTORS)",
     )
     r.add_argument("--no-store", action="store_true", help="do not write results")
     _add_store_args(r)
@@ -187,8 +188,8 @@ def _suite(args: argparse.Namespace) -> Any:
     """The suite of the arguments: ``--tasks`` picks tasks, ``--data`` adds a recorded task,
     whose file is read and checked here, before any task runs (as are the public datasets of
     the suite: an unfetched one ends the command with the fetch command)."""
-    from leaderboard.data import check_suite_data, load_task_file
-    from leaderboard.suites import get_suite, recorded_task
+    from leaderboard.protocol.data import check_suite_data, load_task_file
+    from leaderboard.protocol.suites import get_suite, recorded_task
 
     suite = get_suite(args.suite)
     names = getattr(args, "tasks", None)
@@ -208,8 +209,8 @@ def _suite(args: argparse.Namespace) -> Any:
 def _seal(args: argparse.Namespace) -> Any:
     """The run's `Seal` (None: public seeds); a sealed run is refused on a machine whose jail
     lacks some isolation unless ``--allow-weak-isolation``."""
-    from leaderboard.isolation import check_official_isolation
-    from leaderboard.seal import load_seal
+    from leaderboard.trust.isolation import check_official_isolation
+    from leaderboard.trust.seal import load_seal
 
     seal = load_seal(getattr(args, "secret_file", None))
     if seal is not None:  # an official run starts only with the whole jail (or told so)
@@ -218,7 +219,7 @@ def _seal(args: argparse.Namespace) -> Any:
 
 
 def _print_table(results: list[dict[str, Any]]) -> None:
-    from leaderboard.board import group_results, md_table, tables
+    from leaderboard.publish.board import group_results, md_table, tables
 
     for key, recs in group_results(results).items():
         print(f"\nSuite {key[0]} v{key[1]} (hash {key[2]})")
@@ -229,8 +230,8 @@ def _print_table(results: list[dict[str, Any]]) -> None:
 def _print_rank(results: list[dict[str, Any]], results_dir: Path | None) -> None:
     """Each stored result's board: the overall table of the stored records of its suite, and
     the rank the result has there."""
-    from leaderboard.board import board_rank, md_table
-    from leaderboard.store import load_results
+    from leaderboard.protocol.store import load_results
+    from leaderboard.publish.board import board_rank, md_table
 
     stored, _ = load_results(results_dir)
     for rec in results:
@@ -275,7 +276,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     entries = builtin_entries(args.predictors)
     cmd = "reach-leaderboard " + " ".join(shlex.quote(a) for a in args.argv)
     t0 = time.monotonic()
-    from leaderboard.cells import CellCache
+    from leaderboard.execution.cells import CellCache
 
     cache = None if args.no_cache else CellCache(args.cells)
     results = run_suite(
@@ -338,8 +339,8 @@ def submit(
         ValueError: `name` is a built-in's, or the store holds it for another factory.
     """
     from leaderboard import Entry, FactorySpec, get_suite, load_results
-    from leaderboard.entries import check_submission_name
-    from leaderboard.runner import run_suite
+    from leaderboard.execution.entries import check_submission_name
+    from leaderboard.execution.runner import run_suite
 
     name = check_submission_name(name, factory, load_results(results_dir)[0])
     entry = Entry(name, FactorySpec(factory), "submission")
@@ -417,8 +418,8 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 
 def _cmd_sign(args: argparse.Namespace) -> int:
-    """Sign each named result file (`leaderboard.store.sign_file`)."""
-    from leaderboard.store import key_path, sign_file
+    """Sign each named result file (`leaderboard.protocol.store.sign_file`)."""
+    from leaderboard.protocol.store import key_path, sign_file
 
     for path in args.files:
         rec = sign_file(path)

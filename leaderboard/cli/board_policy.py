@@ -20,9 +20,10 @@ def score_policy(
     workers: int = 1,
     online: bool = True,
 ) -> dict[str, Any]:
-    """The record of policy `entry` (`leaderboard.policy_entry.policy_entry`) on `suite`: every
+    """The record of policy `entry` (`leaderboard.execution.policy_entry.policy_entry`) on `suite`:
+    every
     task, the ones that do not apply skipped."""
-    from leaderboard.runner import run_suite
+    from leaderboard.execution.runner import run_suite
 
     records = run_suite(
         [entry],
@@ -56,9 +57,9 @@ def submit_policy(
         RunFolderError: the run folder is malformed (nothing is run).
         ValueError: `name` is a built-in's, or the store holds it for another factory.
     """
-    from leaderboard.entries import check_submission_name
-    from leaderboard.policy_entry import policy_entry
-    from leaderboard.store import load_results, save_result
+    from leaderboard.execution.entries import check_submission_name
+    from leaderboard.execution.policy_entry import policy_entry
+    from leaderboard.protocol.store import load_results, save_result
 
     entry = policy_entry(run_dir, name)
     clean = check_submission_name(entry.name, entry.spec.target, load_results(results_dir)[0])
@@ -78,7 +79,7 @@ def submit_policy(
         return 1
     print(f"wrote {save_result(rec, results_dir)}")
     _print_policy_scores(rec)
-    from leaderboard.board import render
+    from leaderboard.publish.board import render
 
     try:
         md, ht, _ = render(results_dir, md_path, html_path)

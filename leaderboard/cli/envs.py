@@ -28,7 +28,7 @@ def _cmd_main(args: argparse.Namespace) -> int:
 
 
 def _cmd_synth_figure(args: argparse.Namespace) -> int:
-    from leaderboard.scenes_figure import plot_layouts, synthesize_all
+    from leaderboard.publish.scenes_figure import plot_layouts, synthesize_all
 
     results = synthesize_all(n_per_class=args.n_per_class, seed=args.seed)
     for name, (ds, seconds) in results.items():

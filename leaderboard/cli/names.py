@@ -56,5 +56,5 @@ UNITS: tuple[str, ...] = ("m", "cm", "mm")
 DATASETS: tuple[str, ...] = ("kinect_intent", "roag")
 #: `human_models.twin.TWIN_SENSORS` (its keys: the datasets a twin is made of)
 TWIN_DATASETS: tuple[str, ...] = ("kinect_intent", "roag")
-#: `leaderboard.suites.SUITE_NAMES`
+#: `leaderboard.protocol.suites.SUITE_NAMES`
 SUITES: tuple[str, ...] = ("quick", "standard", "recorded")

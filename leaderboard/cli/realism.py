@@ -1,4 +1,5 @@
-"""``reach-envs realism``: synthesized people beside recorded ones (`leaderboard.realism`)."""
+"""``reach-envs realism``: synthesized people beside recorded ones
+(`leaderboard.protocol.realism`)."""
 
 from __future__ import annotations
 
@@ -77,7 +78,7 @@ def add_commands(commands: Any) -> None:
         choices=PREDICTOR_CHOICES,
         metavar="NAME",
         help="registered predictors to score, tiny presets (default: "
-        "leaderboard.realism.DEFAULT_PREDICTORS; none given: no scoring)",
+        "leaderboard.protocol.realism.DEFAULT_PREDICTORS; none given: no scoring)",
     )
     _synthesis_arguments(p)
     p.add_argument("--folds", type=int, default=3, help="groups of held-out people")
@@ -130,7 +131,7 @@ def _datasets(args: argparse.Namespace) -> list[tuple[str, Any, dict[str, Any]]]
     """(label, dataset, provenance) of every dataset the report covers."""
     from human_models import LAYOUT_NAMES
     from human_models.layouts import get_layout
-    from leaderboard.realism import synthesize_like, synthesize_scene
+    from leaderboard.protocol.realism import synthesize_like, synthesize_scene
 
     spread = args.population_spread
     synth_meta = {"seed": args.seed, "population_spread": spread}
@@ -179,8 +180,8 @@ def _datasets(args: argparse.Namespace) -> list[tuple[str, Any, dict[str, Any]]]
 
 def run_realism(args: argparse.Namespace) -> int:
     """``reach-envs realism``: print the tables and write the figure, tables and JSON."""
-    from leaderboard.realism import DEFAULT_PREDICTORS, check_predictors, report_dataset
-    from leaderboard.realism_plot import format_report, write_report
+    from leaderboard.protocol.realism import DEFAULT_PREDICTORS, check_predictors, report_dataset
+    from leaderboard.publish.realism_plot import format_report, write_report
 
     if args.folds < 2:
         raise ValueError(f"--folds must be >= 2, got {args.folds}")

@@ -37,7 +37,7 @@ def add_commands(commands: Any) -> None:
 
 
 def add_backend_arguments(p: argparse.ArgumentParser, workers_help: str) -> None:
-    """``--backend``, ``--address`` and ``--workers`` (`leaderboard.executors`)."""
+    """``--backend``, ``--address`` and ``--workers`` (`leaderboard.execution.executors`)."""
     from leaderboard.cli.common import positive_int
 
     p.add_argument(
@@ -178,14 +178,14 @@ def _run_jobs(
     progress: bool = True,
     sizes: list[int] | None = None,
 ) -> list[Any]:
-    """Run ``(function, args)`` `jobs` on ``args.backend`` (`leaderboard.executors`) with a
-    progress bar; their results in order; the first job that raised is raised. With `sizes`
+    """Run ``(function, args)`` `jobs` on ``args.backend`` (`leaderboard.execution.executors`) with
+    a progress bar; their results in order; the first job that raised is raised. With `sizes`
     (each job's work in `unit`s) the bar counts those, so its ETA weighs a long job as long."""
     import sys
 
     from tqdm import tqdm
 
-    from leaderboard.executors import Job, make_executor
+    from leaderboard.execution.executors import Job, make_executor
 
     ex = make_executor(args.backend, workers=args.workers, address=args.address)
     todo = [Job(str(i), fn, a, num_cpus=num_cpus) for i, (fn, a) in enumerate(jobs)]

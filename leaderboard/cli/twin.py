@@ -1,5 +1,5 @@
 """``reach-envs twin``: synthesize a recorded dataset's twin and score it with the recorded
-task's protocol, beside the recording (`human_models.twin`, `leaderboard.twin`)."""
+task's protocol, beside the recording (`human_models.twin`, `leaderboard.protocol.twin`)."""
 
 from __future__ import annotations
 
@@ -91,7 +91,7 @@ def run_twin(args: argparse.Namespace) -> int:
     """Write each twin (and print its tracker and summary); with ``--score``, score and compare."""
     from human_models.datasets import data_home
     from human_models.datasets.summary import summary_text
-    from leaderboard.twin import write_twin
+    from leaderboard.protocol.twin import write_twin
 
     label = args.population or "default"
     paths = {}
@@ -114,9 +114,9 @@ def run_twin(args: argparse.Namespace) -> int:
 def _score(args: argparse.Namespace, paths: dict[str, Path], label: str) -> int:
     """Run the twin suite, store and render its records, print the comparison tables."""
     from leaderboard import builtin_entries, render, run_suite, save_result
-    from leaderboard.cells import CellCache
-    from leaderboard.store import load_results
-    from leaderboard.twin import compare, comparison_markdown, twin_suite
+    from leaderboard.execution.cells import CellCache
+    from leaderboard.protocol.store import load_results
+    from leaderboard.protocol.twin import compare, comparison_markdown, twin_suite
 
     suite = twin_suite(paths, label)
     t0 = time.monotonic()
