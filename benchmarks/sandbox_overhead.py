@@ -1,12 +1,14 @@
 """What the jail and the byte protocol cost: the same work on this code and on the code before
 them, side by side in one run.
 
-    python benchmarks/sandbox_overhead.py [--old /tmp/sb_old] [--repeats 2] [--workers 2]
-                                          [--updates 2000] [--predictors NAME ...]
+    python benchmarks/sandbox_overhead.py [--old /tmp/sb_old] [--old-commit 6d3583c]
+                                          [--repeats 2] [--workers 2] [--updates 2000]
+                                          [--predictors NAME ...]
 
-``--old`` is a copy of the sandbox before the jail (commit 6d3583c; made with ``git archive``
-when the folder does not exist). Each measurement runs in a fresh interpreter with that copy or
-this repository first on ``PYTHONPATH``, alternating old and new ``--repeats`` times:
+``--old`` is a copy of the code at ``--old-commit`` (default 6d3583c, the sandbox before the
+jail; made with ``git archive`` when the folder does not exist). Each measurement runs in a
+fresh interpreter with that copy or this repository first on ``PYTHONPATH``, alternating old and
+new ``--repeats`` times:
 
 1. **round trip**: a submission (the nearest-direction reference, loaded by file path, so it
    takes the per-frame path) is started, fitted and sent ``--updates`` frames; the median of
@@ -69,12 +71,12 @@ print(json.dumps({"suite_s": time.perf_counter() - t0, "failed": bad}))
 """
 
 
-def _ensure_old(path: Path) -> None:
-    if (path / "leaderboard" / "sandbox.py").exists():
+def _ensure_old(path: Path, commit: str) -> None:
+    if (path / "leaderboard").is_dir():
         return
     path.mkdir(parents=True, exist_ok=True)
     archive = subprocess.run(
-        ["git", "-C", str(ROOT), "archive", OLD_COMMIT], check=True, capture_output=True
+        ["git", "-C", str(ROOT), "archive", commit], check=True, capture_output=True
     ).stdout
     subprocess.run(["tar", "-x", "-C", str(path)], input=archive, check=True)
 
@@ -92,13 +94,14 @@ def _run(code: str, tree: Path, *args: str) -> dict:
 def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--old", type=Path, default=Path("/tmp/sb_old"))
+    ap.add_argument("--old-commit", default=OLD_COMMIT, help="the commit --old is made from")
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--updates", type=int, default=2000)
     ap.add_argument("--predictors", nargs="*", default=[])
     ap.add_argument("--no-suite", action="store_true", help="only the round trip")
     args = ap.parse_args(argv)
-    _ensure_old(args.old)
+    _ensure_old(args.old, args.old_commit)
     trees = {"old": args.old.resolve(), "new": ROOT}
     rows: dict[str, dict[str, list[float]]] = {k: {} for k in trees}
     for rep in range(args.repeats):

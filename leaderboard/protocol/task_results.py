@@ -310,10 +310,11 @@ class PolicyTaskResult:
     """A trained policy scored on every seed of one task (online part only).
 
     Attributes:
-        task, layout: task name and layout; n_targets: K; seeds: the task seeds. predictor_info: the
-        run (`leaderboard.execution.policy_entry.run_info`) and the jail's isolation. wall_s:
-        seconds of the task; phases_s: per phase (prepare, start, online). online: the paired test
-        episodes and the commit score (``rules`` empty).
+        task, layout: task name and layout; n_targets: K; seeds: the task seeds.
+        predictor_info: the run (`leaderboard.execution.policy_entry.run_info`) and the jail's
+            isolation.
+        wall_s: seconds of the task; phases_s: per phase (prepare, start, online).
+        online: the paired test episodes and the commit score (``rules`` empty).
     """
 
     status: ClassVar[str] = "ok"
