@@ -43,6 +43,7 @@ def _frame_by_frame(pred, test) -> list[np.ndarray]:
     return out
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("name", ["pft", "oracle"])
 def test_a_builtin_stream_equals_its_frame_by_frame_calls(split, name: str) -> None:
     train, test = split
@@ -62,6 +63,7 @@ def test_a_builtin_stream_equals_its_frame_by_frame_calls(split, name: str) -> N
     assert np.all(np.isfinite(streamed.all_latency_ms)) and np.all(streamed.all_latency_ms >= 0)
 
 
+@pytest.mark.slow
 def test_a_submission_stream_equals_the_predictor_in_this_process(split) -> None:
     spec = importlib.util.spec_from_file_location("bad_predictors_stream", GOOD.rpartition(":")[0])
     assert spec is not None and spec.loader is not None
@@ -77,6 +79,7 @@ def test_a_submission_stream_equals_the_predictor_in_this_process(split) -> None
     assert streamed.forecasts == [[None] * len(tr) for tr in test]
 
 
+@pytest.mark.slow
 def test_the_episodes_serve_the_stream_then_go_live(split) -> None:
     train, test = split
     with SandboxedPredictor(FactorySpec.builtin("pft"), Limits(120, 3072)) as sb:
