@@ -99,6 +99,23 @@ def test_the_episodes_serve_the_stream_then_go_live(split) -> None:
         assert np.array_equal(live, sb.update(moved).probs)
 
 
+@pytest.mark.slow
+def test_a_submission_never_holds_the_rest_of_its_reach(split) -> None:
+    """A submission that searches the call stack for the reach's frames finds them when a
+    whole reach arrives in one message (the built-ins' path, driven here directly) and never
+    through `stream`, which calls a submission frame by frame."""
+    train, test = split
+    peeks = FactorySpec(f"{ROOT}/tests/fixtures/attacks/peeks_ahead.py:make")
+    k = test.layout.n_targets
+    with SandboxedPredictor(peeks, Limits(120, 3072)) as sb:
+        sb.fit(train)
+        streamed = sb.stream(test)
+        start = test[0].start if test[0].start >= 0 else None
+        one_message, _ = sb._stream_reach(test.layout, start, None, test[0])
+    assert all(np.allclose(b, 1.0 / k) for b in streamed.beliefs), "it saw frames ahead"
+    assert one_message[0].probs.max() == 1.0, "the attack should see a whole reach at once"
+
+
 def test_only_the_entry_modules_ask_an_entry_its_kind() -> None:
     """The runner, the cells and the sandboxes call the entry's handle
     (`leaderboard.execution.handles`):
