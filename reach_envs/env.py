@@ -18,16 +18,11 @@ from gymnasium import spaces
 
 from human_models.data import ReachDataset, ReachTrajectory
 from human_models.layouts import LAYOUT_NAMES, Layout, get_layout
+from human_models.reach_bounds import SLOWEST_SPEED_FACTOR, longest_reach_s
 from human_models.sensors import SENSOR_NAMES, get_sensor
 from reach_envs.human import HumanAgent
 from reach_envs.observation import ObservationBuilder
-from reach_envs.registration import (
-    SLOWEST_SPEED_FACTOR,
-    EpisodeLimitWarning,
-    longest_reach_s,
-    registered_step_limit,
-    steps_of,
-)
+from reach_envs.registration import EpisodeLimitWarning, registered_step_limit, steps_of
 from reach_envs.robot import PandaRobot
 from reach_envs.scene import build_scene, scene_behaviour, solve_goals
 from reach_envs.sim import DISPLAY_VARIABLES, PyBulletSim, has_display

@@ -13,13 +13,12 @@ import numpy as np
 from human_models.data import ReachDataset, ReachTrajectory
 from human_models.layouts import LAYOUT_NAMES, Layout, scene_rules
 from human_models.prior import TaskPrior, procedure_sample
+from human_models.reach_bounds import CHAINED_START_LIFT_M
 from human_models.sensors import SensorPreset, apply_sensor, resample
 from human_models.synthesis import SubjectProfile, make_subjects, sample_reach
 
 #: Probability that a synthesized sequence follows the procedure (as `synthesize`'s default).
 P_FOLLOW = 0.8
-#: Height (m) above the previous target where a reach of a continuous task starts.
-CHAINED_START_LIFT_M = 0.02
 #: Seed of the synthetic subject pool (the same people in every env).
 SUBJECT_SEED = 12345
 

@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 import reach_envs
+from human_models import reach_bounds as bounds
 from human_models.layouts import SCENES, get_layout
 from human_models.population import Population
 from human_models.synthesis import SubjectProfile, make_subjects, sample_reach
@@ -73,14 +74,14 @@ def test_the_bound_covers_the_slowest_reaches_the_scene_synthesizes(scene):
     standing farthest off and turned most, from every start to every target, never last
     longer; the env's subject pool is faster than that person."""
     lay = get_layout(scene.layout)
-    bound = reg.longest_reach_s(lay)
+    bound = bounds.longest_reach_s(lay)
     pop = Population()
-    slowest = reg.SLOWEST_SPEED_FACTOR
+    slowest = bounds.SLOWEST_SPEED_FACTOR
     assert slowest == pytest.approx(math.exp(4 * 0.15))
     cap = pop.base_offset_max_m
     longest = 0.0
     rng = np.random.default_rng(0)
-    for turn in (-reg.TURN_MAX_RAD, reg.TURN_MAX_RAD):
+    for turn in (-bounds.TURN_MAX_RAD, bounds.TURN_MAX_RAD):
         person = SubjectProfile(
             "slow", speed_factor=slowest, base_offset_m=(-cap, cap), turn_rad=turn
         )

@@ -213,7 +213,10 @@ class Layout:
 
     @property
     def env_id(self) -> str | None:
-        """The Gymnasium id of this layout's scene (None for a layout fitted to recorded data)."""
+        """The Gymnasium id of this layout's scene (None for a layout fitted to recorded data or
+        drawn from a scene, `human_models.layouts.draw`: neither is the registered scene)."""
+        if "drawn_from" in self.meta:
+            return None
         return next((s.env_id for s in SCENES if s.layout == self.name), None)
 
     def to_dict(self) -> dict[str, Any]:

@@ -20,6 +20,7 @@ import numpy as np
 
 from human_models.data import ReachDataset
 from human_models.fileio import file_sha256
+from human_models.layouts import Layout
 from leaderboard.protocol.suites import DATASET_PREFIX, Suite, Task
 from leaderboard.trust.seal import Seal, data_seeds
 
@@ -172,10 +173,21 @@ def check_suite_data(suite: Suite) -> None:
             verify(task.data[len(DATASET_PREFIX) :])
 
 
+def task_layout(task: Task, seed: int) -> Layout:
+    """The layout the task synthesizes on with synthesis seed `seed`: its scene, or a copy drawn
+    from the seed (``Task.draw_layouts``; generator ``[seed, 0x1A70]``)."""
+    from human_models.layouts import get_layout
+    from human_models.layouts.draw import draw_layout
+
+    if not task.draw_layouts:
+        return get_layout(task.layout)
+    return draw_layout(task.layout, np.random.default_rng([seed, 0x1A70]))
+
+
 def _observe(task: Task, seed: int) -> tuple[ReachDataset, ReachDataset]:
     """(truth, observed): the task's recorded data (both), or reaches synthesized with `seed`
-    and their sensor observation (one RNG per reach, spawned from ``[seed, 0x5E45]``)."""
-    from human_models.layouts import get_layout
+    on `task_layout` and their sensor observation (one RNG per reach, spawned from
+    ``[seed, 0x5E45]``)."""
     from human_models.sensors import apply_sensor, get_sensor
     from human_models.synthesis import synthesize
 
@@ -183,8 +195,17 @@ def _observe(task: Task, seed: int) -> tuple[ReachDataset, ReachDataset]:
         full = load_task_file(task)
         return full, full
     preset = get_sensor(task.sensor)
-    rate = preset.rate_hz or get_layout(task.layout).rate_hz
-    truth = synthesize(task.layout, task.n_per_class, task.subjects, None, seed, rate_hz=rate)
+    layout = task_layout(task, seed)
+    rate = preset.rate_hz or layout.rate_hz
+    truth = synthesize(
+        layout,
+        task.n_per_class,
+        task.subjects,
+        None,
+        seed,
+        rate_hz=rate,
+        population=task.population,
+    )
     if preset.name == "none":
         return truth, truth
     ss = np.random.SeedSequence([seed, 0x5E45])

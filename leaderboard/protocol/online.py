@@ -19,6 +19,7 @@ from typing import Any
 import numpy as np
 
 from human_models.data import ReachDataset
+from human_models.layouts import Layout
 from leaderboard.protocol.commit_score import Episode
 from leaderboard.protocol.data import TaskData
 from leaderboard.protocol.suites import Task
@@ -131,17 +132,23 @@ class ReplayOrLive:
         return self.sb.update(frame)
 
 
-def make_env(task: Task) -> Any:
-    """The task's env (its layout's env id with the task's sensor)."""
+def make_env(task: Task, layout: Layout) -> Any:
+    """The task's env on the seed's `layout` (``data.test.layout``): its scene's env id with the
+    task's sensor; a layout drawn from the scene replaces the scene's, with the time limit of
+    its own longest reach (`reach_envs.registration.episode_step_bound`)."""
     import gymnasium as gym
 
     import reach_envs  # noqa: F401 - registers the ids
     from human_models.layouts import get_layout
+    from reach_envs.registration import episode_step_bound
 
     env_id = get_layout(task.layout).env_id
     if env_id is None:
         raise ValueError(f"layout {task.layout!r} has no env id: its task cannot run episodes")
-    return gym.make(env_id, sensor=task.sensor)
+    if layout.env_id == env_id:
+        return gym.make(env_id, sensor=task.sensor)
+    steps = episode_step_bound(layout)
+    return gym.make(env_id, sensor=task.sensor, layout=layout, max_episode_steps=steps)
 
 
 def _episode(env: Any, policy: Any, truth: Any, observed: Any, prior: Any, env_seed: int) -> dict:
@@ -210,7 +217,7 @@ _MAX_REFERENCES = 16
 
 def _reference_returns(task: Task, data: TaskData, seed: int) -> tuple[np.ndarray, np.ndarray]:
     plan = episode_plan(task, data, seed)
-    env = make_env(task)
+    env = make_env(task, data.test.layout)
     try:
         never = run_plan(env, lambda i: _Never(), plan, data.test_truth, data.test, data.priors)
         targets = data.test.targets
@@ -266,7 +273,7 @@ def paired_episodes(
     """The seed's paired test episodes under `policy_for`, with their reference returns."""
     plan = episode_plan(task, data, seed)
     r_none, r_oracle = references(task, data, seed, seal)
-    env = make_env(task)
+    env = make_env(task, data.test.layout)
     try:
         infos = run_plan(env, policy_for, plan, data.test_truth, data.test, data.priors)
     finally:

@@ -60,6 +60,10 @@ CONFIGS: tuple[str, ...] = get_args(ConfigName)
 FRONT_THRESHOLDS: tuple[float, ...] = (0.0, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 0.95, 0.99)
 
 
+#: fields added after suites were published, left out of `Task.to_dict` while unset
+_UNSET_FIELDS: dict[str, Any] = {"data_sha256": None, "population": None, "draw_layouts": False}
+
+
 @dataclass(frozen=True)
 class Task:
     """One task of a suite (see the module docstring).
@@ -87,6 +91,12 @@ class Task:
         max_test: at most this many test reaches of new people, of seen people and validation
             reaches per seed (seeded subsamples), or None.
         description: one line for the board.
+        population: the synthesized people (`human_models.population.POPULATIONS`), or None
+            for the default `Population` (written only when set).
+        draw_layouts: each seed synthesizes on its own copy of `layout` drawn from the seed's
+            synthesis seed (`human_models.layouts.draw`), hidden with the seeds on an official
+            run, so no predictor was trained on the layout it is tested on (written only when
+            set).
     """
 
     name: str
@@ -106,6 +116,8 @@ class Task:
     max_test: int | None = None
     description: str = ""
     data_sha256: str | None = None
+    population: str | None = None
+    draw_layouts: bool = False
 
     def __post_init__(self) -> None:
         if self.data is None and self.layout not in LAYOUT_NAMES:
@@ -122,6 +134,12 @@ class Task:
             raise ValueError("n_per_class and subjects must be >= 1")
         if not self.time_budget_s > 0:
             raise ValueError(f"time_budget_s must be > 0 s, got {self.time_budget_s}")
+        if self.population is not None:
+            from human_models.population import get_population
+
+            get_population(self.population)  # an unknown name is a ValueError naming the known
+        if self.draw_layouts and self.data is not None:
+            raise ValueError(f"task {self.name!r}: a recorded task cannot draw its layouts")
 
     def options_for(self, builtin: str) -> dict[str, Any]:
         """Extra options of built-in predictor `builtin` on this task."""
@@ -130,8 +148,9 @@ class Task:
     def to_dict(self) -> dict[str, Any]:
         """Plain JSON types (what the suite hash and the pool workers get)."""
         d = asdict(self)
-        if d["data_sha256"] is None:  # absent, so that the committed suites keep their hashes
-            del d["data_sha256"]
+        for key, unset in _UNSET_FIELDS.items():  # absent, so that older suites keep their hashes
+            if d[key] == unset:
+                del d[key]
         d["seeds"] = list(self.seeds)
         return d
 
