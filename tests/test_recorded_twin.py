@@ -114,6 +114,28 @@ def test_compare_ranks_gaps_and_leaves_out_the_bounds() -> None:
         compare(twins[:2], recs, "roag")
 
 
+def test_a_board_is_compared_by_its_mean_over_the_suite_s_tasks(capsys) -> None:
+    """`board_compare` averages each predictor's early accuracy over the suite's tasks, reads
+    only records of that suite's version, and the command prints it."""
+    from leaderboard.protocol.suites import QUICK
+    from leaderboard.protocol.twin import board_compare
+
+    rec = {"a": 80.0, "b": 70.0, "c": 60.0, "oracle": 100.0}
+    recs = [_record(p, "kinect_intent_new_people", v, v) for p, v in rec.items()]
+    suite = dataclasses.replace(QUICK, tasks=QUICK.tasks[:2])
+    board = []
+    for p, (x, y) in {"a": (50.0, 70.0), "b": (60.0, 80.0), "c": (90.0, 40.0)}.items():
+        r = _record(p, suite.tasks[0].name, x, x)
+        r["tasks"][suite.tasks[1].name] = {"primary": {"mean": y}, "primary_seen_people": None}
+        r["suite"] = {"name": suite.name, "version": suite.version}
+        board.append(r)
+    stale = _record("a", suite.tasks[0].name, 0.0, 0.0)
+    board.append({**stale, "created_utc": "2027", "suite": {"name": "quick", "version": "0"}})
+    comp = board_compare(board, suite, recs, "kinect_intent")
+    assert comp.predictors == ("a", "b", "c")  # no oracle on the board: not compared
+    assert list(comp.twin) == [60.0, 70.0, 65.0] and comp.spearman == pytest.approx(-0.5)
+
+
 def test_twin_command_writes_scores_and_compares(kinect, tmp_path, monkeypatch, capsys) -> None:
     from leaderboard.execution.entries import builtin_entries
     from leaderboard.execution.runner import run_suite

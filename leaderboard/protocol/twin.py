@@ -116,21 +116,71 @@ def compare(
     Raises:
         ValueError: fewer than 3 ranked predictors scored on both.
     """
+    twin_task = f"{name}_twin"
+    twin = _newest(twin_records, twin_task)
+    return _against_recorded(
+        name,
+        {p: early(r, twin_task) for p, r in twin.items()},
+        {p: early(r, twin_task, seen=True) for p, r in twin.items()},
+        recorded_records,
+    )
+
+
+def board_compare(
+    board_records: Sequence[dict[str, Any]],
+    suite: Suite,
+    recorded_records: Sequence[dict[str, Any]],
+    name: str,
+) -> Comparison:
+    """A synthesized board against recorded dataset `name`: each predictor's early accuracy,
+    the mean over `suite`'s tasks (its newest record of that suite name and version), beside
+    the recorded task's; the new people's and the seen people's columns.
+
+    Raises:
+        ValueError: fewer than 3 ranked predictors scored on both.
+    """
+    first = suite.tasks[0].name
+    mine = [r for r in board_records if _of_suite(r, suite)]
+    board = _newest(mine, first)
+    tasks = suite.task_names
+
+    def mean(rec: dict[str, Any], seen: bool) -> float:
+        values = [early(rec, t, seen) for t in tasks]
+        return float(np.nanmean(values)) if not all(map(math.isnan, values)) else math.nan
+
+    new = {p: mean(r, False) for p, r in board.items()}
+    seen = {p: mean(r, True) for p, r in board.items()}
+    return _against_recorded(name, new, seen, recorded_records)
+
+
+def _of_suite(record: dict[str, Any], suite: Suite) -> bool:
+    s = record.get("suite") or {}
+    return bool(s.get("name") == suite.name and s.get("version") == suite.version)
+
+
+def _against_recorded(
+    name: str,
+    new: dict[str, float],
+    seen: dict[str, float],
+    recorded_records: Sequence[dict[str, Any]],
+) -> Comparison:
+    """The `Comparison` of synthesized scores `new` / `seen` (predictor -> %) with the recorded
+    task of dataset `name`."""
     from scipy.stats import spearmanr
 
-    rec_task, twin_task = f"{name}_new_people", f"{name}_twin"
-    twin = _newest(twin_records, twin_task)
+    rec_task = f"{name}_new_people"
     rec = _newest(recorded_records, rec_task)
-    names = sorted(set(twin) & set(rec), key=lambda p: -early(rec[p], rec_task))
+    names = sorted(set(new) & set(rec), key=lambda p: -early(rec[p], rec_task))
+    names = [p for p in names if not math.isnan(new[p])]
     ranked = [p for p in names if p not in NOT_RANKED]
     if len(ranked) < 3:
         raise ValueError(
-            f"{name}: {len(ranked)} predictor(s) scored on both the twin and the recording; "
-            "run both suites with the same predictors first"
+            f"{name}: {len(ranked)} predictor(s) scored on both the synthesized people and the "
+            "recording; run both suites with the same predictors first"
         )
-    t = np.array([early(twin[p], twin_task) for p in names])
+    t = np.array([new[p] for p in names])
     r = np.array([early(rec[p], rec_task) for p in names])
-    ts = np.array([early(twin[p], twin_task, seen=True) for p in names])
+    ts = np.array([seen[p] for p in names])
     rs = np.array([early(rec[p], rec_task, seen=True) for p in names])
     keep = np.array([p not in NOT_RANKED for p in names])
     rho = float(spearmanr(t[keep], r[keep]).statistic)
@@ -147,10 +197,11 @@ def _newest(records: Sequence[dict[str, Any]], task: str) -> dict[str, dict[str,
     return out
 
 
-def comparison_markdown(comp: Comparison) -> str:
-    """One dataset's comparison as a Markdown table and its summary line."""
+def comparison_markdown(comp: Comparison, label: str = "twin") -> str:
+    """One dataset's comparison as a Markdown table and its summary line (`label` names the
+    synthesized side)."""
     lines = [
-        "| predictor | recorded new | twin new | gap | recorded seen | twin seen |",
+        f"| predictor | recorded new | {label} new | gap | recorded seen | {label} seen |",
         "|---|---|---|---|---|---|",
     ]
     rows = zip(
@@ -161,7 +212,7 @@ def comparison_markdown(comp: Comparison) -> str:
         lines.append(f"| {p}{mark} | {r:.1f} | {t:.1f} | {t - r:+.1f} | {rs:.1f} | {ts:.1f} |")
     lines += [
         "",
-        f"`{comp.dataset}`: mean |twin - recorded| {comp.mean_gap:.1f} points, Spearman "
+        f"`{comp.dataset}`: mean |{label} - recorded| {comp.mean_gap:.1f} points, Spearman "
         f"{comp.spearman:.2f} over {sum(p not in NOT_RANKED for p in comp.predictors)} "
         "predictors (new people).",
     ]
@@ -178,24 +229,37 @@ def per_seed_early(record: dict[str, Any], task: str) -> dict[int, float]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """``python -m leaderboard.protocol.twin RECORDED TWIN [TWIN ...]``: the comparison tables of
-    every
-    dataset from stored results folders (the recorded suite's, then each twin suite's)."""
-    import sys
+    """``python -m leaderboard.protocol.twin RECORDED [TWIN ...] [--board SUITE RESULTS]``: the
+    comparison tables of every dataset from stored results folders (the recorded suite's, each
+    twin suite's, and a synthesized board's, e.g. ``--board standard docs/board/results``)."""
+    import argparse
 
     from leaderboard.protocol.store import load_results
+    from leaderboard.protocol.suites import get_suite
 
-    args = list(sys.argv[1:] if argv is None else argv)
-    if len(args) < 2:
-        print("usage: python -m leaderboard.protocol.twin RECORDED_RESULTS TWIN_RESULTS [...]")
-        return 2
-    recorded, _ = load_results(args[0])
-    for folder in args[1:]:
+    ap = argparse.ArgumentParser(prog="python -m leaderboard.protocol.twin")
+    ap.add_argument("recorded", help="results folder of the recorded suite")
+    ap.add_argument("twins", nargs="*", help="results folders of twin suites")
+    ap.add_argument(
+        "--board", nargs=2, action="append", default=[], metavar=("SUITE[:VERSION]", "RESULTS")
+    )
+    args = ap.parse_args(argv)
+    recorded, _ = load_results(args.recorded)
+    names = [dataset_of(task.data or "") for task in RECORDED.tasks]
+    for folder in args.twins:
         twins, _ = load_results(folder)
-        for task in RECORDED.tasks:
-            name = dataset_of(task.data or "")
+        for name in names:
             print(f"\n### `{name}`: twin results {folder}\n")
             print(comparison_markdown(compare(twins, recorded, name)))
+    for spec, folder in args.board:  # SUITE or SUITE:VERSION (an earlier version's records)
+        suite_name, _, version = spec.partition(":")
+        suite = get_suite(suite_name)
+        suite = dataclasses.replace(suite, version=version or suite.version)
+        board, _ = load_results(folder)
+        for name in names:
+            print(f"\n### `{name}`: the {suite.name} board v{suite.version}, {folder}\n")
+            comp = board_compare(board, suite, recorded, name)
+            print(comparison_markdown(comp, f"{suite.name} v{suite.version}"))
     return 0
 
 
