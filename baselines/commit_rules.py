@@ -16,18 +16,28 @@ against the online step). `replay_terms` scores a replay with the env's own rewa
 (`reach_envs.task.episode_terms`) on the terms that do not need the physics (correctness,
 earliness, re-commits and the mental workload of the commits inside the ergonomic term), and
 `proxy_return` sums them, which is what makes tuning a rule on validation reaches cheap.
+
+In the closed-loop handover the env takes no commit after a correct one re-targets the hand
+(`reach_envs.task.closed_loop_stop`); `replay` given a `Stop` (`handover_stop` builds the
+handover's from the reach) cuts its commits at that frame as the env does.
 """
 
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
 
-from reach_envs.task import episode_terms
+from human_models.data import ReachTrajectory
+from human_models.layouts import Layout
+from reach_envs.task import closed_loop_stop, episode_terms
+
+#: ``stop(frame, commitment)``: whether the env takes no commit after `frame`, the commitment
+#: after that frame's action being `commitment` (>= 0)
+Stop = Callable[[int, int], bool]
 
 
 @dataclass(frozen=True)
@@ -111,12 +121,21 @@ class Replay:
         return max(0, len(self.commits) - 1)
 
 
-def replay(rule: CommitRule, probs: np.ndarray, last_frame: int | None = None) -> Replay:
+def replay(
+    rule: CommitRule, probs: np.ndarray, last_frame: int | None = None, stop: Stop | None = None
+) -> Replay:
     """The commits of `rule` on the (T, K) trace `probs` (row j: the belief after frame j),
     deciding on frames ``0 .. last_frame`` (default ``T - 2``: the env takes no action at a
-    reach's last frame). Equals calling `CommitRule.decide` frame by frame."""
+    reach's last frame) and, with `stop`, on none after the first frame it stops at. Equals
+    calling `CommitRule.decide` frame by frame."""
     p = np.asarray(probs, dtype=np.float64)
     end = p.shape[0] - 2 if last_frame is None else int(last_frame)
+    rep = _replay(rule, p, end)
+    return rep if stop is None else cut_at_stop(rep, stop, end)
+
+
+def _replay(rule: CommitRule, p: np.ndarray, end: int) -> Replay:
+    """`replay` on frames ``0 .. end`` without a stop."""
     if end < 0:
         return Replay(())
     p = p[: end + 1]
@@ -140,6 +159,30 @@ def replay(rule: CommitRule, probs: np.ndarray, last_frame: int | None = None) -
             return Replay(tuple(commits))
         j = j + 1 + int(nxt[0])
         commits.append((j, int(top[j])))
+
+
+def cut_at_stop(rep: Replay, stop: Stop, end: int) -> Replay:
+    """The commits of `rep` up to the first frame (at most `end`) after which `stop` says the env
+    takes no commit: the commitment during frames ``j .. next commit - 1`` is the one of j."""
+    commits = rep.commits
+    for i, (j, target) in enumerate(commits):
+        until = commits[i + 1][0] if i + 1 < len(commits) else end + 1
+        if any(stop(k, target) for k in range(j, until)):
+            return Replay(commits[: i + 1])
+    return rep
+
+
+def handover_stop(layout: Layout, truth: ReachTrajectory, n_frames: int | None = None) -> Stop:
+    """The closed-loop handover's `Stop` (`reach_envs.task.closed_loop_stop`) on the true reach
+    `truth` of `layout`, as the env plays it: its first `n_frames` frames (default all; the env
+    keeps ``min(len(truth), len(observed))``)."""
+    hand = np.asarray(truth.hand[:n_frames], dtype=np.float64)
+    true_target = int(truth.target)
+
+    def stop(frame: int, commitment: int) -> bool:
+        return closed_loop_stop(layout, hand, frame, commitment, true_target)
+
+    return stop
 
 
 def replay_terms(

@@ -14,6 +14,7 @@ from human_models.layouts import DOWN_QUAT, Layout, scene_rules
 from reach_envs.human import HumanAgent
 from reach_envs.robot import PANDA_READY_Q, PandaRobot
 from reach_envs.sim import PyBulletSim
+from reach_envs.task import closed_loop_stop, handover_point
 
 _GREY, _WOOD, _LEG = (0.85, 0.85, 0.85, 1.0), (0.72, 0.55, 0.38, 1.0), (0.5, 0.4, 0.3, 1)
 #: Target disc colours of scenes with up to 6 targets (MEDIRL's bowls: yellow, black, red,
@@ -106,22 +107,19 @@ class OpenLoop:
 class HandoverLoop(OpenLoop):
     """The closed handover loop (MEDIRL): once the robot heads for (or waits at) the *correct*
     handover point ``layout.robot_goals[target, :3]`` before the hand has passed it, the hand
-    re-targets to that point, arriving no earlier than the gripper. While the commitment is
-    correct the reaching arm's contact with the robot is intended."""
+    re-targets to that point, arriving no earlier than the gripper, and the env takes no further
+    commit (the rule: `reach_envs.task.closed_loop_stop`). While the commitment is correct the
+    reaching arm's contact with the robot is intended."""
 
     def __init__(self, layout: Layout, human: HumanAgent, robot: PandaRobot) -> None:
         self.layout, self.human, self.robot = layout, human, robot
 
     def react(self, commitment: int, target: int, k: int, dt_s: float) -> None:
-        human = self.human
-        if human.retargeted or commitment != target or k >= human.n_frames - 2:
-            return
-        lay = self.layout
-        meet = np.asarray(lay.robot_goals[target, :3], dtype=np.float64)
-        bowl = lay.targets[target]
-        if np.linalg.norm(human.hand[k] - bowl) <= np.linalg.norm(meet - bowl):
-            return  # the hand has already passed the handover point: it reaches all the way
+        human, lay = self.human, self.layout
+        if human.retargeted or not closed_loop_stop(lay, human.hand, k - 1, commitment, target):
+            return  # no correct commitment yet, too late, or the hand passed the handover point
         width_m = 2.0 * float(lay.target_radius_m[0])
+        meet = handover_point(lay, target)
         human.retarget(k, meet, dt_s, self.robot.time_to_go_s + dt_s, width_m)
 
     def intended_contact(self, commitment: int, target: int) -> bool:

@@ -7,7 +7,9 @@ The commit and end-of-reach terms are pure functions (`commit_step` with `recomm
 `end_terms`), so that a replay of commits without the env (`episode_terms`, with which
 `baselines.commit_rules` tunes commit rules) pays exactly what the env pays for them; only what
 needs the physics (``conflict``, and the physical workload, waiting and near misses inside
-``ergo``) is left to the env.
+``ergo``) is left to the env. The closed-loop handover's stop (`closed_loop_stop`: after a
+correct commit the hand re-targets to the gripper and the env takes no further commit) is a pure
+function of the reach and the commitment too, so a replay cuts its commits where the env does.
 """
 
 from __future__ import annotations
@@ -16,7 +18,10 @@ import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+import numpy as np
+
 from human_models.ergonomics import ALPHA_TI, mental_workload, tolerance_index
+from human_models.layouts import Layout
 
 #: Reward terms, in the order they are reported.
 REWARD_TERMS: tuple[str, ...] = ("correct", "early", "conflict", "recommit", "ergo")
@@ -177,6 +182,30 @@ def episode_terms(
     terms.update(correct=end.correct, early=end.early, ergo=end.ergo)
     terms["recommit"] = recommit_term(record.recommits, weights)
     return terms
+
+
+def handover_point(layout: Layout, target: int) -> np.ndarray:
+    """(3,) the handover point of `target` (m, world frame): ``layout.robot_goals[target, :3]``."""
+    return np.asarray(layout.robot_goals[target, :3], dtype=np.float64)
+
+
+def closed_loop_stop(
+    layout: Layout, hand_m: np.ndarray, frame: int, commitment: int, true_target: int
+) -> bool:
+    """Whether the closed-loop handover (`SceneRules.closed_loop_handover`) takes no commit after
+    `frame`, the commitment after that frame's action being `commitment`: the hand then
+    re-targets to the gripper at frame ``frame + 1``.
+
+    True when the commitment is the true target, frame ``frame + 1`` is not one of the reach's
+    last two (`hand_m`: the (n, 3) true hand path, m) and the hand there has not passed the
+    handover point (`handover_point`): it is farther from the target than that point is. No
+    robot state enters, so a replay of commits decides it from the reach alone.
+    """
+    k = frame + 1
+    if commitment != true_target or k >= len(hand_m) - 2:
+        return False
+    bowl, meet = layout.targets[true_target], handover_point(layout, true_target)
+    return not np.linalg.norm(hand_m[k] - bowl) <= np.linalg.norm(meet - bowl)
 
 
 @dataclass

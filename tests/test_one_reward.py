@@ -7,12 +7,18 @@ commits inside ``ergo``) must agree to 1e-9; what only the physics knows is sepa
 name: ``conflict``, and ``ergo_physics`` (the physical workload, waiting and near misses inside
 ``ergo``), which the shared `reach_envs.task.end_terms` must explain from the env's measurements.
 In the closed-loop handover a correct commit re-targets the hand and the env takes no further
-commit (``closed_loop_stop``): the replay is cut at that frame, and
-`test_the_default_replay_ignores_the_handover_stop` records that the tuning's replay does not.
+commit; the replay stops at the same frame by the same rule (`reach_envs.task.closed_loop_stop`,
+through `baselines.commit_rules.handover_stop`, as `leaderboard.protocol.tuning` replays it), which
+`test_the_handover_replay_stops_where_the_env_does` checks on a correct first commit that a
+replay without the stop would follow with a re-commit,
+`test_handover_replay_terms_equal_the_env_terms_for_every_rule` on random reaches under every
+rule, and `test_a_correct_commit_after_the_hand_passed_the_handover_point_does_not_stop` on a
+late correct commit, which re-targets nothing.
 """
 
 from __future__ import annotations
 
+from types import SimpleNamespace
 from typing import Any
 
 import gymnasium as gym
@@ -20,9 +26,11 @@ import numpy as np
 import pytest
 
 from baselines.base import Belief
-from baselines.commit_rules import CommitRule, Replay, replay, replay_terms
+from baselines.commit_rules import CommitRule, Replay, Stop, replay, replay_terms
 from baselines.wrappers import ThresholdCommit
-from human_models.layouts import SCENES, scene_rules
+from human_models.data import ReachDataset
+from human_models.layouts import SCENES, get_layout, scene_rules
+from leaderboard.protocol.tuning import val_stops
 from reach_envs.registration import ENV_IDS
 from reach_envs.task import (
     DEFAULT_REWARD_WEIGHTS,
@@ -30,6 +38,7 @@ from reach_envs.task import (
     REWARD_TERMS,
     CommitRecord,
     Workload,
+    closed_loop_stop,
     commit_step,
     end_terms,
 )
@@ -40,6 +49,8 @@ REPLAYED = ("correct", "early", "recommit")
 TOL = 1e-9
 #: random episodes per scene (about 0.05 s each with the default settings)
 EPISODES = 10
+#: random Handover reaches, each played under every rule of RULES
+HANDOVER_REACHES = 12
 #: commit-once and re-commit rules, immediate and cautious
 RULES = (
     CommitRule(0.0),
@@ -113,6 +124,19 @@ def _record(rep: Replay, target: int, t: np.ndarray) -> CommitRecord:
     return rec
 
 
+def _stop(layout: Any, reach: tuple) -> Stop | None:
+    """The replay's stop on `reach` as the tuning builds it (None: an open-loop scene)."""
+    stops = _val_stops(layout, reach)
+    return None if stops is None else stops[0]
+
+
+def _val_stops(layout: Any, reach: tuple) -> list[Stop] | None:
+    """`val_stops` of a seed whose only validation reach is ``(truth, observed)`` in `layout`."""
+    truth, obs = reach
+    val = SimpleNamespace(val_truth=ReachDataset([truth], layout), val=ReachDataset([obs], layout))
+    return val_stops(val)
+
+
 def _compare(
     env: Any, ep: dict[str, Any], rule: CommitRule, probs: np.ndarray, reach: tuple
 ) -> dict[str, float]:
@@ -120,8 +144,11 @@ def _compare(
     truth, obs = reach
     info, target, n = ep["info"], int(obs.target), min(len(truth), len(obs))
     t = np.asarray(obs.t[:n], dtype=np.float64)
-    rep = replay(rule, probs[:n], last_frame=ep["stop"])  # closed_loop_stop
+    rep = replay(rule, probs[:n], stop=_stop(env.unwrapped.layout, reach))
     assert list(rep.commits) == ep["commits"], "the replay's commits are not the env's"
+    if ep["stop"] is not None:  # the env stopped after a correct commit at that frame
+        assert rep.final == target and rep.final_frame is not None
+        assert rep.final_frame <= ep["stop"]
     mine, env_terms = replay_terms(rep, target, t, W), ep["terms"]
     for name in REPLAYED:
         assert env_terms[name] == pytest.approx(mine[name], abs=TOL), name
@@ -175,11 +202,9 @@ def test_replay_return_equals_the_env_return_term_by_term(env_id: str) -> None:
     assert bool(seen["stopped"]) == scene_rules(u.layout).closed_loop_handover, seen
 
 
-@pytest.mark.xfail(strict=True, reason="the tuning's replay does not know the handover's stop")
-def test_the_default_replay_ignores_the_handover_stop() -> None:
+def test_the_handover_replay_stops_where_the_env_does() -> None:
     """A correct commit at the first frame re-targets the hand to the gripper and the env takes
-    no further commit; the replay of the whole reach (what `leaderboard.protocol.tuning` scores)
-    still
+    no further commit; the tuning's replay stops there too, where a replay of the whole reach
     re-commits to the target the beliefs turn to."""
     env = gym.make("ReachEnvs/Handover-v0")
     try:
@@ -192,6 +217,69 @@ def test_the_default_replay_ignores_the_handover_stop() -> None:
         ep = _run(env, rule, probs, (truth, obs), 0)
         assert ep["stop"] == 0 and ep["commits"] == [(0, target)]
         n = min(len(truth), len(obs))
-        assert list(replay(rule, probs[:n]).commits) == ep["commits"]
+        stop = _stop(env.unwrapped.layout, (truth, obs))
+        assert list(replay(rule, probs[:n], stop=stop).commits) == ep["commits"]
+        assert len(replay(rule, probs[:n]).commits) == 2  # without the stop: a re-commit
+        _compare(env, ep, rule, probs, (truth, obs))
+    finally:
+        env.close()
+
+
+def test_handover_replay_terms_equal_the_env_terms_for_every_rule() -> None:
+    """On random Handover reaches and beliefs, every rule's replay (cut by the shared stop)
+    pays what the env pays, term by term; some episodes stop, some of them after a correct
+    commit that the beliefs later leave."""
+    env = gym.make("ReachEnvs/Handover-v0")
+    u = env.unwrapped
+    rng = np.random.default_rng(2024)
+    stopped = cut = 0
+    try:
+        for e in range(HANDOVER_REACHES):
+            truth, obs, _ = u.source.sample(rng)
+            probs = _beliefs(rng, u.layout.n_targets, u.step_bound + 2, (truth, obs), e % 3)
+            n = min(len(truth), len(obs))
+            for i, rule in enumerate(RULES):
+                ep = _run(env, rule, probs, (truth, obs), 100 * e + i)
+                _compare(env, ep, rule, probs, (truth, obs))
+                stopped += ep["stop"] is not None
+                cut += len(replay(rule, probs[:n]).commits) > len(ep["commits"])
+    finally:
+        env.close()
+    assert stopped and cut, (stopped, cut)
+
+
+def test_the_tuning_stops_only_closed_loop_scenes() -> None:
+    """`val_stops` gives a stop per validation reach in the closed-loop scenes only, so the
+    other scenes' replays (and their boards) are the plain ones."""
+    env = gym.make("ReachEnvs/Handover-v0")
+    try:
+        truth, obs, _ = env.unwrapped.source.sample(np.random.default_rng(0))
+    finally:
+        env.close()
+    for spec in SCENES:
+        layout = get_layout(spec.layout)
+        closed = scene_rules(layout).closed_loop_handover
+        reach = (truth.replace(target=0), obs.replace(target=0))  # a target of every layout
+        assert (_val_stops(layout, reach) is not None) == closed, spec.layout
+
+
+def test_a_correct_commit_after_the_hand_passed_the_handover_point_does_not_stop() -> None:
+    """Once the hand has passed the handover point it reaches all the way: a correct commit then
+    re-targets nothing, and the env and the replay both take the re-commit that follows."""
+    env = gym.make("ReachEnvs/Handover-v0")
+    u = env.unwrapped
+    try:
+        truth, obs, _ = u.source.sample(np.random.default_rng(0))
+        k, target, n = u.layout.n_targets, int(truth.target), min(len(truth), len(obs))
+        hand = np.asarray(truth.hand[:n])
+        late = [j for j in range(n - 4) if not closed_loop_stop(u.layout, hand, j, target, target)]
+        j = late[0]  # the first frame after which a correct commit does not stop
+        probs = np.full((u.step_bound + 2, k), 1.0 / k)
+        probs[j : j + 2] = np.eye(k)[target] * 0.9 + 0.1 / k
+        probs[j + 2 :] = np.eye(k)[(target + 1) % k] * 0.9 + 0.1 / k
+        rule = CommitRule(0.5, 1, 0.5)
+        ep = _run(env, rule, probs, (truth, obs), 0)
+        assert ep["stop"] is None and ep["commits"] == [(j, target), (j + 2, (target + 1) % k)]
+        _compare(env, ep, rule, probs, (truth, obs))
     finally:
         env.close()

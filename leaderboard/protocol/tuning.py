@@ -5,7 +5,9 @@ the predictor is fitted on the rest and streams them like test reaches, so it is
 of them than of a new reach. Tuning replays the streamed beliefs under every rule of
 `baselines.commit_rules.rule_grid` (cheap: no physics) and ranks the rules by the env's
 reward terms that need no physics (`baselines.commit_rules.proxy_return`, which pays with the
-env's own functions, `reach_envs.task.episode_terms`); the best ``confirm_candidates`` then
+env's own functions, `reach_envs.task.episode_terms`; in a closed-loop handover scene the
+replay stops where the env does, `baselines.commit_rules.handover_stop`, read off the true
+validation reach); the best ``confirm_candidates`` then
 run in the task's env on validation episodes, and the one with the highest mean return is the
 tuned rule (ties: the better replay score).
 """
@@ -17,8 +19,16 @@ from typing import Any
 
 import numpy as np
 
-from baselines.commit_rules import CommitRule, proxy_return, replay, rule_grid
+from baselines.commit_rules import (
+    CommitRule,
+    Stop,
+    handover_stop,
+    proxy_return,
+    replay,
+    rule_grid,
+)
 from human_models.data import ReachDataset
+from human_models.layouts import scene_rules
 from leaderboard.protocol.data import TaskData
 from leaderboard.protocol.online import ReplayOrLive, make_env, run_plan, val_plan
 from leaderboard.protocol.suites import Task
@@ -54,18 +64,34 @@ class TunedRule:
 
 
 def replay_returns(
-    rules: list[CommitRule], traces: list[np.ndarray], reaches: ReachDataset
+    rules: list[CommitRule],
+    traces: list[np.ndarray],
+    reaches: ReachDataset,
+    stops: list[Stop] | None = None,
 ) -> np.ndarray:
-    """(n_rules,) mean proxy return of each rule over the reaches (beliefs `traces`)."""
+    """(n_rules,) mean proxy return of each rule over the reaches (beliefs `traces`), each
+    replay cut at its reach's stop when `stops` are given (`val_stops`)."""
     from reach_envs.task import DEFAULT_REWARD_WEIGHTS
 
     w = DEFAULT_REWARD_WEIGHTS
     out = np.zeros(len(rules))
-    for tr, probs in zip(reaches, traces, strict=True):
+    per_reach = [None] * len(traces) if stops is None else stops
+    for tr, probs, stop in zip(reaches, traces, per_reach, strict=True):
         t = np.asarray(tr.t, dtype=np.float64)
         for k, rule in enumerate(rules):
-            out[k] += proxy_return(replay(rule, probs), int(tr.target), t, w)
+            out[k] += proxy_return(replay(rule, probs, stop=stop), int(tr.target), t, w)
     return out / max(len(traces), 1)
+
+
+def val_stops(data: TaskData) -> list[Stop] | None:
+    """The stop of each validation reach in a closed-loop handover scene (`handover_stop` on
+    the true reach in the validation reaches' layout, the frames the env keeps), None in the
+    other scenes."""
+    layout = data.val.layout
+    if not scene_rules(layout).closed_loop_handover:
+        return None
+    pairs = zip(data.val_truth, data.val, strict=True)
+    return [handover_stop(layout, truth, min(len(truth), len(obs))) for truth, obs in pairs]
 
 
 def _rate_hz(reaches: ReachDataset) -> float:
@@ -83,7 +109,7 @@ def tune_rule(
     from baselines.wrappers import ThresholdCommit
 
     rules = rule_grid(_rate_hz(data.val))
-    scores = replay_returns(rules, val_traces, data.val)
+    scores = replay_returns(rules, val_traces, data.val, val_stops(data))
     order = np.argsort(-scores, kind="stable")  # the grid lists simpler rules first
     picks = [int(k) for k in order[: task.online.confirm_candidates]]
     pred = ReplayOrLive(predictor, val_traces, data.val)
