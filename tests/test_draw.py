@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 import reach_envs  # noqa: F401 - registers the ids
-from human_models.layouts import SCENES, get_layout
+from human_models.layouts import SCENES, get_layout, scene_rules
 from human_models.layouts.draw import (
     DEFAULT_RANGES,
     PANDA_REACH_M,
@@ -36,7 +36,10 @@ def test_a_draw_keeps_the_scene_and_is_a_function_of_the_generator(name: str) ->
     a, b, c = draw_layout(name, _rng(0)), draw_layout(name, _rng(0)), draw_layout(name, _rng(1))
     assert a.equals(b) and not a.equals(c)
     for drawn in (a, c):
-        assert drawn.name == scene.name and drawn.kind == scene.kind
+        assert drawn.name == name + "_drawn" and drawn.kind == scene.kind
+        assert scene_rules(drawn) == scene_rules(scene)
+        with pytest.raises(ValueError, match="unknown layout"):
+            get_layout(drawn.name)  # a drawn copy is never taken for its scene by name
         assert drawn.target_names == scene.target_names
         assert (drawn.sequences, drawn.procedure, drawn.free_start) == (
             scene.sequences,
@@ -118,9 +121,26 @@ def test_a_task_that_draws_layouts_synthesizes_and_plays_on_the_seed_s_layout() 
 
 
 def test_unset_task_fields_leave_the_suite_hashes_alone() -> None:
-    task = QUICK.task("grid_2x2")
+    """The recorded suite sets neither field: its hash is the one its committed records carry."""
+    from leaderboard.protocol.suites import RECORDED
+
+    assert RECORDED.content_hash() == "2097ffeb5ed72292"
+    task = dataclasses.replace(QUICK.task("grid_2x2"), population=None, draw_layouts=False)
     assert "population" not in task.to_dict() and "draw_layouts" not in task.to_dict()
-    set_ = dataclasses.replace(task, population="recorded", draw_layouts=True)
+    set_ = QUICK.task("grid_2x2")
     assert set_.to_dict()["population"] == "recorded" and set_.to_dict()["draw_layouts"]
     with pytest.raises(ValueError, match="population"):
         dataclasses.replace(task, population="nobody")
+
+
+def test_a_sealed_run_hides_the_drawn_layout_with_its_seeds() -> None:
+    """On an official run the layout comes from the hidden synthesis seed: the public seed's
+    draw (what a submission can compute) is not the one it is tested on."""
+    from leaderboard.trust.seal import Seal, data_seeds
+
+    seal = Seal.from_secret("5f1d0c7e9a3b4d2c8e6f0a1b" * 2)
+    task = dataclasses.replace(QUICK.task("grid_2x2"), n_per_class=4)
+    sealed = prepare_task(task, 0, seal)
+    hidden, _ = data_seeds(0, seal)
+    assert sealed.test.layout.equals(task_layout(task, hidden))
+    assert not sealed.test.layout.equals(task_layout(task, 0))

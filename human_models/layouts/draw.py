@@ -4,8 +4,10 @@
 starts and robot work places is turned about the person's place, stretched along and across the
 person's facing direction, moved relative to the robot, raised or lowered with the table, and
 whose targets are moved and resized one by one. The scene's structure stays: its targets'
-number, names and order, its starts, task sequences and procedure, its rules and its env id,
-so every predictor, rule and env of the scene runs on a drawn copy.
+number, names and order, its starts, task sequences and procedure and its rules, so every
+predictor, rule and env of the scene runs on a drawn copy. A copy is named after its scene with
+`DRAWN_SUFFIX` and names its scene in ``meta["drawn_from"]`` (`scene_rules` reads it): looking
+a drawn copy up by name fails loudly instead of returning the scene's geometry.
 
 A draw is kept only if the robot reaches every work place and no target comes closer to the
 robot's base than the scene's own, and if its longest synthesized reach is no longer than the
@@ -34,6 +36,8 @@ PANDA_REACH_M = 0.80
 #: nearest (m) a target may come to the robot's base, horizontally, below which the base is
 #: in the person's way
 MIN_ROBOT_CLEARANCE_M = 0.30
+#: ending of a drawn copy's name (``sort_bins`` -> ``sort_bins_drawn``)
+DRAWN_SUFFIX = "_drawn"
 #: draws tried before giving up (a scene's ranges keep most draws: see `tests/test_draw.py`)
 MAX_DRAWS = 200
 
@@ -152,6 +156,7 @@ def _candidate(layout: Layout, ranges: DrawRanges, rng: np.random.Generator) -> 
         robot_goals=_goals(layout, move),
         workspace_low=low,
         workspace_high=high,
+        name=layout.name + DRAWN_SUFFIX,
         meta={**layout.meta, "drawn_from": layout.name},
     )
 

@@ -215,8 +215,6 @@ class Layout:
     def env_id(self) -> str | None:
         """The Gymnasium id of this layout's scene (None for a layout fitted to recorded data or
         drawn from a scene, `human_models.layouts.draw`: neither is the registered scene)."""
-        if "drawn_from" in self.meta:
-            return None
         return next((s.env_id for s in SCENES if s.layout == self.name), None)
 
     def to_dict(self) -> dict[str, Any]:
@@ -250,6 +248,8 @@ class Layout:
 
 
 def scene_rules(layout: Layout) -> SceneRules:
-    """The rules of `layout`'s row in `SCENES`, or those of its kind (`KIND_RULES`)."""
-    spec = next((s for s in SCENES if s.layout == layout.name), None)
+    """The rules of `layout`'s row in `SCENES` (for a drawn copy, its scene's:
+    ``meta["drawn_from"]``), or those of its kind (`KIND_RULES`)."""
+    scene = layout.meta.get("drawn_from", layout.name)
+    spec = next((s for s in SCENES if s.layout == scene), None)
     return spec.rules if spec is not None else KIND_RULES[layout.kind]

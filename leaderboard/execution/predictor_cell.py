@@ -115,7 +115,7 @@ def _tuned_online(
 
     def policy_for(i: int) -> ThresholdCommit:
         pred.expect(i)
-        return ThresholdCommit.from_rule(pred, tuned.rule)
+        return ThresholdCommit.from_rule(pred, tuned.rule, data.test.layout)
 
     try:
         scores.episodes = paired_episodes(task, data, scores.seed, seal, policy_for)

@@ -114,14 +114,14 @@ def tune_rule(
     picks = [int(k) for k in order[: task.online.confirm_candidates]]
     pred = ReplayOrLive(predictor, val_traces, data.val)
     plan = val_plan(task, data, seed)
-    env = make_env(task)
+    env = make_env(task, data.val.layout)
     confirmed = []
     try:
         for k in picks:
 
             def policy_for(i: int, rule: CommitRule = rules[k]) -> ThresholdCommit:
                 pred.expect(i)
-                return ThresholdCommit.from_rule(pred, rule)
+                return ThresholdCommit.from_rule(pred, rule, data.val.layout)
 
             infos = run_plan(env, policy_for, plan, data.val_truth, data.val, data.val_priors)
             confirmed.append(
