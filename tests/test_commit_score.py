@@ -118,7 +118,11 @@ def test_tuning_never_reads_a_test_reach() -> None:
 
 @pytest.fixture(scope="module")
 def confidence_records() -> dict[str, dict]:
-    task = dataclasses.replace(QUICK.task("sort_bins"), online=OnlineSpec(24, 2, 8))
+    # the scene itself and the default people: the data this property was measured on (on a
+    # drawn copy the nearest direction's early top is right often enough to tie, 81 to 80)
+    task = dataclasses.replace(
+        QUICK.task("sort_bins"), online=OnlineSpec(24, 2, 8), population=None, draw_layouts=False
+    )
     suite = Suite("tiny", "test-1", (task,), "tests only")
     entries = [Entry(n, FactorySpec(f"{FIX}:{n}"), "submission") for n in ("cautious", "confident")]
     entries.append(Entry("random", FactorySpec.builtin("random"), "builtin"))

@@ -17,7 +17,10 @@ and the oracle 100. The overall score is the mean of the task scores; predictors
 Early accuracy (`PRIMARY_SCORE`: the mean of the tie-aware accuracy at 20, 40, 60 and 80 % of the
 reach by time, PFT's M4 fractions, Pérez-D'Arpino & Shah 2015, Sec. V-D; random scores 100/K) stays
 as a column. Every task holds a third of its people out whole: the primary protocol scores those new
-people; the seen people's test reaches are a second column.
+people; the seen people's test reaches are a second column. The quick and standard tasks
+synthesize people of the population fitted to the public recordings (``recorded``) on a copy of
+their scene drawn from each seed (`human_models.layouts.draw`; hidden with the seeds on an
+official run), so no predictor is tested on a layout it was trained on.
 
 - ``quick`` — all six scenes, small enough to score every built-in baseline on a laptop (timings
   in ``docs/results_leaderboard.md``); the learned baselines use their ``"tiny"`` preset
@@ -217,6 +220,9 @@ _POOL = {"pft": {"small_classes": "pool"}, "gmm": {"small_classes": "pool"}}
 
 #: the primary protocol of every task: a third of the people held out whole (new people)
 _NEW_PEOPLE = 1 / 3
+#: the people of the quick and standard tasks: the population fitted to the public recordings
+#: (`human_models.population.RECORDED_POPULATION`, docs/results_population.md)
+_PEOPLE = "recorded"
 
 
 def _quick(
@@ -238,6 +244,8 @@ def _quick(
         split=split,
         description=description,
         online=online,
+        population=_PEOPLE,
+        draw_layouts=True,
         **{"time_budget_s": 240.0, **kw},
     )
 
@@ -265,13 +273,15 @@ def _standard(
         config="default",
         online=OnlineSpec(n_episodes=200),
         description=description,
+        population=_PEOPLE,
+        draw_layouts=True,
         **kw,
     )
 
 
 QUICK = Suite(
     name="quick",
-    version="3",
+    version="4",
     description="all six scenes, new people, small sizes, tiny configs of the learned baselines",
     tasks=(
         _quick(
@@ -321,7 +331,7 @@ QUICK = Suite(
 
 STANDARD = Suite(
     name="standard",
-    version="3",
+    version="4",
     description="the papers' protocols (PFT, HINT, MEDIRL, FST-Trans) on new people, default "
     "configs, 200 paired episodes per task",
     tasks=(
