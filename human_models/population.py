@@ -225,13 +225,56 @@ RECORDED_POPULATION = Population(
     arc_habit_m=(0.04, 0.085),  # fitted with lateral_habit_sd (same scale of the half-width)
 )
 
-#: Named populations: identical people, the published spreads, twice as diverse, and the
-#: spreads fitted to the recordings.
+# -- the people of each paper's experiments ----------------------------------------------------
+# A value a paper states carries its sentence; every other value is the default population's.
+
+#: PFT (Pérez-D'Arpino & Shah 2015): one person, so every subject is the same (the mean person).
+PFT_POPULATION = Population(
+    # Sec. VI: "our current experimental procedure consists of recording the demonstrations from
+    # the same person that executes the task"; Sec. V-A: "the right hand of the human operator",
+    # "The subject stood 30 cm away" (one operator for the offline data too).
+    spread=0.0,
+    # sex not stated; our choice: the default 0.5 (stature = mean of the men's and women's).
+)
+
+#: HINT: one man.
+HINT_POPULATION = Population(
+    spread=0.0,  # Sec. 3: "The human subject was instructed to start ..." (one subject)
+    female_fraction=0.0,  # Sec. 3: "... reach for the target being displayed ... in front of him"
+)
+
+#: MEDIRL (Mitra et al.): Sec. IV-A-1, "10 participants (8 males and 2 females) ... Their average
+#: arm length was 57.83 cm (std: 2.5)". The arm length is read as shoulder -> wrist (upper arm +
+#: forearm = 0.332 of stature, `human_models.body.model`): the one measure of the body model
+#: for which 57.83 cm fits 8 men and 2 women of ANSUR II's statures (0.332 x 1.730 m = 57.4 cm;
+#: shoulder -> palm centre would give 64.9 cm). "7 being right-handed and 3 left-handed": not
+#: modelled (the layout's starts are for one hand; every person reaches with it).
+MEDIRL_POPULATION = Population(
+    female_fraction=0.2,  # "8 males and 2 females"
+    # ANSUR II means + 1.2 cm, SDs x 0.81: the pooled stature is 1.742 m +- 7.53 cm, i.e. a
+    # shoulder -> wrist length of 57.83 cm +- 2.5 cm (between-sex difference kept at 12.8 cm).
+    stature_male_m=(1.768, 0.056),
+    stature_female_m=(1.640, 0.052),
+)
+
+#: FST-Trans: Sec. 4.1, "The following assembly actions are performed by nine different people";
+#: nothing else about them is stated, so the default (published) spreads, our choice.
+FST_TRANS_POPULATION = Population()
+
+#: How many people each paper's experiments had (the papers' sentences are at the presets).
+PAPER_SUBJECTS: dict[str, int] = {"pft": 1, "hint": 1, "medirl": 10, "fst_trans": 9}
+
+#: Named populations: identical people, the published spreads, twice as diverse, the spreads
+#: fitted to the recordings, and the people of each paper (`PAPER_SUBJECTS` gives how many).
 POPULATIONS: dict[str, Population] = {
     "identical": Population(spread=0.0),
     "published": Population(),
     "diverse": Population(spread=2.0),
     "recorded": RECORDED_POPULATION,
+    "pft": PFT_POPULATION,
+    "hint": HINT_POPULATION,
+    "medirl": MEDIRL_POPULATION,
+    "fst_trans": FST_TRANS_POPULATION,
 }
 
 
@@ -247,6 +290,20 @@ def get_population(population: Population | float | str | None) -> Population:
     if isinstance(population, (int, float)) and not isinstance(population, bool):
         return Population(spread=float(population))
     return lookup(POPULATIONS, population, Population, "population")
+
+
+def parse_population(text: str) -> Population:
+    """The population of a command-line value: a name in `POPULATIONS` or a spread (a number
+    scaling the default spreads).
+
+    Raises:
+        ValueError: an unknown name or a negative spread.
+    """
+    try:
+        spread = float(text)
+    except ValueError:
+        return get_population(text)
+    return get_population(spread)
 
 
 def make_subjects(

@@ -7,6 +7,12 @@ Protocol: synthesized assembly task sequences (continuous motion of the 13-joint
 Test windows: H = 25 observed frames, F future frames, every `--test-stride` frames of each test
 sequence. Writes the table to stdout and docs/figures/fst_trans.png (error over the horizon).
 
+People: the paper's nine (Sec. 4.1: "performed by nine different people"), population
+``fst_trans`` of `human_models.population` (the default spreads) with 9 subjects and two task
+sequences each, two of them held out; ``--population NAME`` (a name of ``POPULATIONS`` or a
+spread), ``--subjects N`` and ``--sequences N`` override (``--population published --subjects 6
+--sequences 12``: the people and sequences of the runs before the paper presets).
+
     python scripts/experiments_fst.py              # CPU defaults (24 epochs)
     python scripts/experiments_fst.py --jobs 2     # train the models in two processes
 
@@ -24,6 +30,8 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from human_models.population import PAPER_SUBJECTS
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -46,6 +54,7 @@ def _models(args: argparse.Namespace) -> dict[str, tuple[str, dict[str, Any]]]:
 
 
 def _data(args: argparse.Namespace):
+    from human_models.population import parse_population
     from human_models.synthesis import synthesize
 
     ds = synthesize(
@@ -54,7 +63,8 @@ def _data(args: argparse.Namespace):
         subjects=args.subjects,
         sensor=None if args.sensor == "none" else args.sensor,
         seed=args.seed,
-        n_sequences=args.sequences,
+        n_sequences=args.sequences or 2 * args.subjects,
+        population=parse_population(args.population),
     )
     subjects = ds.subjects
     test_subjects = list(subjects[-args.test_subjects :])
@@ -99,8 +109,11 @@ def _parse_args(argv: list[str] | None) -> argparse.Namespace:
     ap.add_argument("--epochs", type=int, default=24)
     ap.add_argument("--history", type=int, default=25, help="H frames (paper: 25)")
     ap.add_argument("--horizon", type=int, default=30, help="F frames (paper: 100)")
-    ap.add_argument("--subjects", type=int, default=6)
-    ap.add_argument("--sequences", type=int, default=12, help="task sequences (12 reaches each)")
+    ap.add_argument("--population", default="fst_trans", help="people (default: fst_trans)")
+    ap.add_argument("--subjects", type=int, default=PAPER_SUBJECTS["fst_trans"], help="default: 9")
+    ap.add_argument(
+        "--sequences", type=int, default=0, help="task sequences of 12 reaches (0: two per subject)"
+    )
     ap.add_argument("--test-subjects", type=int, default=2)
     ap.add_argument("--test-stride", type=int, default=5)
     ap.add_argument("--sensor", default="none", help="sensor preset for the joints, or none")
@@ -186,6 +199,7 @@ def main(argv: list[str] | None = None) -> int:
     t_start = time.perf_counter()
     train, test, test_subjects = _data(args)
     print(
+        f"people: population {args.population!r}; "
         f"assembly: {len(train)} training reaches ({len(train.subjects)} subjects), "
         f"{len(test)} test reaches (held-out subjects {test_subjects}); H={args.history}, "
         f"F={args.horizon} at 30 Hz, {args.epochs} epochs, seed {args.seed}",

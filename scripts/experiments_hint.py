@@ -13,6 +13,11 @@ uniform belief scores 1/K), with 95 % bootstrap intervals over test reaches. PFT
 (`baselines.make("pft")`) runs too unless ``--no-pft``. The paper reports a plateau near 80 % for
 HINT against about 30 % for PFT.
 
+People: the paper's one subject (Sec. 3: "The human subject was instructed ... in front of
+him"), population ``hint`` of `human_models.population` (one man, spread 0) with 1 subject;
+``--population NAME`` (a name of ``POPULATIONS`` or a spread) and ``--subjects N`` override
+(``--population published --subjects 4``: the people of the runs before the paper presets).
+
 Run (2 cores, one thread):
 
     python scripts/experiments_hint.py --seed 0
@@ -36,6 +41,7 @@ import torch
 from baselines.base import Predictor
 from baselines.registry import make
 from human_models import ReachDataset
+from human_models.population import PAPER_SUBJECTS, Population, parse_population
 from human_models.synthesis import synthesize
 from leaderboard.protocol.offline import evaluate_offline
 
@@ -54,9 +60,23 @@ class HintProtocol:
     unseen_targets: np.ndarray  # targets with no training reach
 
 
-def hint_protocol(seed: int = 0, *, reaches_per_target: int = 4) -> HintProtocol:
-    """Synthesize `hint_grid` (depthcam30) and draw per-target training counts 0–4 (seeded)."""
-    ds = synthesize("hint_grid", n_per_class=reaches_per_target, sensor="depthcam30", seed=seed)
+def hint_protocol(
+    seed: int = 0,
+    *,
+    reaches_per_target: int = 4,
+    population: Population | str = "hint",
+    subjects: int = PAPER_SUBJECTS["hint"],
+) -> HintProtocol:
+    """Synthesize `hint_grid` (depthcam30) by `subjects` people of `population` and draw
+    per-target training counts 0–4 (seeded)."""
+    ds = synthesize(
+        "hint_grid",
+        n_per_class=reaches_per_target,
+        subjects=subjects,
+        sensor="depthcam30",
+        seed=seed,
+        population=population,
+    )
     k = ds.layout.n_targets
     rng = np.random.default_rng([seed, 5])
     counts = rng.integers(0, min(MAX_TRAIN_PER_TARGET, reaches_per_target) + 1, size=k)
@@ -137,10 +157,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     ap.add_argument("--no-pft", action="store_true", help="skip PFT")
     ap.add_argument("--out", type=Path, default=Path("docs/figures/hint_vs_pft.png"))
+    ap.add_argument("--population", default="hint", help="people (default: hint)")
+    ap.add_argument("--subjects", type=int, default=PAPER_SUBJECTS["hint"], help="default: 1")
     args = ap.parse_args(argv)
     torch.set_num_threads(1)
 
-    proto = hint_protocol(args.seed)
+    people = parse_population(args.population)
+    print(f"people: {args.subjects} subject(s) drawn from population {args.population!r}")
+    proto = hint_protocol(args.seed, population=people, subjects=args.subjects)
     k = proto.dataset.layout.n_targets
     unseen_mask = np.isin(proto.test.targets, proto.unseen_targets)
     print(

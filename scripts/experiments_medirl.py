@@ -8,6 +8,11 @@ off. Reported: accuracy by the fraction of the straight start→end distance cov
 clean truth), the DTW forecast cost by the same fraction, and the paper's headline targets;
 first, the scene's geometry at 50 % (`print_halfway_detours`).
 
+People: the paper's 10 participants (Sec. IV-A: "8 males and 2 females", arm length 57.83 cm,
+SD 2.5), population ``medirl`` of `human_models.population` with 10 subjects (handedness not
+modelled); ``--population NAME`` (a name of ``POPULATIONS`` or a spread) and ``--subjects N``
+override (``--population published`` is the people of the runs before the paper presets).
+
     python scripts/experiments_medirl.py --max-folds 2
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 --ceiling
     python scripts/experiments_medirl.py --sensors none kinect30 mediapipe30 \
@@ -46,6 +51,7 @@ from baselines.medirl import (
 )
 from human_models import Layout
 from human_models.data import ReachDataset
+from human_models.population import PAPER_SUBJECTS, parse_population
 from human_models.sensors import apply_sensor
 from human_models.synthesis import synthesize
 
@@ -165,6 +171,8 @@ def _parse_args() -> argparse.Namespace:
     )
     ap.add_argument("--ceiling", action="store_true", help="also score the prefix classifier")
     ap.add_argument("--out", default="docs/figures/medirl_accuracy.png")
+    ap.add_argument("--population", default="medirl", help="people (default: medirl)")
+    ap.add_argument("--subjects", type=int, default=PAPER_SUBJECTS["medirl"], help="default: 10")
     return ap.parse_args()
 
 
@@ -329,7 +337,16 @@ def main() -> None:
     torch.set_num_threads(1)
     cfg = _model_config(args)
     # paper Sec. V: 200 trajectories, 10 users, 5 per target each (here 50 per bowl, 10 subjects)
-    clean = synthesize("handover", n_per_class=50, subjects=10, sensor=None, seed=args.seed)
+    people = parse_population(args.population)
+    print(f"people: {args.subjects} subjects drawn from population {args.population!r}")
+    clean = synthesize(
+        "handover",
+        n_per_class=50,
+        subjects=args.subjects,
+        sensor=None,
+        seed=args.seed,
+        population=people,
+    )
     print_halfway_detours(clean.layout)
     n = len(clean)
     order = np.random.default_rng(args.seed).permutation(n)

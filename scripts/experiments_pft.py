@@ -1,6 +1,12 @@
 """Reproduce the PFT paper's offline figures on synthesized reaches (Pérez-D'Arpino & Shah 2015).
 
     python scripts/experiments_pft.py [--libraries 25] [--quick] [--out docs/figures]
+        [--population pft] [--subjects 1]
+
+People: the paper's one person (Sec. VI: "recording the demonstrations from the same person that
+executes the task"), population ``pft`` of `human_models.population` (spread 0) with 1 subject;
+``--population NAME`` (any name of ``POPULATIONS``, or a spread) and ``--subjects N`` override.
+What it gave: docs/results_pft.md.
 
 1. Realism check (Table I): PFT on ``sort_bins``, ``vicon120`` sensor, 10 training reaches per
    class, random libraries with 5 test reaches per class; M1, M2, M3, M4 side by side with the
@@ -22,6 +28,7 @@ import numpy as np
 
 from baselines.gmm import GMM
 from baselines.pft import PFT
+from human_models.population import PAPER_SUBJECTS, parse_population
 from human_models.prior import synthetic_prior
 from human_models.synthesis import synthesize
 from leaderboard.protocol.offline import OfflineResult, evaluate_offline
@@ -178,7 +185,14 @@ def pft_vs_gmm_hand_start(sort, args: argparse.Namespace) -> None:
 
 def prior_sweep(args: argparse.Namespace) -> None:
     """3. Task-prior hit rate 10–90 % on grid_3x3 (Fig. 7b)."""
-    grid = synthesize("grid_3x3", n_per_class=20, sensor="vicon120", seed=args.seed)
+    grid = synthesize(
+        "grid_3x3",
+        n_per_class=20,
+        subjects=args.subjects,
+        sensor="vicon120",
+        seed=args.seed,
+        population=args.people,
+    )
     k = grid.layout.n_targets
     sweep = {"motion only": rrsv(PFT, grid, 10, args.libraries)}
     for hr in (0.1, 0.2, 0.3, 0.5, 0.7, 0.9):
@@ -235,9 +249,26 @@ def main() -> None:
     ap.add_argument("--quick", action="store_true", help="skip the performance surface")
     ap.add_argument("--out", type=Path, default=Path("docs/figures"))
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--population",
+        default="pft",
+        help="people: a name of human_models.population.POPULATIONS or a spread (default: pft)",
+    )
+    ap.add_argument(
+        "--subjects", type=int, default=PAPER_SUBJECTS["pft"], help="people (default: 1)"
+    )
     args = ap.parse_args()
     t0 = time.time()
-    sort = synthesize("sort_bins", n_per_class=15, sensor="vicon120", seed=args.seed)
+    args.people = parse_population(args.population)
+    print(f"people: {args.subjects} subject(s) drawn from population {args.population!r}")
+    sort = synthesize(
+        "sort_bins",
+        n_per_class=15,
+        subjects=args.subjects,
+        sensor="vicon120",
+        seed=args.seed,
+        population=args.people,
+    )
     realism_check(sort, args)
     pft_vs_gmm(sort, args)
     pft_vs_gmm_hand_start(sort, args)
