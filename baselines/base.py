@@ -126,6 +126,41 @@ class PredictorConfig:
 C = TypeVar("C", bound=PredictorConfig)
 
 
+@dataclass(frozen=True)
+class Pretraining:
+    """What a predictor's shipped weights learned from before any task (the board's "pre-trained
+    on" column; `Predictor.pretraining`).
+
+    Attributes:
+        reaches: synthesized reaches trained on.
+        sets: synthesized datasets they came in (one layout and population each).
+        layouts: the scenes of those sets (`human_models.layouts`).
+        drawn_layouts: whether most sets used randomized copies of the scenes (drawn by
+            `human_models.layouts.draw`; perturbed, in older checkpoints) rather than the
+            scenes as built.
+        populations: the people they were drawn from, in words.
+        seeds: first and last synthesis seed of the training sets.
+    """
+
+    reaches: int
+    sets: int
+    layouts: tuple[str, ...]
+    drawn_layouts: bool
+    populations: tuple[str, ...]
+    seeds: tuple[int, int]
+
+    def to_dict(self) -> dict[str, Any]:
+        """Plain JSON types (what a record stores)."""
+        return {
+            "reaches": self.reaches,
+            "sets": self.sets,
+            "layouts": list(self.layouts),
+            "drawn_layouts": self.drawn_layouts,
+            "populations": list(self.populations),
+            "seeds": list(self.seeds),
+        }
+
+
 class Predictor(ABC):
     """The contract every predictor follows (see the module docstring).
 
@@ -214,6 +249,12 @@ class Predictor(ABC):
     def label(self) -> int | None:
         """The true target given by `set_label` for the current reach (upper bounds only)."""
         return self.__label
+
+    def pretraining(self) -> Pretraining | None:
+        """What the weights this predictor ships with (and `fit` starts from) were trained on
+        before any task; None (the default) when it has no such weights. The leaderboard asks the
+        built-ins only, in its own process (`leaderboard.execution.entries.Entry.pretraining`)."""
+        return None
 
     # -- template methods ---------------------------------------------------------------------
     def fit(self, dataset: ReachDataset) -> Self:
@@ -358,6 +399,7 @@ __all__ = [
     "Frame",
     "Predictor",
     "PredictorConfig",
+    "Pretraining",
     "frames_of",
     "normalize_log",
 ]

@@ -5,7 +5,8 @@
 Every variant is pretrained with the same small budget (`BUDGET`: fewer sets and steps than the
 shipped network) and calibrated on each task's fitted part, weights frozen:
 
-- domain randomized: every layout, perturbed copies, random trackers (the shipped recipe);
+- domain randomized: every layout, drawn copies, people around the ``recorded`` population,
+  random trackers (the shipped recipe);
 - one layout: ``sort_bins`` as built only (random trackers and spreads still);
 - unseen layouts: every layout but ``hint_grid`` and ``assembly`` (their tasks are then scenes
   the network never saw);
@@ -42,7 +43,7 @@ from leaderboard.protocol.offline import evaluate_offline
 from leaderboard.protocol.realism import early_accuracy
 from leaderboard.protocol.suites import STANDARD
 
-#: the pretraining budget of every variant (the shipped network: 240 sets, 150 reaches, 6000)
+#: the pretraining budget of every variant (the shipped network: 160 sets, 150 reaches, 4000)
 BUDGET = {"pretrain_sets": 36, "pretrain_reaches": 120, "steps": 600}
 ON_TASK_STEPS = 300
 VARIANTS: dict[str, dict[str, object]] = {

@@ -1,6 +1,8 @@
 """PopNet (`baselines.popnet`): the contract on any K, exact checkpoints, invariance to moving
 the scene and the person together, the task prior, the filter, the temperature, the streamed
-inputs equal the training inputs, and the shipped network finds the target of a straight reach.
+inputs equal the training inputs, the shipped network finds the target of a straight reach, its
+domain randomization (drawn layouts, people around the recorded population, seeds clear of the
+suites') and what it discloses of its pretraining.
 """
 
 from __future__ import annotations
@@ -13,10 +15,20 @@ import torch
 
 from baselines.base import Frame, frames_of
 from baselines.popnet import HandFilter, PopNet, PopNetConfig, shipped_path
+from baselines.popnet.randomize import (
+    PRETRAIN_RANGES,
+    PRETRAIN_SEED,
+    SPEED_MEAN_SHIFT,
+    SPREAD_RANGE,
+    population_sets,
+    set_recipe,
+)
 from baselines.popnet.training import all_frame_logits, fit_temperature
 from baselines.registry import make
 from human_models import LAYOUTS, ReachDataset, ReachTrajectory, minimum_jerk
 from human_models.body.vectors import rot_z
+from human_models.layouts.draw import DEFAULT_RANGES
+from human_models.population import RECORDED_POPULATION, Population
 from human_models.synthesis import synthesize
 from leaderboard.protocol.offline import evaluate_offline
 
@@ -179,3 +191,68 @@ def test_train_predictor_all_layouts_writes_a_scene_free_checkpoint(tmp_path) ->
     pred = PopNet.load(tmp_path / "popnet_default.npz")
     assert pred.fitted_layout is None and pred.config.hidden == 8
     assert pred.train_meta["first_seed"] >= 1_000_000
+
+
+def _around_recorded(pop: Population) -> bool:
+    """`pop` is the recorded preset but for its spread scale and mean log speed (in range)."""
+    rec = RECORDED_POPULATION
+    same = dataclasses.replace(pop, spread=rec.spread, log_speed_mean=rec.log_speed_mean)
+    scale = pop.spread / rec.spread
+    shift = abs(pop.log_speed_mean - rec.log_speed_mean)
+    return same == rec and SPREAD_RANGE[0] <= scale <= SPREAD_RANGE[1] and shift <= SPEED_MEAN_SHIFT
+
+
+def test_the_sets_are_drawn_layouts_with_people_around_the_recorded_population() -> None:
+    names = list(LAYOUTS)
+    recipes = [set_recipe(i) for i in range(5 * len(names))]
+    for i, r in enumerate(recipes):
+        scene = LAYOUTS[names[i % len(names)]]
+        assert r.seed == PRETRAIN_SEED + i and _around_recorded(r.population)
+        if i < len(names):  # the first copy of each scene as built
+            assert r.layout is scene
+        else:  # a drawn copy (`draw_layout`), never the scene as built
+            assert r.layout.meta.get("drawn_from") == scene.name and not r.layout.equals(scene)
+    spreads = [r.population.spread / RECORDED_POPULATION.spread for r in recipes]
+    assert min(spreads) < 0.8 and max(spreads) > 1.6  # the range is used, not one value
+    scenes = [LAYOUTS[r.layout.meta.get("drawn_from", r.layout.name)] for r in recipes]
+    assert any(r.layout.n_targets < s.n_targets for r, s in zip(recipes, scenes, strict=True))
+    d, w = DEFAULT_RANGES, PRETRAIN_RANGES  # the pretraining draws cover the suites' draws
+    assert w.turn_rad >= d.turn_rad and w.shift_m >= d.shift_m and w.table_dz_m >= d.table_dz_m
+    assert w.stretch[0] <= d.stretch[0] and w.stretch[1] >= d.stretch[1]
+    assert w.radius_scale[0] <= d.radius_scale[0] and w.radius_scale[1] >= d.radius_scale[1]
+    assert w.target_jitter_m >= d.target_jitter_m
+
+
+def test_a_synthesized_set_has_the_recipes_layout_people_and_seed() -> None:
+    ds = list(population_sets(2, layouts=["grid_2x2"], reaches_per_set=4, subjects=2))[1]
+    r = set_recipe(1, layouts=["grid_2x2"])
+    assert ds.layout.equals(r.layout) and ds.layout.meta.get("drawn_from") == "grid_2x2"
+    assert ds.meta["population"] == r.population.to_dict() and ds.meta["seed"] == r.seed
+
+
+def test_pretraining_seeds_stay_clear_of_the_suites_seeds(scene_free) -> None:
+    for seed in (0, 1, 2, PRETRAIN_SEED - 1):
+        with pytest.raises(ValueError, match="pretraining seeds start"):
+            set_recipe(0, seed=seed)
+    meta = scene_free.train_meta
+    assert meta["first_seed"] >= PRETRAIN_SEED and meta["calibration_first_seed"] > PRETRAIN_SEED
+
+
+def test_pretraining_is_disclosed_from_the_checkpoint_and_none_when_trained_on_the_task(
+    scene_free, tmp_path
+) -> None:
+    info = scene_free.pretraining()
+    assert info is not None and info.sets == 2 and info.layouts == tuple(LAYOUTS)
+    assert info.reaches == scene_free.train_meta["reaches"] > 0 and info.drawn_layouts
+    assert "recorded" in info.populations[0] and info.seeds == (PRETRAIN_SEED, PRETRAIN_SEED + 1)
+    assert PopNet.load(scene_free.save(tmp_path / "p.npz")).pretraining() == info
+    assert make("popnet", preset="scratch").pretraining() is None
+    assert make("constant_velocity").pretraining() is None
+
+
+@pytest.mark.skipif(not shipped_path().is_file(), reason="the shipped checkpoint is not built")
+def test_the_shipped_network_discloses_drawn_layouts_and_recorded_people() -> None:
+    info = make("popnet").pretraining()  # before fit: read from the shipped file's header
+    assert info is not None and info.reaches > 10_000 and info.layouts == tuple(LAYOUTS)
+    assert info.drawn_layouts and all("recorded" in p for p in info.populations)
+    assert info.seeds[0] >= PRETRAIN_SEED

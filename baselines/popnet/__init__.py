@@ -1,11 +1,11 @@
 """PopNet: a population-trained, target-agnostic network for early intent prediction.
 
 The network is trained once on large, diverse synthesized populations (`randomize`: every
-layout of `human_models.layouts` and perturbed copies, people drawn with random between-person
-spreads from `human_models.population`, random trackers between the `human_models.sensors`
-presets, synthesis seeds from 1,000,000 on, clear of the leaderboard's) and shipped as
-``baselines/weights/popnet_default.npz``. On a new task `fit` only calibrates it (one
-temperature, the weights frozen).
+layout of `human_models.layouts` and copies drawn by `human_models.layouts.draw`, people drawn
+around the ``recorded`` population of `human_models.population`, random trackers between the
+`human_models.sensors` presets, synthesis seeds from 1,000,000 on, clear of the leaderboard's)
+and shipped as ``baselines/weights/popnet_default.npz``. On a new task `fit` only calibrates
+it (one temperature, the weights frozen).
 
 Inputs (`features`): a Kalman-filtered hand state on the frame times (dropouts predicted,
 outliers gated), in the reach frame (differences of positions only, so translating the scene
@@ -25,7 +25,14 @@ from baselines.popnet.config import FILTER_KINDS, HEAD_KINDS, PopNetConfig
 from baselines.popnet.features import HandFilter, reach_frame, token_features
 from baselines.popnet.net import PopNetModule
 from baselines.popnet.predictor import PopNet, shipped_path
-from baselines.popnet.randomize import PRETRAIN_SEED, perturb_layout, population_sets, random_sensor
+from baselines.popnet.randomize import (
+    PRETRAIN_SEED,
+    population_sets,
+    random_layout,
+    random_sensor,
+    recorded_population,
+    set_recipe,
+)
 from baselines.popnet.stream import ReachEncoder, encode_reach
 
 __all__ = [
@@ -38,10 +45,12 @@ __all__ = [
     "PopNetModule",
     "ReachEncoder",
     "encode_reach",
-    "perturb_layout",
     "population_sets",
+    "random_layout",
     "random_sensor",
     "reach_frame",
+    "recorded_population",
+    "set_recipe",
     "shipped_path",
     "token_features",
 ]

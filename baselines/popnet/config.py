@@ -65,13 +65,15 @@ class PopNetConfig(PredictorConfig):
     gate_chi2: float = 16.27
     max_rejects: int = 3
     calibrate: bool = True
-    steps: int = 6000
+    # the shipped budget (with pretrain_sets = 160): under 15 min on two shared cores; 240 sets
+    # and 6000 steps took 24 min there (docs/results_popnet.md)
+    steps: int = 4000
     batch_size: int = 32
     frames_per_reach: int = 16
     lr: float = 3e-3
     seed: int = 0
     progress: bool = False
-    pretrain_sets: int = 240
+    pretrain_sets: int = 160
     pretrain_reaches: int = 150
 
     def __post_init__(self) -> None:

@@ -6,6 +6,8 @@ Units: metres, seconds, world frame in `Frame`; the network's inputs are in the 
 
 from __future__ import annotations
 
+import dataclasses
+import functools
 import time
 from collections.abc import Mapping, Sequence
 from importlib import resources
@@ -16,14 +18,14 @@ import numpy as np
 import torch
 
 from baselines import io
-from baselines.base import Belief, Frame, Predictor, PredictorConfig, normalize_log
+from baselines.base import Belief, Frame, Predictor, PredictorConfig, Pretraining, normalize_log
 from baselines.popnet.config import PopNetConfig
 from baselines.popnet.net import PopNetModule
-from baselines.popnet.randomize import PRETRAIN_SEED, population_sets
+from baselines.popnet.randomize import PEOPLE_TEXT, PRETRAIN_RANGES, PRETRAIN_SEED, population_sets
 from baselines.popnet.stream import Example, ReachEncoder, encode_reach
 from baselines.popnet.training import all_frame_logits, fit_temperature, train_network
 from baselines.registry import register
-from human_models import ReachDataset
+from human_models import LAYOUTS, ReachDataset
 
 #: file name of the shipped network in ``baselines/weights``
 SHIPPED_NAME = "popnet_default.npz"
@@ -34,6 +36,41 @@ CALIBRATION_SEED_OFFSET = 50_000
 def shipped_path() -> Path:
     """Path of the shipped population-trained checkpoint (``baselines/weights``)."""
     return Path(str(resources.files("baselines").joinpath("weights").joinpath(SHIPPED_NAME)))
+
+
+@functools.cache
+def shipped_meta() -> dict[str, Any]:
+    """The shipped checkpoint's ``train_meta`` (read from its header, without the network; {}
+    when the file is missing or unreadable)."""
+    try:
+        header, _ = io.read_header(shipped_path())
+    except io.CheckpointError:
+        return {}
+    meta = (header.get("state") or {}).get("train_meta")
+    if not isinstance(meta, dict):
+        return {}
+    return {"sets": (header.get("config") or {}).get("pretrain_sets"), **meta}
+
+
+def pretraining_of(meta: Mapping[str, Any]) -> Pretraining | None:
+    """The `Pretraining` a pretrained network's ``train_meta`` (`PopNet.pretrain`) records;
+    None for a network trained on a task (no ``reaches``). Checkpoints written before the
+    sets, layouts and people were recorded give what they have (``layouts: "all"``: every
+    scene, ``perturb``: the former perturbed copies; the sets from the config's
+    ``pretrain_sets``)."""
+    if "reaches" not in meta:
+        return None
+    layouts = meta.get("layouts")
+    first = int(meta.get("first_seed", PRETRAIN_SEED))
+    sets = int(meta["sets"])
+    return Pretraining(
+        reaches=int(meta["reaches"]),
+        sets=sets,
+        layouts=tuple(LAYOUTS) if layouts in (None, "all") else tuple(map(str, layouts)),
+        drawn_layouts=bool(meta.get("drawn_layouts", meta.get("perturb", False))),
+        populations=tuple(map(str, meta.get("populations", ("not in the checkpoint",)))),
+        seeds=(first, int(meta.get("last_seed", first + max(sets - 1, 0)))),
+    )
 
 
 @register
@@ -157,11 +194,13 @@ class PopNet(Predictor):
         **options: Any,
     ) -> PopNet:
         """A network trained on ``pretrain_sets`` synthesized populations
-        (`randomize.population_sets`: every layout of `layouts` (default: all), perturbed
-        copies unless not `perturb`, random trackers), set seeds ``PRETRAIN_SEED +
-        100_000·seed + i``; its temperature fitted on a quarter as many more sets (seeds offset
-        by `CALIBRATION_SEED_OFFSET`). Not tied to a layout (`fitted_layout` is None): save it,
-        load it for any scene. `options`: `PopNetConfig` options (``weights`` is ``train``)."""
+        (`randomize.population_sets`: every layout of `layouts` (default: all), drawn copies
+        unless not `perturb`, people around the ``recorded`` population, random trackers), set
+        seeds ``PRETRAIN_SEED + 100_000·seed + i``; its temperature fitted on a quarter as many
+        more sets (seeds offset by `CALIBRATION_SEED_OFFSET`). Not tied to a layout
+        (`fitted_layout` is None): save it, load it for any scene. `options`: `PopNetConfig`
+        options (``weights`` is ``train``). ``train_meta`` records what it was trained on
+        (`pretraining`)."""
         if seed < 0:
             raise ValueError(f"seed must be >= 0, got {seed}")
         pred = cls(**{**options, "weights": "train"})
@@ -177,32 +216,44 @@ class PopNet(Predictor):
             "perturb": perturb,
         }
         t0 = time.perf_counter()
-        sets = population_sets(cfg.pretrain_sets, seed=base, **kw)
-        groups = [pred.examples(ds) for ds in sets]
+        groups = [pred.examples(ds) for ds in population_sets(cfg.pretrain_sets, seed=base, **kw)]
         t_data = time.perf_counter() - t0
         pred.net = pred._new_net()
+        n_cal = max(1, cfg.pretrain_sets // 4)
         threads = torch.get_num_threads()
         torch.set_num_threads(1)  # small matrices: one thread is as fast and shares the CPU
         try:
             pred.loss_history = pred._train(groups, cfg.steps)
+            cal = population_sets(n_cal, seed=base + CALIBRATION_SEED_OFFSET, **kw)
+            per_reach = [r for ds in cal for r in all_frame_logits(pred._net(), pred.examples(ds))]
         finally:
             torch.set_num_threads(threads)
-        n_cal = max(1, cfg.pretrain_sets // 4)
-        cal = population_sets(n_cal, seed=base + CALIBRATION_SEED_OFFSET, **kw)
-        per_reach = [r for ds in cal for r in all_frame_logits(pred._net(), pred.examples(ds))]
         pred.temperature = fit_temperature(per_reach) if cfg.calibrate else 1.0
         pred.train_meta = {
-            "layouts": list(layouts) if layouts else "all",
+            "layouts": list(layouts or LAYOUTS),
+            "drawn_layouts": perturb,
+            "draw_ranges": dataclasses.asdict(PRETRAIN_RANGES) if perturb else None,
+            "populations": [PEOPLE_TEXT],
+            "sets": cfg.pretrain_sets,
             "reaches": sum(map(len, groups)),
-            "perturb": perturb,
             "first_seed": base,
+            "last_seed": base + cfg.pretrain_sets - 1,
             "calibration_sets": n_cal,
+            "calibration_reaches": len(per_reach),
+            "calibration_first_seed": base + CALIBRATION_SEED_OFFSET,
             "data_seconds": t_data,
             "seconds": time.perf_counter() - t0,
         }
         pred.fitted_layout = None
         pred._mark_fitted()
         return pred
+
+    def pretraining(self) -> Pretraining | None:
+        """What the network was pretrained on: this predictor's own ``train_meta`` (a pretrained
+        or loaded network), else, for ``weights="shipped"``, the shipped checkpoint's; None for a
+        network trained on the task (``weights="train"``)."""
+        meta = self.train_meta or (shipped_meta() if self.config.weights == "shipped" else {})
+        return pretraining_of({"sets": self.config.pretrain_sets, **meta})
 
     def _mark_fitted(self) -> None:
         self.restore(self.get_state(), self.fitted_layout)

@@ -8,8 +8,9 @@ assembles each task's result from its cells exactly as a single process would.
 
 Each cell has a content key (`cell_key`): the SHA-256 of the suite's hash, the task, the
 entry's factory target, options and kind, the seed, the online switch, the seal's fingerprint,
-this code's version (`code_version`: the sources of the four packages and the versions of the
-libraries that compute scores) and, for a submission or a policy, the digest of its code or run
+this code's version (`code_version`: the sources of the four packages, the weights they ship
+(``*.npz``: a retrained built-in is new code) and the versions of the libraries that compute
+scores) and, for a submission or a policy, the digest of its code or run
 folder (`entry_code`). A finished cell is stored in the cache (`CellCache`, under
 ``<leaderboard home>/cells/``, a folder of mode 0700, files 0600: a cell holds test targets) as
 one file named by its key, written atomically and signed with the leaderboard's key (HMAC-SHA256,
@@ -169,7 +170,8 @@ def _digest_files(paths: Iterable[Path], root: Path, h: Any) -> None:
 
 @lru_cache(maxsize=1)
 def code_version() -> str:
-    """SHA-256 (hex) of the sources of `CODE_PACKAGES` and of `SCORE_LIBRARIES`' versions."""
+    """SHA-256 (hex) of the sources and shipped weights of `CODE_PACKAGES` and of
+    `SCORE_LIBRARIES`' versions."""
     from importlib import metadata
 
     h = hashlib.sha256(f"cell-format {CELL_FORMAT}\0python {sys.version_info[:2]}\0".encode())
@@ -177,7 +179,7 @@ def code_version() -> str:
         init = __import__(name).__file__
         assert init is not None, f"{name} is a regular package"
         root = Path(init).resolve().parent
-        _digest_files(root.rglob("*.py"), root.parent, h)
+        _digest_files([*root.rglob("*.py"), *root.rglob("*.npz")], root.parent, h)
     for lib in SCORE_LIBRARIES:
         try:
             h.update(f"{lib}={metadata.version(lib)}\0".encode())

@@ -7,10 +7,13 @@ and a submission cannot take a name another target already holds (`check_submiss
 
 from __future__ import annotations
 
+import functools
+import json
 from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+from human_models.fileio import to_jsonable
 from leaderboard.protocol.suites import Task
 from leaderboard.trust.sandbox import FactorySpec
 
@@ -81,6 +84,17 @@ class Entry:
             tiny=task.config == "tiny",
         )
 
+    def pretraining(self, task: Task) -> dict[str, Any] | None:
+        """What a built-in's shipped weights were pre-trained on for `task`
+        (`baselines.base.Predictor.pretraining`, as a dict), asked of the predictor built here,
+        in the trusted parent, as the sandbox child builds it; never of the child. None for a
+        submission or a policy (their own claims are not taken) and for a built-in without
+        shipped weights."""
+        if not self.trusted:
+            return None
+        spec = self.spec_for(task)
+        return builtin_pretraining(json.dumps(to_jsonable(spec.to_dict()), sort_keys=True))
+
     def to_dict(self) -> dict[str, Any]:
         """The ``predictor`` field of a record."""
         return {
@@ -95,6 +109,25 @@ class Entry:
         """Inverse of `to_dict`."""
         spec = FactorySpec(d["target"], d.get("options", {}), tiny=d.get("tiny", False))
         return cls(d["name"], spec, d["kind"])
+
+
+@functools.cache
+def builtin_pretraining(spec_json: str) -> dict[str, Any] | None:
+    """`Predictor.pretraining` of the built-in of a `FactorySpec` (its ``to_dict`` as JSON), built
+    with the child's rules (`leaderboard.trust.child`: the ``tiny`` preset when asked for and
+    defined, then the options); None when it has none or cannot be built (the child then
+    reports the failure)."""
+    from baselines.registry import get, make
+
+    d = json.loads(spec_json)
+    name = str(d["target"]).split(":", 1)[1]
+    try:
+        cls = get(name)
+        preset = "tiny" if d.get("tiny") and "tiny" in cls.presets else None
+        info = make(name, preset=preset, **d.get("options", {})).pretraining()
+    except Exception:
+        return None
+    return None if info is None else info.to_dict()
 
 
 def builtin_entries(names: Sequence[str] | None = None) -> list[Entry]:

@@ -172,9 +172,16 @@ def _run_seed(
     return scores
 
 
-def _sandbox_info(sb: SandboxedPredictor) -> dict[str, Any]:
-    """What the sandbox reported, plus which parts of its jail held (``isolation``)."""
-    return {**sb.info, "isolation": dict(getattr(sb, "isolation", None) or {})}
+def _sandbox_info(sb: SandboxedPredictor, entry: Entry, task: Task) -> dict[str, Any]:
+    """What the sandbox reported (`leaderboard.trust.wire.describe_fields`: name, class,
+    config, uses_label), plus which parts of its jail held (``isolation``) and what a built-in's
+    shipped weights were pre-trained on (``pretraining``, `Entry.pretraining`: asked here, never
+    of the child)."""
+    return {
+        **sb.info,
+        "isolation": dict(getattr(sb, "isolation", None) or {}),
+        "pretraining": entry.pretraining(task),
+    }
 
 
 @dataclass
@@ -244,7 +251,7 @@ def run_seed_cell(
     sb: SandboxedPredictor | None = None
     try:
         sb = _open(entry, spec, Limits(left, task.memory_mb))
-        info = _sandbox_info(sb)
+        info = _sandbox_info(sb, entry, task)
         scores = _run_seed(sb, task, data, clock, online, seal, seed)
     except Exception as exc:
         f = exc if isinstance(exc, SubmissionFailure) else harness_failure(exc)

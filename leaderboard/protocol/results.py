@@ -132,6 +132,7 @@ class SuiteResult:
             "sealed": self.seal is not None,
             "secret_sha256": None if self.seal is None else self.seal.fingerprint,
             "isolation": isolation_held(tasks.values()),
+            "pretraining": pretraining_of(tasks.values()) if self.entry.trusted else None,
             "environment": environment(package_versions(), kernel_pins()),
             "primary_score": COMMIT_DOC,
             "early_accuracy": PRIMARY_DOC,
@@ -151,6 +152,17 @@ def isolation_held(blocks: Iterable[Mapping[str, Any]]) -> dict[str, bool]:
         for k, v in ((b.get("predictor_info") or {}).get("isolation") or {}).items():
             held[k] = held.get(k, True) and bool(v)
     return dict(sorted(held.items()))
+
+
+def pretraining_of(blocks: Iterable[Mapping[str, Any]]) -> dict[str, Any] | None:
+    """What a built-in row's shipped weights were pre-trained on: the first
+    ``predictor_info.pretraining`` of its task blocks (written by the parent,
+    `leaderboard.execution.entries.Entry.pretraining`), None when no block has one."""
+    for b in blocks:
+        info = (b.get("predictor_info") or {}).get("pretraining")
+        if isinstance(info, Mapping):
+            return dict(info)
+    return None
 
 
 def overall_score(blocks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:

@@ -79,6 +79,25 @@ def provenance(rec: Record) -> str:
     return "; ".join(parts)
 
 
+def pretrained_on(rec: Record) -> str:
+    """What a built-in row's shipped weights were pre-trained on (the record's ``pretraining``,
+    written by the scoring process from the built-in's checkpoint), "–" for a built-in without
+    such weights; a submission's or a policy's pre-training is not verified."""
+    kind = (rec.get("predictor") or {}).get("kind")
+    if kind != "builtin":
+        return "not verified (not a built-in)"
+    p = rec.get("pretraining")
+    if not isinstance(p, Mapping):
+        return DASH
+    copies = "drawn copies of " if p.get("drawn_layouts") else ""
+    layouts = ", ".join(map(str, p.get("layouts") or ())) or "?"
+    people = "; ".join(map(str, p.get("populations") or ())) or "?"
+    n, sets = p.get("reaches"), p.get("sets")
+    n_text = f"{n:,}" if isinstance(n, int) else "?"
+    text = f"{n_text} synthesized reaches ({sets} sets), {copies}{layouts}; people: {people}"
+    return md_text(text)
+
+
 # -- what a record has ----------------------------------------------------------------------------
 
 
@@ -294,7 +313,8 @@ _OFFLINE_SUMMARY = [
 
 def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
     """Rank, score with CI, the score per task, the offline summary (means over tasks), status
-    and provenance; the reference rows when any record has a commit score."""
+    what a built-in's shipped weights were pre-trained on and provenance; the reference rows
+    when any record has a commit score."""
     commit_mode = any(commit_ranked(r) for r in recs)
     score = "commit score" if commit_mode else "score"
     header = [
@@ -304,6 +324,7 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
         *tasks,
         *_OFFLINE_SUMMARY,
         "status",
+        "pre-trained on",
         "provenance",
     ]
     keyed: list[tuple[tuple, bool, list[str]]] = []
@@ -311,7 +332,8 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
         ov = r.get("overall") or {}
         cells = [label(r), fmt_ci(ov, key="score") if "score" in ov else DASH]
         cells += [_task_cell(r, t, commit_mode) for t in tasks]
-        cells += [*_offline_summary(r, tasks), str(r.get("status", "?")), provenance(r)]
+        cells += [*_offline_summary(r, tasks), str(r.get("status", "?"))]
+        cells += [pretrained_on(r), provenance(r)]
         keyed.append((rank_key(r), False, cells))
     refs = {t: ref for t in tasks if (ref := references(recs, t))}
     if commit_mode and refs:
@@ -323,7 +345,7 @@ def overall_table(recs: Sequence[Record], tasks: Sequence[str]) -> Table:
                 fmt(v),
                 *[fmt(per_task[t][name]) if t in per_task else DASH for t in tasks],
             ]
-            cells += [DASH] * len(_OFFLINE_SUMMARY) + ["reference", "definition"]
+            cells += [DASH] * len(_OFFLINE_SUMMARY) + ["reference", DASH, "definition"]
             order = -v if math.isfinite(v) else math.inf
             keyed.append(((False, 0, order, "\uffff"), True, cells))  # after equal scores
     rows, rank = [], 0
