@@ -28,6 +28,7 @@ import numpy as np
 
 from baselines.gmm import GMM
 from baselines.pft import PFT
+from human_models.data import ReachDataset
 from human_models.population import PAPER_SUBJECTS, parse_population
 from human_models.prior import synthetic_prior
 from human_models.synthesis import synthesize
@@ -183,16 +184,21 @@ def pft_vs_gmm_hand_start(sort, args: argparse.Namespace) -> None:
     )
 
 
-def prior_sweep(args: argparse.Namespace) -> None:
-    """3. Task-prior hit rate 10–90 % on grid_3x3 (Fig. 7b)."""
-    grid = synthesize(
-        "grid_3x3",
-        n_per_class=20,
+def _people_data(layout: str, n_per_class: int, args: argparse.Namespace) -> ReachDataset:
+    """`n_per_class` reaches per motion class in `layout` by the script's people (Vicon)."""
+    return synthesize(
+        layout,
+        n_per_class=n_per_class,
         subjects=args.subjects,
         sensor="vicon120",
         seed=args.seed,
         population=args.people,
     )
+
+
+def prior_sweep(args: argparse.Namespace) -> None:
+    """3. Task-prior hit rate 10–90 % on grid_3x3 (Fig. 7b)."""
+    grid = _people_data("grid_3x3", 20, args)
     k = grid.layout.n_targets
     sweep = {"motion only": rrsv(PFT, grid, 10, args.libraries)}
     for hr in (0.1, 0.2, 0.3, 0.5, 0.7, 0.9):
@@ -261,14 +267,7 @@ def main() -> None:
     t0 = time.time()
     args.people = parse_population(args.population)
     print(f"people: {args.subjects} subject(s) drawn from population {args.population!r}")
-    sort = synthesize(
-        "sort_bins",
-        n_per_class=15,
-        subjects=args.subjects,
-        sensor="vicon120",
-        seed=args.seed,
-        population=args.people,
-    )
+    sort = _people_data("sort_bins", 15, args)
     realism_check(sort, args)
     pft_vs_gmm(sort, args)
     pft_vs_gmm_hand_start(sort, args)
