@@ -27,6 +27,10 @@ SmallClasses = Literal["raise", "pool"]
 SMALL_CLASSES: tuple[str, ...] = ("raise", "pool")
 
 
+#: fewest observed frames of a training reach that makes it a demonstration of its class
+MIN_SEEN_FRAMES = 2
+
+
 def check_small_classes(value: str) -> None:
     """Raise `ValueError` for an unknown ``small_classes`` option."""
     if value not in SMALL_CLASSES:
@@ -35,7 +39,8 @@ def check_small_classes(value: str) -> None:
 
 def class_series(dataset: ReachDataset, kind: FeatureKind) -> tuple[int, list[list[np.ndarray]]]:
     """Number of motion classes of the dataset's layout and the gap-filled (T, d) feature series
-    of the reaches of each class."""
+    of the reaches of each class. A reach its sensor saw on fewer than `MIN_SEEN_FRAMES` frames
+    (a whole reach in a tracker dropout) is no demonstration of its class and is left out."""
     layout = dataset.layout
     n_classes = layout.n_motion_classes
     classes = dataset.motion_classes()
@@ -44,7 +49,9 @@ def class_series(dataset: ReachDataset, kind: FeatureKind) -> tuple[int, list[li
         raise ValueError(f"reaches with start index {bad} outside layout {layout.name!r}")
     out: list[list[np.ndarray]] = [[] for _ in range(n_classes)]
     for tr, c in zip(dataset, classes, strict=True):
-        out[int(c)].append(fill_gaps(trajectory_features(tr, layout, kind)))
+        features = trajectory_features(tr, layout, kind)
+        if np.all(np.isfinite(features), axis=1).sum() >= MIN_SEEN_FRAMES:
+            out[int(c)].append(fill_gaps(features, MIN_SEEN_FRAMES))
     return n_classes, out
 
 
