@@ -243,7 +243,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     ap.add_argument(
         "--board", nargs=2, action="append", default=[], metavar=("SUITE[:VERSION]", "RESULTS")
     )
-    args = ap.parse_args(argv)
+    try:
+        args = ap.parse_args(argv)
+    except SystemExit as exc:  # usage errors: argparse's message, then status 2 returned
+        return int(exc.code or 0)
     recorded, _ = load_results(args.recorded)
     names = [dataset_of(task.data or "") for task in RECORDED.tasks]
     for folder in args.twins:
