@@ -75,6 +75,14 @@ def test_ranges_no_scene_can_fit_are_refused_with_the_fix() -> None:
     wide = DrawRanges(shift_m=100.0)
     with pytest.raises(ValueError, match="narrow the ranges"):
         draw_layout("handover", _rng(0), wide)
+    for bad, match in (
+        ({"turn_rad": -0.1}, "turn_rad must be a finite number >= 0"),
+        ({"shift_m": float("nan")}, "shift_m must be a finite number >= 0"),
+        ({"stretch": (1.2, 0.8)}, r"stretch must be \(low, high\) with 0 < low <= high"),
+        ({"radius_scale": (0.0, 1.0)}, "radius_scale must be"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            DrawRanges(**bad)
 
 
 @pytest.mark.parametrize("scene", SCENES, ids=lambda s: s.layout)

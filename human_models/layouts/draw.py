@@ -66,6 +66,19 @@ class DrawRanges:
     target_jitter_m: float = 0.015
     radius_scale: tuple[float, float] = (0.8, 1.2)
 
+    def __post_init__(self) -> None:
+        for name in ("turn_rad", "shift_m", "table_dz_m", "target_jitter_m"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"DrawRanges.{name} must be a finite number >= 0, got {value!r}")
+        for name in ("stretch", "radius_scale"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+                raise ValueError(
+                    f"DrawRanges.{name} must be (low, high) with 0 < low <= high, got "
+                    f"{getattr(self, name)!r}"
+                )
+
 
 DEFAULT_RANGES = DrawRanges()
 
