@@ -275,7 +275,8 @@ class Predictor(ABC):
         prior: np.ndarray | None = None,
     ) -> None:
         """Start a new reach in `layout` (optionally from start index `start`, with a task-level
-        prior over the K targets); clears the label, then calls `_reset`."""
+        prior over the K targets; a uniform one carries no information and is kept as None, so
+        every predictor treats it as no prior); clears the label, then calls `_reset`."""
         self._check_fitted()
         if self.fitted_layout is not None and not self.fitted_layout.equals(layout):
             raise ValueError(
@@ -289,6 +290,8 @@ class Predictor(ABC):
                     f"prior must be a non-negative vector of length {layout.n_targets}"
                 )
             prior = prior / prior.sum()
+            if np.all(prior == prior[0]):
+                prior = None
         self.layout = layout
         self._start = start
         self._prior = prior

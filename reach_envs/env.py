@@ -32,6 +32,8 @@ from reach_envs.task import DEFAULT_MAX_HOLD_S, DEFAULT_SAFETY_MARGIN_M, ReachTa
 RenderMode = Literal["human", "rgb_array"]
 RENDER_MODES: tuple[str, ...] = ("human", "rgb_array")
 SPLITS: tuple[str | None, ...] = (None, "train", "test")
+#: The keys `ReachEnv.reset` accepts in ``options``.
+RESET_OPTIONS: tuple[str, ...] = ("reach", "task_prior")
 #: Range (m) of the robot–human distance queries: at least 0.3 m, twice the safety margin.
 MIN_QUERY_RANGE_M = 0.3
 
@@ -58,6 +60,18 @@ def _check_arguments(layout: str | Layout, sensor: str | None, render_mode: str 
     if sensor is not None and not isinstance(sensor, str):
         raise ValueError(f"sensor must be a preset name in {SENSOR_NAMES}, got {sensor!r}")
     _check_display(render_mode)
+
+
+def _reset_options(options: dict[str, Any] | None) -> dict[str, Any]:
+    """`reset`'s `options` (keys `RESET_OPTIONS`; others: ``ValueError`` naming them)."""
+    opts = dict(options or {})
+    unknown = sorted(set(opts) - set(RESET_OPTIONS), key=str)
+    if unknown:
+        raise ValueError(
+            f"unknown reset option(s) {unknown}; expected some of {RESET_OPTIONS} ('reach': the "
+            "index of a dataset human_source's reach to replay, 'task_prior': the (K,) prior)"
+        )
+    return opts
 
 
 def _check_episode_arguments(split: str | None, window: int, max_hold_s: float) -> None:
@@ -171,6 +185,9 @@ class ReachEnv(gym.Env):
     The robot rests at a ready pose above the scene's robot goals; the person is at the first
     frame of a new reach (target, start, subject drawn from the env's RNG; in sequence scenes a
     step of a task sequence, with the task prior of its history in ``info["task_prior"]``).
+    ``reset(options=...)`` takes ``"reach"`` (with a dataset ``human_source``: the index of the
+    reach to replay, instead of one drawn) and ``"task_prior"`` (the (K,) prior of the reach's
+    history, reported in ``info["task_prior"]``); any other key is refused.
 
     ## Episode End
     Terminated when the reach is over (its last frame, or the hand met the gripper) and the robot
@@ -187,6 +204,9 @@ class ReachEnv(gym.Env):
     - ``layout``: scene layout name (`human_models.layouts.LAYOUT_NAMES`) or a `Layout`.
     - ``sensor``: sensor preset (`human_models.sensors.SENSOR_NAMES`); default the layout's.
     - ``human_source``: ``"synth"`` (default), a `ReachDataset` or a path to a saved one.
+    - ``observed``: with a `ReachDataset` source, the sensor's view of each of its reaches (a
+      `ReachDataset` in the same order, e.g. a synthesized truth's noisy copy): the observation
+      replayed instead of the recorded reach.
     - ``split``: with a dataset, ``None`` (all), ``"train"`` or ``"test"`` of
       ``dataset.split("random", seed=split_seed)``.
     - ``reward_weights``: mapping term -> weight (names in `reach_envs.task.REWARD_TERMS`).
@@ -214,6 +234,7 @@ class ReachEnv(gym.Env):
         *,
         sensor: str | None = None,
         human_source: str | os.PathLike[str] | ReachDataset = "synth",
+        observed: ReachDataset | None = None,
         split: Literal["train", "test"] | None = None,
         split_seed: int = 0,
         reward_weights: dict[str, float] | None = None,
@@ -229,10 +250,12 @@ class ReachEnv(gym.Env):
         self.layout: Layout = get_layout(layout)
         self.sensor = get_sensor(sensor or self.layout.default_sensor)
         _check_episode_arguments(split, window, max_hold_s)
+        if observed is not None and split is not None:
+            raise ValueError("split cannot apply to observed: pass both datasets already split")
         self.task = ReachTask(reward_weights, safety_margin_m)
         self.dataset = load_dataset(human_source, self.layout, split, split_seed)
         self.source = ReachSource(
-            self.layout, self.dataset, self.sensor, sensor is not None, n_subjects
+            self.layout, self.dataset, self.sensor, sensor is not None, n_subjects, observed
         )
         self.has_skeleton = self.source.has_skeleton
         self.rate_hz = self.source.rate_hz
@@ -286,11 +309,10 @@ class ReachEnv(gym.Env):
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[Any, dict[str, Any]]:
         super().reset(seed=seed)
-        truth, obs, prior = self.source.sample(self.np_random)
-        if options and "trajectory" in options:  # replay a given reach (tests, tools)
-            truth = options["trajectory"]
-            obs = options.get("observed", truth)
-            prior = options.get("task_prior")  # the drawn reach's prior does not apply
+        opts = _reset_options(options)
+        truth, obs, prior = self.source.sample(self.np_random, opts.get("reach"))
+        if "task_prior" in opts:
+            prior = opts["task_prior"]
         self._begin_episode(truth, obs)
         self._start = int(truth.start)
         self._prior = self._uniform_prior() if prior is None else self._checked_prior(prior)

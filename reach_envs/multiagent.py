@@ -20,7 +20,7 @@ from pettingzoo import AECEnv, ParallelEnv
 from pettingzoo.utils.conversions import parallel_to_aec
 
 from human_models.layouts import LAYOUT_NAMES
-from reach_envs.env import ReachEnv
+from reach_envs.env import RESET_OPTIONS, ReachEnv
 
 #: Peak hand speed of fast adult reaching (m/s); minimum-jerk reaches of 0.3–0.9 m in ~1 s peak
 #: near 1.9 × the mean speed, i.e. ~1–1.7 m/s (Flash & Hogan 1985).
@@ -113,7 +113,10 @@ class ReachParallelEnv(ParallelEnv):
     def reset(
         self, seed: int | None = None, options: dict | None = None
     ) -> tuple[dict[str, Any], dict[str, dict]]:
-        obs, info = self.env.reset(seed=seed, options=options)
+        """PettingZoo's reset; the `options` the single-agent env takes (`RESET_OPTIONS`) go to
+        it, any other key is the caller's and left alone (PettingZoo's API test sends one)."""
+        mine = {k: v for k, v in (options or {}).items() if k in RESET_OPTIONS}
+        obs, info = self.env.reset(seed=seed, options=mine)
         self.agents = list(AGENTS)
         self._cycles, self._robot_obs = 0, obs
         for agent in AGENTS:

@@ -37,6 +37,37 @@ def fill_nan(t: np.ndarray, x: np.ndarray) -> np.ndarray:
     return flat.reshape(x.shape)
 
 
+def check_observed(dataset: ReachDataset | None, observed: ReachDataset | None) -> None:
+    """`observed` must be another view of `dataset`'s reaches: as many, in the same order, with
+    the same targets and layout (``ValueError`` naming what differs)."""
+    if observed is None:
+        return
+    if not isinstance(observed, ReachDataset):
+        raise ValueError(f"observed must be a ReachDataset, got {type(observed).__name__}")
+    if dataset is None:
+        raise ValueError(
+            "observed is the sensor's view of a dataset's reaches: pass that dataset as "
+            "human_source (observed applies to no 'synth' source)"
+        )
+    if len(observed) != len(dataset):
+        raise ValueError(
+            f"observed has {len(observed)} reaches and human_source {len(dataset)}: it must "
+            "hold one observation per reach, in the same order"
+        )
+    bad = np.flatnonzero(np.asarray(observed.targets) != np.asarray(dataset.targets))
+    if bad.size:
+        raise ValueError(
+            f"observed reach {int(bad[0])} has target {observed[int(bad[0])].target}, its reach "
+            f"in human_source {dataset[int(bad[0])].target}: pass the observations in the "
+            "reaches' order"
+        )
+    if observed.layout.name != dataset.layout.name:
+        raise ValueError(
+            f"observed is of layout {observed.layout.name!r}, human_source of "
+            f"{dataset.layout.name!r}"
+        )
+
+
 def load_dataset(
     source: str | os.PathLike[str] | ReachDataset,
     layout: Layout,
@@ -82,6 +113,8 @@ class ReachSource:
         explicit_sensor: with a dataset, apply `sensor` to its truth (else replay the recorded
             observation as is).
         n_subjects: synthetic subject pool size.
+        observed: with a dataset, the sensor's view of each of its reaches (same order),
+            replayed as the observation (`check_observed`).
     """
 
     def __init__(
@@ -91,9 +124,12 @@ class ReachSource:
         sensor: SensorPreset,
         explicit_sensor: bool,
         n_subjects: int,
+        observed: ReachDataset | None = None,
     ) -> None:
+        check_observed(dataset, observed)
         self.layout = layout
         self.dataset = dataset
+        self.observed = observed
         self.sensor = sensor
         self.explicit_sensor = explicit_sensor
         self.rate_hz = float(sensor.rate_hz or self._source_rate())
@@ -106,20 +142,26 @@ class ReachSource:
             else None
         )
         self.chained = layout.sequences and scene_rules(layout).chained_starts
+        seen = observed if observed is not None else dataset
         #: every reach has a 13-joint skeleton (always for synthesized reaches)
-        self.has_skeleton = dataset is None or all(tr.joints is not None for tr in dataset)
+        self.has_skeleton = seen is None or all(tr.joints is not None for tr in seen)
 
     def _source_rate(self) -> float:
-        if self.dataset is None:
-            return float(self.layout.rate_hz)
-        return float(self.dataset[0].rate_hz)
+        seen = self.observed if self.observed is not None else self.dataset
+        return float(self.layout.rate_hz if seen is None else seen[0].rate_hz)
 
     def sample(
-        self, rng: np.random.Generator
+        self, rng: np.random.Generator, reach: int | None = None
     ) -> tuple[ReachTrajectory, ReachTrajectory, np.ndarray | None]:
-        """(truth, observation, task prior or None) of a new episode."""
+        """(truth, observation, task prior or None) of a new episode: the dataset's reach
+        `reach` (no draw from `rng` for the choice), else a reach drawn with `rng`."""
         if self.dataset is not None:
-            return (*self._replay(self.dataset, rng), None)
+            return (*self._replay(self.dataset, rng, reach), None)
+        if reach is not None:
+            raise ValueError(
+                "options['reach'] picks a reach of a dataset human_source; this env "
+                "synthesizes its reaches (human_source='synth')"
+            )
         lay = self.layout
         subject = self.subjects[int(rng.integers(len(self.subjects)))]
         start_pos, prior = None, None
@@ -139,16 +181,31 @@ class ReachSource:
         return truth, apply_sensor(truth, self.sensor, rng), prior
 
     def _replay(
-        self, dataset: ReachDataset, rng: np.random.Generator
+        self, dataset: ReachDataset, rng: np.random.Generator, reach: int | None
     ) -> tuple[ReachTrajectory, ReachTrajectory]:
-        """A `dataset` reach: its truth with dropouts interpolated, and its observation."""
-        rec = dataset[int(rng.integers(len(dataset)))]
+        """A `dataset` reach (`reach`, else drawn): its truth with dropouts interpolated, and
+        its observation (`observed`'s, else the recorded one or the sensor's view)."""
+        i = int(rng.integers(len(dataset))) if reach is None else _reach_index(reach, dataset)
+        rec = dataset[i]
         truth = rec.replace(
             hand=fill_nan(rec.t, rec.hand),
             joints=None if rec.joints is None else fill_nan(rec.t, rec.joints),
             arm_angles=None,
         )
+        if self.observed is not None:
+            return truth, self.observed[i]
         if not self.explicit_sensor:
             return truth, rec
         obs = apply_sensor(truth, self.sensor, rng)
         return (resample(truth, self.rate_hz) if self.sensor.rate_hz else truth), obs
+
+
+def _reach_index(reach: object, dataset: ReachDataset) -> int:
+    """`reach` as an index of `dataset` (``ValueError`` naming the valid range)."""
+    n = len(dataset)
+    if isinstance(reach, bool) or not isinstance(reach, int | np.integer) or not 0 <= reach < n:
+        raise ValueError(
+            f"options['reach'] must be the index of one of the dataset's {n} reaches "
+            f"(an int in 0..{n - 1}), got {reach!r}"
+        )
+    return int(reach)

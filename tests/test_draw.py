@@ -120,7 +120,7 @@ def test_a_task_that_draws_layouts_synthesizes_and_plays_on_the_seed_s_layout() 
         np.linalg.norm(ends[:, None] - data.test.layout.targets[None], axis=-1), axis=1
     )
     assert np.mean(nearest == data.test_truth.targets) > 0.9  # reaches end at drawn targets
-    env = make_env(task, data.test.layout)
+    env = make_env(task, data.test_truth, data.test)
     try:
         assert env.unwrapped.layout is data.test.layout
         assert env.spec.max_episode_steps >= env.unwrapped.step_bound

@@ -92,15 +92,23 @@ def _beliefs(rng: np.random.Generator, k: int, n: int, reach: tuple, mode: int) 
     return p
 
 
-def _run(env: Any, rule: CommitRule, probs: np.ndarray, reach: tuple, seed: int) -> dict[str, Any]:
-    """One episode of `rule` on the trace `probs` through the real env, replaying the reach
-    ``(truth, observed)`` as the tuning's episodes do: the summed terms, the return, the
-    accepted commits ``(frame, target)``, the frame after which the hand re-targeted (None:
-    it did not) and the final info."""
+def _replayer(env_id: str, reaches: list[tuple]) -> Any:
+    """The env `env_id` replaying `reaches` (``(truth, observed)`` pairs) as the tuning's
+    episodes do: reach i on ``reset(options={"reach": i})``."""
+    layout = get_layout(next(s.layout for s in SCENES if s.env_id == env_id))
+    truth = ReachDataset([r[0] for r in reaches], layout)
+    return gym.make(
+        env_id, human_source=truth, observed=ReachDataset([r[1] for r in reaches], layout)
+    )
+
+
+def _run(env: Any, rule: CommitRule, probs: np.ndarray, reach: int, seed: int) -> dict[str, Any]:
+    """One episode of `rule` on the trace `probs` through the real env (`_replayer`), replaying
+    its reach `reach`: the summed terms, the return, the accepted commits ``(frame, target)``,
+    the frame after which the hand re-targeted (None: it did not) and the final info."""
     u = env.unwrapped
     policy = ThresholdCommit.from_rule(_Trace(probs), rule)
-    truth, obs = reach
-    o, info = env.reset(seed=seed, options={"trajectory": truth, "observed": obs})
+    o, info = env.reset(seed=seed, options={"reach": reach})
     policy.reset(info)
     terms, total, commits, stop, done = dict.fromkeys(REWARD_TERMS, 0.0), 0.0, [], None, False
     while not done:
@@ -115,6 +123,14 @@ def _run(env: Any, rule: CommitRule, probs: np.ndarray, reach: tuple, seed: int)
             stop = k
         done = te or tr
     return {"terms": terms, "return": total, "commits": commits, "stop": stop, "info": info}
+
+
+def _handover_reach() -> tuple[Any, tuple]:
+    """The Handover env replaying one reach drawn with seed 0, and that reach."""
+    synth = gym.make("ReachEnvs/Handover-v0").unwrapped
+    reach = synth.source.sample(np.random.default_rng(0))[:2]
+    synth.close()
+    return _replayer("ReachEnvs/Handover-v0", [reach]), reach
 
 
 def _record(rep: Replay, target: int, t: np.ndarray) -> CommitRecord:
@@ -178,16 +194,21 @@ def test_the_ids_are_the_scene_table() -> None:
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_replay_return_equals_the_env_return_term_by_term(env_id: str) -> None:
-    env = gym.make(env_id)
-    u = env.unwrapped
+    synth = gym.make(env_id).unwrapped
     rng = np.random.default_rng(ENV_IDS.index(env_id))
     seen = {"recommit": 0, "wrong": 0, "correct": 0, "none": 0, "stopped": 0}
+    reaches, traces = [], []
+    for e in range(EPISODES):
+        reaches.append(synth.source.sample(rng)[:2])
+        k, n = synth.layout.n_targets, synth.step_bound + 2
+        traces.append(_beliefs(rng, k, n, reaches[-1], e % 3))
+    synth.close()
+    env = _replayer(env_id, reaches)
+    u = env.unwrapped
     try:
-        for e in range(EPISODES):
-            truth, obs, _ = u.source.sample(rng)
+        for e, ((truth, obs), probs) in enumerate(zip(reaches, traces, strict=True)):
             rule = RULES[e % len(RULES)]
-            probs = _beliefs(rng, u.layout.n_targets, u.step_bound + 2, (truth, obs), e % 3)
-            ep = _run(env, rule, probs, (truth, obs), e)
+            ep = _run(env, rule, probs, e, e)
             physics = _compare(env, ep, rule, probs, (truth, obs))
             assert physics["ergo_physics"] < 0  # the PWL (>= 0.125) and any wait or near miss
             final = ep["info"]["commitment"]
@@ -206,15 +227,14 @@ def test_the_handover_replay_stops_where_the_env_does() -> None:
     """A correct commit at the first frame re-targets the hand to the gripper and the env takes
     no further commit; the tuning's replay stops there too, where a replay of the whole reach
     re-commits to the target the beliefs turn to."""
-    env = gym.make("ReachEnvs/Handover-v0")
+    env, (truth, obs) = _handover_reach()
     try:
-        truth, obs, _ = env.unwrapped.source.sample(np.random.default_rng(0))
         k, target = env.unwrapped.layout.n_targets, int(truth.target)
         probs = np.full((env.unwrapped.step_bound + 2, k), 0.1 / (k - 1))
         probs[:, (target + 1) % k] = 0.9
         probs[:3] = np.roll(probs[:3], target - (target + 1) % k, axis=1)
         rule = CommitRule(0.5, 1, 0.5)
-        ep = _run(env, rule, probs, (truth, obs), 0)
+        ep = _run(env, rule, probs, 0, 0)
         assert ep["stop"] == 0 and ep["commits"] == [(0, target)]
         n = min(len(truth), len(obs))
         stop = _stop(env.unwrapped.layout, (truth, obs))
@@ -229,17 +249,21 @@ def test_handover_replay_terms_equal_the_env_terms_for_every_rule() -> None:
     """On random Handover reaches and beliefs, every rule's replay (cut by the shared stop)
     pays what the env pays, term by term; some episodes stop, some of them after a correct
     commit that the beliefs later leave."""
-    env = gym.make("ReachEnvs/Handover-v0")
-    u = env.unwrapped
+    synth = gym.make("ReachEnvs/Handover-v0").unwrapped
     rng = np.random.default_rng(2024)
     stopped = cut = 0
+    reaches, traces = [], []
+    for e in range(HANDOVER_REACHES):
+        reaches.append(synth.source.sample(rng)[:2])
+        k, n = synth.layout.n_targets, synth.step_bound + 2
+        traces.append(_beliefs(rng, k, n, reaches[-1], e % 3))
+    synth.close()
+    env = _replayer("ReachEnvs/Handover-v0", reaches)
     try:
-        for e in range(HANDOVER_REACHES):
-            truth, obs, _ = u.source.sample(rng)
-            probs = _beliefs(rng, u.layout.n_targets, u.step_bound + 2, (truth, obs), e % 3)
+        for e, ((truth, obs), probs) in enumerate(zip(reaches, traces, strict=True)):
             n = min(len(truth), len(obs))
             for i, rule in enumerate(RULES):
-                ep = _run(env, rule, probs, (truth, obs), 100 * e + i)
+                ep = _run(env, rule, probs, e, 100 * e + i)
                 _compare(env, ep, rule, probs, (truth, obs))
                 stopped += ep["stop"] is not None
                 cut += len(replay(rule, probs[:n]).commits) > len(ep["commits"])
@@ -251,11 +275,8 @@ def test_handover_replay_terms_equal_the_env_terms_for_every_rule() -> None:
 def test_the_tuning_stops_only_closed_loop_scenes() -> None:
     """`val_stops` gives a stop per validation reach in the closed-loop scenes only, so the
     other scenes' replays (and their boards) are the plain ones."""
-    env = gym.make("ReachEnvs/Handover-v0")
-    try:
-        truth, obs, _ = env.unwrapped.source.sample(np.random.default_rng(0))
-    finally:
-        env.close()
+    env, (truth, obs) = _handover_reach()
+    env.close()
     for spec in SCENES:
         layout = get_layout(spec.layout)
         closed = scene_rules(layout).closed_loop_handover
@@ -266,10 +287,9 @@ def test_the_tuning_stops_only_closed_loop_scenes() -> None:
 def test_a_correct_commit_after_the_hand_passed_the_handover_point_does_not_stop() -> None:
     """Once the hand has passed the handover point it reaches all the way: a correct commit then
     re-targets nothing, and the env and the replay both take the re-commit that follows."""
-    env = gym.make("ReachEnvs/Handover-v0")
+    env, (truth, obs) = _handover_reach()
     u = env.unwrapped
     try:
-        truth, obs, _ = u.source.sample(np.random.default_rng(0))
         k, target, n = u.layout.n_targets, int(truth.target), min(len(truth), len(obs))
         hand = np.asarray(truth.hand[:n])
         late = [j for j in range(n - 4) if not closed_loop_stop(u.layout, hand, j, target, target)]
@@ -278,7 +298,7 @@ def test_a_correct_commit_after_the_hand_passed_the_handover_point_does_not_stop
         probs[j : j + 2] = np.eye(k)[target] * 0.9 + 0.1 / k
         probs[j + 2 :] = np.eye(k)[(target + 1) % k] * 0.9 + 0.1 / k
         rule = CommitRule(0.5, 1, 0.5)
-        ep = _run(env, rule, probs, (truth, obs), 0)
+        ep = _run(env, rule, probs, 0, 0)
         assert ep["stop"] is None and ep["commits"] == [(j, target), (j + 2, (target + 1) % k)]
         _compare(env, ep, rule, probs, (truth, obs))
     finally:

@@ -164,15 +164,18 @@ def test_a_run_of_another_env_configuration_is_not_applicable(
 
 def _replay(run_dir: Path, per_episode: dict[str, list]) -> list[float]:
     """The run's returns on the recorded episodes, from its own env stack in this process."""
-    from baselines.rl.runs import load_policy, rebuild_env
+    from baselines.rl.runs import load_policy, read_run_config
+    from baselines.rl.stack import stack_factory
     from leaderboard.protocol.data import prepare_task
 
-    model, env = load_policy(run_dir), rebuild_env(run_dir)
     data = prepare_task(HANDOVER, 0)
+    cfg = read_run_config(run_dir)
+    replay = {"human_source": data.test_truth, "observed": data.test}
+    cfg = {**cfg, "env_kwargs": {**cfg["env_kwargs"], **replay}}
+    model, env = load_policy(run_dir), stack_factory(cfg, run_dir)()
     out = []
     for reach, env_seed in zip(per_episode["reach"], per_episode["env_seed"], strict=True):
-        opts = {"trajectory": data.test_truth[reach], "observed": data.test[reach]}
-        obs, _ = env.reset(seed=env_seed, options=opts)
+        obs, _ = env.reset(seed=env_seed, options={"reach": reach})
         total, done = 0.0, False
         while not done:
             action, _ = model.predict(obs, deterministic=True)

@@ -19,7 +19,6 @@ from typing import Any
 import numpy as np
 
 from human_models.data import ReachDataset
-from human_models.layouts import Layout
 from leaderboard.protocol.commit_score import Episode
 from leaderboard.protocol.data import TaskData
 from leaderboard.protocol.suites import Task
@@ -132,10 +131,11 @@ class ReplayOrLive:
         return self.sb.update(frame)
 
 
-def make_env(task: Task, layout: Layout) -> Any:
-    """The task's env on the seed's `layout` (``data.test.layout``): its scene's env id with the
-    task's sensor; a layout drawn from the scene replaces the scene's, with the time limit of
-    its own longest reach (`reach_envs.registration.episode_step_bound`)."""
+def make_env(task: Task, truth: ReachDataset, observed: ReachDataset) -> Any:
+    """The task's env replaying `truth` (its sensor's view `observed`, the same reaches): its
+    scene's env id with the task's sensor on the reaches' layout; a layout drawn from the scene
+    replaces the scene's, with the time limit of its own longest reach
+    (`reach_envs.registration.episode_step_bound`)."""
     import gymnasium as gym
 
     import reach_envs  # noqa: F401 - registers the ids
@@ -145,18 +145,21 @@ def make_env(task: Task, layout: Layout) -> Any:
     env_id = get_layout(task.layout).env_id
     if env_id is None:
         raise ValueError(f"layout {task.layout!r} has no env id: its task cannot run episodes")
+    layout = truth.layout
+    kwargs: dict[str, Any] = {"sensor": task.sensor, "human_source": truth, "observed": observed}
     if layout.env_id == env_id:
-        return gym.make(env_id, sensor=task.sensor)
+        return gym.make(env_id, **kwargs)
     steps = episode_step_bound(layout)
-    return gym.make(env_id, sensor=task.sensor, layout=layout, max_episode_steps=steps)
+    return gym.make(env_id, layout=layout, max_episode_steps=steps, **kwargs)
 
 
-def _episode(env: Any, policy: Any, truth: Any, observed: Any, prior: Any, env_seed: int) -> dict:
-    """Run one episode replaying `truth` (observed as `observed`); the env's final info plus
-    ``reward`` (the return)."""
-    obs, info = env.reset(seed=env_seed, options={"trajectory": truth, "observed": observed})
-    info = dict(info)
-    info["task_prior"] = prior
+def _episode(env: Any, policy: Any, reach: int, prior: Any, env_seed: int) -> dict:
+    """Run one episode replaying the env's reach `reach` (with the task prior `prior`, if
+    any); the env's final info plus ``reward`` (the return)."""
+    options: dict[str, Any] = {"reach": reach}
+    if prior is not None:
+        options["task_prior"] = prior
+    obs, info = env.reset(seed=env_seed, options=options)
     policy.reset(info)
     total, done = 0.0, False
     while not done:
@@ -171,18 +174,14 @@ PolicyFor = Callable[[int], Policy]  # reach index -> the policy of its episode
 
 
 def run_plan(
-    env: Any,
-    policy_for: PolicyFor,
-    plan: Plan,
-    truth: ReachDataset,
-    observed: ReachDataset,
-    priors: Sequence[np.ndarray] | None,
+    env: Any, policy_for: PolicyFor, plan: Plan, priors: Sequence[np.ndarray] | None
 ) -> list[dict[str, Any]]:
-    """The final infos (with ``reward``) of the episodes of `plan`."""
+    """The final infos (with ``reward``) of the episodes of `plan` in `env` (`make_env` of the
+    reaches the plan indexes; `priors` their task priors, or None)."""
     out = []
     for i, env_seed in zip(plan.reaches, plan.env_seeds, strict=True):
         prior = None if priors is None else priors[i]
-        out.append(_episode(env, policy_for(i), truth[i], observed[i], prior, env_seed))
+        out.append(_episode(env, policy_for(i), i, prior, env_seed))
     return out
 
 
@@ -217,13 +216,11 @@ _MAX_REFERENCES = 16
 
 def _reference_returns(task: Task, data: TaskData, seed: int) -> tuple[np.ndarray, np.ndarray]:
     plan = episode_plan(task, data, seed)
-    env = make_env(task, data.test.layout)
+    env = make_env(task, data.test_truth, data.test)
     try:
-        never = run_plan(env, lambda i: _Never(), plan, data.test_truth, data.test, data.priors)
+        never = run_plan(env, lambda i: _Never(), plan, data.priors)
         targets = data.test.targets
-        oracle = run_plan(
-            env, lambda i: _Oracle(int(targets[i])), plan, data.test_truth, data.test, data.priors
-        )
+        oracle = run_plan(env, lambda i: _Oracle(int(targets[i])), plan, data.priors)
     finally:
         env.close()
     return np.array([i["reward"] for i in never]), np.array([i["reward"] for i in oracle])
@@ -273,9 +270,9 @@ def paired_episodes(
     """The seed's paired test episodes under `policy_for`, with their reference returns."""
     plan = episode_plan(task, data, seed)
     r_none, r_oracle = references(task, data, seed, seal)
-    env = make_env(task, data.test.layout)
+    env = make_env(task, data.test_truth, data.test)
     try:
-        infos = run_plan(env, policy_for, plan, data.test_truth, data.test, data.priors)
+        infos = run_plan(env, policy_for, plan, data.priors)
     finally:
         env.close()
     return [

@@ -114,7 +114,7 @@ def tune_rule(
     picks = [int(k) for k in order[: task.online.confirm_candidates]]
     pred = ReplayOrLive(predictor, val_traces, data.val)
     plan = val_plan(task, data, seed)
-    env = make_env(task, data.val.layout)
+    env = make_env(task, data.val_truth, data.val)
     confirmed = []
     try:
         for k in picks:
@@ -123,7 +123,7 @@ def tune_rule(
                 pred.expect(i)
                 return ThresholdCommit.from_rule(pred, rule, data.val.layout)
 
-            infos = run_plan(env, policy_for, plan, data.val_truth, data.val, data.val_priors)
+            infos = run_plan(env, policy_for, plan, data.val_priors)
             confirmed.append(
                 (rules[k], float(scores[k]), float(np.mean([i["reward"] for i in infos])))
             )
