@@ -133,8 +133,9 @@ class ReachEnv(gym.Env):
 
     - ``commitment`` (K+1,): one-hot of the current commitment (index 0 = none).
     - ``elapsed`` (1,): time since the reach started / the time limit, in [0, 1].
-    - ``hand`` (W, 3): the last W observed hand positions, oldest first. Dropouts (NaN frames)
-      are filled with the last valid observation (before any: the layout's nominal start).
+    - ``hand`` (W, 3): the last W observed hand positions, oldest first (after the reach's last
+      frame, the reach's last W). Dropouts (NaN frames) are filled with the last valid
+      observation (before any: the layout's nominal start).
     - ``hand_valid`` (W,): 1 where the row is a real observation, 0 where it was filled.
     - ``joints`` (13, 3): the latest observed skeleton (dropouts filled the same way); only
       when the human source has a skeleton.

@@ -1,8 +1,9 @@
 """`ObservationBuilder`: the env's observation space and the observation of each step.
 
 Values are float32, world frame, metres and radians, clipped to the space's bounds (±10 m for
-positions). The hand window keeps the last W observed hand frames; a dropout (NaN frame) repeats
-the last valid one (before any: the layout's nominal start) and is flagged in ``hand_valid``.
+positions). The hand window keeps the last W observed hand frames (after the reach's last frame:
+the last W of the reach); a dropout (NaN frame) repeats the last valid one (before any: the
+layout's nominal start) and is flagged in ``hand_valid``.
 """
 
 from __future__ import annotations
@@ -74,8 +75,10 @@ class ObservationBuilder:
         self._commitment[action] = 1.0
 
     def receive(self, frames: dict[str, np.ndarray]) -> None:
-        """Shift the sensor frames of one step (`HumanAgent.deliver`) into the window."""
-        if not frames["hand"].shape[0]:
+        """Shift the sensor frames of one step (`HumanAgent.deliver`) into the window; the
+        placeholders after the reach's last frame (``recorded`` False) are no frames and leave
+        the window as it is."""
+        if not frames["hand"].shape[0] or not frames["recorded"][0]:
             return
         row = frames["hand"][0]
         hand, valid = self._hand, self._valid

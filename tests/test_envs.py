@@ -262,6 +262,33 @@ def test_dropouts_are_filled_in_the_observation():
         env.close()
 
 
+def test_after_the_reach_the_hand_window_holds_the_reach_s_last_frames():
+    """Past the reach's last frame the env sends placeholders (``recorded`` False); they are no
+    frames, so the window keeps the last W recorded ones and their validity flags."""
+    env = gym.make("ReachEnvs/SortBins-v0", window=4)
+    try:
+        obs, info = env.reset(seed=0)
+        n = env.unwrapped.n_frames
+        recorded, past, done = [info["sensor_frames"]["hand"][0]], 0, False
+        while not done:  # a commit at the reach's last frame: the robot moves on after it
+            obs, _, te, tr, info = env.step(1 if len(recorded) == n - 1 else 0)
+            done = te or tr
+            if info["sensor_frames"]["recorded"][0]:
+                recorded.append(info["sensor_frames"]["hand"][0])
+                last = (obs["hand"].copy(), obs["hand_valid"].copy())
+            else:
+                past += 1
+                np.testing.assert_array_equal(obs["hand"], last[0])
+                np.testing.assert_array_equal(obs["hand_valid"], last[1])
+        assert past > 0  # the robot was still moving after the reach
+        tail = np.array(recorded[-4:], dtype=np.float32)
+        ok = np.all(np.isfinite(tail), axis=1)
+        np.testing.assert_array_equal(last[1], ok.astype(np.float32))
+        np.testing.assert_array_equal(obs["hand"][ok], tail[ok])
+    finally:
+        env.close()
+
+
 def test_close_twice_and_many_envs_alive():
     envs = [gym.make(i) for i in ("ReachEnvs/Handover-v0", "ReachEnvs/SortBins-v0")] * 2
     envs = [gym.make(e.spec.id) for e in envs]
