@@ -142,3 +142,28 @@ def test_oracle_scores_100_and_random_scores_chance(data) -> None:
     assert o.m1 == 100.0 and o.m2 == 100.0 and np.all(o.curve_time == 1.0)
     r = evaluate_offline(make("random", preset="tiny").fit(train), test)
     assert r.m2 == pytest.approx(100.0 / 4) and r.nll.mean() == pytest.approx(np.log(4))
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_a_training_reach_its_sensor_never_saw_is_left_out(name: str, data) -> None:
+    """A reach lost whole to a tracker dropout (every observed value NaN) is no demonstration:
+    every built-in fits without it, to the same model as on the data without that reach."""
+    from human_models.data import ReachDataset
+
+    train, test = data
+    first = train[0]
+
+    def nan(a):
+        return None if a is None else np.full_like(a, np.nan)
+
+    lost = first.replace(
+        hand=nan(first.hand), joints=nan(first.joints), arm_angles=nan(first.arm_angles)
+    )
+    with_lost = ReachDataset([lost, *list(train)[1:]], train.layout)
+    without = ReachDataset(list(train)[1:], train.layout)
+    a = make(name, preset="tiny").fit(with_lost)
+    b = make(name, preset="tiny").fit(without)
+    for pred in (a, b):
+        _start_reach(pred, test.layout, test[0])
+    for f in frames_of(test[0]):
+        np.testing.assert_array_equal(a.update(f).probs, b.update(f).probs)

@@ -198,20 +198,3 @@ def test_fill_gaps_interpolates_holds_the_ends_and_refuses_too_few_frames() -> N
         fill_gaps(one)
     with pytest.raises(ValueError, match="0 valid"):
         fill_gaps(np.full((3, 2), np.nan), min_valid=1)
-
-
-@pytest.mark.parametrize("cls", ["pft", "gmm"])
-def test_a_training_reach_its_sensor_never_saw_is_left_out(data, cls: str) -> None:
-    """A reach lost whole to a tracker dropout (every frame NaN) is no demonstration: PFT and
-    the GMM fit without it, to the same model as on the data without that reach."""
-    from baselines.gmm import GMM
-
-    make = {"pft": PFT, "gmm": GMM}[cls]
-    train = data[0]
-    lost = train[0].replace(hand=np.full_like(train[0].hand, np.nan))
-    with_lost = ReachDataset([lost, *list(train)[1:]], train.layout)
-    without = ReachDataset(list(train)[1:], train.layout)
-    a, b = make().fit(with_lost), make().fit(without)
-    test = data[1][0]
-    pa, pb = _run(a, test), _run(b, test)
-    assert all(np.allclose(x.probs, y.probs) for x, y in zip(pa, pb, strict=True))

@@ -92,15 +92,18 @@ class HintPredictor(Predictor):
     # -- training -----------------------------------------------------------------------------
     def _sequences(self, dataset: ReachDataset) -> tuple[list[np.ndarray], np.ndarray]:
         """Normalized valid-frame hand sequences (each (T_i, 3), truncated to max_len) and (N, 2)
-        normalized targets."""
+        normalized targets. A reach without a valid hand frame (a whole reach in a tracker
+        dropout) is no demonstration and is left out; with none left, ``ValueError``."""
         xs, ys = [], []
         targets = np.asarray(dataset.layout.targets, dtype=np.float64)
-        for i, tr in enumerate(dataset):
+        for tr in dataset:
             keep = np.all(np.isfinite(tr.hand), axis=1)
             if not keep.any():
-                raise ValueError(f"trajectory {i} has no valid hand frame; drop it before fit()")
+                continue
             xs.append(self._normalize_hand(tr.hand[keep][: self.config.max_len]))
             ys.append((targets[tr.target, :2] - self.origin[:2]) / self.scale_m)  # type: ignore[index]
+        if not xs:
+            raise ValueError("no training reach has a valid hand frame; check the dataset")
         return xs, np.asarray(ys, dtype=np.float32)
 
     def _forward(
