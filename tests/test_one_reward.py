@@ -125,6 +125,20 @@ def _run(env: Any, rule: CommitRule, probs: np.ndarray, reach: int, seed: int) -
     return {"terms": terms, "return": total, "commits": commits, "stop": stop, "info": info}
 
 
+def _random_episodes(env_id: str, seed: int, count: int) -> tuple[Any, list[tuple], list]:
+    """`count` reaches that `env_id` synthesizes from `seed`, a belief trace for each
+    (`_beliefs`, mode ``e % 3``) and the env replaying them (`_replayer`)."""
+    synth = gym.make(env_id).unwrapped
+    rng = np.random.default_rng(seed)
+    reaches, traces = [], []
+    for e in range(count):
+        reaches.append(synth.source.sample(rng)[:2])
+        k, n = synth.layout.n_targets, synth.step_bound + 2
+        traces.append(_beliefs(rng, k, n, reaches[-1], e % 3))
+    synth.close()
+    return _replayer(env_id, reaches), reaches, traces
+
+
 def _handover_reach() -> tuple[Any, tuple]:
     """The Handover env replaying one reach drawn with seed 0, and that reach."""
     synth = gym.make("ReachEnvs/Handover-v0").unwrapped
@@ -194,17 +208,9 @@ def test_the_ids_are_the_scene_table() -> None:
 
 @pytest.mark.parametrize("env_id", ENV_IDS)
 def test_replay_return_equals_the_env_return_term_by_term(env_id: str) -> None:
-    synth = gym.make(env_id).unwrapped
-    rng = np.random.default_rng(ENV_IDS.index(env_id))
-    seen = {"recommit": 0, "wrong": 0, "correct": 0, "none": 0, "stopped": 0}
-    reaches, traces = [], []
-    for e in range(EPISODES):
-        reaches.append(synth.source.sample(rng)[:2])
-        k, n = synth.layout.n_targets, synth.step_bound + 2
-        traces.append(_beliefs(rng, k, n, reaches[-1], e % 3))
-    synth.close()
-    env = _replayer(env_id, reaches)
+    env, reaches, traces = _random_episodes(env_id, ENV_IDS.index(env_id), EPISODES)
     u = env.unwrapped
+    seen = {"recommit": 0, "wrong": 0, "correct": 0, "none": 0, "stopped": 0}
     try:
         for e, ((truth, obs), probs) in enumerate(zip(reaches, traces, strict=True)):
             rule = RULES[e % len(RULES)]
@@ -249,16 +255,8 @@ def test_handover_replay_terms_equal_the_env_terms_for_every_rule() -> None:
     """On random Handover reaches and beliefs, every rule's replay (cut by the shared stop)
     pays what the env pays, term by term; some episodes stop, some of them after a correct
     commit that the beliefs later leave."""
-    synth = gym.make("ReachEnvs/Handover-v0").unwrapped
-    rng = np.random.default_rng(2024)
+    env, reaches, traces = _random_episodes("ReachEnvs/Handover-v0", 2024, HANDOVER_REACHES)
     stopped = cut = 0
-    reaches, traces = [], []
-    for e in range(HANDOVER_REACHES):
-        reaches.append(synth.source.sample(rng)[:2])
-        k, n = synth.layout.n_targets, synth.step_bound + 2
-        traces.append(_beliefs(rng, k, n, reaches[-1], e % 3))
-    synth.close()
-    env = _replayer("ReachEnvs/Handover-v0", reaches)
     try:
         for e, ((truth, obs), probs) in enumerate(zip(reaches, traces, strict=True)):
             n = min(len(truth), len(obs))
