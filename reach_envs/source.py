@@ -68,6 +68,20 @@ def check_observed(dataset: ReachDataset | None, observed: ReachDataset | None) 
         )
 
 
+def _check_observed_rate(
+    observed: ReachDataset | None, sensor: SensorPreset, explicit_sensor: bool
+) -> None:
+    """A sensor passed with `observed` must have its rate (it sets the env's step)."""
+    if observed is None or not explicit_sensor or not sensor.rate_hz or not len(observed):
+        return
+    rate = float(observed[0].rate_hz)
+    if abs(rate - float(sensor.rate_hz)) > 1e-6 * rate:
+        raise ValueError(
+            f"observed reaches are at {rate:g} Hz and sensor {sensor.name!r} at "
+            f"{sensor.rate_hz:g} Hz: pass the sensor they were observed with, or none"
+        )
+
+
 def load_dataset(
     source: str | os.PathLike[str] | ReachDataset,
     layout: Layout,
@@ -127,6 +141,7 @@ class ReachSource:
         observed: ReachDataset | None = None,
     ) -> None:
         check_observed(dataset, observed)
+        _check_observed_rate(observed, sensor, explicit_sensor)
         self.layout = layout
         self.dataset = dataset
         self.observed = observed

@@ -30,13 +30,16 @@ def data():
     return ds.split("random", n_train_per_class=3, seed=0)
 
 
+def _nan(a):
+    """`a` all NaN (None stays None)."""
+    return None if a is None else np.full_like(a, np.nan)
+
+
 def _dropout(f: Frame) -> Frame:
     """A sensor dropout: every observed quantity NaN."""
-
-    def nan(a):
-        return None if a is None else np.full_like(a, np.nan)
-
-    return Frame(t=f.t, hand=np.full(3, np.nan), joints=nan(f.joints), arm_angles=nan(f.arm_angles))
+    return Frame(
+        t=f.t, hand=np.full(3, np.nan), joints=_nan(f.joints), arm_angles=_nan(f.arm_angles)
+    )
 
 
 def _start_reach(p: Predictor, layout, traj) -> None:
@@ -152,12 +155,8 @@ def test_a_training_reach_its_sensor_never_saw_is_left_out(name: str, data) -> N
 
     train, test = data
     first = train[0]
-
-    def nan(a):
-        return None if a is None else np.full_like(a, np.nan)
-
     lost = first.replace(
-        hand=nan(first.hand), joints=nan(first.joints), arm_angles=nan(first.arm_angles)
+        hand=_nan(first.hand), joints=_nan(first.joints), arm_angles=_nan(first.arm_angles)
     )
     with_lost = ReachDataset([lost, *list(train)[1:]], train.layout)
     without = ReachDataset(list(train)[1:], train.layout)

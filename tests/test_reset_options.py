@@ -130,6 +130,8 @@ def test_observed_must_be_a_view_of_the_same_reaches(pair: Any) -> None:
         gym.make(ENV_ID, human_source=truth, observed=obs.subset(order))
     with pytest.raises(ValueError, match="pass that dataset as human_source"):
         gym.make(ENV_ID, observed=obs)
+    with pytest.raises(ValueError, match="at 30 Hz and sensor 'vicon120' at 120 Hz"):
+        gym.make(ENV_ID, human_source=truth, observed=obs, sensor="vicon120")
     with pytest.raises(ValueError, match="already split"):
         gym.make(ENV_ID, human_source=truth, observed=obs, split="test")
 
