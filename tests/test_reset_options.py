@@ -25,7 +25,7 @@ ENV_ID = "ReachEnvs/Grid2x2-v0"
 
 @pytest.fixture(scope="module")
 def pair() -> tuple[ReachDataset, ReachDataset]:
-    """Synthesized truths and a noisy sensor view of each (another sensor's rate and noise)."""
+    """Synthesized truths at 30 Hz and a kinect30 view of each (its noise and dropouts)."""
     truth = synthesize("grid_2x2", n_per_class=2, subjects=2, seed=3, rate_hz=30.0)
     preset = get_sensor("kinect30")
     rngs = [np.random.default_rng(i) for i in range(len(truth))]
