@@ -16,6 +16,7 @@ from typing import Any
 from human_models.fileio import to_jsonable
 from leaderboard.protocol.suites import Task
 from leaderboard.trust.sandbox import FactorySpec
+from leaderboard.trust.spec import make_builtin
 
 #: built-in predictors that are reference rows, not baselines
 REFERENCE_ROWS: dict[str, str] = {"oracle": "upper bound", "random": "chance"}
@@ -114,17 +115,10 @@ class Entry:
 @functools.cache
 def builtin_pretraining(spec_json: str) -> dict[str, Any] | None:
     """`Predictor.pretraining` of the built-in of a `FactorySpec` (its ``to_dict`` as JSON), built
-    with the child's rules (`leaderboard.trust.child`: the ``tiny`` preset when asked for and
-    defined, then the options); None when it has none or cannot be built (the child then
-    reports the failure)."""
-    from baselines.registry import get, make
-
-    d = json.loads(spec_json)
-    name = str(d["target"]).split(":", 1)[1]
+    as the sandbox child builds it (`leaderboard.trust.spec.make_builtin`); None when it has
+    none or cannot be built (the child then reports the failure)."""
     try:
-        cls = get(name)
-        preset = "tiny" if d.get("tiny") and "tiny" in cls.presets else None
-        info = make(name, preset=preset, **d.get("options", {})).pretraining()
+        info = make_builtin(json.loads(spec_json)).pretraining()
     except Exception:
         return None
     return None if info is None else info.to_dict()

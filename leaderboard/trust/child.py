@@ -30,6 +30,7 @@ from baselines.base import Belief, Frame
 from leaderboard.trust import wire
 from leaderboard.trust.child_policy import POLICY_HANDLERS
 from leaderboard.trust.jail import die_with_parent
+from leaderboard.trust.spec import make_builtin
 
 __all__ = ["build", "child_main", "die_with_parent"]
 
@@ -67,18 +68,11 @@ def _seed_globals() -> None:
 
 
 def _build_builtin(spec: dict[str, Any]) -> tuple[str, Any]:
-    """A registered predictor (`baselines.registry`): its ``tiny`` preset when the spec asks
-    for it and the class has one, updated with the spec's options."""
-    from baselines.registry import get, make
-
-    target = spec["target"]
-    name = target.split(":", 1)[1]
+    """A registered predictor (`leaderboard.trust.spec.make_builtin`)."""
     try:
-        cls = get(name)
-        preset = "tiny" if spec.get("tiny") and "tiny" in cls.presets else None
-        return "ok", make(name, preset=preset, **spec["options"])
+        return "ok", make_builtin(spec)
     except Exception as exc:
-        return "factory", f"building built-in {target!r} failed: {exc!r}"
+        return "factory", f"building built-in {spec['target']!r} failed: {exc!r}"
 
 
 def build(spec: dict[str, Any]) -> tuple[str, Any]:

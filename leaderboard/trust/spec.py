@@ -56,6 +56,17 @@ class FactorySpec:
         return {"target": self.target, "options": dict(self.options), "tiny": self.tiny}
 
 
+def make_builtin(spec: dict[str, Any]) -> Any:
+    """The registered predictor of a ``builtin:NAME`` spec (`FactorySpec.to_dict`): its
+    ``tiny`` preset when the spec asks for it and the class has one, updated with the spec's
+    options (how the sandbox child builds it; errors propagate)."""
+    from baselines.registry import get, make
+
+    name = str(spec["target"]).split(":", 1)[1]
+    preset = "tiny" if spec.get("tiny") and "tiny" in get(name).presets else None
+    return make(name, preset=preset, **spec.get("options", {}))
+
+
 @dataclass(frozen=True)
 class Limits:
     """Limits of one sandboxed run.
