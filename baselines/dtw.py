@@ -139,30 +139,47 @@ class OnlineDTW:
         self.column: np.ndarray | None = None
         self.n_steps = 0
 
-    def step(self, cost: np.ndarray) -> np.ndarray:
+    def step(self, cost: np.ndarray, *, padded: bool = False) -> np.ndarray:
         """Add one query frame.
 
         Args:
             cost: (C, L) local cost of the new frame against every step of every reference
                 (entries past a reference's length are ignored).
+            padded: the caller guarantees that `cost` is already +inf past every reference's
+                length (saves masking it again).
 
         Returns:
             (C,) open-end DTW cost of the query so far: the minimum over reference steps of the
             accumulated cost (+inf for a reference that cannot be reached).
         """
-        cost = np.where(self.valid, cost, np.inf)
+        if not padded:
+            cost = np.where(self.valid, cost, np.inf)
         prev = self.column
         if prev is None:
             new = np.full_like(cost, np.inf)
             new[:, 0] = cost[:, 0]
         else:
-            best = prev.copy()
-            for s in range(1, self.max_step + 1):
-                np.minimum(best[:, s:], prev[:, :-s], out=best[:, s:])
-            new = best + cost
+            new = self._best_predecessors(prev)
+            new += cost
         self.column = new
         self.n_steps += 1
         return new.min(axis=1)
+
+    def _best_predecessors(self, prev: np.ndarray) -> np.ndarray:
+        """(C, L) the smallest of steps j - max_step .. j of the previous column, at every j.
+
+        The shifts run over the flattened column (contiguous, so fast); the first max_step steps
+        of each reference, where a shift reached into the reference before, are redone."""
+        flat_prev = prev.ravel()
+        new = np.empty_like(prev)
+        flat = new.ravel()
+        np.minimum(flat_prev[1:], flat_prev[:-1], out=flat[1:])
+        for s in range(2, self.max_step + 1):
+            np.minimum(flat[s:], flat_prev[:-s], out=flat[s:])
+        new[:, 0] = prev[:, 0]
+        for j in range(1, min(self.max_step, prev.shape[1])):
+            np.minimum(prev[:, j], new[:, j - 1], out=new[:, j])
+        return new
 
 
 def medoid_index(series: list[np.ndarray]) -> int:

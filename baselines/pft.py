@@ -21,6 +21,7 @@ starts (`baselines.motion_classes.MotionClassPredictor`, shared with GMM).
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any, ClassVar
@@ -34,7 +35,6 @@ from baselines.motion_classes import (
     MotionClassPredictor,
     SmallClasses,
     check_small_classes,
-    quad_features,
 )
 from baselines.registry import register
 from human_models import ReachDataset
@@ -99,11 +99,12 @@ def align_class(series: list[np.ndarray], iterations: int = 1) -> tuple[np.ndarr
 
 
 def gaussian_cost_coefficients(mu: np.ndarray, cov: np.ndarray, valid: np.ndarray) -> np.ndarray:
-    """Coefficients A (C·L, d² + d + 1) with ``A @ [vec(ffᵀ), f, 1]`` the Gaussian negative
-    log-likelihood −log N(f; μ, Σ) at every step (+inf at padded steps).
+    """Coefficients A (C·L, d(d+1)/2 + d + 1) with ``A @ sym_quad_features(f)`` the Gaussian
+    negative log-likelihood −log N(f; μ, Σ) at every step (+inf at padded steps).
 
     −log N = ½ Σ⁻¹:ffᵀ − (Σ⁻¹μ)·f + ½ μᵀΣ⁻¹μ + g, with g = ½ (d log 2π + log|Σ|) (Eq. 7's first
-    term) and h = Σ⁻¹ (its second) precomputed here.
+    term) and h = Σ⁻¹ (its second) precomputed here. Σ⁻¹ is symmetric, so ½ Σ⁻¹:ffᵀ takes
+    the upper triangle of ffᵀ once: ½ h_ii on the diagonal, h_ij (both halves) above it.
     """
     c, ll, d = mu.shape
     eye = np.eye(d)
@@ -116,11 +117,24 @@ def gaussian_cost_coefficients(mu: np.ndarray, cov: np.ndarray, valid: np.ndarra
     pm = np.einsum("clij,clj->cli", prec, mu)
     const = 0.5 * np.einsum("cli,cli->cl", mu, pm) + g
     const = np.where(valid, const, np.inf)
-    a = np.concatenate([0.5 * prec.reshape(c, ll, d * d), -pm, const[..., None]], axis=-1).reshape(
-        c * ll, d * d + d + 1
-    )
+    iu = np.triu_indices(d)
+    weight = np.where(iu[0] == iu[1], 0.5, 1.0)
+    a = np.concatenate([weight * prec[..., iu[0], iu[1]], -pm, const[..., None]], axis=-1)
+    a = a.reshape(c * ll, -1)
     a[~valid.reshape(-1), :-1] = 0.0
     return np.ascontiguousarray(a)
+
+
+@functools.cache
+def _upper(d: int) -> np.ndarray:
+    """Flat indices of the upper triangle of a (d, d) matrix, row by row."""
+    i, j = np.triu_indices(d)
+    return i * d + j
+
+
+def sym_quad_features(f: np.ndarray) -> np.ndarray:
+    """[upper triangle of ffᵀ (row by row), f, 1]: what `gaussian_cost_coefficients` weighs."""
+    return np.concatenate([np.outer(f, f).ravel()[_upper(f.shape[0])], f, [1.0]])
 
 
 @register
@@ -131,6 +145,7 @@ class PFT(MotionClassPredictor):
     config_cls: ClassVar[type[PredictorConfig]] = PFTConfig
     config: PFTConfig
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {"tiny": {}}
+    costs_padded: ClassVar[bool] = True  # `gaussian_cost_coefficients`: +inf at padded steps
 
     # -- library ------------------------------------------------------------------------------
     def _fit(self, dataset: ReachDataset) -> None:
@@ -173,7 +188,8 @@ class PFT(MotionClassPredictor):
         self._mu, self._cov, self._lengths = mu, cov, lengths
         self._n_classes, ll, _ = mu.shape
         valid = np.arange(ll)[None, :] < lengths[:, None]
-        self._coef = gaussian_cost_coefficients(mu, cov, valid)
+        # stored transposed: a row vector times a wide matrix is the faster product
+        self._coef_t = np.ascontiguousarray(gaussian_cost_coefficients(mu, cov, valid).T)
         self._start_alignment(lengths)
 
     @property
@@ -185,7 +201,7 @@ class PFT(MotionClassPredictor):
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) −log N(f; μ_t[k], Σ_t[k]) of a feature vector at every library step."""
-        return (self._coef @ quad_features(f)).reshape(self._n_classes, -1)
+        return (sym_quad_features(f) @ self._coef_t).reshape(self._n_classes, -1)
 
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:

@@ -149,8 +149,10 @@ def main() -> None:
     ap.add_argument("--reaches", type=int, default=20, help="test reaches per scene")
     args = ap.parse_args()
     import torch
+    from threadpoolctl import threadpool_limits
 
     torch.set_num_threads(1)
+    threadpool_limits(1)  # one core: numpy's BLAS too (a small product is noisier on two)
     scenes = {
         "sort_bins": (synthesize("sort_bins", 15, sensor="vicon120", seed=0), 10),
         "hint_grid": (synthesize("hint_grid", 4, sensor="depthcam30", seed=0), 3),

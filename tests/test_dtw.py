@@ -68,20 +68,28 @@ def test_identical_series_have_zero_distance_and_diagonal_path() -> None:
 
 
 @pytest.mark.parametrize("seed", range(3))
-def test_online_equals_open_end_from_scratch_on_every_prefix(seed: int) -> None:
+@pytest.mark.parametrize("max_step", [1, 2, 3])
+@pytest.mark.parametrize("padded", [False, True])
+def test_online_equals_open_end_from_scratch_on_every_prefix(
+    seed: int, max_step: int, padded: bool
+) -> None:
+    """Every prefix, every reference (one of a single step, one shorter than ``max_step``):
+    what the caller puts past a reference's length is ignored, or (``padded``) is +inf."""
     rng = np.random.default_rng(seed)
-    lengths = np.array([9, 25, 14])
+    lengths = np.array([9, 1, 25, 2, 14])
     q = rng.normal(size=(20, 2))
     refs = [rng.normal(size=(n, 2)) for n in lengths]
-    online = OnlineDTW(lengths, max_step=2)
-    pad = np.full((len(refs), lengths.max()), 123.0)  # garbage beyond a reference's length
+    online = OnlineDTW(lengths, max_step=max_step)
+    fill = np.inf if padded else -123.0  # garbage beyond a reference's length
+    pad = np.full((len(refs), lengths.max()), fill)
     for i in range(len(q)):
         cost = pad.copy()
         for c, r in enumerate(refs):
             cost[c, : len(r)] = sqeuclidean_cost(q[i : i + 1], r)[0]
-        got = online.step(cost)
+        got = online.step(cost, padded=padded)
         for c, r in enumerate(refs):
-            want = open_end_accumulated(sqeuclidean_cost(q[: i + 1], r), "asymmetric")[i].min()
+            acc = open_end_accumulated(sqeuclidean_cost(q[: i + 1], r), "asymmetric", max_step)
+            want = acc[i].min()
             if np.isinf(want):
                 assert np.isinf(got[c])
             else:
