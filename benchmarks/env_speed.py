@@ -11,6 +11,11 @@ and by the process's CPU time (on a shared machine the wall-clock rate also coun
 waiting for the core, the CPU-time rate only the work done), and ``reset %``, the share of the
 CPU time spent in ``reset`` (sampling the reach and its skeleton).
 
+Beside it, ``bare/s``: the CPU rate of only the PyBullet calls a step needs, in the same
+process, on the env's own world and reaches — the arm's joints written (one call), the person's
+bodies that moved placed, and one closest-points query between the arm and the reaching hand —
+and ``env/bare``, the env's CPU rate without its resets over that rate.
+
 ``--compare ROOT`` times the env of another checkout of the project (e.g. a ``git worktree`` of an
 older commit) against this one: each repeat runs one subprocess per checkout (``PYTHONPATH`` set
 to its root) at the same time, with the same seed, so that on one pinned core both share the
@@ -53,6 +58,42 @@ def env_rate(env: gym.Env, steps: int, seed: int) -> tuple[float, float, float]:
             commit_at, k = int(rng.integers(0, 20)), 0
     w1, c1 = time.perf_counter(), time.process_time()
     return steps / (w1 - w0), steps / (c1 - c0), reset_cpu / (c1 - c0)
+
+
+def bare_rate(env: gym.Env, steps: int, seed: int) -> float:
+    """CPU steps/s of only the PyBullet calls a step of `env` needs (module docstring), replaying
+    the frames of the reaches `env` samples from `seed` (the bodies' precomputed poses)."""
+    import pybullet as p
+
+    u = env.unwrapped
+    cid, robot = u.sim.client_id, u.robot.uid
+    joints = list(range(7))
+    q = [[float(v)] for v in u.goals.ready_q]
+    zeros = [[0.0] for _ in joints]
+    reset, place, closest = (
+        p.resetJointStatesMultiDof,
+        p.resetBasePositionAndOrientation,
+        (p.getClosestPoints),
+    )
+    cpu, done = 0.0, 0
+    env.reset(seed=seed)
+    while done < steps:
+        caps = u.human.capsules  # this reach's poses, computed at reset (not timed)
+        uids, poses, changed = caps._uids, caps._poses, caps._changed
+        hand = caps.reaching_uids[0]
+        n = min(len(poses), steps - done)
+        c0 = time.process_time()
+        for f in range(n):
+            reset(robot, joints, q, zeros, physicsClientId=cid)
+            moved = changed[f] or [True] * len(uids)
+            for uid, (pos, orn), m in zip(uids, poses[f], moved, strict=False):
+                if m:
+                    place(uid, pos, orn, physicsClientId=cid)
+            closest(robot, hand, u._query_m, physicsClientId=cid)
+        cpu += time.process_time() - c0
+        done += n
+        env.reset()
+    return done / cpu
 
 
 def _worker(env_id: str, steps: int, seed: int) -> None:
@@ -125,13 +166,21 @@ def main() -> None:
         compare(args.compare.resolve(), args.ids, args.steps, args.repeats)
         return
     med = statistics.median
-    print(f"{'env id':26s} {'env/s wall':>10s} {'env/s cpu':>10s} {'reset %':>8s}")
+    print(
+        f"{'env id':26s} {'env/s wall':>10s} {'env/s cpu':>10s} {'reset %':>8s}"
+        f" {'bare/s':>8s} {'env/bare':>8s}"
+    )
     for env_id in args.ids:
         env = gym.make(env_id)
         rates = [env_rate(env, args.steps, seed=r) for r in range(args.repeats)]
+        bare = med(bare_rate(env, args.steps, seed=r) for r in range(args.repeats))
         env.close()
         wall, cpu, reset = (med(x[i] for x in rates) for i in range(3))
-        print(f"{env_id:26s} {wall:10.0f} {cpu:10.0f} {100 * reset:8.0f}")
+        steps_only = med(x[1] / (1.0 - x[2]) for x in rates)  # CPU rate without the resets
+        print(
+            f"{env_id:26s} {wall:10.0f} {cpu:10.0f} {100 * reset:8.0f}"
+            f" {bare:8.0f} {steps_only / bare:8.3f}"
+        )
 
 
 if __name__ == "__main__":

@@ -9,7 +9,9 @@ a velocity command) keeps each frame's sensor error.
 
 from __future__ import annotations
 
+import hashlib
 import math
+from collections import OrderedDict
 
 import numpy as np
 
@@ -24,6 +26,11 @@ from reach_envs.sim import PyBulletSim
 #: Approach speed (m/s) toward a new goal above which a re-target keeps the hand's momentum (its
 #: duration from the speed); below it the duration follows Fitts' law from rest.
 _MOVING_M_S = 0.05
+
+#: PWL of the executed reaches this process has scored, by content: an unchanged replayed reach
+#: has the same skeleton every time, so its workload is computed once (least recently used out)
+_PWL_CACHE: OrderedDict[bytes, float] = OrderedDict()
+_PWL_CACHE_SIZE = 4096
 
 
 class HumanAgent:
@@ -226,5 +233,24 @@ class HumanAgent:
     def physical_workload(self) -> float:
         """PWL of the executed reach (`human_models.ergonomics.physical_workload`)."""
         n = self.n_frames
-        motion = self._motion or self.skeleton(self.hand[:n])
-        return physical_workload(motion, self.t[:n], self.body)
+        if self._motion is not None:
+            return physical_workload(self._motion, self.t[:n], self.body)
+        key = self._workload_key(n)
+        pwl = _PWL_CACHE.get(key)
+        if pwl is None:
+            pwl = physical_workload(self.skeleton(self.hand[:n]), self.t[:n], self.body)
+            _PWL_CACHE[key] = pwl
+            if len(_PWL_CACHE) > _PWL_CACHE_SIZE:
+                _PWL_CACHE.popitem(last=False)
+        else:
+            _PWL_CACHE.move_to_end(key)
+        return pwl
+
+    def _workload_key(self, n: int) -> bytes:
+        """Everything the PWL of frames ``0..n-1`` is computed from (`skeleton`'s arguments, the
+        times and the body), hashed."""
+        h = hashlib.blake2b(digest_size=20)
+        for a in (self.hand[:n], self.t[:n], self.base):
+            h.update(np.ascontiguousarray(a, dtype=np.float64).tobytes())
+        h.update(repr((self.body, self.layout.posture, self.elbow_habit_rad)).encode())
+        return h.digest()
