@@ -1,8 +1,13 @@
 """Training throughput of PPO on a reach-envs scene: env steps per second with 1 and 2 envs, with
-and without the PFT belief wrapper (`baselines.rl.make_env_stack`), medians of repeats, and the
-ratio to the bare env's step rate (random actions, one process) measured in the same run.
+and without the PFT belief wrapper (`baselines.rl.make_env_stack`), with and without action
+repeat, medians of repeats, and the ratio to the bare env's step rate (random actions, one
+process) measured in the same run.
 
     nice -n 10 python benchmarks/rl_throughput.py --env ReachEnvs/Handover-v0 --repeats 3
+
+With action repeat r, one PPO decision plays r env steps: the rate counts r env steps per
+decision, the unit of the bare env's rate (a decision that ends an episode plays fewer, so
+this is at most r − 1 steps per episode too high).
 """
 
 from __future__ import annotations
@@ -37,8 +42,11 @@ def bare_rate(env_id: str, steps: int) -> float:
     return rate
 
 
-def ppo_rate(env_id: str, predictor_path: str | None, n_envs: int, steps: int) -> float:
-    """PPO training env steps/s (rollouts + updates) with `n_envs` envs (SubprocVecEnv if > 1)."""
+def ppo_rate(
+    env_id: str, predictor_path: str | None, n_envs: int, steps: int, repeat: int = 1
+) -> float:
+    """PPO training env steps/s (rollouts + updates) with `n_envs` envs (SubprocVecEnv if > 1),
+    `repeat` env steps per decision."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
@@ -47,7 +55,7 @@ def ppo_rate(env_id: str, predictor_path: str | None, n_envs: int, steps: int) -
 
     # the stack `reach-envs train` builds: with a predictor, belief-ranked actions
     actions = "targets" if predictor_path is None else "top"
-    factory = partial(make_env_stack, env_id, {"flatten": True}, predictor_path, 1, actions)
+    factory = partial(make_env_stack, env_id, {"flatten": True}, predictor_path, repeat, actions)
     venv = make_vec_env(
         factory, n_envs=n_envs, seed=0, vec_env_cls=SubprocVecEnv if n_envs > 1 else DummyVecEnv
     )
@@ -55,7 +63,7 @@ def ppo_rate(env_id: str, predictor_path: str | None, n_envs: int, steps: int) -
     model.learn(512)  # warm-up: processes started, first rollout done
     t0 = time.perf_counter()
     model.learn(steps, reset_num_timesteps=False)
-    rate = steps / (time.perf_counter() - t0)
+    rate = repeat * steps / (time.perf_counter() - t0)
     venv.close()
     return rate
 
@@ -74,13 +82,16 @@ def main() -> None:
         ckpt = str(fit_predictor(args.env, "pft", n_per_class=10).save(Path(tmp) / "pft.npz"))
         ref = statistics.median(bare_rate(args.env, args.steps) for _ in range(args.repeats))
         print(f"{args.env}: bare env, random actions, 1 process: {ref:8.0f} steps/s (reference)")
-        print(f"{'wrapper':8s} {'n_envs':>6s} {'steps/s':>9s} {'ratio':>7s}  (median of repeats)")
+        print(
+            f"{'wrapper':8s} {'n_envs':>6s} {'repeat':>6s} {'steps/s':>9s} {'ratio':>7s}"
+            "  (median of repeats)"
+        )
         for name, path in (("none", None), ("pft", ckpt)):
-            for n in (1, 2):
+            for n, r in ((1, 1), (2, 1), (1, 4), (2, 4)):
                 rate = statistics.median(
-                    ppo_rate(args.env, path, n, args.steps) for _ in range(args.repeats)
+                    ppo_rate(args.env, path, n, args.steps, r) for _ in range(args.repeats)
                 )
-                print(f"{name:8s} {n:6d} {rate:9.0f} {rate / ref:7.2f}")
+                print(f"{name:8s} {n:6d} {r:6d} {rate:9.0f} {rate / ref:7.2f}")
 
 
 if __name__ == "__main__":
