@@ -1,6 +1,6 @@
 """Per-update latency of every registered predictor, and PFT's speed-up over a per-class loop.
 
-    python benchmarks/predictor_speed.py [--reaches 20]
+    python benchmarks/predictor_speed.py [--reaches 20] [--predictors pft ...]
 
 For ``sort_bins`` (12 motion classes, vicon120, 10 training reaches per class) and ``hint_grid``
 (176 classes, depthcam30, 3 per class) every registered predictor is fitted and streamed test
@@ -147,6 +147,7 @@ def _against_loop(pred: PFT, test: ReachDataset, reaches: int) -> tuple[float, f
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--reaches", type=int, default=20, help="test reaches per scene")
+    ap.add_argument("--predictors", nargs="+", default=None, help="only these (default: all)")
     args = ap.parse_args()
     import torch
     from threadpoolctl import threadpool_limits
@@ -163,7 +164,7 @@ def main() -> None:
     for scene, (data, n_train) in scenes.items():
         train, test = data.split("random", n_train_per_class=n_train, seed=0)
         n_classes = data.layout.n_motion_classes
-        for name in available():
+        for name in args.predictors or available():
             t0 = time.perf_counter()
             try:
                 pred, tag = _predictor(name, scene)

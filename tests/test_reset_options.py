@@ -194,3 +194,42 @@ def _stream(pred: Any, tr: Any, prior: np.ndarray | None) -> np.ndarray:
     pred.reset(get_layout("grid_2x2"), prior=prior)
     frames = [Frame(t=float(t), hand=h) for t, h in zip(tr.t, tr.hand, strict=True)]
     return np.array([pred.update(f).probs for f in frames])
+
+
+def test_a_seed_s_env_is_shared_and_replays_as_a_fresh_one() -> None:
+    """`online.seed_env` gives every entry of a task seed one env for the same datasets (another
+    env for other datasets), and an episode on it, after other episodes, equals the episode on a
+    freshly built env."""
+    from leaderboard.protocol import online
+    from leaderboard.protocol.data import prepare_task
+    from leaderboard.protocol.suites import get_suite
+
+    task = get_suite("quick").task("grid_2x2")
+    data = prepare_task(task, task.seeds[0])
+    env = online.seed_env(task, data.test_truth, data.test)
+    assert online.seed_env(task, data.test_truth, data.test) is env
+    assert online.seed_env(task, data.val_truth, data.val) is not env
+    plan = online.episode_plan(task, data, task.seeds[0])
+    late = online.Plan(plan.reaches[:3], plan.env_seeds[:3])
+    targets = data.test.targets
+
+    def oracle(i: int) -> Any:
+        return online._Oracle(int(targets[i]))
+
+    online.run_plan(env, lambda i: online._Never(), plan, data.priors)  # an earlier entry
+    shared = online.run_plan(env, oracle, late, data.priors)
+    fresh_env = online.make_env(task, data.test_truth, data.test)
+    try:
+        fresh = online.run_plan(fresh_env, oracle, late, data.priors)
+    finally:
+        fresh_env.close()
+    assert len(shared) == 3
+    for a, b in zip(shared, fresh, strict=True):
+        assert _same(a, b)
+
+
+def _same(a: Any, b: Any) -> bool:
+    """Equal infos: the same keys, and equal values (arrays element by element, NaN too)."""
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    return np.array_equal(np.asarray(a), np.asarray(b), equal_nan=np.asarray(a).dtype.kind == "f")
