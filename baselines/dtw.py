@@ -4,9 +4,9 @@ PFT (Pérez-D'Arpino & Shah 2015, Sec. III–IV) aligns the training demonstrati
 O(n·m), and the partial test reach to each library with *online* DTW, which in its incremental form
 costs O(1) per new frame in the length of the observed prefix: only the newest column of the
 accumulated-cost matrix is computed from the previous one. Here the column has one entry per
-library step, and all motion classes are processed together as rows of one (C, L) array (libraries
-padded to a common length with +inf cost), so one update is a few numpy operations whatever the
-number of classes.
+library step, and all motion classes are processed together in one flat array (the libraries'
+steps one after the other), so one update is a few numpy operations whatever the number of
+classes.
 
 Step patterns (names as in Giorgino's dtw package):
 
@@ -112,10 +112,11 @@ class OnlineDTW:
     """Incremental open-end DTW (asymmetric pattern) of one growing query against C references
     at once.
 
-    The state is the newest column of the accumulated-cost matrix of every reference, a (C, L)
-    array (L the longest reference; steps past a reference's length hold +inf). `step` takes
-    the local costs of the new query frame against every reference step and updates the column
-    in O(C·L) numpy work, independent of how many frames came before.
+    The state is the newest column of the accumulated-cost matrix of every reference, kept flat:
+    the references' steps one after the other, without padding (`column` shows it as a (C, L)
+    array, +inf past each reference's length). `step` takes the local costs of the new query
+    frame against every reference step and updates the column in O(total steps) numpy work,
+    independent of how many frames came before.
 
     Args:
         lengths: (C,) number of steps of each reference.
@@ -132,53 +133,69 @@ class OnlineDTW:
         self.lengths = lengths
         self.max_step = int(max_step)
         self.valid = np.arange(int(lengths.max()))[None, :] < lengths[:, None]
+        #: (C,) where each reference's steps begin in the flat column; its total size
+        self.offsets = np.concatenate([[0], np.cumsum(lengths)[:-1]])
+        self.size = int(lengths.sum())
+        #: for j = 1 .. max_step - 1: the flat index of step j of every reference that has one
+        self._heads = [self.offsets[lengths > j] + j for j in range(1, self.max_step)]
         self.reset()
 
     def reset(self) -> None:
         """Forget the query (start a new one)."""
-        self.column: np.ndarray | None = None
+        self._flat: np.ndarray | None = None
         self.n_steps = 0
 
-    def step(self, cost: np.ndarray, *, padded: bool = False) -> np.ndarray:
+    @property
+    def column(self) -> np.ndarray | None:
+        """(C, L) the newest column (+inf past each reference's length); None before a frame."""
+        if self._flat is None:
+            return None
+        out = np.full(self.valid.shape, np.inf)
+        out[self.valid] = self._flat
+        return out
+
+    def step(self, cost: np.ndarray) -> np.ndarray:
         """Add one query frame.
 
         Args:
-            cost: (C, L) local cost of the new frame against every step of every reference
-                (entries past a reference's length are ignored).
-            padded: the caller guarantees that `cost` is already +inf past every reference's
-                length (saves masking it again).
+            cost: local cost of the new frame against every step of every reference: (C, L)
+                (entries past a reference's length are ignored) or flat (`size`,), the
+                references' steps one after the other.
 
         Returns:
             (C,) open-end DTW cost of the query so far: the minimum over reference steps of the
             accumulated cost (+inf for a reference that cannot be reached).
         """
-        if not padded:
-            cost = np.where(self.valid, cost, np.inf)
-        prev = self.column
+        cost = np.asarray(cost, dtype=np.float64)
+        if cost.ndim == 2 and cost.shape == self.valid.shape:
+            cost = cost[self.valid]  # row by row: the flat order
+        elif cost.shape != (self.size,):
+            raise ValueError(
+                f"cost has shape {cost.shape}: expected {self.valid.shape} or ({self.size},)"
+            )
+        prev = self._flat
         if prev is None:
-            new = np.full_like(cost, np.inf)
-            new[:, 0] = cost[:, 0]
+            new = np.full(self.size, np.inf)
+            new[self.offsets] = cost[self.offsets]
         else:
             new = self._best_predecessors(prev)
             new += cost
-        self.column = new
+        self._flat = new
         self.n_steps += 1
-        return new.min(axis=1)
+        return np.minimum.reduceat(new, self.offsets)
 
     def _best_predecessors(self, prev: np.ndarray) -> np.ndarray:
-        """(C, L) the smallest of steps j - max_step .. j of the previous column, at every j.
+        """The smallest of steps j - max_step .. j of the previous (flat) column, at every j.
 
-        The shifts run over the flattened column (contiguous, so fast); the first max_step steps
-        of each reference, where a shift reached into the reference before, are redone."""
-        flat_prev = prev.ravel()
+        The shifts run over the whole flat column; the first max_step steps of each reference,
+        where a shift reached into the reference before, are redone."""
         new = np.empty_like(prev)
-        flat = new.ravel()
-        np.minimum(flat_prev[1:], flat_prev[:-1], out=flat[1:])
+        np.minimum(prev[1:], prev[:-1], out=new[1:])
         for s in range(2, self.max_step + 1):
-            np.minimum(flat[s:], flat_prev[:-s], out=flat[s:])
-        new[:, 0] = prev[:, 0]
-        for j in range(1, min(self.max_step, prev.shape[1])):
-            np.minimum(prev[:, j], new[:, j - 1], out=new[:, j])
+            np.minimum(new[s:], prev[:-s], out=new[s:])
+        new[self.offsets] = prev[self.offsets]
+        for idx in self._heads:  # steps 1 .. max_step - 1, in order
+            new[idx] = np.minimum(prev[idx], new[idx - 1])
         return new
 
 

@@ -14,7 +14,7 @@ alignment and the belief stay as they were.
 from __future__ import annotations
 
 from abc import abstractmethod
-from typing import ClassVar, Literal, Protocol, cast
+from typing import Literal, Protocol, cast
 
 import numpy as np
 
@@ -162,12 +162,15 @@ class MotionClassPredictor(Predictor):
         self._classes = ClassSet(layout, lengths > 0)
         self._stream = FeatureStream(layout, self.class_options.features)
 
-    #: `frame_costs` is +inf at every step past a class's library length (no masking needed)
-    costs_padded: ClassVar[bool] = False
-
     @abstractmethod
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) negative log-likelihood of the feature vector `f` at every library step."""
+
+    def _step_costs(self, f: np.ndarray) -> np.ndarray:
+        """What the alignment takes for `f` (`OnlineDTW.step`): `frame_costs`, or the same
+        costs flat (the classes' library steps one after the other) when a subclass has them
+        so."""
+        return self.frame_costs(f)
 
     def class_log_posterior(self) -> np.ndarray:
         """(C,) the current log posterior of every motion class (Eq. 7, unnormalized; the log
@@ -185,7 +188,7 @@ class MotionClassPredictor(Predictor):
         f = self._stream(frame)
         if f is None:  # dropout: skip, alignment untouched
             return self._belief
-        cost = self._dtw.step(self.frame_costs(f), padded=self.costs_padded)
+        cost = self._dtw.step(self._step_costs(f))
         self._log_post = self._log_prior - cost / self._dtw.n_steps  # Eq. 7
         self._belief = Belief(self._classes.target_probs(self._log_post))
         return self._belief

@@ -145,7 +145,6 @@ class PFT(MotionClassPredictor):
     config_cls: ClassVar[type[PredictorConfig]] = PFTConfig
     config: PFTConfig
     presets: ClassVar[Mapping[str, Mapping[str, Any]]] = {"tiny": {}}
-    costs_padded: ClassVar[bool] = True  # `gaussian_cost_coefficients`: +inf at padded steps
 
     # -- library ------------------------------------------------------------------------------
     def _fit(self, dataset: ReachDataset) -> None:
@@ -188,8 +187,11 @@ class PFT(MotionClassPredictor):
         self._mu, self._cov, self._lengths = mu, cov, lengths
         self._n_classes, ll, _ = mu.shape
         valid = np.arange(ll)[None, :] < lengths[:, None]
-        # stored transposed: a row vector times a wide matrix is the faster product
-        self._coef_t = np.ascontiguousarray(gaussian_cost_coefficients(mu, cov, valid).T)
+        # the alignment's steps only (`OnlineDTW`: one, +inf, for a class without reaches),
+        # transposed: a row vector times a wide matrix is the faster product
+        self._steps = np.arange(ll)[None, :] < np.maximum(lengths, 1)[:, None]
+        coef = gaussian_cost_coefficients(mu, cov, valid)[self._steps.reshape(-1)]
+        self._coef_t = np.ascontiguousarray(coef.T)
         self._start_alignment(lengths)
 
     @property
@@ -201,7 +203,13 @@ class PFT(MotionClassPredictor):
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) −log N(f; μ_t[k], Σ_t[k]) of a feature vector at every library step."""
-        return (sym_quad_features(f) @ self._coef_t).reshape(self._n_classes, -1)
+        out = np.full(self._steps.shape, np.inf)
+        out[self._steps] = self._step_costs(f)
+        return out
+
+    def _step_costs(self, f: np.ndarray) -> np.ndarray:
+        """The costs of `frame_costs` at the library's steps only, flat (`OnlineDTW.step`)."""
+        return sym_quad_features(f) @ self._coef_t
 
     # -- state ----------------------------------------------------------------------------------
     def get_state(self) -> dict[str, Any]:

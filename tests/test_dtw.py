@@ -69,24 +69,25 @@ def test_identical_series_have_zero_distance_and_diagonal_path() -> None:
 
 @pytest.mark.parametrize("seed", range(3))
 @pytest.mark.parametrize("max_step", [1, 2, 3])
-@pytest.mark.parametrize("padded", [False, True])
+@pytest.mark.parametrize("flat", [False, True])
 def test_online_equals_open_end_from_scratch_on_every_prefix(
-    seed: int, max_step: int, padded: bool
+    seed: int, max_step: int, flat: bool
 ) -> None:
-    """Every prefix, every reference (one of a single step, one shorter than ``max_step``):
-    what the caller puts past a reference's length is ignored, or (``padded``) is +inf."""
+    """Every prefix, every reference (one of a single step, one shorter than ``max_step``), the
+    costs given padded (what lies past a reference's length ignored) or flat."""
     rng = np.random.default_rng(seed)
     lengths = np.array([9, 1, 25, 2, 14])
     q = rng.normal(size=(20, 2))
     refs = [rng.normal(size=(n, 2)) for n in lengths]
     online = OnlineDTW(lengths, max_step=max_step)
-    fill = np.inf if padded else -123.0  # garbage beyond a reference's length
-    pad = np.full((len(refs), lengths.max()), fill)
+    pad = np.full((len(refs), lengths.max()), -123.0)  # garbage beyond a reference's length
     for i in range(len(q)):
         cost = pad.copy()
         for c, r in enumerate(refs):
             cost[c, : len(r)] = sqeuclidean_cost(q[i : i + 1], r)[0]
-        got = online.step(cost, padded=padded)
+        if flat:
+            cost = np.concatenate([row[:n] for row, n in zip(cost, lengths, strict=True)])
+        got = online.step(cost)
         for c, r in enumerate(refs):
             acc = open_end_accumulated(sqeuclidean_cost(q[: i + 1], r), "asymmetric", max_step)
             want = acc[i].min()
@@ -130,4 +131,6 @@ def test_bad_arguments() -> None:
         OnlineDTW(np.array([0]))
     with pytest.raises(ValueError, match="max_step"):
         OnlineDTW(np.array([3]), max_step=0)
+    with pytest.raises(ValueError, match="expected"):
+        OnlineDTW(np.array([3, 2])).step(np.zeros(4))  # neither (2, 3) nor (5,)
     assert backtrack(np.zeros((1, 1))).tolist() == [[0, 0]]
