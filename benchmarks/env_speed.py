@@ -4,6 +4,7 @@ Usage::
 
     taskset -c 1 python benchmarks/env_speed.py [--steps 3000] [--repeats 3] [--ids ID ...]
     taskset -c 1 python benchmarks/env_speed.py --compare /tmp/env_old [--repeats 5]
+    taskset -c 1 python benchmarks/env_speed.py --panda [--ids ReachEnvs/Handover-v0]
 
 For each id: the median over repeats of env steps/s (policy: wait, except a commit to a random
 target at a random step of each episode; resets included, as an agent sees them), by wall clock
@@ -15,6 +16,9 @@ Beside it, ``bare/s``: the CPU rate of only the PyBullet calls a step needs, in 
 process, on the env's own world and reaches — the arm's joints written (one call), the person's
 bodies that moved placed, and one closest-points query between the arm and the reaching hand —
 and ``env/bare``, the env's CPU rate without its resets over that rate.
+
+``--panda`` times panda-gym's ``PandaReach-v3`` (the ``bench`` extra; random actions, resets
+included) in the same process, alternating with each id, and prints each id's rate over it.
 
 ``--compare ROOT`` times the env of another checkout of the project (e.g. a ``git worktree`` of an
 older commit) against this one: each repeat runs one subprocess per checkout (``PYTHONPATH`` set
@@ -96,6 +100,40 @@ def bare_rate(env: gym.Env, steps: int, seed: int) -> float:
     return done / cpu
 
 
+def panda_rate(steps: int, seed: int) -> float:
+    """CPU steps/s of panda-gym's PandaReach-v3 under random actions, resets included."""
+    import panda_gym  # noqa: F401 - registers the Panda ids
+
+    from reach_envs.sim import quiet_output
+
+    with quiet_output():  # its PyBullet client prints its options
+        env = gym.make("PandaReach-v3")
+    env.action_space.seed(seed)
+    env.reset(seed=seed)
+    c0 = time.process_time()
+    for _ in range(steps):
+        _, _, te, tr, _ = env.step(env.action_space.sample())
+        if te or tr:
+            env.reset()
+    rate = steps / (time.process_time() - c0)
+    env.close()
+    return rate
+
+
+def against_panda(ids: list[str], steps: int, repeats: int) -> None:
+    """Median CPU steps/s of each id and of PandaReach-v3, alternating, and their ratio."""
+    med = statistics.median
+    print(f"{'env id':26s} {'env cpu/s':>10s} {'PandaReach':>10s} {'env/panda':>9s}")
+    for env_id in ids:
+        ours, panda = [], []
+        for r in range(repeats):
+            env = gym.make(env_id)
+            ours.append(env_rate(env, steps, seed=r)[1])
+            env.close()
+            panda.append(panda_rate(steps, seed=r))
+        print(f"{env_id:26s} {med(ours):10.0f} {med(panda):10.0f} {med(ours) / med(panda):9.2f}")
+
+
 def _worker(env_id: str, steps: int, seed: int) -> None:
     """One timing in this process (the checkout on ``PYTHONPATH``), printed as JSON."""
     import reach_envs  # noqa: F401 - registers the ids
@@ -156,11 +194,15 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--ids", nargs="*", default=list(reach_envs.ENV_IDS))
     ap.add_argument("--compare", type=Path, help="root of another checkout to time against")
+    ap.add_argument("--panda", action="store_true", help="time PandaReach-v3 beside each id")
     ap.add_argument("--worker", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seed", type=int, default=0, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.worker:
         _worker(args.ids[0], args.steps, args.seed)
+        return
+    if args.panda:
+        against_panda(args.ids, args.steps, args.repeats)
         return
     if args.compare is not None:
         compare(args.compare.resolve(), args.ids, args.steps, args.repeats)

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Create or reuse .venv and install exactly the locked dependency set (requirements.lock: every
-# package of pyproject.toml's dependencies and its dev, mocap, ray, minari, zoo and docs extras, with
-# hashes), then reach-envs itself in editable mode. torch is installed first, pinned to the CPU
+# package of pyproject.toml's dependencies and its dev, mocap, ray, minari, zoo, bench and docs
+# extras, with hashes), then reach-envs itself in editable mode. torch is installed first, pinned to the CPU
 # build this machine carries (torch==2.13.0); any other torch request would pull a multi-GB CUDA
 # build. `bash scripts/lock.sh` refreshes the lock after a dependency change.
 set -euo pipefail
