@@ -153,30 +153,6 @@ def make_env(task: Task, truth: ReachDataset, observed: ReachDataset) -> Any:
     return gym.make(env_id, layout=layout, max_episode_steps=steps, **kwargs)
 
 
-#: envs replaying one task's reaches, kept per process with the datasets they replay: every
-#: entry's episodes of a task seed share one env (`seed_env`)
-_ENVS: list[tuple[str, ReachDataset, ReachDataset, Any]] = []
-#: most envs a process keeps (each holds a PyBullet world)
-_MAX_ENVS = 4
-
-
-def seed_env(task: Task, truth: ReachDataset, observed: ReachDataset) -> Any:
-    """`make_env(task, truth, observed)`, built once per process for these very datasets (a
-    task seed's data is shared per process, `leaderboard.protocol.data.prepare_task`), so the
-    world is not rebuilt for every entry. Every episode resets all it reads (the reach, the
-    seed, the robot, the person); the least recently used env is closed."""
-    key = json.dumps(task.to_dict(), sort_keys=True)
-    for i, (k, tr, ob, env) in enumerate(_ENVS):
-        if k == key and tr is truth and ob is observed:
-            _ENVS.append(_ENVS.pop(i))
-            return env
-    env = make_env(task, truth, observed)
-    _ENVS.append((key, truth, observed, env))
-    if len(_ENVS) > _MAX_ENVS:
-        _ENVS.pop(0)[3].close()
-    return env
-
-
 def _episode(env: Any, policy: Any, reach: int, prior: Any, env_seed: int) -> dict:
     """Run one episode replaying the env's reach `reach` (with the task prior `prior`, if
     any); the env's final info plus ``reward`` (the return)."""
@@ -240,10 +216,13 @@ _MAX_REFERENCES = 16
 
 def _reference_returns(task: Task, data: TaskData, seed: int) -> tuple[np.ndarray, np.ndarray]:
     plan = episode_plan(task, data, seed)
-    env = seed_env(task, data.test_truth, data.test)
-    never = run_plan(env, lambda i: _Never(), plan, data.priors)
-    targets = data.test.targets
-    oracle = run_plan(env, lambda i: _Oracle(int(targets[i])), plan, data.priors)
+    env = make_env(task, data.test_truth, data.test)
+    try:
+        never = run_plan(env, lambda i: _Never(), plan, data.priors)
+        targets = data.test.targets
+        oracle = run_plan(env, lambda i: _Oracle(int(targets[i])), plan, data.priors)
+    finally:
+        env.close()
     return np.array([i["reward"] for i in never]), np.array([i["reward"] for i in oracle])
 
 
@@ -291,7 +270,11 @@ def paired_episodes(
     """The seed's paired test episodes under `policy_for`, with their reference returns."""
     plan = episode_plan(task, data, seed)
     r_none, r_oracle = references(task, data, seed, seal)
-    infos = run_plan(seed_env(task, data.test_truth, data.test), policy_for, plan, data.priors)
+    env = make_env(task, data.test_truth, data.test)
+    try:
+        infos = run_plan(env, policy_for, plan, data.priors)
+    finally:
+        env.close()
     return [
         record(info, i, seed, es, float(n), float(o))
         for info, i, es, n, o in zip(

@@ -30,7 +30,7 @@ from baselines.commit_rules import (
 from human_models.data import ReachDataset
 from human_models.layouts import scene_rules
 from leaderboard.protocol.data import TaskData
-from leaderboard.protocol.online import ReplayOrLive, run_plan, seed_env, val_plan
+from leaderboard.protocol.online import ReplayOrLive, make_env, run_plan, val_plan
 from leaderboard.protocol.suites import Task
 
 
@@ -114,15 +114,20 @@ def tune_rule(
     picks = [int(k) for k in order[: task.online.confirm_candidates]]
     pred = ReplayOrLive(predictor, val_traces, data.val)
     plan = val_plan(task, data, seed)
-    env = seed_env(task, data.val_truth, data.val)
+    env = make_env(task, data.val_truth, data.val)
     confirmed = []
-    for k in picks:
+    try:
+        for k in picks:
 
-        def policy_for(i: int, rule: CommitRule = rules[k]) -> ThresholdCommit:
-            pred.expect(i)
-            return ThresholdCommit.from_rule(pred, rule, data.val.layout)
+            def policy_for(i: int, rule: CommitRule = rules[k]) -> ThresholdCommit:
+                pred.expect(i)
+                return ThresholdCommit.from_rule(pred, rule, data.val.layout)
 
-        infos = run_plan(env, policy_for, plan, data.val_priors)
-        confirmed.append((rules[k], float(scores[k]), float(np.mean([i["reward"] for i in infos]))))
+            infos = run_plan(env, policy_for, plan, data.val_priors)
+            confirmed.append(
+                (rules[k], float(scores[k]), float(np.mean([i["reward"] for i in infos])))
+            )
+    finally:
+        env.close()
     best = max(confirmed, key=lambda c: (round(c[2], 9), c[1]))
     return TunedRule(best[0], best[1], best[2], tuple(confirmed))
