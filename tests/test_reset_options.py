@@ -194,4 +194,3 @@ def _stream(pred: Any, tr: Any, prior: np.ndarray | None) -> np.ndarray:
     pred.reset(get_layout("grid_2x2"), prior=prior)
     frames = [Frame(t=float(t), hand=h) for t, h in zip(tr.t, tr.hand, strict=True)]
     return np.array([pred.update(f).probs for f in frames])
-
