@@ -69,16 +69,15 @@ def bare_rate(env: gym.Env, steps: int, seed: int) -> float:
     the frames of the reaches `env` samples from `seed` (the bodies' precomputed poses)."""
     import pybullet as p
 
+    from reach_envs.robot import ARM_JOINTS
+
     u = env.unwrapped
     cid, robot = u.sim.client_id, u.robot.uid
-    joints = list(range(7))
+    joints = list(ARM_JOINTS)
     q = [[float(v)] for v in u.goals.ready_q]
     zeros = [[0.0] for _ in joints]
-    reset, place, closest = (
-        p.resetJointStatesMultiDof,
-        p.resetBasePositionAndOrientation,
-        (p.getClosestPoints),
-    )
+    reset, place = p.resetJointStatesMultiDof, p.resetBasePositionAndOrientation
+    closest = p.getClosestPoints
     cpu, done = 0.0, 0
     env.reset(seed=seed)
     while done < steps:
