@@ -187,12 +187,11 @@ class PFT(MotionClassPredictor):
         self._mu, self._cov, self._lengths = mu, cov, lengths
         self._n_classes, ll, _ = mu.shape
         valid = np.arange(ll)[None, :] < lengths[:, None]
-        # the alignment's steps only (`OnlineDTW`: one, +inf, for a class without reaches),
-        # transposed: a row vector times a wide matrix is the faster product
-        self._steps = np.arange(ll)[None, :] < np.maximum(lengths, 1)[:, None]
-        coef = gaussian_cost_coefficients(mu, cov, valid)[self._steps.reshape(-1)]
-        self._coef_t = np.ascontiguousarray(coef.T)
         self._start_alignment(lengths)
+        # the alignment's steps only (`OnlineDTW.valid`: one, +inf, for a class without
+        # reaches), transposed: a row vector times a wide matrix is the faster product
+        coef = gaussian_cost_coefficients(mu, cov, valid)[self._dtw.valid.reshape(-1)]
+        self._coef_t = np.ascontiguousarray(coef.T)
 
     @property
     def library(self) -> dict[str, np.ndarray]:
@@ -203,8 +202,9 @@ class PFT(MotionClassPredictor):
 
     def frame_costs(self, f: np.ndarray) -> np.ndarray:
         """(C, L) −log N(f; μ_t[k], Σ_t[k]) of a feature vector at every library step."""
-        out = np.full(self._steps.shape, np.inf)
-        out[self._steps] = self._step_costs(f)
+        steps = self._dtw.valid
+        out = np.full(steps.shape, np.inf)
+        out[steps] = self._step_costs(f)
         return out
 
     def _step_costs(self, f: np.ndarray) -> np.ndarray:
